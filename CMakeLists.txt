@@ -1,0 +1,52 @@
+# Native build: the control core (static), its C ABI as a shared library for Python,
+# and the GoogleTest unit tests. The ARM cross-build uses firmware/arm/toolchain.cmake
+# with firmware/arm as its source directory (see Makefile target `arm`).
+cmake_minimum_required(VERSION 3.18)
+project(avc_toolkit CXX C)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(AVC_BUILD_TESTS "Build the GoogleTest unit tests" ON)
+
+execute_process(COMMAND git describe --always --dirty
+                WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
+                OUTPUT_VARIABLE AVC_BUILD_ID OUTPUT_STRIP_TRAILING_WHITESPACE
+                ERROR_QUIET)
+if(NOT AVC_BUILD_ID)
+  set(AVC_BUILD_ID unknown)
+endif()
+
+include(firmware/core/sources.cmake)
+
+# Flags the board build uses too: no exceptions, no RTTI, warnings are errors.
+set(AVC_FIRMWARE_FLAGS -Wall -Wextra -Wshadow -Wdouble-promotion -Werror
+    -fno-exceptions -fno-rtti -fno-math-errno)
+
+add_library(avc_control STATIC ${AVC_CORE_SOURCES})
+target_include_directories(avc_control PUBLIC firmware/core/include)
+target_compile_options(avc_control PRIVATE ${AVC_FIRMWARE_FLAGS})
+
+add_library(avc_core SHARED firmware/abi/avc_core_abi.cpp)
+target_include_directories(avc_core PUBLIC firmware/abi)
+target_link_libraries(avc_core PRIVATE avc_control)
+target_compile_options(avc_core PRIVATE ${AVC_FIRMWARE_FLAGS})
+target_compile_definitions(avc_core PRIVATE AVC_BUILD_ID="${AVC_BUILD_ID}")
+set_target_properties(avc_core PROPERTIES CXX_VISIBILITY_PRESET default)
+
+if(AVC_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  file(GLOB AVC_NATIVE_TESTS CONFIGURE_DEPENDS tests/native/test_*.cpp)
+  add_executable(core_tests ${AVC_NATIVE_TESTS})
+  target_include_directories(core_tests PRIVATE tests/native)
+  target_link_libraries(core_tests PRIVATE avc_control GTest::gtest GTest::gtest_main)
+  target_compile_options(core_tests PRIVATE -Wall -Wextra -Werror)
+  gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)
+endif()

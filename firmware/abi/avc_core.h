@@ -1,0 +1,73 @@
+/*
+ * C ABI of the AVC control core (native shared library libavc_core).
+ *
+ * The caller owns the controller's storage: allocate avc_controller_size() bytes aligned
+ * to avc_controller_align(), then call avc_controller_init(). No function allocates.
+ * Every function that can fail returns AVC_OK or an AVC_ERR_* code and fills the
+ * optional avc_error_t with the offending field; on failure nothing changes.
+ * Types, limits and codes: avc/config.h. Formulas: CONTROL.md.
+ */
+#ifndef AVC_CORE_H
+#define AVC_CORE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "avc/config.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* cffi:begin */
+typedef struct avc_controller avc_controller_t;
+
+/* Build identity: "<semver>+<git describe or 'unknown'>". */
+const char* avc_version(void);
+
+size_t avc_controller_size(void);
+size_t avc_controller_align(void);
+/* Unconfigured controller in caller storage: step() does nothing until configure. */
+void avc_controller_init(avc_controller_t* ctrl);
+
+/* Every field at its default (CONTROL.md defaults; 20 kHz, SISO, 2500 Hz, tau 0.1 s). */
+void avc_default_config(avc_config_t* cfg);
+/* Check without applying. */
+int32_t avc_validate(const avc_config_t* cfg, const avc_table_t* secondary_path,
+                     const avc_table_t* transmissibility, avc_error_t* err);
+/* Apply a configuration with its tables (transmissibility: projected only, else NULL).
+ * Coefficients restart from zero; a running controller re-arms. */
+int32_t avc_configure(avc_controller_t* ctrl, const avc_config_t* cfg,
+                      const avc_table_t* secondary_path, const avc_table_t* transmissibility,
+                      avc_error_t* err);
+/* New secondary path of the same shape; coefficients are kept. */
+int32_t avc_set_secondary_path(avc_controller_t* ctrl, const avc_table_t* secondary_path,
+                               avc_error_t* err);
+void avc_set_rpm(avc_controller_t* ctrl, float rpm);
+int32_t avc_set_fixed_frequencies(avc_controller_t* ctrl, const float* hz, int32_t count,
+                                  avc_error_t* err);
+
+void avc_enable(avc_controller_t* ctrl);
+void avc_disable(avc_controller_t* ctrl);
+void avc_clear_faults(avc_controller_t* ctrl);
+
+/* One sample: e[n_sensors] in volts (bias removed); u[n_actuators] volts around v_dc and
+ * dac[n_actuators] codes out (either may be NULL). */
+void avc_step(avc_controller_t* ctrl, const float* e, float* u, uint16_t* dac);
+/* n samples: e[n][n_sensors] in, u[n][n_actuators] and dac[n][n_actuators] out. */
+void avc_process_block(avc_controller_t* ctrl, int32_t n, const float* e, float* u,
+                       uint16_t* dac);
+
+/* out[n_actuators][n_harmonics][2] = (Uc, Us), switched sets summed. */
+void avc_get_coefficients(const avc_controller_t* ctrl, float* out);
+void avc_get_status(const avc_controller_t* ctrl, avc_status_t* out);
+void avc_get_config(const avc_controller_t* ctrl, avc_config_t* out);
+int32_t avc_multiplications_per_sample(const avc_controller_t* ctrl);
+const char* avc_error_name(int32_t code);
+/* cffi:end */
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* AVC_CORE_H */

@@ -1,0 +1,106 @@
+// C ABI over avc::Controller for the native shared library (host and simulator).
+#include "avc_core.h"
+
+#include <new>
+
+#include "avc/controller.hpp"
+
+#ifndef AVC_BUILD_ID
+#define AVC_BUILD_ID "unknown"
+#endif
+#define AVC_VERSION_STRING "0.1.0+" AVC_BUILD_ID
+
+struct avc_controller {
+    avc::Controller impl;
+};
+
+namespace {
+avc::Controller& impl(avc_controller_t* c) { return c->impl; }
+const avc::Controller& impl(const avc_controller_t* c) { return c->impl; }
+}  // namespace
+
+extern "C" {
+
+const char* avc_version(void) { return AVC_VERSION_STRING; }
+
+size_t avc_controller_size(void) { return sizeof(avc_controller); }
+size_t avc_controller_align(void) { return alignof(avc_controller); }
+
+void avc_controller_init(avc_controller_t* ctrl) {
+    // Placement new on caller storage: runs the member initialisers, allocates nothing.
+    avc_controller* c = new (static_cast<void*>(ctrl)) avc_controller();
+    c->impl.init();
+}
+
+void avc_default_config(avc_config_t* cfg) { *cfg = avc::default_config(); }
+
+int32_t avc_validate(const avc_config_t* cfg, const avc_table_t* secondary_path,
+                     const avc_table_t* transmissibility, avc_error_t* err) {
+    if (cfg == nullptr) {
+        if (err != nullptr) *err = avc_error_t{AVC_ERR_NULL, -1, "config"};
+        return AVC_ERR_NULL;
+    }
+    return avc::validate(*cfg, secondary_path, transmissibility, err);
+}
+
+int32_t avc_configure(avc_controller_t* ctrl, const avc_config_t* cfg,
+                      const avc_table_t* secondary_path, const avc_table_t* transmissibility,
+                      avc_error_t* err) {
+    if (cfg == nullptr) {
+        if (err != nullptr) *err = avc_error_t{AVC_ERR_NULL, -1, "config"};
+        return AVC_ERR_NULL;
+    }
+    return impl(ctrl).configure(*cfg, secondary_path, transmissibility, err);
+}
+
+int32_t avc_set_secondary_path(avc_controller_t* ctrl, const avc_table_t* secondary_path,
+                               avc_error_t* err) {
+    if (secondary_path == nullptr) {
+        if (err != nullptr) *err = avc_error_t{AVC_ERR_TABLE_MISSING, -1, "secondary_path"};
+        return AVC_ERR_TABLE_MISSING;
+    }
+    return impl(ctrl).set_secondary_path(*secondary_path, err);
+}
+
+void avc_set_rpm(avc_controller_t* ctrl, float rpm) { impl(ctrl).set_rpm(rpm); }
+
+int32_t avc_set_fixed_frequencies(avc_controller_t* ctrl, const float* hz, int32_t count,
+                                  avc_error_t* err) {
+    return impl(ctrl).set_fixed_frequencies(hz, count, err);
+}
+
+void avc_enable(avc_controller_t* ctrl) { impl(ctrl).enable(); }
+void avc_disable(avc_controller_t* ctrl) { impl(ctrl).disable(); }
+void avc_clear_faults(avc_controller_t* ctrl) { impl(ctrl).clear_faults(); }
+
+void avc_step(avc_controller_t* ctrl, const float* e, float* u, uint16_t* dac) {
+    impl(ctrl).step(e, u, dac);
+}
+
+void avc_process_block(avc_controller_t* ctrl, int32_t n, const float* e, float* u,
+                       uint16_t* dac) {
+    avc::Controller& c = impl(ctrl);
+    if (!c.configured()) return;
+    const int ns = c.config().n_sensors;
+    const int na = c.config().n_actuators;
+    for (int32_t k = 0; k < n; ++k) {
+        c.step(e + k * ns, u != nullptr ? u + k * na : nullptr,
+               dac != nullptr ? dac + k * na : nullptr);
+    }
+}
+
+void avc_get_coefficients(const avc_controller_t* ctrl, float* out) {
+    impl(ctrl).coefficients(out);
+}
+
+void avc_get_status(const avc_controller_t* ctrl, avc_status_t* out) { impl(ctrl).status(out); }
+
+void avc_get_config(const avc_controller_t* ctrl, avc_config_t* out) { *out = impl(ctrl).config(); }
+
+int32_t avc_multiplications_per_sample(const avc_controller_t* ctrl) {
+    return impl(ctrl).multiplications_per_sample();
+}
+
+const char* avc_error_name(int32_t code) { return avc::error_name(code); }
+
+}  // extern "C"

@@ -1,0 +1,10 @@
+# Debian's arm-none-eabi toolchain for the Teensy 4.1 core (i.MX RT1062, Cortex-M7).
+set(CMAKE_SYSTEM_NAME Generic)
+set(CMAKE_SYSTEM_PROCESSOR arm)
+set(CMAKE_C_COMPILER arm-none-eabi-gcc)
+set(CMAKE_CXX_COMPILER arm-none-eabi-g++)
+set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)
+set(AVC_M7_FLAGS "-mcpu=cortex-m7 -mthumb -mfpu=fpv5-d16 -mfloat-abi=hard")
+set(CMAKE_C_FLAGS_INIT "${AVC_M7_FLAGS}")
+set(CMAKE_CXX_FLAGS_INIT "${AVC_M7_FLAGS}")
+set(CMAKE_EXE_LINKER_FLAGS_INIT "${AVC_M7_FLAGS} --specs=nano.specs --specs=nosys.specs")

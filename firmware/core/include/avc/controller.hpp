@@ -1,0 +1,170 @@
+// Narrowband FxLMS controller family (CONTROL.md): SISO, SIMO/MIMO, switched-error,
+// mixed-error and projected-error, synchronous to the gear mesh harmonics.
+//
+// Fixed-size state, no heap, no exceptions. configure() runs in the main loop; step()
+// runs once per sample in the sample interrupt; set_rpm() is cheap enough for either
+// (interpolation of the tables at the new frequencies, no libm calls).
+//
+// Conventions: coefficients W_an = Uc - j Us so that u_a = sum_n Re(W_an e^{j theta_n})
+// = Uc cos theta + Us sin theta. H_sa(f) maps that phasor to the sensor response phasor
+// seen by the controller at the same sample (loop delay included in the phase).
+#pragma once
+
+#include <stdint.h>
+
+#include "avc/config.h"
+#include "avc/oscillator.hpp"
+#include "avc/transfer_table.hpp"
+
+namespace avc {
+
+// Defaults for every field; callers override what they need.
+avc_config_t default_config();
+
+// Full validation of a configuration with its tables; touches nothing but err.
+int32_t validate(const avc_config_t& cfg, const avc_table_t* secondary_path,
+                 const avc_table_t* transmissibility, avc_error_t* err);
+
+enum TableKind { kSecondaryPath, kTransmissibility };
+struct FrequencyRange {
+    float lo;
+    float hi;
+};
+// The parts of validate(): one table against its expected shape, and every setting
+// given the frequency ranges the tables cover.
+int32_t validate_table(const avc_table_t* table, int rows, int cols, TableKind kind,
+                       avc_error_t* err);
+int32_t validate_settings(const avc_config_t& cfg, FrequencyRange secondary_path,
+                          FrequencyRange transmissibility, avc_error_t* err);
+
+const char* error_name(int32_t code);
+
+class Controller {
+public:
+    // Leaves the controller unconfigured: step() then outputs V_DC's code of nothing
+    // (zero drive) until configure() succeeds.
+    void init();
+
+    // Validates everything first; on any error returns its code and leaves the running
+    // configuration, tables and state exactly as they were.
+    int32_t configure(const avc_config_t& cfg, const avc_table_t* secondary_path,
+                      const avc_table_t* transmissibility, avc_error_t* err);
+    // Replaces the secondary path (same sizes), keeping the coefficients.
+    int32_t set_secondary_path(const avc_table_t& secondary_path, avc_error_t* err);
+
+    void set_rpm(float rpm);
+    int32_t set_fixed_frequencies(const float* hz, int32_t count, avc_error_t* err);
+
+    // enable: measure the level before control (arming), then adapt. disable: output
+    // zero now, coefficients reset. clear_faults: forget latched faults and failed sensors.
+    void enable();
+    void disable();
+    void clear_faults();
+
+    // One sample: e[n_sensors] sensor volts (bias removed) in; u[n_actuators] actuator
+    // volts around v_dc and dac[n_actuators] codes out (either may be null).
+    void step(const float* e, float* u, uint16_t* dac);
+
+    // [a][n][2] = (Uc, Us), switched sets summed.
+    void coefficients(float* out) const;
+    void status(avc_status_t* out) const;
+    int32_t multiplications_per_sample() const { return multiplications_; }
+    bool configured() const { return configured_; }
+    const avc_config_t& config() const { return cfg_; }
+
+private:
+    using PathTable = TransferTable<AVC_MAX_SENSORS, AVC_MAX_ACTUATORS>;
+    using RatioTable = TransferTable<1, 1>;
+
+    struct Harmonic {
+        PhaseAccumulator phase;
+        float f_hz;
+        bool active;
+        float mu;
+        float leak;   // 1 - mu * leakage
+        float hc[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];  // H_sa(f_n)
+        float hs[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
+        // Gradient coefficients per error channel j and actuator, mu folded in:
+        // SISO/SIMO: channel j = sensor channel_sensor[j]; switched: j = list position;
+        // mixed: j = group; projected: j = 0 (the virtual sensor).
+        int32_t n_channels;
+        int32_t channel_sensor[AVC_MAX_SENSORS];
+        float kc[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
+        float ks[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
+        float mix[AVC_MAX_MIX_GROUPS][AVC_MAX_SENSORS];  // sigma_s b_s per group
+        float tc, ts;   // transmissibility T_vp(f_n)
+        float dc, di;   // tracked primary phasor at the measured sensor
+    };
+
+    void apply(const avc_config_t& cfg, const avc_table_t* secondary_path,
+               const avc_table_t* transmissibility);
+    void refresh_harmonic(int n);
+    void refresh_all();
+    void compute_weights(const Harmonic& h, float* b) const;
+    void update_multiplications();
+    void reset_coefficients();
+    void clear_harmonic_coefficients(int n);
+    void begin_fade(uint32_t fault);
+    void fail_sensor(int s);
+    uint32_t objective_mask() const;
+    bool sensor_usable(int s) const;
+    bool has_error_signal() const;
+
+    void adapt(const float* e, const float* c, const float* s, float ev);
+    void limit_amplitude();
+    float predict_virtual(const float* e, const float* c, const float* s);
+    void update_levels(const float* e, float ev);
+    void switch_sensor();
+
+    avc_config_t cfg_{};
+    bool configured_ = false;
+    PathTable path_;
+    RatioTable ratio_;
+    Harmonic harmonic_[AVC_MAX_HARMONICS];
+
+    float wc_[AVC_MAX_ACTUATORS][AVC_MAX_HARMONICS];
+    float ws_[AVC_MAX_ACTUATORS][AVC_MAX_HARMONICS];
+    // Switched: one set per list position; wc_/ws_ hold their sum.
+    float set_wc_[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS][AVC_MAX_HARMONICS];
+    float set_ws_[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS][AVC_MAX_HARMONICS];
+
+    float rpm_;
+    int32_t state_;
+    uint32_t faults_;
+    uint32_t failed_;
+    uint32_t saturated_;
+    uint64_t samples_;
+    int32_t multiplications_;
+
+    // Output chain, derived at configure.
+    float u_low_, u_high_, u_peak_;
+    float codes_per_volt_;
+    int32_t code_min_, code_max_, code_idle_;
+    float output_gain_, fade_step_;
+
+    // Levels and guard.
+    float level_alpha_;
+    float level_[AVC_MAX_SENSORS];
+    float level_before_[AVC_MAX_SENSORS];
+    float virtual_level_, virtual_level_before_;
+    float arming_sum_[AVC_MAX_SENSORS];
+    float arming_virtual_sum_;
+    uint32_t arming_count_, arming_samples_, arming_settle_;
+    uint32_t over_count_, guard_samples_;
+    float guard_factor_;
+    uint32_t stuck_count_[AVC_MAX_SENSORS];
+    uint32_t stuck_samples_;
+
+    // Switched.
+    int32_t switch_position_;
+    uint32_t switch_count_down_, switch_samples_;
+
+    // Mixed: usable members of each group.
+    int32_t mix_members_[AVC_MAX_MIX_GROUPS][AVC_MAX_SENSORS];
+    int32_t mix_size_[AVC_MAX_MIX_GROUPS];
+
+    // Projected.
+    float tracker_alpha_;
+};
+
+}  // namespace avc

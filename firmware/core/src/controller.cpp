@@ -1,0 +1,922 @@
+// Narrowband FxLMS family: per-sample path and the per-frequency preparation behind it.
+//
+// Everything that depends only on the frequencies (interpolated paths, weights, mixing
+// signs, step sizes) is prepared in refresh_harmonic(), so that step() is a handful of
+// multiply-adds per (actuator, harmonic). With mu folded into the path coefficients,
+// the SIMO gradient is g = (Ec cos - Es sin, Es cos + Ec sin) with Ec = sum_s e_s mu b_s hc_s,
+// Es = sum_s e_s mu b_s hs_s: 2 ns + 4 multiplications instead of the 4 ns + 2 of a
+// per-sensor filtered reference (both are sum_s b_s e_s r_san).
+#include "avc/controller.hpp"
+
+#include <math.h>
+
+namespace avc {
+namespace {
+
+inline bool finite(float x) { return isfinite(x) != 0; }
+inline uint32_t bit(int i) { return 1u << i; }
+
+uint32_t ceil_samples(float seconds, float fs) {
+    const float n = ceilf(seconds * fs - 1e-3f);
+    return n < 1.0f ? 1u : static_cast<uint32_t>(n);
+}
+
+}  // namespace
+
+void Controller::init() {
+    cfg_ = default_config();
+    switch_samples_ = 2;
+    configured_ = false;
+    state_ = AVC_STATE_IDLE;
+    faults_ = 0;
+    failed_ = 0;
+    saturated_ = 0;
+    samples_ = 0;
+    multiplications_ = 0;
+    rpm_ = 0.0f;
+    output_gain_ = 0.0f;
+    for (int n = 0; n < AVC_MAX_HARMONICS; ++n) {
+        harmonic_[n] = Harmonic{};
+        harmonic_[n].phase.reset();
+    }
+    reset_coefficients();
+}
+
+int32_t Controller::configure(const avc_config_t& cfg, const avc_table_t* secondary_path,
+                              const avc_table_t* transmissibility, avc_error_t* err) {
+    const int32_t code = validate(cfg, secondary_path, transmissibility, err);
+    if (code != AVC_OK) return code;
+    apply(cfg, secondary_path, transmissibility);
+    return AVC_OK;
+}
+
+int32_t Controller::set_secondary_path(const avc_table_t& secondary_path, avc_error_t* err) {
+    if (!configured_) {
+        if (err != nullptr) *err = avc_error_t{AVC_ERR_NULL, -1, "configuration"};
+        return AVC_ERR_NULL;
+    }
+    int32_t code = validate_table(&secondary_path, cfg_.n_sensors, cfg_.n_actuators, kSecondaryPath, err);
+    if (code != AVC_OK) return code;
+    // Fixed frequencies must still lie inside the new table.
+    const FrequencyRange range{secondary_path.freqs_hz[0],
+                               secondary_path.freqs_hz[secondary_path.n_points - 1]};
+    code = validate_settings(cfg_, range, FrequencyRange{ratio_.first_hz(), ratio_.last_hz()}, err);
+    if (code != AVC_OK) return code;
+    path_.load(secondary_path, cfg_.n_sensors, cfg_.n_actuators);
+    refresh_all();
+    return AVC_OK;
+}
+
+void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_path,
+                       const avc_table_t* transmissibility) {
+    const bool was_on = configured_ && (state_ == AVC_STATE_RUNNING || state_ == AVC_STATE_ARMING);
+    cfg_ = cfg;
+    // Expand the "0 means all" shorthands so the rest of the code sees explicit lists.
+    if (cfg_.algorithm == AVC_ALGO_SWITCHED && cfg_.switch_count == 0) {
+        cfg_.switch_count = cfg_.n_sensors;
+        for (int q = 0; q < cfg_.n_sensors; ++q) cfg_.switch_order[q] = q;
+    }
+    if (cfg_.algorithm == AVC_ALGO_MIXED && cfg_.mix_group_count == 0) {
+        cfg_.mix_group_count = 1;
+        cfg_.mix_group_mask[0] = bit(cfg_.n_sensors) - 1u;
+        cfg_.mix_reference[0] = 0;
+    }
+    path_.load(*secondary_path, cfg_.n_sensors, cfg_.n_actuators);
+    if (cfg_.algorithm == AVC_ALGO_PROJECTED) ratio_.load(*transmissibility, 1, 1);
+
+    const float fs = cfg_.fs_hz;
+    const float dac_top = cfg_.amp_gain * cfg_.dac_vref;
+    codes_per_volt_ = 4095.0f / dac_top;
+    const float v_lo = cfg_.v_min;
+    const float v_hi = cfg_.v_max < dac_top ? cfg_.v_max : dac_top;
+    code_min_ = static_cast<int32_t>(ceilf(v_lo * codes_per_volt_ - 1e-4f));
+    code_max_ = static_cast<int32_t>(floorf(v_hi * codes_per_volt_ + 1e-4f));
+    if (code_min_ < 0) code_min_ = 0;
+    if (code_max_ > 4095) code_max_ = 4095;
+    code_idle_ = static_cast<int32_t>(cfg_.v_dc * codes_per_volt_ + 0.5f);
+    if (code_idle_ < code_min_) code_idle_ = code_min_;
+    if (code_idle_ > code_max_) code_idle_ = code_max_;
+    u_low_ = static_cast<float>(code_min_) / codes_per_volt_ - cfg_.v_dc;
+    u_high_ = static_cast<float>(code_max_) / codes_per_volt_ - cfg_.v_dc;
+    if (u_low_ > 0.0f) u_low_ = 0.0f;
+    if (u_high_ < 0.0f) u_high_ = 0.0f;
+    u_peak_ = u_high_ < -u_low_ ? u_high_ : -u_low_;
+
+    level_alpha_ = 1.0f - expf(-1.0f / (cfg_.level_average_s * fs));
+    arming_samples_ = ceil_samples(cfg_.level_average_s, fs);
+    // Projected: let the primary phasor tracker settle before the level is measured.
+    arming_settle_ = cfg_.algorithm == AVC_ALGO_PROJECTED
+                         ? ceil_samples(5.0f * cfg_.projected_average_s, fs)
+                         : 0u;
+    arming_samples_ += arming_settle_;
+    guard_factor_ = powf(10.0f, cfg_.guard_margin_db / 10.0f);
+    guard_samples_ = ceil_samples(cfg_.guard_time_s, fs);
+    fade_step_ = 1.0f / (cfg_.fade_time_s * fs);
+    stuck_samples_ = ceil_samples(cfg_.stuck_time_s, fs);
+    switch_samples_ = ceil_samples(cfg_.switch_period_s, fs);
+    if (switch_samples_ < 2) switch_samples_ = 2;
+    tracker_alpha_ = 1.0f - expf(-1.0f / (cfg_.projected_average_s * fs));
+
+    configured_ = true;
+    faults_ = 0;
+    failed_ = 0;
+    saturated_ = 0;
+    samples_ = 0;
+    rpm_ = cfg_.reference_mode == AVC_REF_RPM ? cfg_.initial_rpm : 0.0f;
+    for (int s = 0; s < AVC_MAX_SENSORS; ++s) {
+        level_[s] = 0.0f;
+        level_before_[s] = 0.0f;
+        stuck_count_[s] = 0;
+    }
+    virtual_level_ = 0.0f;
+    virtual_level_before_ = 0.0f;
+    for (int n = 0; n < AVC_MAX_HARMONICS; ++n) {
+        harmonic_[n].active = false;
+        harmonic_[n].dc = 0.0f;
+        harmonic_[n].di = 0.0f;
+    }
+    reset_coefficients();
+    refresh_all();
+    if (was_on) {
+        enable();
+    } else {
+        state_ = AVC_STATE_IDLE;
+        output_gain_ = 0.0f;
+    }
+}
+
+void Controller::set_rpm(float rpm) {
+    if (!configured_ || cfg_.reference_mode != AVC_REF_RPM) return;
+    if (!finite(rpm) || rpm < 0.0f) rpm = 0.0f;
+    rpm_ = rpm;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) refresh_harmonic(n);
+}
+
+int32_t Controller::set_fixed_frequencies(const float* hz, int32_t count, avc_error_t* err) {
+    if (!configured_ || hz == nullptr) {
+        if (err != nullptr) *err = avc_error_t{AVC_ERR_NULL, -1, "fixed_hz"};
+        return AVC_ERR_NULL;
+    }
+    if (count != cfg_.n_harmonics) {
+        if (err != nullptr) *err = avc_error_t{AVC_ERR_SIZE, -1, "fixed_hz"};
+        return AVC_ERR_SIZE;
+    }
+    // Validate a copy so that a rejected set leaves the running frequencies alone.
+    avc_config_t probe = cfg_;
+    probe.reference_mode = AVC_REF_FIXED;
+    for (int n = 0; n < count; ++n) probe.fixed_hz[n] = hz[n];
+    const int32_t code = validate_settings(probe, FrequencyRange{path_.first_hz(), path_.last_hz()},
+                                           FrequencyRange{ratio_.first_hz(), ratio_.last_hz()}, err);
+    if (code != AVC_OK) return code;
+    cfg_.reference_mode = AVC_REF_FIXED;
+    for (int n = 0; n < count; ++n) {
+        cfg_.fixed_hz[n] = hz[n];
+        refresh_harmonic(n);
+    }
+    return AVC_OK;
+}
+
+void Controller::enable() {
+    if (!configured_) return;
+    if (state_ == AVC_STATE_RUNNING || state_ == AVC_STATE_ARMING) return;
+    reset_coefficients();
+    faults_ &= AVC_FAULT_SENSOR_FAILED;  // a new run starts clean; failed sensors stay failed
+    state_ = AVC_STATE_ARMING;
+    arming_count_ = 0;
+    for (int s = 0; s < AVC_MAX_SENSORS; ++s) arming_sum_[s] = 0.0f;
+    arming_virtual_sum_ = 0.0f;
+    over_count_ = 0;
+    output_gain_ = 0.0f;
+    if (!has_error_signal()) {
+        faults_ |= AVC_FAULT_NO_ERROR_SENSOR;
+        state_ = AVC_STATE_FAULTED;
+    }
+}
+
+void Controller::disable() {
+    if (!configured_) return;
+    state_ = AVC_STATE_IDLE;
+    output_gain_ = 0.0f;
+    reset_coefficients();
+}
+
+void Controller::clear_faults() {
+    faults_ = 0;
+    failed_ = 0;
+    for (int s = 0; s < AVC_MAX_SENSORS; ++s) stuck_count_[s] = 0;
+    if (configured_) refresh_all();
+}
+
+void Controller::reset_coefficients() {
+    for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) {
+        for (int n = 0; n < AVC_MAX_HARMONICS; ++n) {
+            wc_[a][n] = 0.0f;
+            ws_[a][n] = 0.0f;
+            for (int q = 0; q < AVC_MAX_SENSORS; ++q) {
+                set_wc_[q][a][n] = 0.0f;
+                set_ws_[q][a][n] = 0.0f;
+            }
+        }
+    }
+    saturated_ = 0;
+    switch_position_ = 0;
+    switch_count_down_ = switch_samples_;
+    if (configured_ && cfg_.algorithm == AVC_ALGO_SWITCHED) {
+        // Start at the first usable sensor of the list.
+        for (int q = 0; q < cfg_.switch_count; ++q) {
+            if (sensor_usable(cfg_.switch_order[q])) {
+                switch_position_ = q;
+                break;
+            }
+        }
+    }
+}
+
+void Controller::clear_harmonic_coefficients(int n) {
+    for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) {
+        wc_[a][n] = 0.0f;
+        ws_[a][n] = 0.0f;
+        for (int q = 0; q < AVC_MAX_SENSORS; ++q) {
+            set_wc_[q][a][n] = 0.0f;
+            set_ws_[q][a][n] = 0.0f;
+        }
+    }
+}
+
+bool Controller::sensor_usable(int s) const {
+    if (failed_ & bit(s)) return false;
+    return !(cfg_.algorithm == AVC_ALGO_PROJECTED && s == cfg_.projected_virtual);
+}
+
+bool Controller::has_error_signal() const {
+    if (cfg_.algorithm == AVC_ALGO_PROJECTED) return sensor_usable(cfg_.projected_measured);
+    return objective_mask() != 0;
+}
+
+// Sensors whose signals feed the algorithm (failed ones excluded).
+uint32_t Controller::objective_mask() const {
+    uint32_t mask = 0;
+    switch (cfg_.algorithm) {
+        case AVC_ALGO_SISO:
+            mask = bit(cfg_.siso_sensor);
+            break;
+        case AVC_ALGO_SIMO:
+            for (int s = 0; s < cfg_.n_sensors; ++s) {
+                if (cfg_.weight_mode != AVC_WEIGHTS_GIVEN || cfg_.weights[s] > 0.0f) mask |= bit(s);
+            }
+            break;
+        case AVC_ALGO_SWITCHED:
+            for (int q = 0; q < cfg_.switch_count; ++q) mask |= bit(cfg_.switch_order[q]);
+            break;
+        case AVC_ALGO_MIXED:
+            for (int g = 0; g < cfg_.mix_group_count; ++g) mask |= cfg_.mix_group_mask[g];
+            break;
+        case AVC_ALGO_PROJECTED:
+            mask = 0;  // the guard watches the predicted virtual sensor
+            break;
+        default:
+            break;
+    }
+    return mask & ~failed_;
+}
+
+void Controller::compute_weights(const Harmonic& h, float* b) const {
+    // b_s for the SIMO objective over usable sensors; mixed groups renormalise per group.
+    float sum_a2 = 0.0f;
+    float a2[AVC_MAX_SENSORS];
+    for (int s = 0; s < cfg_.n_sensors; ++s) {
+        a2[s] = 0.0f;
+        for (int a = 0; a < cfg_.n_actuators; ++a) {
+            a2[s] += h.hc[s][a] * h.hc[s][a] + h.hs[s][a] * h.hs[s][a];
+        }
+        if (sensor_usable(s)) sum_a2 += a2[s];
+    }
+    for (int s = 0; s < cfg_.n_sensors; ++s) {
+        switch (cfg_.weight_mode) {
+            case AVC_WEIGHTS_PATH:
+                b[s] = sum_a2 > 0.0f ? sqrtf(a2[s]) / sum_a2 : 0.0f;
+                break;
+            case AVC_WEIGHTS_GIVEN:
+                b[s] = cfg_.weights[s];
+                break;
+            default:
+                b[s] = 1.0f;
+                break;
+        }
+    }
+}
+
+void Controller::refresh_all() {
+    for (int g = 0; g < cfg_.mix_group_count && cfg_.algorithm == AVC_ALGO_MIXED; ++g) {
+        mix_size_[g] = 0;
+        const uint32_t members = cfg_.mix_group_mask[g] & ~failed_;
+        for (int s = 0; s < cfg_.n_sensors; ++s) {
+            if (members & bit(s)) mix_members_[g][mix_size_[g]++] = s;
+        }
+    }
+    for (int n = 0; n < cfg_.n_harmonics; ++n) refresh_harmonic(n);
+    if (cfg_.algorithm == AVC_ALGO_SWITCHED && !sensor_usable(cfg_.switch_order[switch_position_])) {
+        switch_sensor();
+    }
+    update_multiplications();
+}
+
+void Controller::refresh_harmonic(int n) {
+    Harmonic& h = harmonic_[n];
+    const int ns = cfg_.n_sensors;
+    const int na = cfg_.n_actuators;
+    const float fs = cfg_.fs_hz;
+    const float f = cfg_.reference_mode == AVC_REF_RPM
+                        ? cfg_.orders[n] * cfg_.teeth * rpm_ / 60.0f
+                        : cfg_.fixed_hz[n];
+    const GridPosition at = path_.locate(f);
+    bool active = f > 0.0f && f < 0.45f * fs && at.inside;
+    GridPosition ratio_at{0, 0.0f, false};
+    if (active && cfg_.algorithm == AVC_ALGO_PROJECTED) {
+        ratio_at = ratio_.locate(f);
+        active = ratio_at.inside;
+    }
+    h.f_hz = f;
+    h.phase.set_frequency(active ? f : 0.0f, fs);
+    if (!active) {
+        // Switched off, not aliased: its drive stops and restarts from zero.
+        if (h.active) clear_harmonic_coefficients(n);
+        h.active = false;
+        h.n_channels = 0;
+        h.mu = 0.0f;
+        h.leak = 1.0f;
+        return;
+    }
+    h.active = true;
+    for (int s = 0; s < ns; ++s) {
+        for (int a = 0; a < na; ++a) {
+            const Complex v = path_.value(at, s, a);
+            h.hc[s][a] = v.re;
+            h.hs[s][a] = v.im;
+        }
+    }
+    float b[AVC_MAX_SENSORS];
+    compute_weights(h, b);
+    float a2[AVC_MAX_SENSORS];
+    for (int s = 0; s < ns; ++s) {
+        a2[s] = 0.0f;
+        for (int a = 0; a < na; ++a) a2[s] += h.hc[s][a] * h.hc[s][a] + h.hs[s][a] * h.hs[s][a];
+    }
+
+    float denominator = 0.0f;  // sum_s b_s A_s^2 of CONTROL.md section 5
+    h.n_channels = 0;
+    switch (cfg_.algorithm) {
+        case AVC_ALGO_SISO: {
+            const int s = cfg_.siso_sensor;
+            if (sensor_usable(s)) {
+                h.channel_sensor[0] = s;
+                for (int a = 0; a < na; ++a) {
+                    h.kc[0][a] = h.hc[s][a];
+                    h.ks[0][a] = h.hs[s][a];
+                }
+                h.n_channels = 1;
+                denominator = a2[s];
+            }
+            break;
+        }
+        case AVC_ALGO_SIMO:
+            for (int s = 0; s < ns; ++s) {
+                if (!sensor_usable(s) || !(b[s] > 0.0f)) continue;
+                const int j = h.n_channels++;
+                h.channel_sensor[j] = s;
+                for (int a = 0; a < na; ++a) {
+                    h.kc[j][a] = b[s] * h.hc[s][a];
+                    h.ks[j][a] = b[s] * h.hs[s][a];
+                }
+                denominator += b[s] * a2[s];
+            }
+            break;
+        case AVC_ALGO_SWITCHED: {
+            int usable = 0;
+            for (int q = 0; q < cfg_.switch_count; ++q) {
+                const int s = cfg_.switch_order[q];
+                h.channel_sensor[q] = s;
+                for (int a = 0; a < na; ++a) {
+                    h.kc[q][a] = h.hc[s][a];
+                    h.ks[q][a] = h.hs[s][a];
+                }
+                if (sensor_usable(s)) {
+                    denominator += a2[s];
+                    ++usable;
+                }
+            }
+            h.n_channels = cfg_.switch_count;
+            // The sum of the sets converges at the mean rate of the list.
+            if (usable > 0) denominator /= static_cast<float>(usable);
+            break;
+        }
+        case AVC_ALGO_MIXED:
+            for (int g = 0; g < cfg_.mix_group_count; ++g) {
+                const uint32_t members = cfg_.mix_group_mask[g] & ~failed_;
+                // Path weights normalise over the group's own members.
+                float group_a2 = 0.0f;
+                for (int s = 0; s < ns; ++s) {
+                    if (members & bit(s)) group_a2 += a2[s];
+                }
+                int ref = cfg_.mix_reference[g];
+                if (!(members & bit(ref))) {
+                    for (ref = 0; ref < ns && !(members & bit(ref)); ++ref) {
+                    }
+                }
+                float hmc[AVC_MAX_ACTUATORS] = {};
+                float hms[AVC_MAX_ACTUATORS] = {};
+                for (int s = 0; s < ns; ++s) {
+                    h.mix[g][s] = 0.0f;
+                    if (!(members & bit(s))) continue;
+                    float weight = b[s];
+                    if (cfg_.weight_mode == AVC_WEIGHTS_PATH) {
+                        weight = group_a2 > 0.0f ? sqrtf(a2[s]) / group_a2 : 0.0f;
+                    }
+                    float sign = 1.0f;
+                    if (cfg_.mix_sign_mode == AVC_MIX_SIGNS_GIVEN) {
+                        sign = cfg_.mix_signs[g][s];
+                    } else {
+                        // Flip a sensor more than 90 degrees from the reference:
+                        // Re(sum_a H_sa conj(H_ref,a)) < 0.
+                        float dot = 0.0f;
+                        for (int a = 0; a < na; ++a) {
+                            dot += h.hc[s][a] * h.hc[ref][a] + h.hs[s][a] * h.hs[ref][a];
+                        }
+                        sign = dot < 0.0f ? -1.0f : 1.0f;
+                    }
+                    h.mix[g][s] = sign * weight;
+                    for (int a = 0; a < na; ++a) {
+                        hmc[a] += h.mix[g][s] * h.hc[s][a];
+                        hms[a] += h.mix[g][s] * h.hs[s][a];
+                    }
+                }
+                for (int a = 0; a < na; ++a) {
+                    h.kc[g][a] = hmc[a];
+                    h.ks[g][a] = hms[a];
+                    denominator += hmc[a] * hmc[a] + hms[a] * hms[a];
+                }
+            }
+            h.n_channels = cfg_.mix_group_count;
+            break;
+        case AVC_ALGO_PROJECTED: {
+            const int v = cfg_.projected_virtual;
+            for (int a = 0; a < na; ++a) {
+                h.kc[0][a] = h.hc[v][a];
+                h.ks[0][a] = h.hs[v][a];
+            }
+            h.n_channels = sensor_usable(cfg_.projected_measured) ? 1 : 0;
+            denominator = a2[v];
+            const Complex t = ratio_.value(ratio_at, 0, 0);
+            h.tc = t.re;
+            h.ts = t.im;
+            break;
+        }
+        default:
+            break;
+    }
+
+    if (cfg_.tau_s > 0.0f) {
+        h.mu = denominator > 0.0f ? 2.0f / (cfg_.tau_s * fs * denominator) : 0.0f;
+    } else {
+        h.mu = cfg_.mu;
+    }
+    for (int j = 0; j < h.n_channels; ++j) {
+        for (int a = 0; a < na; ++a) {
+            h.kc[j][a] *= h.mu;
+            h.ks[j][a] *= h.mu;
+        }
+    }
+    h.leak = 1.0f - h.mu * cfg_.leakage;
+    if (h.leak < 0.0f) h.leak = 0.0f;
+}
+
+// Multiplications of the algorithm proper per sample (error mixing, filtered reference
+// and gradient, update, output), counted from the loops in step(); supervision (levels,
+// guard, amplitude limit) is not included.
+void Controller::update_multiplications() {
+    const int na = cfg_.n_actuators;
+    const int leak = cfg_.leakage > 0.0f ? 2 : 0;
+    int per_harmonic = 0;
+    int shared = 0;
+    switch (cfg_.algorithm) {
+        case AVC_ALGO_SISO:
+        case AVC_ALGO_SWITCHED:
+            per_harmonic = na * (2 + 4 + leak + 2);
+            break;
+        case AVC_ALGO_SIMO: {
+            int j = 0;
+            const uint32_t mask = objective_mask();
+            for (int s = 0; s < cfg_.n_sensors; ++s) j += (mask & bit(s)) ? 1 : 0;
+            per_harmonic = na * (2 * j + 4 + leak + 2);
+            break;
+        }
+        case AVC_ALGO_MIXED: {
+            int mixed = 0;
+            for (int g = 0; g < cfg_.mix_group_count; ++g) {
+                for (int s = 0; s < cfg_.n_sensors; ++s) {
+                    mixed += ((cfg_.mix_group_mask[g] & ~failed_) & bit(s)) ? 1 : 0;
+                }
+            }
+            per_harmonic = mixed + na * (2 * cfg_.mix_group_count + 4 + leak + 2);
+            break;
+        }
+        case AVC_ALGO_PROJECTED:
+            // y_p: 4 na + 2; tracker 4; T D 4; y_v 4 na; prediction 2; gradient, update, output.
+            per_harmonic = 4 * na + 2 + 4 + 4 + 4 * na + 2 + na * (2 + 4 + leak + 2);
+            shared = 2;  // 2 alpha d_p, output gain on y_p
+            break;
+        default:
+            break;
+    }
+    multiplications_ = shared + per_harmonic * cfg_.n_harmonics;
+}
+
+void Controller::fail_sensor(int s) {
+    failed_ |= bit(s);
+    faults_ |= AVC_FAULT_SENSOR_FAILED;
+    stuck_count_[s] = 0;
+    refresh_all();
+    if (!has_error_signal()) begin_fade(AVC_FAULT_NO_ERROR_SENSOR);
+}
+
+void Controller::begin_fade(uint32_t fault) {
+    faults_ |= fault;
+    if (state_ == AVC_STATE_RUNNING) {
+        state_ = AVC_STATE_FADING;
+    } else if (state_ == AVC_STATE_ARMING) {
+        state_ = AVC_STATE_FAULTED;
+        output_gain_ = 0.0f;
+        reset_coefficients();
+    }
+}
+
+void Controller::switch_sensor() {
+    const int count = cfg_.switch_count;
+    // Re-form the total from the sets at every switch so float rounding cannot drift.
+    for (int a = 0; a < cfg_.n_actuators; ++a) {
+        for (int n = 0; n < cfg_.n_harmonics; ++n) {
+            float c = 0.0f;
+            float s = 0.0f;
+            for (int q = 0; q < count; ++q) {
+                c += set_wc_[q][a][n];
+                s += set_ws_[q][a][n];
+            }
+            wc_[a][n] = c;
+            ws_[a][n] = s;
+        }
+    }
+    for (int k = 1; k <= count; ++k) {
+        const int q = (switch_position_ + k) % count;
+        if (sensor_usable(cfg_.switch_order[q])) {
+            switch_position_ = q;
+            break;
+        }
+    }
+    switch_count_down_ = switch_samples_;
+}
+
+float Controller::predict_virtual(const float* e, const float* c, const float* s) {
+    const int p = cfg_.projected_measured;
+    const int v = cfg_.projected_virtual;
+    const int na = cfg_.n_actuators;
+    // Modelled actuator part at p and v per harmonic: Y = sum_a H W, W = Uc - j Us.
+    float ypr[AVC_MAX_HARMONICS], ypi[AVC_MAX_HARMONICS];
+    float yvr[AVC_MAX_HARMONICS], yvi[AVC_MAX_HARMONICS];
+    float y_p = 0.0f;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) {
+        const Harmonic& h = harmonic_[n];
+        ypr[n] = ypi[n] = yvr[n] = yvi[n] = 0.0f;
+        if (!h.active) continue;
+        for (int a = 0; a < na; ++a) {
+            const float wc = wc_[a][n];
+            const float ws = ws_[a][n];
+            ypr[n] += h.hc[p][a] * wc + h.hs[p][a] * ws;
+            ypi[n] += h.hs[p][a] * wc - h.hc[p][a] * ws;
+            yvr[n] += h.hc[v][a] * wc + h.hs[v][a] * ws;
+            yvi[n] += h.hs[v][a] * wc - h.hc[v][a] * ws;
+        }
+        y_p += ypr[n] * c[n] - ypi[n] * s[n];
+    }
+    // The primary part at p is what the modelled actuator part does not explain.
+    const float d_p = e[p] - output_gain_ * y_p;
+    const float beta = 2.0f * tracker_alpha_ * d_p;
+    float e_v = 0.0f;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) {
+        Harmonic& h = harmonic_[n];
+        if (!h.active) continue;
+        // D = 2 <d_p e^{-j theta}> by a one-pole average.
+        h.dc += beta * c[n] - tracker_alpha_ * h.dc;
+        h.di -= beta * s[n] + tracker_alpha_ * h.di;
+        // Predicted e_v phasor: T_vp D + Y_v.
+        const float pr = h.tc * h.dc - h.ts * h.di + yvr[n];
+        const float pi = h.tc * h.di + h.ts * h.dc + yvi[n];
+        e_v += pr * c[n] - pi * s[n];
+    }
+    return e_v;
+}
+
+void Controller::adapt(const float* e, const float* c, const float* s, float ev) {
+    const int na = cfg_.n_actuators;
+    const bool leaky = cfg_.leakage > 0.0f;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) {
+        const Harmonic& h = harmonic_[n];
+        if (!h.active || h.n_channels == 0) continue;
+        const float cn = c[n];
+        const float sn = s[n];
+        if (cfg_.algorithm == AVC_ALGO_SWITCHED) {
+            const int q = switch_position_;
+            const float x = e[h.channel_sensor[q]];
+            for (int a = 0; a < na; ++a) {
+                const float ec = x * h.kc[q][a];
+                const float es = x * h.ks[q][a];
+                const float old_c = set_wc_[q][a][n];
+                const float old_s = set_ws_[q][a][n];
+                const float new_c = (leaky ? h.leak * old_c : old_c) - (ec * cn - es * sn);
+                const float new_s = (leaky ? h.leak * old_s : old_s) - (es * cn + ec * sn);
+                set_wc_[q][a][n] = new_c;
+                set_ws_[q][a][n] = new_s;
+                wc_[a][n] += new_c - old_c;
+                ws_[a][n] += new_s - old_s;
+            }
+            continue;
+        }
+        // Error channels of this harmonic.
+        float eps[AVC_MAX_SENSORS];
+        int channels = h.n_channels;
+        switch (cfg_.algorithm) {
+            case AVC_ALGO_MIXED:
+                for (int g = 0; g < channels; ++g) {
+                    float m = 0.0f;
+                    for (int k = 0; k < mix_size_[g]; ++k) {
+                        const int s_k = mix_members_[g][k];
+                        m += h.mix[g][s_k] * e[s_k];
+                    }
+                    eps[g] = m;
+                }
+                break;
+            case AVC_ALGO_PROJECTED:
+                eps[0] = ev;
+                break;
+            default:
+                for (int j = 0; j < channels; ++j) eps[j] = e[h.channel_sensor[j]];
+                break;
+        }
+        for (int a = 0; a < na; ++a) {
+            float ec = 0.0f;
+            float es = 0.0f;
+            for (int j = 0; j < channels; ++j) {
+                ec += eps[j] * h.kc[j][a];
+                es += eps[j] * h.ks[j][a];
+            }
+            float& wc = wc_[a][n];
+            float& ws = ws_[a][n];
+            if (leaky) {
+                wc *= h.leak;
+                ws *= h.leak;
+            }
+            wc -= ec * cn - es * sn;
+            ws -= es * cn + ec * sn;
+        }
+    }
+}
+
+// Keep sum_n |W_an| within the output range: the drive then never clips, and the
+// coefficients cannot wind up past the limit (a projection onto the feasible set).
+void Controller::limit_amplitude() {
+    saturated_ = 0;
+    int active = 0;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) active += harmonic_[n].active ? 1 : 0;
+    if (active == 0) return;
+    const float peak2 = u_peak_ * u_peak_;
+    for (int a = 0; a < cfg_.n_actuators; ++a) {
+        float sum_sq = 0.0f;
+        for (int n = 0; n < cfg_.n_harmonics; ++n) {
+            sum_sq += wc_[a][n] * wc_[a][n] + ws_[a][n] * ws_[a][n];
+        }
+        // Cauchy-Schwarz: sum |W| <= sqrt(active * sum |W|^2); skip the roots when safe.
+        if (static_cast<float>(active) * sum_sq <= peak2) continue;
+        float sum_abs = 0.0f;
+        for (int n = 0; n < cfg_.n_harmonics; ++n) {
+            sum_abs += sqrtf(wc_[a][n] * wc_[a][n] + ws_[a][n] * ws_[a][n]);
+        }
+        if (!(sum_abs > u_peak_)) continue;
+        const float scale = u_peak_ / sum_abs;
+        for (int n = 0; n < cfg_.n_harmonics; ++n) {
+            wc_[a][n] *= scale;
+            ws_[a][n] *= scale;
+            if (cfg_.algorithm == AVC_ALGO_SWITCHED) {
+                for (int q = 0; q < cfg_.switch_count; ++q) {
+                    set_wc_[q][a][n] *= scale;
+                    set_ws_[q][a][n] *= scale;
+                }
+            }
+        }
+        saturated_ |= bit(a);
+    }
+}
+
+void Controller::update_levels(const float* e, float ev) {
+    const int ns = cfg_.n_sensors;
+    const bool projected = cfg_.algorithm == AVC_ALGO_PROJECTED;
+    if (state_ == AVC_STATE_ARMING) {
+        // The level before control: a plain mean over the arming window.
+        const uint32_t settle = arming_settle_;
+        ++arming_count_;
+        if (arming_count_ > settle) {
+            for (int s = 0; s < ns; ++s) arming_sum_[s] += e[s] * e[s];
+            arming_virtual_sum_ += ev * ev;
+        }
+        if (arming_count_ >= arming_samples_) {
+            const float count = static_cast<float>(arming_samples_ - settle);
+            for (int s = 0; s < ns; ++s) {
+                level_[s] = arming_sum_[s] / count;
+                level_before_[s] = level_[s];
+            }
+            virtual_level_ = arming_virtual_sum_ / count;
+            virtual_level_before_ = virtual_level_;
+            state_ = AVC_STATE_RUNNING;
+            output_gain_ = 1.0f;
+            over_count_ = 0;
+        }
+        return;
+    }
+    for (int s = 0; s < ns; ++s) level_[s] += level_alpha_ * (e[s] * e[s] - level_[s]);
+    if (projected) virtual_level_ += level_alpha_ * (ev * ev - virtual_level_);
+    if (state_ != AVC_STATE_RUNNING) return;
+
+    const float floor_level = cfg_.sensor_lsb_v * cfg_.sensor_lsb_v;
+    const uint32_t mask = objective_mask();
+    bool over = false;
+    if (cfg_.guard_mode == AVC_GUARD_ANY_SENSOR) {
+        for (int s = 0; s < ns; ++s) {
+            if (!(mask & bit(s))) continue;
+            const float before = level_before_[s] > floor_level ? level_before_[s] : floor_level;
+            over = over || level_[s] > guard_factor_ * before;
+        }
+    } else {
+        float now = 0.0f;
+        float before = 0.0f;
+        for (int s = 0; s < ns; ++s) {
+            if (!(mask & bit(s))) continue;
+            now += level_[s];
+            before += level_before_[s];
+        }
+        if (before < floor_level) before = floor_level;
+        over = now > guard_factor_ * before && mask != 0;
+    }
+    if (projected) {
+        const float before =
+            virtual_level_before_ > floor_level ? virtual_level_before_ : floor_level;
+        over = over || virtual_level_ > guard_factor_ * before;
+    }
+    if (over) {
+        if (++over_count_ >= guard_samples_) begin_fade(AVC_FAULT_DIVERGENCE);
+    } else {
+        over_count_ = 0;
+    }
+}
+
+void Controller::step(const float* e, float* u, uint16_t* dac) {
+    if (!configured_) return;
+    const int ns = cfg_.n_sensors;
+    const int na = cfg_.n_actuators;
+    const int nh = cfg_.n_harmonics;
+    ++samples_;
+
+    // Inputs: a NaN or Inf sample is a fault; it never reaches the state.
+    float x[AVC_MAX_SENSORS];
+    bool inputs_finite = true;
+    for (int s = 0; s < ns; ++s) {
+        const float v = e[s];
+        const bool ok = finite(v);
+        inputs_finite = inputs_finite && ok;
+        x[s] = ok ? v : 0.0f;
+    }
+    if (!inputs_finite) begin_fade(AVC_FAULT_NOT_FINITE_INPUT);
+
+    // Stuck at a rail for longer than stuck_time_s: drop the sensor.
+    const float rail_lo = cfg_.sensor_rail_low_v + cfg_.sensor_lsb_v;
+    const float rail_hi = cfg_.sensor_rail_high_v - cfg_.sensor_lsb_v;
+    for (int s = 0; s < ns; ++s) {
+        if (!sensor_usable(s)) continue;
+        if (x[s] <= rail_lo || x[s] >= rail_hi) {
+            if (++stuck_count_[s] >= stuck_samples_) fail_sensor(s);
+        } else {
+            stuck_count_[s] = 0;
+        }
+    }
+    for (int s = 0; s < ns; ++s) {
+        if (failed_ & bit(s)) x[s] = 0.0f;
+    }
+
+    float c[AVC_MAX_HARMONICS];
+    float sn[AVC_MAX_HARMONICS];
+    for (int n = 0; n < nh; ++n) {
+        if (harmonic_[n].active) {
+            cos_sin(harmonic_[n].phase.phase(), c[n], sn[n]);
+        } else {
+            c[n] = 0.0f;
+            sn[n] = 0.0f;
+        }
+    }
+
+    float ev = 0.0f;
+    if (cfg_.algorithm == AVC_ALGO_PROJECTED) ev = predict_virtual(x, c, sn);
+    update_levels(x, ev);
+    if (state_ == AVC_STATE_RUNNING && inputs_finite) {
+        adapt(x, c, sn, ev);
+        limit_amplitude();
+    }
+
+    float out[AVC_MAX_ACTUATORS];
+    bool state_finite = true;
+    for (int a = 0; a < na; ++a) {
+        float acc = 0.0f;
+        for (int n = 0; n < nh; ++n) acc += wc_[a][n] * c[n] + ws_[a][n] * sn[n];
+        if (output_gain_ != 1.0f) acc *= output_gain_;
+        state_finite = state_finite && finite(acc);
+        out[a] = acc;
+    }
+    if (!state_finite) {
+        faults_ |= AVC_FAULT_NOT_FINITE_STATE;
+        reset_coefficients();
+        for (int n = 0; n < nh; ++n) {
+            harmonic_[n].dc = 0.0f;
+            harmonic_[n].di = 0.0f;
+        }
+        if (state_ != AVC_STATE_IDLE) state_ = AVC_STATE_FAULTED;
+        output_gain_ = 0.0f;
+        for (int a = 0; a < na; ++a) out[a] = 0.0f;
+    }
+    for (int a = 0; a < na; ++a) {
+        float v = out[a];
+        // Hard limits last, whatever happened above.
+        if (v > u_high_) v = u_high_;
+        if (v < u_low_) v = u_low_;
+        if (u != nullptr) u[a] = v;
+        if (dac != nullptr) {
+            // v_dc + v >= v_min >= 0, so adding a half rounds to nearest.
+            int32_t code = static_cast<int32_t>((cfg_.v_dc + v) * codes_per_volt_ + 0.5f);
+            if (code < code_min_) code = code_min_;
+            if (code > code_max_) code = code_max_;
+            dac[a] = static_cast<uint16_t>(code);
+        }
+    }
+
+    if (state_ == AVC_STATE_FADING) {
+        output_gain_ -= fade_step_;
+        if (output_gain_ <= 0.0f) {
+            output_gain_ = 0.0f;
+            reset_coefficients();
+            state_ = AVC_STATE_FAULTED;
+        }
+    }
+    for (int n = 0; n < nh; ++n) harmonic_[n].phase.advance();
+    if (cfg_.algorithm == AVC_ALGO_SWITCHED && state_ == AVC_STATE_RUNNING) {
+        if (--switch_count_down_ == 0) switch_sensor();
+    }
+}
+
+void Controller::coefficients(float* out) const {
+    for (int a = 0; a < cfg_.n_actuators; ++a) {
+        for (int n = 0; n < cfg_.n_harmonics; ++n) {
+            out[(a * cfg_.n_harmonics + n) * 2 + 0] = wc_[a][n];
+            out[(a * cfg_.n_harmonics + n) * 2 + 1] = ws_[a][n];
+        }
+    }
+}
+
+void Controller::status(avc_status_t* out) const {
+    *out = avc_status_t{};
+    out->state = state_;
+    out->faults = faults_;
+    out->failed_sensors = failed_;
+    out->saturated = saturated_;
+    out->samples = samples_;
+    out->active_switch_sensor =
+        cfg_.algorithm == AVC_ALGO_SWITCHED && configured_ ? cfg_.switch_order[switch_position_] : -1;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) {
+        if (harmonic_[n].active) out->active_harmonics |= bit(n);
+        out->frequencies_hz[n] = harmonic_[n].f_hz;
+        out->mu[n] = harmonic_[n].mu;
+    }
+    float now = 0.0f;
+    float before = 0.0f;
+    const uint32_t mask = objective_mask();
+    for (int s = 0; s < cfg_.n_sensors; ++s) {
+        out->sensor_level[s] = level_[s];
+        if (mask & bit(s)) {
+            now += level_[s];
+            before += level_before_[s];
+        }
+    }
+    if (cfg_.algorithm == AVC_ALGO_PROJECTED) {
+        now = virtual_level_;
+        before = virtual_level_before_;
+    }
+    out->objective_level = now;
+    out->objective_level_before = before;
+    out->output_gain = output_gain_;
+}
+
+}  // namespace avc
