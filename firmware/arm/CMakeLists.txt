@@ -14,7 +14,7 @@ set(AVC_FIRMWARE_FLAGS -Wall -Wextra -Wshadow -Wdouble-promotion -Werror
     -ffunction-sections -fdata-sections)
 
 add_library(avc_control_m7 STATIC ${AVC_CORE_SOURCES})
-target_include_directories(avc_control_m7 PUBLIC ${AVC_CORE_DIR}/include)
+target_include_directories(avc_control_m7 PUBLIC ${AVC_CORE_DIR}/include ${AVC_CORE_DIR}/../../shared)
 target_compile_options(avc_control_m7 PRIVATE ${AVC_FIRMWARE_FLAGS})
 
 # A linked image that configures and steps a controller: every symbol the core needs

@@ -1,5 +1,6 @@
 /*
- * Control core data types: configuration, tables, status, error and fault codes.
+ * Control core data types: configuration, tables, status, error and fault codes:
+ * the one definition the firmware, the native library and the host all use.
  *
  * Plain C so that one definition serves the C++ core, the C ABI (native shared
  * library) and the Python binding (cffi reads the block between the cffi markers;

@@ -1,0 +1,29 @@
+"""AVC toolkit: active vibration control of gear whine.
+
+The controller here is the firmware's own C++ core, loaded as a native library.
+"""
+
+from .controller import (
+    Algorithm,
+    ConfigError,
+    Controller,
+    ControllerConfig,
+    ControllerStatus,
+    Fault,
+    State,
+    default_settings,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Algorithm",
+    "ConfigError",
+    "Controller",
+    "ControllerConfig",
+    "ControllerStatus",
+    "Fault",
+    "State",
+    "default_settings",
+    "__version__",
+]

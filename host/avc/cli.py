@@ -1,0 +1,86 @@
+"""The `avc` command: one subcommand per job; `avc SUBCOMMAND --help` explains each."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Sequence
+
+
+def _cmd_version(args: argparse.Namespace) -> int:
+    from . import __version__
+    from .native import ffi, lib
+
+    print(f"avc {__version__}, control core {ffi.string(lib.avc_version()).decode()}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from . import demo_core
+
+    results = demo_core.run(seconds=args.seconds, progress=not args.json)
+    if args.json:
+        print(json.dumps({"fs_hz": demo_core.FS_HZ, "cases": [r.__dict__ for r in results]}, indent=2))
+    else:
+        print("Controller demonstration: the firmware core in closed loop with a seeded narrowband")
+        print("stand-in for the study's 2500 Hz case (7 mounting points, 1 actuator at P10).")
+        print(demo_core.format_results(results))
+    return 0
+
+
+def _cmd_bench_core(args: argparse.Namespace) -> int:
+    from . import bench_core
+
+    report = bench_core.run(samples=args.samples)
+    print(json.dumps(report, indent=2) if args.json else bench_core.format_table(report))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="avc",
+        description="Active vibration control of gear whine: firmware core, simulator and bench tools.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    version = sub.add_parser("version", help="print the package and native core versions",
+                             description="Print the package version and the build of the native control core.")
+    version.set_defaults(func=_cmd_version)
+
+    demo = sub.add_parser(
+        "demo", help="run the controller demonstration (the README's main job)",
+        description="Run every FxLMS variant of the firmware core in closed loop on the study's 2500 Hz case "
+                    "and print levels before and after control next to the least-squares optimum.")
+    demo.add_argument("--seconds", type=float, default=1.5, help="simulated time per case (default 1.5)")
+    demo.add_argument("--json", action="store_true", help="print the results as JSON")
+    demo.set_defaults(func=_cmd_demo)
+
+    bench = sub.add_parser("bench", help="benchmarks that print figures",
+                           description="Benchmarks: they print measured figures, they do not pass or fail.")
+    bench_sub = bench.add_subparsers(dest="bench", metavar="BENCH", required=True)
+    core = bench_sub.add_parser(
+        "core", help="multiplications and native time per controller step",
+        description="Per configuration (SISO, SIMO 7x1, SIMO 7x4x2, switched, mixed, projected): the core's "
+                    "multiplication count per sample and the native time per step.")
+    core.add_argument("--samples", type=int, default=200_000, help="samples per timed repeat (default 200000)")
+    core.add_argument("--json", action="store_true", help="print the report as JSON")
+    core.set_defaults(func=_cmd_bench_core)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from .controller import ConfigError
+    from .native import NativeBuildError
+
+    try:
+        return int(args.func(args))
+    except (ConfigError, NativeBuildError) as exc:
+        print(f"avc: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

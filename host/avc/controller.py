@@ -1,0 +1,478 @@
+"""Python surface of the firmware control core (the same C++ that runs on the board).
+
+``Controller(config, secondary_path=(freqs_hz, H))`` with ``H`` complex, shaped
+``(n_freqs, n_sensors, n_actuators)``. Settings left at ``None`` take the core's own
+defaults (``avc_default_config``), so the defaults live in one place only.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field, fields
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .native import constants, ffi, lib
+
+__all__ = [
+    "Algorithm",
+    "ConfigError",
+    "Controller",
+    "ControllerConfig",
+    "ControllerStatus",
+    "Fault",
+    "State",
+    "default_settings",
+]
+
+
+class Algorithm(enum.IntEnum):
+    SISO = 0
+    SIMO = 1
+    SWITCHED = 2
+    MIXED = 3
+    PROJECTED = 4
+
+
+class Fault(enum.IntFlag):
+    NONE = 0
+    DIVERGENCE = 1
+    NOT_FINITE_INPUT = 2
+    NOT_FINITE_STATE = 4
+    SENSOR_FAILED = 8
+    NO_ERROR_SENSOR = 16
+
+
+class State(enum.IntEnum):
+    IDLE = 0
+    ARMING = 1
+    RUNNING = 2
+    FADING = 3
+    FAULTED = 4
+
+
+_WEIGHT_MODES = {"equal": 0, "path": 1}
+_GUARD_MODES = {"objective": 0, "any-sensor": 1}
+
+# Core field name -> the ControllerConfig field a user sets.
+_PYTHON_FIELD = {
+    "initial_rpm": "rpm",
+    "reference_mode": "orders",
+    "mix_group_mask": "mix_groups",
+    "mix_group_count": "mix_groups",
+    "mix_reference": "mix_references",
+    "mix_sign_mode": "mix_signs",
+    "switch_count": "switch_order",
+    "weight_mode": "weights",
+    "guard_mode": "guard",
+}
+
+
+class ConfigError(ValueError):
+    """A configuration the core (or this binding) rejected; nothing was applied.
+
+    ``code`` is the core's AVC_ERR_* value, ``field`` the setting at fault and
+    ``index`` the element within it (or None).
+    """
+
+    def __init__(self, code: int, field: str, index: int | None, reason: str) -> None:
+        self.code = code
+        self.field = field
+        self.index = index
+        where = field if index is None else f"{field}[{index}]"
+        super().__init__(f"{where}: {reason} (core error {code})")
+
+
+@dataclass
+class ControllerConfig:
+    """Controller settings (CONTROL.md). ``None`` means the core's default.
+
+    Harmonics are either fixed frequencies (``fixed_hz``, for rigs) or rpm-synchronous
+    orders (``orders`` with ``teeth``: f_n = order_n * teeth * rpm / 60).
+    Sensor and actuator indices are 0-based.
+    """
+
+    n_sensors: int = 1
+    n_actuators: int = 1
+    algorithm: Algorithm | str = Algorithm.SISO
+    fs_hz: float | None = None
+    fixed_hz: Sequence[float] | None = (2500.0,)
+    orders: Sequence[float] | None = None
+    teeth: float | None = None
+    rpm: float | None = None
+    tau_s: float | None = None
+    mu: float | None = None
+    leakage: float | None = None
+    weights: str | Sequence[float] = "equal"
+    siso_sensor: int | None = None
+    switch_order: Sequence[int] | None = None
+    switch_period_s: float | None = None
+    mix_groups: Sequence[Sequence[int]] | None = None
+    mix_references: Sequence[int] | None = None
+    mix_signs: str | Sequence[Sequence[float]] = "auto"
+    projected_measured: int | None = None
+    projected_virtual: int | None = None
+    projected_average_s: float | None = None
+    v_dc: float | None = None
+    v_min: float | None = None
+    v_max: float | None = None
+    amp_gain: float | None = None
+    dac_vref: float | None = None
+    sensor_rail_low_v: float | None = None
+    sensor_rail_high_v: float | None = None
+    sensor_lsb_v: float | None = None
+    stuck_time_s: float | None = None
+    guard: str = "objective"
+    guard_margin_db: float | None = None
+    guard_time_s: float | None = None
+    fade_time_s: float | None = None
+    level_average_s: float | None = None
+
+    @property
+    def n_harmonics(self) -> int:
+        harmonics = self.orders if self.orders is not None else self.fixed_hz
+        return len(harmonics) if harmonics is not None else 0
+
+    def to_c(self) -> Any:
+        """The core's avc_config_t; raises ConfigError for what cannot be expressed."""
+        c = ffi.new("avc_config_t *")
+        lib.avc_default_config(c)
+        c.n_sensors = _as_int(self.n_sensors, "n_sensors")
+        c.n_actuators = _as_int(self.n_actuators, "n_actuators")
+        c.algorithm = _algorithm(self.algorithm)
+        if self.orders is not None:
+            c.reference_mode = 0
+            _fill(c.orders, self.orders, "orders")
+            c.n_harmonics = len(self.orders)
+        elif self.fixed_hz is not None:
+            c.reference_mode = 1
+            _fill(c.fixed_hz, self.fixed_hz, "fixed_hz")
+            c.n_harmonics = len(self.fixed_hz)
+        else:
+            raise ConfigError(_code("SIZE"), "fixed_hz", None, "give fixed_hz or orders")
+        scalars = {
+            "fs_hz": "fs_hz", "teeth": "teeth", "rpm": "initial_rpm", "tau_s": "tau_s",
+            "mu": "mu", "leakage": "leakage", "siso_sensor": "siso_sensor",
+            "switch_period_s": "switch_period_s", "projected_measured": "projected_measured",
+            "projected_virtual": "projected_virtual", "projected_average_s": "projected_average_s",
+            "v_dc": "v_dc", "v_min": "v_min", "v_max": "v_max", "amp_gain": "amp_gain",
+            "dac_vref": "dac_vref", "sensor_rail_low_v": "sensor_rail_low_v",
+            "sensor_rail_high_v": "sensor_rail_high_v", "sensor_lsb_v": "sensor_lsb_v",
+            "stuck_time_s": "stuck_time_s", "guard_margin_db": "guard_margin_db",
+            "guard_time_s": "guard_time_s", "fade_time_s": "fade_time_s",
+            "level_average_s": "level_average_s",
+        }
+        for name, c_name in scalars.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
+                raise ConfigError(_code("RANGE"), name, None, f"expected a number, got {value!r}")
+            setattr(c, c_name, value)
+        if self.mu is not None and self.tau_s is None:
+            c.tau_s = 0.0  # a raw mu replaces the default convergence time
+        if isinstance(self.weights, str):
+            if self.weights not in _WEIGHT_MODES:
+                raise ConfigError(_code("UNKNOWN_MODE"), "weights", None, f"use 'equal', 'path' or a list, not {self.weights!r}")
+            c.weight_mode = _WEIGHT_MODES[self.weights]
+        else:
+            c.weight_mode = 2
+            _fill(c.weights, self.weights, "weights", exact=self.n_sensors)
+        if self.switch_order is not None:
+            _fill(c.switch_order, self.switch_order, "switch_order", integer=True)
+            c.switch_count = len(self.switch_order)
+        if self.mix_groups is not None:
+            groups = [list(g) for g in self.mix_groups]
+            if len(groups) > ffi.sizeof(c.mix_group_mask) // 4:
+                raise ConfigError(_code("SIZE"), "mix_groups", None, "too many groups")
+            c.mix_group_count = len(groups)
+            references = list(self.mix_references) if self.mix_references is not None else [g[0] if g else 0 for g in groups]
+            if len(references) != len(groups):
+                raise ConfigError(_code("SIZE"), "mix_references", None, "one reference per group")
+            for g, members in enumerate(groups):
+                mask = 0
+                for s in members:
+                    s = _as_int(s, "mix_groups", g)
+                    if not 0 <= s < 32:
+                        raise ConfigError(_code("INDEX"), "mix_groups", g, f"sensor {s} out of range")
+                    mask |= 1 << s
+                c.mix_group_mask[g] = mask
+                c.mix_reference[g] = _as_int(references[g], "mix_references", g)
+        if isinstance(self.mix_signs, str):
+            if self.mix_signs != "auto":
+                raise ConfigError(_code("UNKNOWN_MODE"), "mix_signs", None, f"use 'auto' or per-group sign lists, not {self.mix_signs!r}")
+            c.mix_sign_mode = 0
+        else:
+            c.mix_sign_mode = 1
+            for g, signs in enumerate(self.mix_signs):
+                _fill(c.mix_signs[g], signs, "mix_signs")
+        if self.guard not in _GUARD_MODES:
+            raise ConfigError(_code("UNKNOWN_MODE"), "guard", None, f"use one of {sorted(_GUARD_MODES)}")
+        c.guard_mode = _GUARD_MODES[self.guard]
+        return c
+
+
+def _code(name: str) -> int:
+    return constants()[f"AVC_ERR_{name}"]
+
+
+def _algorithm(value: Algorithm | str) -> int:
+    if isinstance(value, str):
+        try:
+            return int(Algorithm[value.upper().replace("-", "_")])
+        except KeyError:
+            names = ", ".join(a.name.lower() for a in Algorithm)
+            raise ConfigError(_code("UNKNOWN_MODE"), "algorithm", None, f"unknown algorithm {value!r}; use {names}") from None
+    return int(Algorithm(value))
+
+
+def _as_int(value: Any, name: str, index: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ConfigError(_code("RANGE"), name, index, f"expected an integer, got {value!r}")
+    return int(value)
+
+
+def _fill(target: Any, values: Sequence[Any], name: str, integer: bool = False,
+          exact: int | None = None) -> None:
+    values = list(values)
+    capacity = len(target)
+    if len(values) > capacity or (exact is not None and len(values) != exact):
+        wanted = exact if exact is not None else f"at most {capacity}"
+        raise ConfigError(_code("SIZE"), name, None, f"{len(values)} values given, expected {wanted}")
+    for i, v in enumerate(values):
+        if integer:
+            target[i] = _as_int(v, name, i)
+        elif isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ConfigError(_code("RANGE"), name, i, f"expected a number, got {v!r}")
+        else:
+            target[i] = float(v)
+
+
+def default_settings() -> dict[str, Any]:
+    """The core's defaults for every avc_config_t field (for help texts and reports)."""
+    c = ffi.new("avc_config_t *")
+    lib.avc_default_config(c)
+    out: dict[str, Any] = {}
+    for name, _ in ffi.typeof("avc_config_t").fields:
+        value = getattr(c, name)
+        out[name] = list(value) if isinstance(value, ffi.CData) else value
+    return out
+
+
+@dataclass
+class ControllerStatus:
+    state: State
+    faults: Fault
+    failed_sensors: list[int]
+    active_harmonics: list[int]
+    saturated_actuators: list[int]
+    active_switch_sensor: int | None
+    samples: int
+    frequencies_hz: NDArray[np.float64]
+    mu: NDArray[np.float64]
+    sensor_level: NDArray[np.float64] = field(repr=False)
+    objective_level: float
+    objective_level_before: float
+    output_gain: float
+
+
+def _bits(mask: int) -> list[int]:
+    return [i for i in range(32) if mask >> i & 1]
+
+
+class _Table:
+    """A complex table in the core's layout, kept alive as long as the view is used."""
+
+    def __init__(self, freqs_hz: ArrayLike, values: ArrayLike, shape: tuple[int, int], name: str) -> None:
+        f = np.ascontiguousarray(freqs_hz, dtype=np.float32)
+        v = np.asarray(values)
+        if v.ndim == 1 and shape == (1, 1):
+            v = v.reshape(-1, 1, 1)
+        if f.ndim != 1:
+            raise ConfigError(_code("SIZE"), f"{name}.freqs_hz", None, "must be one-dimensional")
+        if v.shape != (f.size, *shape):
+            raise ConfigError(_code("SIZE"), f"{name}.values", None,
+                              f"shape {v.shape} does not match (n_freqs, rows, cols) = {(f.size, *shape)}")
+        self.freqs = f
+        self.re = np.ascontiguousarray(v.real, dtype=np.float32)
+        self.im = np.ascontiguousarray(v.imag, dtype=np.float32)
+        self.view = ffi.new("avc_table_t *")
+        self.view.n_points = f.size
+        self.view.freqs_hz = ffi.from_buffer("float[]", self.freqs)
+        self.view.re = ffi.from_buffer("float[]", self.re)
+        self.view.im = ffi.from_buffer("float[]", self.im)
+
+
+def _raise_for(code: int, err: Any) -> None:
+    if code == 0:
+        return
+    field_name = ffi.string(err.field).decode() if err.field != ffi.NULL else "config"
+    reason = ffi.string(lib.avc_error_name(code)).decode()
+    index = None if err.index < 0 else int(err.index)
+    raise ConfigError(int(code), _PYTHON_FIELD.get(field_name, field_name), index, reason)
+
+
+class Controller:
+    """One controller instance of the firmware core in native memory.
+
+    ``step(e)`` takes one sample of sensor volts (bias removed) and returns actuator
+    volts around V_DC; ``process(e_block)`` does a block of open-loop data. The
+    controller starts enabled: it first measures the level before control for
+    ``level_average_s`` (arming), then adapts.
+    """
+
+    def __init__(
+        self,
+        config: ControllerConfig,
+        secondary_path: tuple[ArrayLike, ArrayLike],
+        transmissibility: tuple[ArrayLike, ArrayLike] | None = None,
+        enabled: bool = True,
+    ) -> None:
+        size = int(lib.avc_controller_size())
+        # 8-byte elements give the alignment the core's struct needs.
+        self._storage = ffi.new("uint64_t[]", (size + 7) // 8)
+        if int(lib.avc_controller_align()) > 8:
+            raise RuntimeError("controller alignment above 8 bytes is not supported")
+        self._ptr = ffi.cast("avc_controller_t *", self._storage)
+        lib.avc_controller_init(self._ptr)
+        self._config: ControllerConfig | None = None
+        self.configure(config, secondary_path, transmissibility)
+        if enabled:
+            self.enable()
+
+    def configure(
+        self,
+        config: ControllerConfig,
+        secondary_path: tuple[ArrayLike, ArrayLike],
+        transmissibility: tuple[ArrayLike, ArrayLike] | None = None,
+    ) -> None:
+        """Apply a new configuration; on ConfigError the running one stays untouched."""
+        c = config.to_c()
+        path = _Table(*secondary_path, (config.n_sensors, config.n_actuators), "secondary_path") \
+            if _shape_ok(config) else None
+        ratio = _Table(*transmissibility, (1, 1), "transmissibility") if transmissibility is not None else None
+        err = ffi.new("avc_error_t *")
+        code = lib.avc_configure(self._ptr, c, path.view if path else ffi.NULL,
+                                 ratio.view if ratio else ffi.NULL, err)
+        _raise_for(code, err)
+        self._config = config
+        self._ns = int(c.n_sensors)
+        self._na = int(c.n_actuators)
+        self._nh = int(c.n_harmonics)
+        self._e = np.zeros(self._ns, dtype=np.float32)
+        self._u = np.zeros(self._na, dtype=np.float32)
+        self._dac = np.zeros(self._na, dtype=np.uint16)
+        self._e_ptr = ffi.from_buffer("float[]", self._e)
+        self._u_ptr = ffi.from_buffer("float[]", self._u)
+        self._dac_ptr = ffi.from_buffer("uint16_t[]", self._dac)
+
+    def set_secondary_path(self, freqs_hz: ArrayLike, values: ArrayLike) -> None:
+        """Replace the secondary path (same sizes); the coefficients are kept."""
+        table = _Table(freqs_hz, values, (self._ns, self._na), "secondary_path")
+        err = ffi.new("avc_error_t *")
+        _raise_for(lib.avc_set_secondary_path(self._ptr, table.view, err), err)
+
+    @property
+    def config(self) -> ControllerConfig:
+        assert self._config is not None
+        return self._config
+
+    @property
+    def n_sensors(self) -> int:
+        return self._ns
+
+    @property
+    def n_actuators(self) -> int:
+        return self._na
+
+    @property
+    def n_harmonics(self) -> int:
+        return self._nh
+
+    def set_rpm(self, rpm: float) -> None:
+        lib.avc_set_rpm(self._ptr, float(rpm))
+
+    def set_frequencies(self, fixed_hz: Sequence[float]) -> None:
+        hz = np.ascontiguousarray(fixed_hz, dtype=np.float32)
+        err = ffi.new("avc_error_t *")
+        _raise_for(lib.avc_set_fixed_frequencies(self._ptr, ffi.from_buffer("float[]", hz), hz.size, err), err)
+
+    def enable(self) -> None:
+        lib.avc_enable(self._ptr)
+
+    def disable(self) -> None:
+        lib.avc_disable(self._ptr)
+
+    def clear_faults(self) -> None:
+        lib.avc_clear_faults(self._ptr)
+
+    def step(self, e: ArrayLike) -> NDArray[np.float32]:
+        """One sample: sensor volts in, actuator volts (around V_DC) out."""
+        self._e[:] = e
+        lib.avc_step(self._ptr, self._e_ptr, self._u_ptr, self._dac_ptr)
+        return self._u.copy()
+
+    @property
+    def last_dac_codes(self) -> NDArray[np.uint16]:
+        return self._dac.copy()
+
+    def process(self, e_block: ArrayLike) -> tuple[NDArray[np.float32], NDArray[np.uint16]]:
+        """A block of samples shaped (n, n_sensors): returns (u, dac), each (n, n_actuators)."""
+        e = np.ascontiguousarray(e_block, dtype=np.float32)
+        if e.ndim != 2 or e.shape[1] != self._ns:
+            raise ValueError(f"e_block must be shaped (n, {self._ns}), got {e.shape}")
+        n = e.shape[0]
+        u = np.empty((n, self._na), dtype=np.float32)
+        dac = np.empty((n, self._na), dtype=np.uint16)
+        lib.avc_process_block(self._ptr, n, ffi.from_buffer("float[]", e),
+                              ffi.from_buffer("float[]", u), ffi.from_buffer("uint16_t[]", dac))
+        return u, dac
+
+    @property
+    def coefficients(self) -> NDArray[np.float64]:
+        """(n_actuators, n_harmonics, 2): Uc, Us per actuator and harmonic (switched sets summed)."""
+        out = np.empty(self._na * self._nh * 2, dtype=np.float32)
+        lib.avc_get_coefficients(self._ptr, ffi.from_buffer("float[]", out))
+        return out.reshape(self._na, self._nh, 2).astype(np.float64)
+
+    @property
+    def faults(self) -> Fault:
+        return self.status.faults
+
+    @property
+    def multiplications_per_sample(self) -> int:
+        return int(lib.avc_multiplications_per_sample(self._ptr))
+
+    @property
+    def status(self) -> ControllerStatus:
+        s = ffi.new("avc_status_t *")
+        lib.avc_get_status(self._ptr, s)
+        return ControllerStatus(
+            state=State(s.state),
+            faults=Fault(s.faults),
+            failed_sensors=_bits(s.failed_sensors),
+            active_harmonics=_bits(s.active_harmonics),
+            saturated_actuators=_bits(s.saturated),
+            active_switch_sensor=None if s.active_switch_sensor < 0 else int(s.active_switch_sensor),
+            samples=int(s.samples),
+            frequencies_hz=np.array(list(s.frequencies_hz)[: self._nh], dtype=np.float64),
+            mu=np.array(list(s.mu)[: self._nh], dtype=np.float64),
+            sensor_level=np.array(list(s.sensor_level)[: self._ns], dtype=np.float64),
+            objective_level=float(s.objective_level),
+            objective_level_before=float(s.objective_level_before),
+            output_gain=float(s.output_gain),
+        )
+
+
+def _shape_ok(config: ControllerConfig) -> bool:
+    # Let the core name a bad count before the table shape is checked against it.
+    limits = constants()
+    return isinstance(config.n_sensors, int) and isinstance(config.n_actuators, int) \
+        and 1 <= config.n_sensors <= limits["AVC_MAX_SENSORS"] \
+        and 1 <= config.n_actuators <= limits["AVC_MAX_ACTUATORS"]
+
+
+def config_fields() -> list[str]:
+    return [f.name for f in fields(ControllerConfig)]

@@ -1,0 +1,36 @@
+"""Wheel builds bundle the native control core built from firmware/ with CMake.
+
+Editable installs (``pip install -e .``, what ``make setup`` does) skip this: the package
+then builds the library on first import into build/python-native and rebuilds it
+whenever the C++ sources change (host/avc/native/builder.py).
+"""
+
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from setuptools import setup
+from setuptools.command.build_py import build_py
+
+ROOT = Path(__file__).parent.resolve()
+
+
+class BuildPyWithNativeCore(build_py):
+    def run(self) -> None:
+        super().run()
+        if getattr(self, "editable_mode", False):
+            return
+        sys.path.insert(0, str(ROOT / "host" / "avc" / "native"))
+        import builder as native_build  # the same builder the package uses at import
+
+        target = Path(self.build_lib) / "avc" / "native"
+        (target / "include").mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            library = native_build.build_library(ROOT, Path(tmp))
+            shutil.copy2(library, target / native_build.LIBRARY_NAME)
+        shutil.copy2(ROOT / "shared" / "avc" / "config.h", target / "include" / "config.h")
+        shutil.copy2(ROOT / "firmware" / "abi" / "avc_core.h", target / "include" / "avc_core.h")
+
+
+setup(cmdclass={"build_py": BuildPyWithNativeCore})
