@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 APT_PACKAGES := cmake g++ make git libgtest-dev python3-venv \
                 gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
 
-.PHONY: setup system-packages venv demo test test-native arm test-python bench clean
+.PHONY: setup system-packages venv demo test test-native test-sanitize arm lint test-python bench clean
 
 setup: system-packages venv
 
@@ -29,17 +29,28 @@ venv:
 demo:
 	$(VENV)/bin/avc demo
 
-test: test-native arm test-python
+test: test-native test-sanitize arm lint test-python
 
 test-native:
 	cmake -S . -B build/native -DCMAKE_BUILD_TYPE=Release
 	cmake --build build/native -j $(JOBS)
 	ctest --test-dir build/native --output-on-failure -j $(JOBS)
 
+# The same C++ tests with AddressSanitizer and UndefinedBehaviorSanitizer.
+test-sanitize:
+	cmake -S . -B build/sanitize -DCMAKE_BUILD_TYPE=Debug \
+	  -DCMAKE_CXX_FLAGS="-O1 -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
+	cmake --build build/sanitize -j $(JOBS) --target core_tests
+	ctest --test-dir build/sanitize --output-on-failure -j $(JOBS)
+
 # Cross-build of the core for the Teensy's Cortex-M7 (Debian's arm-none-eabi), with a size report.
 arm:
 	cmake -S firmware/arm -B build/arm -DCMAKE_TOOLCHAIN_FILE=$(CURDIR)/firmware/arm/toolchain.cmake
 	cmake --build build/arm -j $(JOBS)
+
+lint:
+	$(VENV)/bin/ruff check host tests
+	$(VENV)/bin/mypy
 
 test-python:
 	$(VENV)/bin/pytest -q

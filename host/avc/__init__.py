@@ -24,6 +24,6 @@ __all__ = [
     "ControllerStatus",
     "Fault",
     "State",
-    "default_settings",
     "__version__",
+    "default_settings",
 ]

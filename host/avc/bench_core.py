@@ -41,13 +41,17 @@ def cases() -> list[BenchCase]:
     return [
         BenchCase("siso-1", ControllerConfig(n_sensors=1, algorithm="siso")),
         BenchCase("simo-7x1", ControllerConfig(n_sensors=7, algorithm="simo", weights="path")),
-        BenchCase("simo-7x4x2", ControllerConfig(n_sensors=7, n_actuators=2, algorithm="simo",
-                                                 weights="path", fixed_hz=four)),
+        BenchCase(
+            "simo-7x4x2", ControllerConfig(n_sensors=7, n_actuators=2, algorithm="simo", weights="path", fixed_hz=four)
+        ),
         BenchCase("switched-7", ControllerConfig(n_sensors=7, algorithm="switched", switch_period_s=0.001)),
-        BenchCase("mixed-7", ControllerConfig(n_sensors=7, algorithm="mixed", mix_groups=[[3, 4, 5, 6]],
-                                              weights="path")),
-        BenchCase("projected-7", ControllerConfig(n_sensors=7, algorithm="projected", projected_measured=6,
-                                                  projected_virtual=0)),
+        BenchCase(
+            "mixed-7", ControllerConfig(n_sensors=7, algorithm="mixed", mix_groups=[[3, 4, 5, 6]], weights="path")
+        ),
+        BenchCase(
+            "projected-7",
+            ControllerConfig(n_sensors=7, algorithm="projected", projected_measured=6, projected_virtual=0),
+        ),
     ]
 
 
@@ -89,7 +93,10 @@ def run(samples: int = 200_000) -> dict[str, Any]:
 
 
 def format_table(report: dict[str, Any]) -> str:
-    head = f"{'config':<13}{'algorithm':<11}{'ns':>3}{'na':>3}{'nh':>3}{'mults':>7}{'study':>7}{'ns/step':>10}{'x SISO':>8}"
+    head = (
+        f"{'config':<13}{'algorithm':<11}{'ns':>3}{'na':>3}{'nh':>3}"
+        f"{'mults':>7}{'study':>7}{'ns/step':>10}{'x SISO':>8}"
+    )
     lines = [head, "-" * len(head)]
     for r in report["configs"]:
         study = r["study_multiplications_per_sample"]

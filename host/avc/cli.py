@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 
 def _cmd_version(args: argparse.Namespace) -> int:
@@ -44,25 +44,35 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    version = sub.add_parser("version", help="print the package and native core versions",
-                             description="Print the package version and the build of the native control core.")
+    version = sub.add_parser(
+        "version",
+        help="print the package and native core versions",
+        description="Print the package version and the build of the native control core.",
+    )
     version.set_defaults(func=_cmd_version)
 
     demo = sub.add_parser(
-        "demo", help="run the controller demonstration (the README's main job)",
+        "demo",
+        help="run the controller demonstration (the README's main job)",
         description="Run every FxLMS variant of the firmware core in closed loop on the study's 2500 Hz case "
-                    "and print levels before and after control next to the least-squares optimum.")
+        "and print levels before and after control next to the least-squares optimum.",
+    )
     demo.add_argument("--seconds", type=float, default=1.5, help="simulated time per case (default 1.5)")
     demo.add_argument("--json", action="store_true", help="print the results as JSON")
     demo.set_defaults(func=_cmd_demo)
 
-    bench = sub.add_parser("bench", help="benchmarks that print figures",
-                           description="Benchmarks: they print measured figures, they do not pass or fail.")
+    bench = sub.add_parser(
+        "bench",
+        help="benchmarks that print figures",
+        description="Benchmarks: they print measured figures, they do not pass or fail.",
+    )
     bench_sub = bench.add_subparsers(dest="bench", metavar="BENCH", required=True)
     core = bench_sub.add_parser(
-        "core", help="multiplications and native time per controller step",
+        "core",
+        help="multiplications and native time per controller step",
         description="Per configuration (SISO, SIMO 7x1, SIMO 7x4x2, switched, mixed, projected): the core's "
-                    "multiplication count per sample and the native time per step.")
+        "multiplication count per sample and the native time per step.",
+    )
     core.add_argument("--samples", type=int, default=200_000, help="samples per timed repeat (default 200000)")
     core.add_argument("--json", action="store_true", help="print the report as JSON")
     core.set_defaults(func=_cmd_bench_core)

@@ -8,8 +8,9 @@ defaults (``avc_default_config``), so the defaults live in one place only.
 from __future__ import annotations
 
 import enum
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -153,15 +154,29 @@ class ControllerConfig:
         else:
             raise ConfigError(_code("SIZE"), "fixed_hz", None, "give fixed_hz or orders")
         scalars = {
-            "fs_hz": "fs_hz", "teeth": "teeth", "rpm": "initial_rpm", "tau_s": "tau_s",
-            "mu": "mu", "leakage": "leakage", "siso_sensor": "siso_sensor",
-            "switch_period_s": "switch_period_s", "projected_measured": "projected_measured",
-            "projected_virtual": "projected_virtual", "projected_average_s": "projected_average_s",
-            "v_dc": "v_dc", "v_min": "v_min", "v_max": "v_max", "amp_gain": "amp_gain",
-            "dac_vref": "dac_vref", "sensor_rail_low_v": "sensor_rail_low_v",
-            "sensor_rail_high_v": "sensor_rail_high_v", "sensor_lsb_v": "sensor_lsb_v",
-            "stuck_time_s": "stuck_time_s", "guard_margin_db": "guard_margin_db",
-            "guard_time_s": "guard_time_s", "fade_time_s": "fade_time_s",
+            "fs_hz": "fs_hz",
+            "teeth": "teeth",
+            "rpm": "initial_rpm",
+            "tau_s": "tau_s",
+            "mu": "mu",
+            "leakage": "leakage",
+            "siso_sensor": "siso_sensor",
+            "switch_period_s": "switch_period_s",
+            "projected_measured": "projected_measured",
+            "projected_virtual": "projected_virtual",
+            "projected_average_s": "projected_average_s",
+            "v_dc": "v_dc",
+            "v_min": "v_min",
+            "v_max": "v_max",
+            "amp_gain": "amp_gain",
+            "dac_vref": "dac_vref",
+            "sensor_rail_low_v": "sensor_rail_low_v",
+            "sensor_rail_high_v": "sensor_rail_high_v",
+            "sensor_lsb_v": "sensor_lsb_v",
+            "stuck_time_s": "stuck_time_s",
+            "guard_margin_db": "guard_margin_db",
+            "guard_time_s": "guard_time_s",
+            "fade_time_s": "fade_time_s",
             "level_average_s": "level_average_s",
         }
         for name, c_name in scalars.items():
@@ -175,7 +190,9 @@ class ControllerConfig:
             c.tau_s = 0.0  # a raw mu replaces the default convergence time
         if isinstance(self.weights, str):
             if self.weights not in _WEIGHT_MODES:
-                raise ConfigError(_code("UNKNOWN_MODE"), "weights", None, f"use 'equal', 'path' or a list, not {self.weights!r}")
+                raise ConfigError(
+                    _code("UNKNOWN_MODE"), "weights", None, f"use 'equal', 'path' or a list, not {self.weights!r}"
+                )
             c.weight_mode = _WEIGHT_MODES[self.weights]
         else:
             c.weight_mode = 2
@@ -188,7 +205,9 @@ class ControllerConfig:
             if len(groups) > ffi.sizeof(c.mix_group_mask) // 4:
                 raise ConfigError(_code("SIZE"), "mix_groups", None, "too many groups")
             c.mix_group_count = len(groups)
-            references = list(self.mix_references) if self.mix_references is not None else [g[0] if g else 0 for g in groups]
+            references = (
+                list(self.mix_references) if self.mix_references is not None else [g[0] if g else 0 for g in groups]
+            )
             if len(references) != len(groups):
                 raise ConfigError(_code("SIZE"), "mix_references", None, "one reference per group")
             for g, members in enumerate(groups):
@@ -202,7 +221,12 @@ class ControllerConfig:
                 c.mix_reference[g] = _as_int(references[g], "mix_references", g)
         if isinstance(self.mix_signs, str):
             if self.mix_signs != "auto":
-                raise ConfigError(_code("UNKNOWN_MODE"), "mix_signs", None, f"use 'auto' or per-group sign lists, not {self.mix_signs!r}")
+                raise ConfigError(
+                    _code("UNKNOWN_MODE"),
+                    "mix_signs",
+                    None,
+                    f"use 'auto' or per-group sign lists, not {self.mix_signs!r}",
+                )
             c.mix_sign_mode = 0
         else:
             c.mix_sign_mode = 1
@@ -224,7 +248,9 @@ def _algorithm(value: Algorithm | str) -> int:
             return int(Algorithm[value.upper().replace("-", "_")])
         except KeyError:
             names = ", ".join(a.name.lower() for a in Algorithm)
-            raise ConfigError(_code("UNKNOWN_MODE"), "algorithm", None, f"unknown algorithm {value!r}; use {names}") from None
+            raise ConfigError(
+                _code("UNKNOWN_MODE"), "algorithm", None, f"unknown algorithm {value!r}; use {names}"
+            ) from None
     return int(Algorithm(value))
 
 
@@ -234,8 +260,7 @@ def _as_int(value: Any, name: str, index: int | None = None) -> int:
     return int(value)
 
 
-def _fill(target: Any, values: Sequence[Any], name: str, integer: bool = False,
-          exact: int | None = None) -> None:
+def _fill(target: Any, values: Sequence[Any], name: str, integer: bool = False, exact: int | None = None) -> None:
     values = list(values)
     capacity = len(target)
     if len(values) > capacity or (exact is not None and len(values) != exact):
@@ -293,8 +318,12 @@ class _Table:
         if f.ndim != 1:
             raise ConfigError(_code("SIZE"), f"{name}.freqs_hz", None, "must be one-dimensional")
         if v.shape != (f.size, *shape):
-            raise ConfigError(_code("SIZE"), f"{name}.values", None,
-                              f"shape {v.shape} does not match (n_freqs, rows, cols) = {(f.size, *shape)}")
+            raise ConfigError(
+                _code("SIZE"),
+                f"{name}.values",
+                None,
+                f"shape {v.shape} does not match (n_freqs, rows, cols) = {(f.size, *shape)}",
+            )
         self.freqs = f
         self.re = np.ascontiguousarray(v.real, dtype=np.float32)
         self.im = np.ascontiguousarray(v.imag, dtype=np.float32)
@@ -350,12 +379,14 @@ class Controller:
     ) -> None:
         """Apply a new configuration; on ConfigError the running one stays untouched."""
         c = config.to_c()
-        path = _Table(*secondary_path, (config.n_sensors, config.n_actuators), "secondary_path") \
-            if _shape_ok(config) else None
+        path = (
+            _Table(*secondary_path, (config.n_sensors, config.n_actuators), "secondary_path")
+            if _shape_ok(config)
+            else None
+        )
         ratio = _Table(*transmissibility, (1, 1), "transmissibility") if transmissibility is not None else None
         err = ffi.new("avc_error_t *")
-        code = lib.avc_configure(self._ptr, c, path.view if path else ffi.NULL,
-                                 ratio.view if ratio else ffi.NULL, err)
+        code = lib.avc_configure(self._ptr, c, path.view if path else ffi.NULL, ratio.view if ratio else ffi.NULL, err)
         _raise_for(code, err)
         self._config = config
         self._ns = int(c.n_sensors)
@@ -426,8 +457,13 @@ class Controller:
         n = e.shape[0]
         u = np.empty((n, self._na), dtype=np.float32)
         dac = np.empty((n, self._na), dtype=np.uint16)
-        lib.avc_process_block(self._ptr, n, ffi.from_buffer("float[]", e),
-                              ffi.from_buffer("float[]", u), ffi.from_buffer("uint16_t[]", dac))
+        lib.avc_process_block(
+            self._ptr,
+            n,
+            ffi.from_buffer("float[]", e),
+            ffi.from_buffer("float[]", u),
+            ffi.from_buffer("uint16_t[]", dac),
+        )
         return u, dac
 
     @property
@@ -469,9 +505,12 @@ class Controller:
 def _shape_ok(config: ControllerConfig) -> bool:
     # Let the core name a bad count before the table shape is checked against it.
     limits = constants()
-    return isinstance(config.n_sensors, int) and isinstance(config.n_actuators, int) \
-        and 1 <= config.n_sensors <= limits["AVC_MAX_SENSORS"] \
+    return (
+        isinstance(config.n_sensors, int)
+        and isinstance(config.n_actuators, int)
+        and 1 <= config.n_sensors <= limits["AVC_MAX_SENSORS"]
         and 1 <= config.n_actuators <= limits["AVC_MAX_ACTUATORS"]
+    )
 
 
 def config_fields() -> list[str]:

@@ -9,8 +9,9 @@ sample against it and is reported next to the least-squares optimum of its objec
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -127,8 +128,9 @@ def run_case(plant: NarrowbandPlant, case: Case, seconds: float = 1.5) -> CaseRe
     )
 
 
-def convergence_time(objective_signals: np.ndarray, start_s: float, settle_db: float = 1.0,
-                     depth_db: float = 40.0) -> float | None:
+def convergence_time(
+    objective_signals: np.ndarray, start_s: float, settle_db: float = 1.0, depth_db: float = 40.0
+) -> float | None:
     """Seconds after control starts until the objective level stays below its target:
     settle_db above its end value, or above (initial - depth_db) when the end value is
     deeper than that (full cancellation would otherwise be timed to the noise floor)."""
@@ -178,23 +180,23 @@ def mixed(group: tuple[int, ...]) -> Callable[[np.ndarray], np.ndarray]:
 
 def demo_cases(plant: NarrowbandPlant) -> list[Case]:
     ns = len(SENSORS)
-    equal = equal_weights
     # Transmissibility of the primary vibration from MPB4 (measured) to MPF1 (virtual).
     t_vp = complex(plant.disturbance[0] / plant.disturbance[6])
-    base = dict(n_sensors=ns, fixed_hz=(TONE_HZ,), tau_s=0.05)
+    base = ControllerConfig(n_sensors=ns, fixed_hz=(TONE_HZ,), tau_s=0.05)
     return [
-        Case("SISO at MPB1", ControllerConfig(algorithm="siso", siso_sensor=3, **base), only((3,))),
-        Case("SIMO equal weights", ControllerConfig(algorithm="simo", **base), equal),
-        Case("SIMO path weights", ControllerConfig(algorithm="simo", weights="path", **base), path_weights),
-        Case("switched 1 ms", ControllerConfig(algorithm="switched", switch_period_s=0.001,
-                                               **{**base, "tau_s": 0.2}), equal),
-        Case("switched 0.1 s", ControllerConfig(algorithm="switched", switch_period_s=0.1,
-                                                **{**base, "tau_s": 0.2}), equal),
-        Case("mixed clutch case", ControllerConfig(algorithm="mixed", mix_groups=[CLUTCH], **base), mixed(CLUTCH)),
-        Case("mixed transverse case", ControllerConfig(algorithm="mixed", mix_groups=[TRANSVERSE], **base),
-             mixed(TRANSVERSE)),
-        Case("projected MPB4 -> MPF1", ControllerConfig(algorithm="projected", projected_measured=6,
-                                                        projected_virtual=0, **base), only((0,)), t_vp),
+        Case("SISO at MPB1", replace(base, algorithm="siso", siso_sensor=3), only((3,))),
+        Case("SIMO equal weights", replace(base, algorithm="simo"), equal_weights),
+        Case("SIMO path weights", replace(base, algorithm="simo", weights="path"), path_weights),
+        Case("switched 1 ms", replace(base, algorithm="switched", switch_period_s=0.001, tau_s=0.2), equal_weights),
+        Case("switched 0.1 s", replace(base, algorithm="switched", switch_period_s=0.1, tau_s=0.2), equal_weights),
+        Case("mixed clutch case", replace(base, algorithm="mixed", mix_groups=[CLUTCH]), mixed(CLUTCH)),
+        Case("mixed transverse case", replace(base, algorithm="mixed", mix_groups=[TRANSVERSE]), mixed(TRANSVERSE)),
+        Case(
+            "projected MPB4 -> MPF1",
+            replace(base, algorithm="projected", projected_measured=6, projected_virtual=0),
+            only((0,)),
+            t_vp,
+        ),
     ]
 
 
@@ -208,10 +210,14 @@ def format_results(results: list[CaseResult]) -> str:
     lines = []
     for r in results:
         conv = "n/a" if r.convergence_s is None else f"{r.convergence_s:.2f} s"
-        lines.append(f"\n{r.name}  [{r.algorithm}, {r.multiplications_per_sample} mult/sample, "
-                     f"converged in {conv}, faults: {r.faults}]")
+        lines.append(
+            f"\n{r.name}  [{r.algorithm}, {r.multiplications_per_sample} mult/sample, "
+            f"converged in {conv}, faults: {r.faults}]"
+        )
         lines.append(f"  {'sensor':<7}{'before':>9}{'after':>9}{'change':>9}{'optimum':>9}   (dB re 1 V^2)")
         for s, name in enumerate(SENSORS):
             change = r.after_db[s] - r.before_db[s]
-            lines.append(f"  {name:<7}{r.before_db[s]:>9.1f}{r.after_db[s]:>9.1f}{change:>+9.1f}{r.optimum_db[s]:>9.1f}")
+            lines.append(
+                f"  {name:<7}{r.before_db[s]:>9.1f}{r.after_db[s]:>9.1f}{change:>+9.1f}{r.optimum_db[s]:>9.1f}"
+            )
     return "\n".join(lines)

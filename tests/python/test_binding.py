@@ -162,8 +162,15 @@ def test_cli_bench_core_json_keys() -> None:
     names = [c["name"] for c in report["configs"]]
     assert {"siso-1", "simo-7x1", "simo-7x4x2", "switched-7", "mixed-7", "projected-7"} <= set(names)
     for c in report["configs"]:
-        assert {"name", "algorithm", "sensors", "actuators", "harmonics",
-                "multiplications_per_sample", "native_ns_per_step"} <= set(c)
+        assert {
+            "name",
+            "algorithm",
+            "sensors",
+            "actuators",
+            "harmonics",
+            "multiplications_per_sample",
+            "native_ns_per_step",
+        } <= set(c)
         assert c["native_ns_per_step"] > 0
 
 

@@ -15,9 +15,9 @@ import cffi
 
 from .builder import NativeBuildError, header_paths, library_path
 
-__all__ = ["ffi", "lib", "NativeBuildError", "constants"]
+__all__ = ["NativeBuildError", "constants", "ffi", "lib"]
 
-_BLOCK = re.compile(r"/\* cffi:begin \*/(.*?)/\* cffi:end \*/", re.S)
+_BLOCK = re.compile(r"/\* cffi:begin \*/(.*?)/\* cffi:end \*/", re.DOTALL)
 
 
 def _declarations(path: Path) -> str:

@@ -63,8 +63,7 @@ def build_library(root: Path, build_dir: Path) -> Path:
     if cmake is None:
         raise NativeBuildError("cmake not found: install cmake and a C++17 compiler (make setup does)")
     commands = [
-        [cmake, "-S", str(root), "-B", str(build_dir), "-DAVC_BUILD_TESTS=OFF",
-         "-DCMAKE_BUILD_TYPE=Release"],
+        [cmake, "-S", str(root), "-B", str(build_dir), "-DAVC_BUILD_TESTS=OFF", "-DCMAKE_BUILD_TYPE=Release"],
         [cmake, "--build", str(build_dir), "--target", "avc_core", "-j", str(os.cpu_count() or 2)],
     ]
     for command in commands:
