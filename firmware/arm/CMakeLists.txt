@@ -13,8 +13,8 @@ set(AVC_FIRMWARE_FLAGS -Wall -Wextra -Wshadow -Wdouble-promotion -Werror
     -fno-exceptions -fno-rtti -fno-math-errno -fno-threadsafe-statics
     -ffunction-sections -fdata-sections)
 
-add_library(avc_control_m7 STATIC ${AVC_CORE_SOURCES})
-target_include_directories(avc_control_m7 PUBLIC ${AVC_CORE_DIR}/include ${AVC_CORE_DIR}/../../shared)
+add_library(avc_control_m7 STATIC ${AVC_CORE_SOURCES} ${AVC_APP_SOURCES})
+target_include_directories(avc_control_m7 PUBLIC ${AVC_FIRMWARE_INCLUDES})
 target_compile_options(avc_control_m7 PRIVATE ${AVC_FIRMWARE_FLAGS})
 
 # A linked image that configures and steps a controller: every symbol the core needs

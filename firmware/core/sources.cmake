@@ -1,5 +1,18 @@
-# The control core's sources, one list for the native and the ARM builds.
+# Firmware sources, one list for the native and the ARM builds.
+set(AVC_FIRMWARE_DIR ${CMAKE_CURRENT_LIST_DIR}/..)
 set(AVC_CORE_DIR ${CMAKE_CURRENT_LIST_DIR})
 set(AVC_CORE_SOURCES
     ${AVC_CORE_DIR}/src/controller.cpp
     ${AVC_CORE_DIR}/src/validate.cpp)
+# Drivers and the sample loop: everything the board runs besides the board layer.
+set(AVC_APP_SOURCES
+    ${AVC_FIRMWARE_DIR}/drivers/src/ad7928.cpp
+    ${AVC_FIRMWARE_DIR}/drivers/src/mcp4922.cpp
+    ${AVC_FIRMWARE_DIR}/app/src/sample_loop.cpp)
+set(AVC_FIRMWARE_INCLUDES
+    ${AVC_CORE_DIR}/include
+    ${AVC_FIRMWARE_DIR}/../shared
+    ${AVC_FIRMWARE_DIR}/hal/include
+    ${AVC_FIRMWARE_DIR}/drivers/include
+    ${AVC_FIRMWARE_DIR}/app/include
+    ${AVC_FIRMWARE_DIR}/native/include)

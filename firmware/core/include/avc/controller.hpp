@@ -70,6 +70,7 @@ public:
     void status(avc_status_t* out) const;
     int32_t multiplications_per_sample() const { return multiplications_; }
     bool configured() const { return configured_; }
+    int32_t state() const { return state_; }
     const avc_config_t& config() const { return cfg_; }
 
 private:

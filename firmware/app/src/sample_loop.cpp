@@ -1,0 +1,91 @@
+#include "avc/app/sample_loop.hpp"
+
+#include <math.h>
+
+namespace avc {
+
+void SampleLoop::init(const SampleLoopConfig& cfg, Ad7928& adc, Mcp4922& dac, Controller& controller,
+                      hal::Clock& clock, SampleQueue& queue) {
+    cfg_ = cfg;
+    adc_ = &adc;
+    dac_ = &dac;
+    controller_ = &controller;
+    clock_ = &clock;
+    queue_ = &queue;
+    status_ = SampleLoopStatus{};
+    for (int s = 0; s < AVC_MAX_SENSORS; ++s) bias_[s] = cfg.bias_v;
+    bias_alpha_ = 1.0f - expf(-1.0f / (cfg.bias_time_s * cfg.fs_hz));
+    volts_per_code_ = cfg.adc_vref_v / 4095.0f;
+    budget_cycles_ = static_cast<uint32_t>(static_cast<float>(clock.cycles_per_second()) / cfg.fs_hz);
+    started_ = false;
+    output_shut_ = true;
+}
+
+void SampleLoop::on_sample(uint32_t tick) {
+    const uint32_t start = clock_->cycles();
+    if (started_ && tick != last_tick_ + 1u) status_.missed_ticks += tick - last_tick_ - 1u;
+    started_ = true;
+    last_tick_ = tick;
+
+    SampleRecord record{};
+    record.tick = tick;
+    const uint32_t bad = adc_->read(record.adc);
+    record.bad_channels = static_cast<uint8_t>(bad);
+    if (bad != 0) ++status_.flagged_samples;
+
+    const avc_config_t& cc = controller_->config();
+    const int ns = controller_->configured() ? cc.n_sensors : 0;
+    float e[AVC_MAX_SENSORS];
+    for (int s = 0; s < ns; ++s) {
+        const uint8_t ch = cfg_.sensor_channel[s];
+        const uint16_t code = record.adc[ch];
+        if (bad & (1u << ch)) {
+            e[s] = 0.0f;  // a flagged frame carries no information: zero gradient, never used
+            continue;
+        }
+        if (code == 0u || code == 4095u) {
+            // At a rail: hand the controller its configured rail so its stuck-sensor
+            // detector sees it, whatever the bias estimate has drifted to.
+            e[s] = code == 0u ? cc.sensor_rail_low_v : cc.sensor_rail_high_v;
+            continue;
+        }
+        const float v = static_cast<float>(code) * volts_per_code_;
+        bias_[s] += bias_alpha_ * (v - bias_[s]);
+        e[s] = v - bias_[s];
+    }
+
+    uint16_t codes[AVC_MAX_ACTUATORS] = {0, 0};
+    if (ns > 0) {
+        controller_->step(e, nullptr, codes);
+        const int32_t state = controller_->state();
+        record.controller_state = static_cast<uint8_t>(state);
+        if (state == AVC_STATE_FAULTED || state == AVC_STATE_IDLE) {
+            if (!output_shut_) {
+                dac_->shutdown();
+                output_shut_ = true;
+                ++status_.dac_shutdowns;
+            }
+        } else {
+            dac_->write(codes[0], cc.n_actuators > 1 ? codes[1] : 0u);
+            output_shut_ = false;
+        }
+    }
+    record.dac[0] = codes[0];
+    record.dac[1] = codes[1];
+    queue_->push(record);
+
+    ++status_.samples;
+    const uint32_t cycles = clock_->cycles() - start;
+    status_.last_cycles = cycles;
+    status_.total_cycles += cycles;
+    if (cycles > status_.max_cycles) status_.max_cycles = cycles;
+    if (cycles > budget_cycles_) ++status_.late_samples;
+}
+
+void SampleLoop::stop() {
+    dac_->shutdown();
+    output_shut_ = true;
+    ++status_.dac_shutdowns;
+}
+
+}  // namespace avc

@@ -1,0 +1,78 @@
+// Hardware abstraction the application sees. One implementation per target: the Teensy
+// 4.1 board layer (firmware/board/teensy41) and the native one (firmware/native), whose
+// buses are served by virtual chips. Interfaces only: no heap, no RTTI, and no virtual
+// destructors (objects are never deleted through these types).
+#pragma once
+
+#include <stdint.h>
+
+namespace avc {
+namespace hal {
+
+// A bus of 16-bit SPI frames, MSB first. Each frame is one chip-select assertion
+// (CS low, 16 clocks, CS high): the AD7928 converts once per frame and the MCP4922
+// takes one command word per frame. in may be null for write-only devices.
+class SpiBus {
+public:
+    virtual void transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) = 0;
+
+protected:
+    ~SpiBus() = default;
+};
+
+class DigitalOut {
+public:
+    virtual void write(bool high) = 0;
+
+protected:
+    ~DigitalOut() = default;
+};
+
+// A free-running cycle counter (the board's DWT CYCCNT at 600 MHz).
+class Clock {
+public:
+    virtual uint32_t cycles() = 0;
+    virtual uint32_t cycles_per_second() const = 0;
+
+protected:
+    ~Clock() = default;
+};
+
+// Periodic sample interrupt. The handler receives the timer's own period count, so a
+// late or missed interrupt shows up as a gap in the ticks.
+using SampleHandler = void (*)(void* context, uint32_t tick);
+
+class SampleTimer {
+public:
+    virtual bool start(uint32_t rate_hz, SampleHandler handler, void* context) = 0;
+    virtual void stop() = 0;
+
+protected:
+    ~SampleTimer() = default;
+};
+
+// Byte stream to the host (USB serial on the board, a pseudo-terminal natively).
+class ByteLink {
+public:
+    virtual uint32_t write(const uint8_t* data, uint32_t size) = 0;
+    virtual uint32_t read(uint8_t* data, uint32_t capacity) = 0;
+
+protected:
+    ~ByteLink() = default;
+};
+
+// Flat file store (SD card on the board, a directory natively).
+class FileStore {
+public:
+    virtual int32_t open(const char* name, bool for_writing) = 0;  // handle >= 0, or < 0
+    virtual int32_t write(int32_t handle, const uint8_t* data, uint32_t size) = 0;
+    virtual int32_t read(int32_t handle, uint8_t* data, uint32_t capacity) = 0;
+    virtual bool close(int32_t handle) = 0;
+    virtual bool remove(const char* name) = 0;
+
+protected:
+    ~FileStore() = default;
+};
+
+}  // namespace hal
+}  // namespace avc
