@@ -17,7 +17,15 @@ from pathlib import Path
 
 LIBRARY_NAME = "libavc_core.so"
 _MARKER = Path("firmware") / "abi" / "avc_core.h"
-_SOURCE_DIRS = ("firmware/core", "firmware/abi", "firmware/hal", "firmware/drivers", "firmware/app", "firmware/native", "shared/avc")
+_SOURCE_DIRS = (
+    "firmware/core",
+    "firmware/abi",
+    "firmware/hal",
+    "firmware/drivers",
+    "firmware/app",
+    "firmware/native",
+    "shared/avc",
+)
 _SOURCE_SUFFIXES = {".h", ".hpp", ".cpp", ".cmake"}
 
 
