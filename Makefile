@@ -2,7 +2,7 @@
 PYTHON ?= python3
 VENV := .venv
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
-APT_PACKAGES := cmake g++ make git libgtest-dev python3-venv \
+APT_PACKAGES := cmake g++ make git libgtest-dev python3-venv qemu-system-arm \
                 gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
 
 .PHONY: setup system-packages venv demo test test-native test-sanitize arm lint test-python bench clean

@@ -27,3 +27,19 @@ add_custom_command(TARGET core_size_probe.elf POST_BUILD
                    COMMAND arm-none-eabi-size -A core_size_probe.elf
                    COMMAND arm-none-eabi-size -B $<TARGET_FILE:avc_control_m7>
                    VERBATIM)
+
+# Bare-metal image for QEMU's mps2-an500 (Cortex-M7): the full per-sample path with an
+# emulated SPI peer, instruction counts through SysTick under -icount (avc bench m7).
+add_executable(m7_bench.elf qemu/startup.cpp qemu/m7_bench.cpp)
+target_compile_options(m7_bench.elf PRIVATE ${AVC_FIRMWARE_FLAGS})
+target_link_libraries(m7_bench.elf PRIVATE avc_control_m7 m)
+target_link_options(m7_bench.elf PRIVATE -nostartfiles -T ${CMAKE_CURRENT_LIST_DIR}/qemu/mps2_an500.ld
+                    -Wl,--gc-sections)
+set_target_properties(m7_bench.elf PROPERTIES LINK_DEPENDS ${CMAKE_CURRENT_LIST_DIR}/qemu/mps2_an500.ld)
+
+# The part of the Teensy 4.1 board layer that needs no Teensyduino header (register-level
+# LPSPI, DWT clock): compiled here with the board's flags so CI checks it. The Arduino glue
+# (teensy41_main.cpp) needs Teensyduino and is built by PlatformIO only.
+add_library(avc_board_teensy41 STATIC ${AVC_FIRMWARE_DIR}/board/teensy41/lpspi_bus.cpp)
+target_include_directories(avc_board_teensy41 PUBLIC ${AVC_FIRMWARE_INCLUDES} ${AVC_FIRMWARE_DIR}/board/teensy41)
+target_compile_options(avc_board_teensy41 PRIVATE ${AVC_FIRMWARE_FLAGS})

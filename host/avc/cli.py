@@ -37,6 +37,14 @@ def _cmd_bench_core(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_m7(args: argparse.Namespace) -> int:
+    from . import bench_m7
+
+    report = bench_m7.run()
+    print(json.dumps(report, indent=2) if args.json else bench_m7.format_table(report))
+    return 0 if all(c["ok"] for c in report["configs"]) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="avc",
@@ -76,6 +84,15 @@ def build_parser() -> argparse.ArgumentParser:
     core.add_argument("--samples", type=int, default=200_000, help="samples per timed repeat (default 200000)")
     core.add_argument("--json", action="store_true", help="print the report as JSON")
     core.set_defaults(func=_cmd_bench_core)
+    m7 = bench_sub.add_parser(
+        "m7",
+        help="instructions per sample on an emulated Cortex-M7 (QEMU)",
+        description="Build the bare-metal image of the controller, drivers and sample loop, run it in QEMU's "
+        "mps2-an500 with -icount and print instructions per sample of the controller and of the full "
+        "interrupt path, with their share of a 600 MHz budget at 20, 50 and 100 kHz.",
+    )
+    m7.add_argument("--json", action="store_true", help="print the report as JSON")
+    m7.set_defaults(func=_cmd_bench_m7)
     return parser
 
 

@@ -135,6 +135,7 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
         harmonic_[n].dc = 0.0f;
         harmonic_[n].di = 0.0f;
     }
+    update_masks();
     reset_coefficients();
     refresh_all();
     if (was_on) {
@@ -243,18 +244,21 @@ void Controller::clear_harmonic_coefficients(int n) {
     }
 }
 
-bool Controller::sensor_usable(int s) const {
-    if (failed_ & bit(s)) return false;
-    return !(cfg_.algorithm == AVC_ALGO_PROJECTED && s == cfg_.projected_virtual);
-}
+bool Controller::sensor_usable(int s) const { return (usable_mask_ >> s) & 1u; }
 
 bool Controller::has_error_signal() const {
     if (cfg_.algorithm == AVC_ALGO_PROJECTED) return sensor_usable(cfg_.projected_measured);
-    return objective_mask() != 0;
+    return objective_mask_ != 0;
 }
 
-// Sensors whose signals feed the algorithm (failed ones excluded).
-uint32_t Controller::objective_mask() const {
+uint32_t Controller::objective_mask() const { return objective_mask_; }
+
+// Sensors whose signals feed the algorithm, and the usable ones (failed sensors and the
+// projected virtual sensor excluded); cached because the sample path reads them.
+void Controller::update_masks() {
+    const uint32_t all = bit(cfg_.n_sensors) - 1u;
+    usable_mask_ = all & ~failed_;
+    if (cfg_.algorithm == AVC_ALGO_PROJECTED) usable_mask_ &= ~bit(cfg_.projected_virtual);
     uint32_t mask = 0;
     switch (cfg_.algorithm) {
         case AVC_ALGO_SISO:
@@ -271,13 +275,11 @@ uint32_t Controller::objective_mask() const {
         case AVC_ALGO_MIXED:
             for (int g = 0; g < cfg_.mix_group_count; ++g) mask |= cfg_.mix_group_mask[g];
             break;
-        case AVC_ALGO_PROJECTED:
-            mask = 0;  // the guard watches the predicted virtual sensor
-            break;
         default:
+            mask = 0;  // projected: the guard watches the predicted virtual sensor
             break;
     }
-    return mask & ~failed_;
+    objective_mask_ = mask & ~failed_;
 }
 
 void Controller::compute_weights(const Harmonic& h, float* b) const {
@@ -307,6 +309,7 @@ void Controller::compute_weights(const Harmonic& h, float* b) const {
 }
 
 void Controller::refresh_all() {
+    update_masks();
     for (int g = 0; g < cfg_.mix_group_count && cfg_.algorithm == AVC_ALGO_MIXED; ++g) {
         mix_size_[g] = 0;
         const uint32_t members = cfg_.mix_group_mask[g] & ~failed_;

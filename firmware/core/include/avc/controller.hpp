@@ -110,6 +110,7 @@ private:
     uint32_t objective_mask() const;
     bool sensor_usable(int s) const;
     bool has_error_signal() const;
+    void update_masks();
 
     void adapt(const float* e, const float* c, const float* s, float ev);
     void limit_amplitude();
@@ -134,6 +135,8 @@ private:
     uint32_t faults_;
     uint32_t failed_;
     uint32_t saturated_;
+    uint32_t usable_mask_ = 0;
+    uint32_t objective_mask_ = 0;
     uint64_t samples_;
     int32_t multiplications_;
 

@@ -1,0 +1,283 @@
+// Emulated Cortex-M7 benchmark (QEMU mps2-an500, run with -icount shift=0): the same
+// controller, drivers and sample loop the board runs, with an SPI peer that replays
+// AD7928 result frames in place of the chips. Prints one JSON object per line:
+//   calibration: instructions and SysTick ticks of a loop of known length
+//   per config: ticks for N controller steps, for N empty loop iterations (baseline),
+//   for N full sample-interrupt paths, and for the peer's share of those paths.
+// SysTick counts the 25 MHz system clock while -icount shift=0 advances virtual time by
+// 1 ns per instruction, so ticks times (calibrated) 40 is an exact instruction count.
+// Exit code 0 only if every controller ran without faults and no sample was flagged.
+#include <math.h>
+#include <stdint.h>
+
+#include "avc/app/sample_loop.hpp"
+#include "avc/controller.hpp"
+#include "semihost.hpp"
+
+namespace {
+
+constexpr float kFs = 20000.0f;
+constexpr uint32_t kSamples = 4000;
+constexpr uint32_t kWarmup = 1000;
+constexpr int kBufferSamples = 256;
+
+volatile uint32_t* const kSysTickCsr = reinterpret_cast<volatile uint32_t*>(0xE000E010u);
+volatile uint32_t* const kSysTickRvr = reinterpret_cast<volatile uint32_t*>(0xE000E014u);
+volatile uint32_t* const kSysTickCvr = reinterpret_cast<volatile uint32_t*>(0xE000E018u);
+
+void systick_start() {
+    *kSysTickRvr = 0x00FFFFFFu;
+    *kSysTickCvr = 0;
+    *kSysTickCsr = 5u;  // enable, processor clock, no interrupt
+}
+inline uint32_t systick() { return *kSysTickCvr; }
+inline uint32_t ticks_between(uint32_t start, uint32_t end) { return (start - end) & 0x00FFFFFFu; }
+
+// Replays AD7928 result frames (correct channel IDs, codes around the 1.65 V bias).
+class ReplayAdcBus final : public avc::hal::SpiBus {
+public:
+    void fill() {
+        for (int k = 0; k < kBufferSamples; ++k) {
+            for (int ch = 0; ch < 8; ++ch) {
+                const float x = 200.0f * sinf(6.2831853f * 2500.0f * static_cast<float>(k) / kFs +
+                                              0.7f * static_cast<float>(ch));
+                const uint16_t code = static_cast<uint16_t>(2703 + static_cast<int>(x));
+                frames_[k][ch] = static_cast<uint16_t>((ch << 12) | code);
+            }
+        }
+    }
+    void transfer16(uint8_t, const uint16_t*, uint16_t* in, uint32_t frames) override {
+        const uint16_t* src = frames_[position_];
+        position_ = (position_ + 1) & (kBufferSamples - 1);
+        if (in == nullptr) return;
+        for (uint32_t i = 0; i < frames; ++i) in[i] = src[i];
+    }
+
+private:
+    uint16_t frames_[kBufferSamples][8] = {};
+    int position_ = 0;
+};
+
+// Takes DAC words like the data register of a write-only SPI bus.
+class SinkDacBus final : public avc::hal::SpiBus {
+public:
+    void transfer16(uint8_t, const uint16_t* out, uint16_t*, uint32_t frames) override {
+        for (uint32_t i = 0; i < frames; ++i) last_ = out[i];
+    }
+    volatile uint16_t last_ = 0;
+};
+
+class Pin final : public avc::hal::DigitalOut {
+public:
+    void write(bool high) override { level_ = high; }
+    volatile bool level_ = true;
+};
+
+class SysTickClock final : public avc::hal::Clock {
+public:
+    uint32_t cycles() override { return 0u - systick(); }  // SysTick counts down
+    uint32_t cycles_per_second() const override { return 25000000u; }
+};
+
+struct Case {
+    const char* name;
+    int algorithm;
+    int sensors;
+    int actuators;
+    int harmonics;
+};
+
+constexpr Case kCases[] = {
+    {"siso-1", AVC_ALGO_SISO, 1, 1, 1},
+    {"simo-7x4x2", AVC_ALGO_SIMO, 7, 2, 4},
+    {"switched-7", AVC_ALGO_SWITCHED, 7, 1, 1},
+    {"mixed-7", AVC_ALGO_MIXED, 7, 1, 1},
+    {"projected-7", AVC_ALGO_PROJECTED, 7, 1, 1},
+};
+
+constexpr int kTablePoints = 64;
+float g_freqs[kTablePoints];
+float g_re[kTablePoints * AVC_MAX_SENSORS * AVC_MAX_ACTUATORS];
+float g_im[kTablePoints * AVC_MAX_SENSORS * AVC_MAX_ACTUATORS];
+float g_ratio_re[kTablePoints];
+float g_ratio_im[kTablePoints];
+float g_inputs[kBufferSamples][AVC_MAX_SENSORS];
+
+avc::Controller g_controller;
+ReplayAdcBus g_adc_bus;
+SinkDacBus g_dac_bus;
+Pin g_ldac;
+SysTickClock g_clock;
+avc::Ad7928 g_adc;
+avc::Mcp4922 g_dac;
+avc::SampleQueue g_queue;
+avc::SampleLoop g_loop;
+
+void fill_tables(int sensors, int actuators) {
+    for (int i = 0; i < kTablePoints; ++i) {
+        const float f = 500.0f + 4500.0f * static_cast<float>(i) / (kTablePoints - 1);
+        g_freqs[i] = f;
+        g_ratio_re[i] = 0.8f;
+        g_ratio_im[i] = -0.3f;
+        for (int s = 0; s < sensors; ++s) {
+            for (int a = 0; a < actuators; ++a) {
+                const float gain = 0.1f + 0.05f * static_cast<float>(s) + 0.02f * static_cast<float>(a);
+                const float phase = -6.2831853f * f * static_cast<float>(2 + s % 3) / kFs;
+                const int k = (i * sensors + s) * actuators + a;
+                g_re[k] = gain * cosf(phase);
+                g_im[k] = gain * sinf(phase);
+            }
+        }
+    }
+}
+
+avc_config_t make_config(const Case& c) {
+    avc_config_t cfg = avc::default_config();
+    cfg.fs_hz = kFs;
+    cfg.algorithm = c.algorithm;
+    cfg.n_sensors = c.sensors;
+    cfg.n_actuators = c.actuators;
+    cfg.n_harmonics = c.harmonics;
+    const float tones[4] = {1000.0f, 2000.0f, 2500.0f, 3000.0f};
+    for (int n = 0; n < c.harmonics; ++n) cfg.fixed_hz[n] = c.harmonics == 1 ? 2500.0f : tones[n];
+    cfg.weight_mode = c.algorithm == AVC_ALGO_SIMO ? AVC_WEIGHTS_PATH : AVC_WEIGHTS_EQUAL;
+    if (c.algorithm == AVC_ALGO_MIXED) {
+        cfg.mix_group_count = 1;
+        cfg.mix_group_mask[0] = 0x78u;  // MPB1..MPB4
+        cfg.mix_reference[0] = 3;
+    }
+    if (c.algorithm == AVC_ALGO_PROJECTED) {
+        cfg.projected_measured = 6;
+        cfg.projected_virtual = 0;
+    }
+    return cfg;
+}
+
+bool configure(const Case& c) {
+    fill_tables(c.sensors, c.actuators);
+    const avc_table_t path{kTablePoints, g_freqs, g_re, g_im};
+    const avc_table_t ratio{kTablePoints, g_freqs, g_ratio_re, g_ratio_im};
+    const avc_config_t cfg = make_config(c);
+    g_controller.init();
+    if (g_controller.configure(cfg, &path, c.algorithm == AVC_ALGO_PROJECTED ? &ratio : nullptr, nullptr) != AVC_OK) {
+        return false;
+    }
+    g_controller.enable();
+    return true;
+}
+
+__attribute__((noinline)) void empty_step(const float* e, float* u, uint16_t* dac) {
+    __asm volatile("" : : "r"(e), "r"(u), "r"(dac) : "memory");
+}
+
+void print_field(const char* name, uint64_t value, bool last = false) {
+    avc::semihost::write("\"");
+    avc::semihost::write(name);
+    avc::semihost::write("\": ");
+    avc::semihost::write_u64(value);
+    avc::semihost::write(last ? "}\n" : ", ");
+}
+
+uint32_t calibrate() {
+    const uint32_t iterations = 1000000u;  // subs + bne: 2 instructions per iteration
+    const uint32_t t0 = systick();
+    __asm volatile(
+        "mov r0, %0\n"
+        "1: subs r0, #1\n"
+        "bne 1b\n"
+        :
+        : "r"(iterations)
+        : "r0", "cc");
+    const uint32_t ticks = ticks_between(t0, systick());
+    avc::semihost::write("{\"calibration\": 1, ");
+    print_field("instructions", 2ull * iterations);
+    print_field("ticks", ticks, true);
+    return ticks;
+}
+
+}  // namespace
+
+int main() {
+    systick_start();
+    calibrate();
+    g_adc_bus.fill();
+    for (int k = 0; k < kBufferSamples; ++k) {
+        for (int s = 0; s < AVC_MAX_SENSORS; ++s) {
+            const float t = static_cast<float>(k) / kFs;
+            g_inputs[k][s] = 0.05f * sinf(6.2831853f * 2500.0f * t + 0.3f * static_cast<float>(s)) +
+                             0.02f * sinf(6.2831853f * 1000.0f * t);
+        }
+    }
+    int failures = 0;
+    for (const Case& c : kCases) {
+        // Controller alone.
+        if (!configure(c)) {
+            ++failures;
+            continue;
+        }
+        float u[AVC_MAX_ACTUATORS];
+        uint16_t dac[AVC_MAX_ACTUATORS];
+        for (uint32_t k = 0; k < kWarmup; ++k) g_controller.step(g_inputs[k & (kBufferSamples - 1)], u, dac);
+        uint32_t t0 = systick();
+        for (uint32_t k = 0; k < kSamples; ++k) g_controller.step(g_inputs[k & (kBufferSamples - 1)], u, dac);
+        const uint32_t controller_ticks = ticks_between(t0, systick());
+        t0 = systick();
+        for (uint32_t k = 0; k < kSamples; ++k) empty_step(g_inputs[k & (kBufferSamples - 1)], u, dac);
+        const uint32_t baseline_ticks = ticks_between(t0, systick());
+        avc_status_t st;
+        g_controller.status(&st);
+        const bool controller_ok = st.state == AVC_STATE_RUNNING && st.faults == 0;
+
+        // The full interrupt path: ADC frames in, controller, DAC words and LDAC, ring.
+        configure(c);
+        g_adc.init(g_adc_bus, 0, 8, avc::Ad7928Addressing::kExplicit);
+        g_dac.init(g_dac_bus, 0, g_ldac, false);
+        avc::SampleLoopConfig lc;
+        lc.fs_hz = kFs;
+        g_loop.init(lc, g_adc, g_dac, g_controller, g_clock, g_queue);
+        avc::SampleRecord record;
+        uint32_t tick = 0;
+        for (; tick < kWarmup; ++tick) {
+            g_loop.on_sample(tick);
+            g_queue.pop(record);
+        }
+        t0 = systick();
+        for (uint32_t k = 0; k < kSamples; ++k) {
+            g_loop.on_sample(tick++);
+            if ((k & 255u) == 255u) {
+                // The main loop drains the ring in the background; keep it off the clock.
+                const uint32_t paused = systick();
+                while (g_queue.pop(record)) {
+                }
+                t0 -= ticks_between(paused, systick());
+            }
+        }
+        const uint32_t isr_ticks = ticks_between(t0, systick());
+        // The replay peer's own share (the real LPSPI costs a register write and read per frame).
+        uint16_t frames_in[8];
+        const uint16_t frames_out[8] = {};
+        t0 = systick();
+        for (uint32_t k = 0; k < kSamples; ++k) {
+            g_adc_bus.transfer16(0, frames_out, frames_in, 8);
+            g_dac_bus.transfer16(0, frames_out, nullptr, 2);
+        }
+        const uint32_t peer_ticks = ticks_between(t0, systick());
+        g_controller.status(&st);
+        const avc::SampleLoopStatus& ls = g_loop.status();
+        const bool loop_ok = st.state == AVC_STATE_RUNNING && st.faults == 0 && ls.flagged_samples == 0 &&
+                             ls.missed_ticks == 0 && g_queue.dropped() == 0;
+        if (!controller_ok || !loop_ok) ++failures;
+
+        avc::semihost::write("{\"name\": \"");
+        avc::semihost::write(c.name);
+        avc::semihost::write("\", ");
+        print_field("samples", kSamples);
+        print_field("controller_ticks", controller_ticks);
+        print_field("baseline_ticks", baseline_ticks);
+        print_field("isr_ticks", isr_ticks);
+        print_field("peer_ticks", peer_ticks);
+        print_field("multiplications_per_sample", static_cast<uint64_t>(g_controller.multiplications_per_sample()));
+        print_field("ok", controller_ok && loop_ok ? 1u : 0u, true);
+    }
+    return failures == 0 ? 0 : 1;
+}

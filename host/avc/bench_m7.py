@@ -1,0 +1,112 @@
+"""`avc bench m7`: instructions per sample on an emulated Cortex-M7.
+
+Builds the bare-metal image (firmware/arm, Debian's arm-none-eabi toolchain), runs it in
+QEMU's mps2-an500 with ``-icount shift=0`` (one instruction = 1 ns of virtual time) and
+converts the SysTick counts the image prints into instructions, calibrated in the image
+against a loop of known length. Instructions are not cycles: the M7 dual-issues some
+pairs and stalls on others; the board's own DWT cycle count (sample-loop status) is the
+figure for real hardware.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+from .native.builder import NativeBuildError, repo_root
+
+CPU_HZ = 600_000_000
+RATES_HZ = (20000, 50000, 100000)
+
+
+def build_image(root: Path) -> Path:
+    build_dir = root / "build" / "arm"
+    toolchain = root / "firmware" / "arm" / "toolchain.cmake"
+    for tool in ("cmake", "arm-none-eabi-g++"):
+        if shutil.which(tool) is None:
+            raise NativeBuildError(f"{tool} not found: `make setup` installs the ARM toolchain")
+    commands = [
+        ["cmake", "-S", str(root / "firmware" / "arm"), "-B", str(build_dir), f"-DCMAKE_TOOLCHAIN_FILE={toolchain}"],
+        ["cmake", "--build", str(build_dir), "--target", "m7_bench.elf"],
+    ]
+    for command in commands:
+        result = subprocess.run(command, capture_output=True, text=True, check=False)
+        if result.returncode != 0:
+            raise NativeBuildError(f"{' '.join(command)} failed:\n{result.stdout[-2000:]}{result.stderr[-2000:]}")
+    return build_dir / "m7_bench.elf"
+
+
+def run_image(image: Path, timeout_s: float = 120.0) -> list[dict[str, Any]]:
+    qemu = shutil.which("qemu-system-arm")
+    if qemu is None:
+        raise NativeBuildError("qemu-system-arm not found: `make setup` installs it")
+    command = [
+        qemu,
+        "-M",
+        "mps2-an500",
+        "-nographic",
+        "-semihosting-config",
+        "enable=on,target=native",
+        "-icount",
+        "shift=0",
+        "-kernel",
+        str(image),
+    ]
+    result = subprocess.run(
+        command, capture_output=True, text=True, timeout=timeout_s, check=False, stdin=subprocess.DEVNULL
+    )
+    # QEMU writes semihosting output to its stderr.
+    lines = [json.loads(line) for line in (result.stdout + result.stderr).splitlines() if line.startswith("{")]
+    if result.returncode != 0:
+        raise RuntimeError(f"emulated image exited with {result.returncode}: {result.stdout}{result.stderr}")
+    return lines
+
+
+def report(lines: list[dict[str, Any]]) -> dict[str, Any]:
+    calibration = next(line for line in lines if "calibration" in line)
+    per_tick = calibration["instructions"] / calibration["ticks"]
+    configs = []
+    for line in lines:
+        if "name" not in line:
+            continue
+        n = line["samples"]
+        controller = (line["controller_ticks"] - line["baseline_ticks"]) * per_tick / n
+        isr = line["isr_ticks"] * per_tick / n
+        configs.append(
+            {
+                "name": line["name"],
+                "controller_instructions_per_sample": round(controller, 1),
+                "isr_instructions_per_sample": round(isr, 1),
+                "spi_peer_instructions_per_sample": round(line["peer_ticks"] * per_tick / n, 1),
+                "multiplications_per_sample": line["multiplications_per_sample"],
+                "budget_share": {str(fs): round(isr / (CPU_HZ / fs), 4) for fs in RATES_HZ},
+                "ok": bool(line["ok"]),
+            }
+        )
+    return {"cpu_hz": CPU_HZ, "instructions_per_tick": per_tick, "configs": configs}
+
+
+def run() -> dict[str, Any]:
+    root = repo_root()
+    if root is None:
+        raise NativeBuildError("avc bench m7 needs the source checkout (firmware/arm)")
+    return report(run_image(build_image(root)))
+
+
+def format_table(rep: dict[str, Any]) -> str:
+    head = f"{'config':<13}{'controller':>11}{'isr':>8}{'peer':>6}" + "".join(
+        f"{f'@{fs // 1000}k':>8}" for fs in RATES_HZ
+    )
+    lines = ["instructions per sample on the emulated Cortex-M7; share of a 600 MHz budget", head, "-" * len(head)]
+    for c in rep["configs"]:
+        shares = "".join(f"{100 * c['budget_share'][str(fs)]:>7.1f}%" for fs in RATES_HZ)
+        lines.append(
+            f"{c['name']:<13}{c['controller_instructions_per_sample']:>11.0f}"
+            f"{c['isr_instructions_per_sample']:>8.0f}{c['spi_peer_instructions_per_sample']:>6.0f}{shares}"
+        )
+    lines.append("controller: Controller::step alone; isr: SampleLoop::on_sample (8 ADC frames, controller,")
+    lines.append("DAC words + LDAC, ring push), including the replay peer's share shown as peer.")
+    return "\n".join(lines)

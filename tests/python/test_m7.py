@@ -1,0 +1,36 @@
+"""The emulated Cortex-M7 image: the full per-sample path runs and reports counts."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+
+def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "avc.cli", "bench", "m7", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    report = json.loads(result.stdout)
+    # The image calibrates SysTick against a loop of known length: 40 instructions per
+    # 25 MHz tick under -icount shift=0 (1 ns per instruction).
+    assert report["instructions_per_tick"] == 40.0
+    configs = {c["name"]: c for c in report["configs"]}
+    assert set(configs) == {"siso-1", "simo-7x4x2", "switched-7", "mixed-7", "projected-7"}
+    for c in configs.values():
+        assert c["ok"], c["name"]
+        assert 0 < c["controller_instructions_per_sample"] < c["isr_instructions_per_sample"]
+        shares = c["budget_share"]
+        assert set(shares) == {"20000", "50000", "100000"}
+        # Share scales with the rate: the same instructions against a smaller budget.
+        assert abs(shares["100000"] - 5 * shares["20000"]) < 1e-3
+    # More sensors, harmonics and actuators cost more.
+    assert (
+        configs["simo-7x4x2"]["controller_instructions_per_sample"]
+        > configs["siso-1"]["controller_instructions_per_sample"]
+    )
