@@ -786,31 +786,29 @@ void Controller::step(const float* e, float* u, uint16_t* dac) {
     const int nh = cfg_.n_harmonics;
     ++samples_;
 
-    // Inputs: a NaN or Inf sample is a fault; it never reaches the state.
+    // One pass over the inputs: a NaN or Inf sample is a fault and never reaches the
+    // state; a sensor at a rail for longer than stuck_time_s is dropped; dropped
+    // sensors read as zero.
+    const float rail_lo = cfg_.sensor_rail_low_v + cfg_.sensor_lsb_v;
+    const float rail_hi = cfg_.sensor_rail_high_v - cfg_.sensor_lsb_v;
     float x[AVC_MAX_SENSORS];
     bool inputs_finite = true;
     for (int s = 0; s < ns; ++s) {
-        const float v = e[s];
-        const bool ok = finite(v);
-        inputs_finite = inputs_finite && ok;
-        x[s] = ok ? v : 0.0f;
+        float v = e[s];
+        if (!finite(v)) {
+            inputs_finite = false;
+            v = 0.0f;
+        }
+        if (usable_mask_ & bit(s)) {
+            if (v <= rail_lo || v >= rail_hi) {
+                if (++stuck_count_[s] >= stuck_samples_) fail_sensor(s);
+            } else {
+                stuck_count_[s] = 0;
+            }
+        }
+        x[s] = (failed_ & bit(s)) ? 0.0f : v;
     }
     if (!inputs_finite) begin_fade(AVC_FAULT_NOT_FINITE_INPUT);
-
-    // Stuck at a rail for longer than stuck_time_s: drop the sensor.
-    const float rail_lo = cfg_.sensor_rail_low_v + cfg_.sensor_lsb_v;
-    const float rail_hi = cfg_.sensor_rail_high_v - cfg_.sensor_lsb_v;
-    for (int s = 0; s < ns; ++s) {
-        if (!sensor_usable(s)) continue;
-        if (x[s] <= rail_lo || x[s] >= rail_hi) {
-            if (++stuck_count_[s] >= stuck_samples_) fail_sensor(s);
-        } else {
-            stuck_count_[s] = 0;
-        }
-    }
-    for (int s = 0; s < ns; ++s) {
-        if (failed_ & bit(s)) x[s] = 0.0f;
-    }
 
     float c[AVC_MAX_HARMONICS];
     float sn[AVC_MAX_HARMONICS];
