@@ -3,12 +3,12 @@
 // natively. Code runs from ITCM and data sits in DTCM by Teensyduino's default, which is
 // where the sample path and the controller state must be.
 #include <Arduino.h>
-#include <IntervalTimer.h>
 #include <SPI.h>
 
 #include "avc/app/sample_loop.hpp"
 #include "board_config.h"
 #include "lpspi_bus.hpp"
+#include "teensy41_hal.hpp"
 
 namespace {
 
@@ -18,34 +18,16 @@ public:
     void write(bool high) override { digitalWriteFast(Pin, high ? HIGH : LOW); }
 };
 
-IntervalTimer sample_timer;
 avc::board::LpspiBus adc_bus;
 avc::board::LpspiBus dac_bus;
 avc::board::DwtClock cycle_clock;
+avc::board::PitSampleTimer sample_timer(cycle_clock, avc::board::kSampleTimerPriority);
 FastPin<avc::board::kDacLdacPin> ldac;
 avc::Ad7928 adc;
 avc::Mcp4922 dac;
 avc::Controller controller;
 avc::SampleQueue queue;
 avc::SampleLoop sample_loop;
-
-uint32_t period_cycles = 0;
-uint32_t next_due = 0;
-uint32_t tick = 0;
-
-// Ticks come from elapsed cycles, so an interrupt that was never serviced shows up as
-// a gap in the tick sequence (the PIT does not queue missed periods).
-void on_sample_timer() {
-    const uint32_t now = cycle_clock.cycles();
-    uint32_t periods = 1;
-    if (tick != 0 || next_due != 0) {
-        const int32_t late = static_cast<int32_t>(now - next_due);
-        if (late > static_cast<int32_t>(period_cycles / 2)) periods += static_cast<uint32_t>(late) / period_cycles;
-    }
-    tick += periods;
-    next_due += periods * period_cycles;
-    sample_loop.on_sample(tick);
-}
 
 uint32_t prescale_bits(IMXRT_LPSPI_t& port) { return port.TCR & LPSPI_TCR_PRESCALE(7); }
 
@@ -75,10 +57,7 @@ void setup() {
     cfg.fs_hz = static_cast<float>(kSampleRateHz);
     cfg.adc_channels = kAdcChannels;
     sample_loop.init(cfg, adc, dac, controller, cycle_clock, queue);
-    period_cycles = F_CPU_ACTUAL / kSampleRateHz;
-    next_due = cycle_clock.cycles() + period_cycles;
-    sample_timer.priority(kSampleTimerPriority);
-    sample_timer.begin(on_sample_timer, 1.0e6f / static_cast<float>(kSampleRateHz));
+    sample_timer.start(kSampleRateHz, avc::SampleLoop::handler, &sample_loop);
 }
 
 void loop() {

@@ -1,0 +1,102 @@
+#include "teensy41_hal.hpp"
+
+#include <Arduino.h>
+
+namespace avc {
+namespace board {
+
+PitSampleTimer* PitSampleTimer::active_ = nullptr;
+
+bool PitSampleTimer::start(uint32_t rate_hz, hal::SampleHandler handler, void* context) {
+    if (rate_hz == 0 || handler == nullptr) return false;
+    handler_ = handler;
+    context_ = context;
+    period_cycles_ = F_CPU_ACTUAL / rate_hz;
+    tick_ = 0;
+    next_due_ = clock_->cycles() + period_cycles_;
+    active_ = this;
+    timer_.priority(priority_);
+    return timer_.begin(trampoline, 1.0e6f / static_cast<float>(rate_hz));
+}
+
+void PitSampleTimer::stop() {
+    timer_.end();
+    active_ = nullptr;
+}
+
+void PitSampleTimer::trampoline() {
+    if (active_ != nullptr) active_->fire();
+}
+
+void PitSampleTimer::fire() {
+    // The PIT does not queue missed periods; the elapsed cycles do not lie.
+    const int32_t late = static_cast<int32_t>(clock_->cycles() - next_due_);
+    uint32_t periods = 1;
+    if (late > static_cast<int32_t>(period_cycles_ / 2)) periods += static_cast<uint32_t>(late) / period_cycles_;
+    tick_ += periods;
+    next_due_ += periods * period_cycles_;
+    handler_(context_, tick_);
+}
+
+uint32_t UsbSerialLink::write(const uint8_t* data, uint32_t size) {
+    const int room = Serial.availableForWrite();
+    const uint32_t n = room > 0 ? (static_cast<uint32_t>(room) < size ? static_cast<uint32_t>(room) : size) : 0u;
+    return n > 0 ? static_cast<uint32_t>(Serial.write(data, n)) : 0u;
+}
+
+uint32_t UsbSerialLink::read(uint8_t* data, uint32_t capacity) {
+    const int available = Serial.available();
+    if (available <= 0) return 0;
+    const uint32_t n = static_cast<uint32_t>(available) < capacity ? static_cast<uint32_t>(available) : capacity;
+    return static_cast<uint32_t>(Serial.readBytes(reinterpret_cast<char*>(data), n));
+}
+
+bool SdFileStore::begin() {
+    ready_ = sd_.begin(SdioConfig(FIFO_SDIO));
+    return ready_;
+}
+
+FsFile* SdFileStore::file(int32_t handle) {
+    if (!ready_ || handle < 0 || handle >= kMaxOpen || !files_[handle].isOpen()) return nullptr;
+    return &files_[handle];
+}
+
+int32_t SdFileStore::open(const char* name, bool for_writing) {
+    if (!ready_) return -1;
+    for (int32_t h = 0; h < kMaxOpen; ++h) {
+        if (files_[h].isOpen()) continue;
+        const oflag_t flags = for_writing ? (O_RDWR | O_CREAT | O_TRUNC) : O_RDONLY;
+        return files_[h].open(name, flags) ? h : -1;
+    }
+    return -1;
+}
+
+int32_t SdFileStore::write(int32_t handle, const uint8_t* data, uint32_t size) {
+    FsFile* f = file(handle);
+    return f != nullptr ? static_cast<int32_t>(f->write(data, size)) : -1;
+}
+
+int32_t SdFileStore::read(int32_t handle, uint8_t* data, uint32_t capacity) {
+    FsFile* f = file(handle);
+    return f != nullptr ? static_cast<int32_t>(f->read(data, capacity)) : -1;
+}
+
+bool SdFileStore::close(int32_t handle) {
+    FsFile* f = file(handle);
+    return f != nullptr && f->close();
+}
+
+bool SdFileStore::remove(const char* name) { return ready_ && sd_.remove(name); }
+
+bool SdFileStore::busy(int32_t handle) {
+    FsFile* f = file(handle);
+    return f == nullptr || f->isBusy();
+}
+
+bool SdFileStore::preallocate(int32_t handle, uint64_t bytes) {
+    FsFile* f = file(handle);
+    return f != nullptr && f->preAllocate(bytes);
+}
+
+}  // namespace board
+}  // namespace avc

@@ -1,0 +1,64 @@
+// Teensyduino-backed implementations of the HAL: the sample timer (PIT through
+// IntervalTimer, ticks counted from the DWT so a missed period shows as a gap), the USB
+// serial link and the SD card file store (SdFat on the built-in SDIO slot).
+// Needs Teensyduino: built by PlatformIO's teensy41 env only.
+#pragma once
+
+#include <IntervalTimer.h>
+#include <SdFat.h>
+
+#include "avc/hal/hal.hpp"
+#include "lpspi_bus.hpp"
+
+namespace avc {
+namespace board {
+
+class PitSampleTimer final : public hal::SampleTimer {
+public:
+    PitSampleTimer(DwtClock& clock, uint8_t priority) : clock_(&clock), priority_(priority) {}
+    bool start(uint32_t rate_hz, hal::SampleHandler handler, void* context) override;
+    void stop() override;
+
+private:
+    static void trampoline();
+    void fire();
+    static PitSampleTimer* active_;
+    IntervalTimer timer_;
+    DwtClock* clock_;
+    uint8_t priority_;
+    hal::SampleHandler handler_ = nullptr;
+    void* context_ = nullptr;
+    uint32_t period_cycles_ = 0;
+    uint32_t next_due_ = 0;
+    uint32_t tick_ = 0;
+};
+
+// Never blocks: writes what the USB buffer takes now and reports how much that was.
+class UsbSerialLink final : public hal::ByteLink {
+public:
+    uint32_t write(const uint8_t* data, uint32_t size) override;
+    uint32_t read(uint8_t* data, uint32_t capacity) override;
+};
+
+class SdFileStore final : public hal::FileStore {
+public:
+    static constexpr int kMaxOpen = 4;
+    bool begin();  // SDIO, FIFO mode
+    int32_t open(const char* name, bool for_writing) override;
+    int32_t write(int32_t handle, const uint8_t* data, uint32_t size) override;
+    int32_t read(int32_t handle, uint8_t* data, uint32_t capacity) override;
+    bool close(int32_t handle) override;
+    bool remove(const char* name) override;
+    // The card is free for a whole-sector write (SdFat's busy check).
+    bool busy(int32_t handle);
+    bool preallocate(int32_t handle, uint64_t bytes);
+
+private:
+    FsFile* file(int32_t handle);
+    SdFs sd_;
+    FsFile files_[kMaxOpen];
+    bool ready_ = false;
+};
+
+}  // namespace board
+}  // namespace avc
