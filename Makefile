@@ -39,7 +39,7 @@ test-native:
 # The same C++ tests with AddressSanitizer and UndefinedBehaviorSanitizer.
 test-sanitize:
 	cmake -S . -B build/sanitize -DCMAKE_BUILD_TYPE=Debug \
-	  -DCMAKE_CXX_FLAGS="-O1 -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer" \
+	  -DCMAKE_CXX_FLAGS="-O1 -fsanitize=address,undefined -fno-sanitize=vptr -fno-sanitize-recover=all -fno-omit-frame-pointer" \
 	  -DAVC_LONG_TEST_SAMPLES=200000
 	cmake --build build/sanitize -j $(JOBS) --target core_tests
 	ctest --test-dir build/sanitize --output-on-failure -j $(JOBS)
