@@ -10,14 +10,6 @@ namespace {
 
 using namespace avc_test;
 
-constexpr double kFs = 20000.0;
-
-std::unique_ptr<avc::Controller> make_controller() {
-    auto c = std::make_unique<avc::Controller>();
-    c->init();
-    return c;
-}
-
 avc_config_t base_config(int ns, int na) {
     avc_config_t cfg = avc::default_config();
     cfg.fs_hz = static_cast<float>(kFs);

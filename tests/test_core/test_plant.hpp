@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <complex>
+#include <memory>
 #include <random>
 #include <vector>
 
@@ -16,6 +17,14 @@ namespace avc_test {
 
 using cd = std::complex<double>;
 constexpr double kTwoPi = 6.283185307179586476925;
+constexpr double kFs = 20000.0;
+
+// Controllers are large (tables in the instance): keep them off the stack.
+inline std::unique_ptr<avc::Controller> make_controller() {
+    auto c = std::make_unique<avc::Controller>();
+    c->init();
+    return c;
+}
 
 struct Tone {
     double f_hz;

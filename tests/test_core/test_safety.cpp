@@ -12,14 +12,6 @@ namespace {
 
 using namespace avc_test;
 
-constexpr double kFs = 20000.0;
-
-std::unique_ptr<avc::Controller> fresh() {
-    auto c = std::make_unique<avc::Controller>();
-    c->init();
-    return c;
-}
-
 struct Bench {
     FirPlant plant;
     std::vector<Tone> tones;
@@ -48,7 +40,7 @@ TEST(Limits, OutputStaysInsideTheLimitsAndCoefficientsDoNotWindUp) {
     b.cfg.v_dc = 60.0f;
     b.cfg.v_min = 10.0f;
     b.cfg.v_max = 100.0f;
-    auto c = fresh();
+    auto c = make_controller();
     const avc_table_t view = b.table.view();
     ASSERT_EQ(c->configure(b.cfg, &view, nullptr, nullptr), AVC_OK);
     c->enable();
@@ -118,8 +110,8 @@ const BadCase kBadCases[] = {
 TEST(Config, BadConfigurationsAreRejectedAndTheRunningOneStays) {
     for (const BadCase& bad : kBadCases) {
         Bench b = bench(1);
-        auto c = fresh();
-        auto twin = fresh();
+        auto c = make_controller();
+        auto twin = make_controller();
         const avc_table_t view = b.table.view();
         ASSERT_EQ(c->configure(b.cfg, &view, nullptr, nullptr), AVC_OK);
         ASSERT_EQ(twin->configure(b.cfg, &view, nullptr, nullptr), AVC_OK);
@@ -148,7 +140,7 @@ TEST(Config, BadConfigurationsAreRejectedAndTheRunningOneStays) {
 TEST(Config, ErrorNamesTheIndexInATable) {
     Bench b = bench(1);
     b.table.freqs[7] = b.table.freqs[6] - 1.0f;
-    auto c = fresh();
+    auto c = make_controller();
     const avc_table_t view = b.table.view();
     avc_error_t err{};
     EXPECT_EQ(c->configure(b.cfg, &view, nullptr, &err), AVC_ERR_TABLE_ORDER);
@@ -158,7 +150,7 @@ TEST(Config, ErrorNamesTheIndexInATable) {
 
 void expect_fades_on_bad_input(float bad_value) {
     Bench b = bench(1);
-    auto c = fresh();
+    auto c = make_controller();
     const avc_table_t view = b.table.view();
     ASSERT_EQ(c->configure(b.cfg, &view, nullptr, nullptr), AVC_OK);
     c->enable();
@@ -200,7 +192,7 @@ TEST(Faults, StuckSensorIsDroppedAndTheOthersReachTheirOptimum) {
     cfg.algorithm = AVC_ALGO_SIMO;
     cfg.fixed_hz[0] = 2500.0f;
     cfg.tau_s = 0.05f;
-    auto c = fresh();
+    auto c = make_controller();
     const avc_table_t view = table.view();
     ASSERT_EQ(c->configure(cfg, &view, nullptr, nullptr), AVC_OK);
     c->enable();
@@ -231,7 +223,7 @@ TEST(Faults, LosingTheOnlySensorFadesOut) {
     Bench b = bench(1);
     b.cfg.sensor_rail_low_v = -1.65f;
     b.cfg.sensor_rail_high_v = 0.85f;
-    auto c = fresh();
+    auto c = make_controller();
     const avc_table_t view = b.table.view();
     ASSERT_EQ(c->configure(b.cfg, &view, nullptr, nullptr), AVC_OK);
     c->enable();
@@ -256,7 +248,7 @@ TEST(Reference, HarmonicAboveNyquistMarginIsSwitchedOff) {
     cfg.teeth = 30.0f;
     cfg.n_harmonics = 3;
     cfg.initial_rpm = 6000.0f;  // 3000, 6000, 9000 Hz: the third is above 9000 = 0.45 fs
-    auto c = fresh();
+    auto c = make_controller();
     const avc_table_t view = table.view();
     ASSERT_EQ(c->configure(cfg, &view, nullptr, nullptr), AVC_OK);
     avc_status_t st;
@@ -284,7 +276,7 @@ TEST(Counts, MultiplicationsFollowTheLoopStructure) {
         }
     }
     const avc_table_t view = t.view();
-    auto c = fresh();
+    auto c = make_controller();
     b.cfg.algorithm = AVC_ALGO_SIMO;
     ASSERT_EQ(c->configure(b.cfg, &view, nullptr, nullptr), AVC_OK);
     EXPECT_EQ(c->multiplications_per_sample(), 4 * 2 * (2 * 7 + 6));
