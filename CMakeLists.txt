@@ -44,6 +44,13 @@ target_compile_options(avc_core PRIVATE ${AVC_FIRMWARE_FLAGS})
 target_compile_definitions(avc_core PRIVATE AVC_BUILD_ID="${AVC_BUILD_ID}")
 set_target_properties(avc_core PROPERTIES CXX_VISIBILITY_PRESET default)
 
+# The simulator's closed-loop kernel: plant, sensor chain, virtual chips and the
+# firmware sample loop in one compiled loop (sim/kernel).
+add_library(avc_sim SHARED sim/kernel/sim_kernel.cpp)
+target_include_directories(avc_sim PUBLIC sim/kernel)
+target_link_libraries(avc_sim PRIVATE avc_control)
+target_compile_options(avc_sim PRIVATE -O3 -fopenmp-simd -Wall -Wextra -Werror -fno-exceptions -fno-rtti)
+
 if(AVC_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)

@@ -27,10 +27,12 @@ class BuildPyWithNativeCore(build_py):
         target = Path(self.build_lib) / "avc" / "native"
         (target / "include").mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory() as tmp:
-            library = native_build.build_library(ROOT, Path(tmp))
-            shutil.copy2(library, target / native_build.LIBRARY_NAME)
+            built = native_build.build_library(ROOT, Path(tmp))
+            for name in (native_build.LIBRARY_NAME, native_build.SIM_LIBRARY_NAME):
+                shutil.copy2(built / name, target / name)
         shutil.copy2(ROOT / "shared" / "avc" / "config.h", target / "include" / "config.h")
         shutil.copy2(ROOT / "firmware" / "abi" / "avc_core.h", target / "include" / "avc_core.h")
+        shutil.copy2(ROOT / "sim" / "kernel" / "avc_sim.h", target / "include" / "avc_sim.h")
 
 
 setup(cmdclass={"build_py": BuildPyWithNativeCore})

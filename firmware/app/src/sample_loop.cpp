@@ -15,7 +15,7 @@ void SampleLoop::init(const SampleLoopConfig& cfg, Ad7928& adc, Mcp4922& dac, Co
     status_ = SampleLoopStatus{};
     for (int s = 0; s < AVC_MAX_SENSORS; ++s) bias_[s] = cfg.bias_v;
     bias_alpha_ = 1.0f - expf(-1.0f / (cfg.bias_time_s * cfg.fs_hz));
-    volts_per_code_ = cfg.adc_vref_v / 4095.0f;
+    volts_per_code_ = cfg.adc_vref_v / 4096.0f;  // AD7928: 1 LSB = REFIN / 4096
     budget_cycles_ = static_cast<uint32_t>(static_cast<float>(clock.cycles_per_second()) / cfg.fs_hz);
     started_ = false;
     output_shut_ = true;
@@ -49,7 +49,7 @@ void SampleLoop::on_sample(uint32_t tick) {
             e[s] = code == 0u ? cc.sensor_rail_low_v : cc.sensor_rail_high_v;
             continue;
         }
-        const float v = static_cast<float>(code) * volts_per_code_;
+        const float v = (static_cast<float>(code) + 0.5f) * volts_per_code_;  // mid-code
         bias_[s] += bias_alpha_ * (v - bias_[s]);
         e[s] = v - bias_[s];
     }
@@ -59,7 +59,8 @@ void SampleLoop::on_sample(uint32_t tick) {
         controller_->step(e, nullptr, codes);
         const int32_t state = controller_->state();
         record.controller_state = static_cast<uint8_t>(state);
-        if (state == AVC_STATE_FAULTED || state == AVC_STATE_IDLE) {
+        // Idle and arming hold V_DC (the core's output then); only a fault shuts down.
+        if (state == AVC_STATE_FAULTED) {
             if (!output_shut_) {
                 dac_->shutdown();
                 output_shut_ = true;

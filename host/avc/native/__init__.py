@@ -13,7 +13,7 @@ from typing import Any
 
 import cffi
 
-from .builder import NativeBuildError, header_paths, library_path
+from .builder import SIM_LIBRARY_NAME, NativeBuildError, header_paths, library_path
 
 __all__ = ["NativeBuildError", "constants", "ffi", "lib"]
 
@@ -38,20 +38,29 @@ def _load() -> Any:
     return ffi.dlopen(str(library_path()))
 
 
+@lru_cache(maxsize=1)
+def _load_sim() -> Any:
+    return ffi.dlopen(str(library_path(SIM_LIBRARY_NAME)))
+
+
 class _LazyLib:
-    """Loads (and if needed builds) the library on first use, not at import."""
+    """Loads (and if needed builds) a library on first use, not at import."""
+
+    def __init__(self, loader: Any) -> None:
+        self._loader = loader
 
     def __getattr__(self, name: str) -> Any:
-        return getattr(_load(), name)
+        return getattr(self._loader(), name)
 
 
-lib: Any = _LazyLib()
+lib: Any = _LazyLib(_load)
+sim_lib: Any = _LazyLib(_load_sim)
 
 
 @lru_cache(maxsize=1)
 def constants() -> dict[str, int]:
     """Every AVC_* integer constant of the shared header, by name."""
-    config_header, _ = header_paths()
+    config_header = header_paths()[0]
     text = _declarations(config_header)
     names = re.findall(r"#define\s+(AVC_[A-Z0-9_]+)\s", text)
     return {name: int(getattr(_load(), name)) for name in names}

@@ -16,6 +16,8 @@ import subprocess
 from pathlib import Path
 
 LIBRARY_NAME = "libavc_core.so"
+SIM_LIBRARY_NAME = "libavc_sim.so"
+TARGETS = ("avc_core", "avc_sim")
 _MARKER = Path("firmware") / "abi" / "avc_core.h"
 _SOURCE_DIRS = (
     "firmware/core",
@@ -25,6 +27,7 @@ _SOURCE_DIRS = (
     "firmware/app",
     "firmware/native",
     "shared/avc",
+    "sim/kernel",
 )
 _SOURCE_SUFFIXES = {".h", ".hpp", ".cpp", ".cmake"}
 
@@ -56,13 +59,13 @@ def fingerprint(root: Path) -> str:
     return digest.hexdigest()
 
 
-def header_paths() -> tuple[Path, Path]:
-    """(shared config header, ABI header) from the checkout or the installed package."""
+def header_paths() -> tuple[Path, Path, Path]:
+    """(shared config header, core ABI header, simulator ABI header), checkout or package."""
     root = repo_root()
     if root is not None:
-        return root / "shared" / "avc" / "config.h", root / _MARKER
+        return root / "shared" / "avc" / "config.h", root / _MARKER, root / "sim" / "kernel" / "avc_sim.h"
     here = Path(__file__).parent / "include"
-    return here / "config.h", here / "avc_core.h"
+    return here / "config.h", here / "avc_core.h", here / "avc_sim.h"
 
 
 def build_library(root: Path, build_dir: Path) -> Path:
@@ -72,31 +75,31 @@ def build_library(root: Path, build_dir: Path) -> Path:
         raise NativeBuildError("cmake not found: install cmake and a C++17 compiler (make setup does)")
     commands = [
         [cmake, "-S", str(root), "-B", str(build_dir), "-DAVC_BUILD_TESTS=OFF", "-DCMAKE_BUILD_TYPE=Release"],
-        [cmake, "--build", str(build_dir), "--target", "avc_core", "-j", str(os.cpu_count() or 2)],
+        [cmake, "--build", str(build_dir), "--target", *TARGETS, "-j", str(os.cpu_count() or 2)],
     ]
     for command in commands:
         result = subprocess.run(command, capture_output=True, text=True, check=False)
         if result.returncode != 0:
             tail = "\n".join((result.stdout + result.stderr).splitlines()[-30:])
             raise NativeBuildError(f"building the native core failed: {' '.join(command)}\n{tail}")
-    return build_dir / LIBRARY_NAME
+    return build_dir
 
 
-def library_path() -> Path:
+def library_path(name: str = LIBRARY_NAME) -> Path:
     """Path of an up-to-date native library, building it first if needed."""
-    override = os.environ.get("AVC_CORE_LIB")
+    override = os.environ.get("AVC_CORE_LIB" if name == LIBRARY_NAME else "AVC_SIM_LIB")
     if override:
         return Path(override)
     root = repo_root()
     if root is None:
-        packaged = Path(__file__).parent / LIBRARY_NAME
+        packaged = Path(__file__).parent / name
         if not packaged.is_file():
             raise NativeBuildError(f"{packaged} is missing: reinstall the avc package")
         return packaged
     build_dir = root / "build" / "python-native"
     build_dir.mkdir(parents=True, exist_ok=True)
-    library = build_dir / LIBRARY_NAME
-    stamp = build_dir / "avc_core.fingerprint"
+    library = build_dir / name
+    stamp = build_dir / "avc_native.fingerprint"
     # Several processes (pytest workers, a CLI beside a notebook) may import at once.
     with open(build_dir / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)

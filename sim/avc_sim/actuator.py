@@ -1,0 +1,52 @@
+"""Piezo inertial-mass actuator (IMA) and its joint to the housing (TOOLS.md section 3).
+
+    m_a xa'' + c_p (xa' - xb') + k_p (xa - xb) = F_p,                F_p = Ke V
+    m_b xb'' + c_j (xb' - xg') + k_j (xb - xg) = -F_p + c_p (xa' - xb') + k_p (xa - xb)
+
+Sign convention: positive displacements and forces point away from the housing surface;
+the force the actuator puts on the housing is F_a = c_j (xb' - xg') + k_j (xb - xg).
+Masses: the study gives only the total (59.6 g); the split below is an assumption.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ImaParams:
+    moving_mass_kg: float = 0.040
+    base_mass_kg: float = 0.0196
+    stack_stiffness_n_per_m: float = 1.8e8
+    stack_damping_ns_per_m: float = 170.0  # about 3 % of critical for the stack mode
+    force_constant_n_per_v: float = 5.0
+
+
+@dataclass(frozen=True)
+class Joint:
+    stiffness_n_per_m: float
+    damping_ns_per_m: float
+
+
+# Thesis table 5.1.
+JOINTS = {"clutch": Joint(3e7, 500.0), "transverse": Joint(3e10, 750.0)}
+
+
+def rigid_base_force(
+    freqs_hz: np.ndarray, ima: ImaParams = ImaParams(), joint: Joint = JOINTS["transverse"]
+) -> np.ndarray:
+    """Force on a rigid base per actuator volt (N/V): the actuator's own 2-DOF response."""
+    ima = ima or ImaParams()
+    joint = joint or JOINTS["transverse"]
+    w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)
+    out = np.empty(w.size, dtype=complex)
+    for i, wi in enumerate(w):
+        zp = ima.stack_stiffness_n_per_m + 1j * wi * ima.stack_damping_ns_per_m
+        zj = joint.stiffness_n_per_m + 1j * wi * joint.damping_ns_per_m
+        m = np.array([[-(wi**2) * ima.moving_mass_kg + zp, -zp], [-zp, -(wi**2) * ima.base_mass_kg + zp + zj]])
+        rhs = ima.force_constant_n_per_v * np.array([1.0, -1.0])
+        xa, xb = np.linalg.solve(m, rhs)
+        out[i] = zj * xb  # xg = 0
+    return out

@@ -1,0 +1,165 @@
+"""Primary excitation: gear-mesh forces at the bearing points, rig tones, broadband
+noise, and the rpm profiles that drive them.
+
+The mesh of gear g at input speed n (rpm) has GMF = n / 60 x pinion teeth; harmonic h
+has force amplitude F_ref (T / T_ref)^0.8 (n / n_ref)^0.5 / h at each bearing, times
+the gear's bearing share (model file) and a fixed, seeded phase per bearing. The final
+drive meshes at the output shaft's speed times its pinion teeth. Because the primary path
+depends on which bearings carry the mesh force, it changes with gear and load; the
+secondary path (actuator to sensors) does not.
+
+Tonal parts are summed as quasi-stationary phasors: y(t) = Re(sum_h A_h(t) P_h(w_h(t))
+e^{j theta_h(t)}) with the exact phase theta_h = 2 pi h z (shaft revolutions), where P_h
+is the coupled plant's continuous response to the bearing-force pattern (exact for
+steady tones; for run-ups valid while the GMF moves slowly against the modal decay).
+Broadband noise is white force at every bearing, synthesised per block in the frequency
+domain through the same response.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .model import ModalModel
+from .plant import ContinuousModal
+
+
+@dataclass(frozen=True)
+class RpmProfile:
+    """Piecewise-linear input speed; equal times make a step."""
+
+    times_s: tuple[float, ...]
+    rpm: tuple[float, ...]
+
+    @staticmethod
+    def steady(rpm: float) -> RpmProfile:
+        return RpmProfile((0.0, 1e9), (rpm, rpm))
+
+    @staticmethod
+    def study_runup(top_rpm: float = 5000.0) -> RpmProfile:
+        """10 s to set the torque, 60 s ramp to top, 5 s hold, 15 s ramp down (90 s)."""
+        return RpmProfile((0.0, 10.0, 70.0, 75.0, 90.0), (0.0, 0.0, top_rpm, top_rpm, 0.0))
+
+    @staticmethod
+    def step(before: float, after: float, at_s: float) -> RpmProfile:
+        return RpmProfile((0.0, at_s, at_s, 1e9), (before, before, after, after))
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        times = np.asarray(self.times_s, dtype=float)
+        rpm = np.asarray(self.rpm, dtype=float)
+        # np.interp with repeated times takes the later value at the step: a clean jump.
+        return np.interp(t, times, rpm)
+
+    def revolutions(self, t: np.ndarray) -> np.ndarray:
+        """Input-shaft revolutions at each t (trapezoidal, exact for piecewise-linear rpm)."""
+        rps = self.at(t) / 60.0
+        dt = np.diff(t, prepend=t[0])
+        return np.cumsum(0.5 * (rps + np.concatenate([[rps[0]], rps[:-1]])) * dt)
+
+
+@dataclass(frozen=True)
+class GearMesh:
+    gear: int = 3
+    torque_nm: float = 100.0
+    harmonics: tuple[int, ...] = (1, 2, 3)
+    final_drive_harmonics: tuple[int, ...] = (1, 2)
+    force_ref_n: float = 4.0
+    torque_ref_nm: float = 100.0
+    rpm_ref: float = 3000.0
+    final_drive_share: float = 0.5
+
+
+@dataclass(frozen=True)
+class Tones:
+    """Fixed-frequency excitation for rigs (the study's case: 1958, 2500, 2936, 4056 Hz)."""
+
+    freqs_hz: tuple[float, ...] = (1958.0, 2500.0, 2936.0, 4056.0)
+    force_n: tuple[float, ...] = (3.0, 3.0, 3.0, 3.0)
+    gear: int = 3  # which gear's bearing pattern carries the tones
+
+
+@dataclass(frozen=True)
+class Broadband:
+    force_n_rms: float = 0.02  # per bearing, white up to Nyquist
+
+
+@dataclass
+class Excitation:
+    mesh: GearMesh | None = None
+    rpm: RpmProfile = field(default_factory=lambda: RpmProfile.steady(0.0))
+    tones: Tones | None = None
+    broadband: Broadband | None = field(default_factory=Broadband)
+    seed: int = 1
+
+
+def _bearing_phases(model: ModalModel, seed: int, count: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(0, 2 * np.pi, (count, len(model.bearings)))
+
+
+def primary_displacement(
+    model: ModalModel, response: ContinuousModal, exc: Excitation, fs_hz: float, n: int, grid_step_hz: float = 0.25
+) -> np.ndarray:
+    """Displacement (m) at the plant's outputs, (n, n_outputs), from the bearing forces.
+
+    response must map the bearing forces (in model order) to the outputs."""
+    t = np.arange(n) / fs_hz
+    n_out = response.c.shape[0]
+    y = np.zeros((n, n_out))
+    load = model.gears.bearing_load
+    if exc.mesh is not None:
+        mesh = exc.mesh
+        rpm = exc.rpm.at(t)
+        rev = exc.rpm.revolutions(t)
+        z = model.gears.pinion_teeth[mesh.gear - 1]
+        ratio = z / model.gears.wheel_teeth[mesh.gear - 1]
+        z_fd = model.gears.final_pinion_teeth
+        orders: list[tuple[int, float, float]] = [(h, float(z * h), 1.0) for h in mesh.harmonics]
+        orders += [(h, z_fd * ratio * h, mesh.final_drive_share) for h in mesh.final_drive_harmonics]
+        phases = _bearing_phases(model, exc.seed, len(orders))
+        grid = np.arange(0.0, 0.5 * fs_hz + grid_step_hz, grid_step_hz)
+        h_grid = response.frf(grid)  # (G, out, bearings)
+        scale = (mesh.torque_nm / mesh.torque_ref_nm) ** 0.8
+        for i, (h, teeth_per_rev, share) in enumerate(orders):
+            pattern = load[mesh.gear - 1] * np.exp(1j * phases[i])
+            p = h_grid @ pattern  # (G, out)
+            f = rpm / 60.0 * teeth_per_rev
+            amp: np.ndarray = mesh.force_ref_n * share * scale * np.sqrt(np.maximum(rpm, 0.0) / mesh.rpm_ref) / h
+            amp = np.where(f < 0.5 * fs_hz, amp, 0.0)
+            theta = 2 * np.pi * teeth_per_rev * rev
+            carrier = amp * np.exp(1j * theta)
+            for o in range(n_out):
+                pr = np.interp(f, grid, p[:, o].real)
+                pi = np.interp(f, grid, p[:, o].imag)
+                y[:, o] += np.real((pr + 1j * pi) * carrier)
+    if exc.tones is not None:
+        tones = exc.tones
+        phases = _bearing_phases(model, exc.seed + 1, len(tones.freqs_hz))
+        h_tones = response.frf(np.asarray(tones.freqs_hz))
+        for i, (f_tone, force) in enumerate(zip(tones.freqs_hz, tones.force_n, strict=True)):
+            pattern = load[tones.gear - 1] * np.exp(1j * phases[i])
+            y += np.real((h_tones[i] @ pattern)[None, :] * force * np.exp(2j * np.pi * f_tone * t)[:, None])
+    if exc.broadband is not None and exc.broadband.force_n_rms > 0:
+        y += broadband_displacement(response, exc.broadband.force_n_rms, fs_hz, n, exc.seed + 2)
+    return y
+
+
+def broadband_displacement(
+    response: ContinuousModal, force_rms: float, fs_hz: float, n: int, seed: int, block: int = 1 << 16
+) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    freqs = np.fft.rfftfreq(block, 1.0 / fs_hz)
+    h = response.frf(freqs)  # (F, out, bearings)
+    out = np.empty((n, h.shape[1]))
+    scale = force_rms * np.sqrt(block / 2.0)
+    for start in range(0, n, block):
+        spectrum = scale * (
+            rng.standard_normal((freqs.size, h.shape[2])) + 1j * rng.standard_normal((freqs.size, h.shape[2]))
+        )
+        spectrum[0] = 0.0
+        y = np.fft.irfft(np.einsum("foi,fi->fo", h, spectrum), n=block, axis=0)
+        stop = min(n, start + block)
+        out[start:stop] = y[: stop - start]
+    return out

@@ -1,0 +1,138 @@
+"""cffi wrapper of the compiled closed-loop kernel (sim/kernel/avc_sim.h)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from avc.controller import ConfigError, ControllerConfig, _raise_for, _Table
+from avc.native import ffi, sim_lib
+
+SENSOR_FAULTS = {"stuck-low": 1, "stuck-high": 2, "disconnected": 3}
+
+
+@dataclass
+class KernelPlant:
+    lam: np.ndarray  # (M,) complex
+    beta: np.ndarray  # (M, na) complex, per actuator volt
+    c: np.ndarray  # (ns, M) complex, sensor volts before conditioning
+    sos: np.ndarray  # (n_sections, 6), the same for every sensor
+    bias_v: float
+    adc_vref_v: float
+    dac_vref_v: float
+    amp_gain: float
+    amp_min_v: float
+    amp_max_v: float
+    operating_v: float
+    adc_channel: list[int]
+
+
+class KernelSession:
+    """One closed-loop (or open-loop drive) simulation in native memory."""
+
+    def __init__(
+        self,
+        plant: KernelPlant,
+        controller: ControllerConfig | None = None,
+        secondary_path: tuple[np.ndarray, np.ndarray] | None = None,
+        transmissibility: tuple[np.ndarray, np.ndarray] | None = None,
+        enable_sample: int = 0,
+        sensor_faults: dict[int, tuple[str, int]] | None = None,
+        actuator_dead: dict[int, int] | None = None,
+    ) -> None:
+        self.ns, self.na = plant.c.shape[0], plant.beta.shape[1]
+        self._keep: list[Any] = []
+        p = ffi.new("avc_sim_plant_t *")
+        p.n_modes, p.n_sensors, p.n_actuators = plant.lam.size, self.ns, self.na
+        for name, arr in (
+            ("lam_re", plant.lam.real),
+            ("lam_im", plant.lam.imag),
+            ("beta_re", plant.beta.real),
+            ("beta_im", plant.beta.imag),
+            ("c_re", plant.c.real),
+            ("c_im", plant.c.imag),
+            ("sos", np.tile(plant.sos[None], (self.ns, 1, 1))),
+        ):
+            buf = np.ascontiguousarray(arr, dtype=np.float64)
+            self._keep.append(buf)
+            setattr(p, name, ffi.from_buffer("double[]", buf))
+        p.n_sections = plant.sos.shape[0]
+        p.bias_v, p.adc_vref_v, p.dac_vref_v = plant.bias_v, plant.adc_vref_v, plant.dac_vref_v
+        p.amp_gain, p.amp_min_v, p.amp_max_v, p.operating_v = (
+            plant.amp_gain,
+            plant.amp_min_v,
+            plant.amp_max_v,
+            plant.operating_v,
+        )
+        for i, ch in enumerate(plant.adc_channel):
+            p.adc_channel[i] = ch
+        faults = ffi.new("avc_sim_faults_t *")
+        for a in range(2):
+            faults.actuator_dead_sample[a] = -1
+        for s, (kind, sample) in (sensor_faults or {}).items():
+            faults.sensor_fault[s] = SENSOR_FAULTS[kind]
+            faults.sensor_fault_sample[s] = sample
+        for a, sample in (actuator_dead or {}).items():
+            faults.actuator_dead_sample[a] = sample
+        self._storage = ffi.new("uint64_t[]", (int(sim_lib.avc_sim_size()) + 7) // 8)
+        self._ptr = ffi.cast("avc_sim_t *", self._storage)
+        err = ffi.new("avc_error_t *")
+        cfg_c = path_view = ratio_view = ffi.NULL
+        self.n_harmonics = 0
+        if controller is not None:
+            cfg_c = controller.to_c()
+            self.n_harmonics = int(cfg_c.n_harmonics)
+            if secondary_path is None:
+                raise ConfigError(10, "secondary_path", None, "a controller needs a secondary path")
+            path = _Table(*secondary_path, (self.ns, self.na), "secondary_path")
+            self._keep.append(path)
+            path_view = path.view
+            if transmissibility is not None:
+                ratio = _Table(*transmissibility, (1, 1), "transmissibility")
+                self._keep.append(ratio)
+                ratio_view = ratio.view
+        code = sim_lib.avc_sim_init(self._ptr, p, faults, cfg_c, path_view, ratio_view, enable_sample, err)
+        self._keep += [p, faults, cfg_c]
+        _raise_for(code, err)
+
+    def run(
+        self, primary: np.ndarray, rpm: np.ndarray | None = None, drive: np.ndarray | None = None, decimation: int = 20
+    ) -> dict[str, Any]:
+        n = primary.shape[0]
+        primary = np.ascontiguousarray(primary, dtype=np.float32)
+        out = {
+            "sensor_volts": np.empty((n, self.ns), dtype=np.float32),
+            "actuator_volts": np.empty((n, self.na), dtype=np.float32),
+            "state": np.empty(n, dtype=np.uint8),
+        }
+        n_coeff = (n + decimation - 1) // decimation
+        coeff = np.zeros((n_coeff, self.na, max(self.n_harmonics, 1), 2), dtype=np.float32)
+        rpm_ptr = ffi.NULL if rpm is None else ffi.from_buffer("float[]", np.ascontiguousarray(rpm, np.float32))
+        drive_arr = None if drive is None else np.ascontiguousarray(drive, dtype=np.float32)
+        drive_ptr = ffi.NULL if drive_arr is None else ffi.from_buffer("float[]", drive_arr)
+        sim_lib.avc_sim_run(
+            self._ptr,
+            n,
+            ffi.from_buffer("float[]", primary),
+            rpm_ptr,
+            drive_ptr,
+            ffi.from_buffer("float[]", out["sensor_volts"]),
+            ffi.from_buffer("float[]", out["actuator_volts"]),
+            ffi.from_buffer("float[]", coeff) if self.n_harmonics else ffi.NULL,
+            decimation,
+            ffi.from_buffer("uint8_t[]", out["state"]),
+        )
+        out["coefficients"] = coeff[:, :, : self.n_harmonics]
+        return out
+
+    def counters(self) -> dict[str, int]:
+        c = ffi.new("avc_sim_counters_t *")
+        sim_lib.avc_sim_counters(self._ptr, c)
+        return {name: int(getattr(c, name)) for name, _ in ffi.typeof("avc_sim_counters_t").fields}
+
+    def controller_status(self) -> Any:
+        s = ffi.new("avc_status_t *")
+        sim_lib.avc_sim_controller_status(self._ptr, s)
+        return s

@@ -1,0 +1,222 @@
+"""Modal model of a gearbox housing (the UUT block), and its file format.
+
+File format "avc-modal-model" version 1 (JSON, SI units):
+
+    {"format": "avc-modal-model", "version": 1, "name": str, "description": str,
+     "points": [{"name": "MPF1", "kind": "sensor"|"reference"|"candidate"|"bearing",
+                 "housing": "clutch"|"transverse", "xyz_m": [x, y, z]}, ...],
+     "modes": {"freqs_hz": [R], "damping": [R], "shapes": [[P] x R]},
+     "gears": {"pinion_teeth": [7], "wheel_teeth": [7], "final_pinion_teeth": int,
+               "final_wheel_teeth": int, "bearing_load": [[8] x 7]},
+     "generator": {...}}
+
+``shapes[r][p]`` is mode r at point p, mass-normalised (1/sqrt(kg)), so the receptance
+between points j and k is sum_r phi_rj phi_rk / (w_r^2 - w^2 + 2 j zeta_r w_r w).
+``bearing_load[g][b]`` scales the gear-mesh force of gear g + 1 at bearing point b (the
+bearings in the order they appear in ``points``). Any FE mode table can be written in
+this format (mass-normalised shapes at the named points).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT = "avc-modal-model"
+VERSION = 1
+POINT_KINDS = ("sensor", "reference", "candidate", "bearing")
+HOUSINGS = ("clutch", "transverse")
+DEFAULT_MODEL = Path(__file__).parent / "data" / "demo_gearbox.json"
+
+
+class ModelError(ValueError):
+    """A model file that cannot be used; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Point:
+    name: str
+    kind: str
+    housing: str
+    xyz_m: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Gears:
+    pinion_teeth: tuple[int, ...]
+    wheel_teeth: tuple[int, ...]
+    final_pinion_teeth: int
+    final_wheel_teeth: int
+    bearing_load: np.ndarray  # (n_gears, n_bearings)
+
+    def mesh_frequency_hz(self, gear: int, rpm: float | np.ndarray) -> float | np.ndarray:
+        """GMF of the engaged pair: input rpm / 60 x pinion teeth."""
+        return np.asarray(rpm) / 60.0 * self.pinion_teeth[gear - 1]
+
+    def final_mesh_frequency_hz(self, gear: int, rpm: float | np.ndarray) -> float | np.ndarray:
+        output_rpm = np.asarray(rpm) * self.pinion_teeth[gear - 1] / self.wheel_teeth[gear - 1]
+        return output_rpm / 60.0 * self.final_pinion_teeth
+
+
+@dataclass
+class ModalModel:
+    name: str
+    points: list[Point]
+    freqs_hz: np.ndarray  # (R,)
+    damping: np.ndarray  # (R,)
+    shapes: np.ndarray  # (R, P)
+    gears: Gears
+    description: str = ""
+    generator: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def point_names(self) -> list[str]:
+        return [p.name for p in self.points]
+
+    def names(self, kind: str) -> list[str]:
+        return [p.name for p in self.points if p.kind == kind]
+
+    @property
+    def sensors(self) -> list[str]:
+        return self.names("sensor")
+
+    @property
+    def candidates(self) -> list[str]:
+        return self.names("candidate")
+
+    @property
+    def bearings(self) -> list[str]:
+        return self.names("bearing")
+
+    def index(self, name: str) -> int:
+        try:
+            return self.point_names.index(name)
+        except ValueError:
+            raise KeyError(f"no point {name!r} in model {self.name!r}; points: {', '.join(self.point_names)}") from None
+
+    def indices(self, names: list[str]) -> list[int]:
+        return [self.index(n) for n in names]
+
+    def housing(self, name: str) -> str:
+        return self.points[self.index(name)].housing
+
+    def receptance(self, freqs_hz: np.ndarray, outputs: list[str], inputs: list[str]) -> np.ndarray:
+        """Modal-sum receptance (m/N), shaped (n_freqs, n_outputs, n_inputs), no actuators attached."""
+        w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)[:, None]
+        wr = 2 * np.pi * self.freqs_hz[None, :]
+        denom = wr**2 - w**2 + 2j * self.damping[None, :] * wr * w  # (F, R)
+        po = self.shapes[:, self.indices(outputs)]  # (R, O)
+        pi = self.shapes[:, self.indices(inputs)]  # (R, I)
+        return np.einsum("ro,fr,ri->foi", po, 1.0 / denom, pi)
+
+    # -- file format ---------------------------------------------------------------------
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "name": self.name,
+            "description": self.description,
+            "points": [
+                {"name": p.name, "kind": p.kind, "housing": p.housing, "xyz_m": list(p.xyz_m)} for p in self.points
+            ],
+            "modes": {
+                "freqs_hz": [round(float(f), 6) for f in self.freqs_hz],
+                "damping": [round(float(z), 8) for z in self.damping],
+                "shapes": [[round(float(v), 8) for v in row] for row in self.shapes],
+            },
+            "gears": {
+                "pinion_teeth": list(self.gears.pinion_teeth),
+                "wheel_teeth": list(self.gears.wheel_teeth),
+                "final_pinion_teeth": self.gears.final_pinion_teeth,
+                "final_wheel_teeth": self.gears.final_wheel_teeth,
+                "bearing_load": [[round(float(v), 6) for v in row] for row in self.gears.bearing_load],
+            },
+            "generator": self.generator,
+        }
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_json(), indent=1))
+
+
+def _require(data: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str) -> Any:
+    if key not in data:
+        raise ModelError(f"{where}: missing key {key!r}")
+    value = data[key]
+    if not isinstance(value, kind):
+        raise ModelError(f"{where}: {key!r} must be {kind}, got {type(value).__name__}")
+    return value
+
+
+def load_model(path: str | Path | None = None) -> ModalModel:
+    """Read and check a model file (the default demonstration gearbox if path is None)."""
+    path = Path(path) if path is not None else DEFAULT_MODEL
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ModelError(f"{path}: no such model file") from None
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: not JSON ({exc})") from None
+    where = str(path)
+    if data.get("format") != FORMAT:
+        raise ModelError(f"{where}: 'format' must be {FORMAT!r}")
+    if data.get("version") != VERSION:
+        raise ModelError(f"{where}: unsupported version {data.get('version')!r} (this reader knows {VERSION})")
+    points = []
+    for i, p in enumerate(_require(data, "points", list, where)):
+        at = f"{where}: points[{i}]"
+        kind = _require(p, "kind", str, at)
+        housing = _require(p, "housing", str, at)
+        if kind not in POINT_KINDS:
+            raise ModelError(f"{at}: kind {kind!r} is not one of {POINT_KINDS}")
+        if housing not in HOUSINGS:
+            raise ModelError(f"{at}: housing {housing!r} is not one of {HOUSINGS}")
+        xyz = _require(p, "xyz_m", list, at)
+        if len(xyz) != 3:
+            raise ModelError(f"{at}: xyz_m needs 3 numbers")
+        points.append(Point(_require(p, "name", str, at), kind, housing, (float(xyz[0]), float(xyz[1]), float(xyz[2]))))
+    names = [p.name for p in points]
+    if len(set(names)) != len(names):
+        raise ModelError(f"{where}: point names repeat")
+    modes = _require(data, "modes", dict, where)
+    freqs = np.asarray(_require(modes, "freqs_hz", list, f"{where}: modes"), dtype=float)
+    damping = np.asarray(_require(modes, "damping", list, f"{where}: modes"), dtype=float)
+    shapes = np.asarray(_require(modes, "shapes", list, f"{where}: modes"), dtype=float)
+    if freqs.ndim != 1 or damping.shape != freqs.shape:
+        raise ModelError(f"{where}: modes.freqs_hz and modes.damping must be lists of equal length")
+    if shapes.shape != (freqs.size, len(points)):
+        raise ModelError(f"{where}: modes.shapes must be {freqs.size} rows of {len(points)} values")
+    if not (np.all(np.isfinite(freqs)) and np.all(freqs > 0)):
+        raise ModelError(f"{where}: modes.freqs_hz must be positive numbers")
+    if not (np.all(np.isfinite(damping)) and np.all(damping > 0) and np.all(damping < 1)):
+        raise ModelError(f"{where}: modes.damping must lie in (0, 1)")
+    if not np.all(np.isfinite(shapes)):
+        raise ModelError(f"{where}: modes.shapes must be finite")
+    g = _require(data, "gears", dict, where)
+    at = f"{where}: gears"
+    pinion = tuple(int(v) for v in _require(g, "pinion_teeth", list, at))
+    wheel = tuple(int(v) for v in _require(g, "wheel_teeth", list, at))
+    load = np.asarray(_require(g, "bearing_load", list, at), dtype=float)
+    n_bearings = sum(1 for p in points if p.kind == "bearing")
+    if len(pinion) != len(wheel) or load.shape != (len(pinion), n_bearings):
+        raise ModelError(f"{at}: pinion_teeth, wheel_teeth and bearing_load ({len(pinion)} x {n_bearings}) disagree")
+    gears = Gears(
+        pinion,
+        wheel,
+        int(_require(g, "final_pinion_teeth", int, at)),
+        int(_require(g, "final_wheel_teeth", int, at)),
+        load,
+    )
+    return ModalModel(
+        str(data.get("name", path.stem)),
+        points,
+        freqs,
+        damping,
+        shapes,
+        gears,
+        str(data.get("description", "")),
+        dict(data.get("generator", {})),
+    )

@@ -1,0 +1,246 @@
+"""Closed-loop runs: the system-level model block for block (SYSTEM.md): UUT (modal
+housing with the actuators coupled), sensor chain, the firmware controller through its
+own drivers and word-level chips, power amplifier, actuator.
+
+Timing convention (also of the exported secondary path): ``actuator_volts[k]`` is the
+amplifier output the controller set at sample k (held until k + 1, the DAC's zero-order
+hold), ``sensor_volts[k]`` what the ADC read at sample k, bias removed. A command at k
+first shows in the sensor reading at k + 1.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from avc.controller import ControllerConfig
+
+from .actuator import ImaParams
+from .excitation import Excitation, primary_displacement
+from .kernel import KernelPlant, KernelSession
+from .model import ModalModel, load_model
+from .plant import continuous_modal, coupled_state_space, discretise
+from .sensor import SensorChain
+
+MOUNTING_POINTS = ("MPF1", "MPF2", "MPF3", "MPB1", "MPB2", "MPB3", "MPB4")
+
+
+@dataclass
+class Amplifier:
+    gain: float = 45.0
+    min_v: float = 0.0
+    max_v: float = 150.0
+    operating_v: float = 60.0  # V_DC: the actuator's DC working point
+    dac_vref_v: float = 3.3
+
+
+@dataclass
+class Scenario:
+    model: ModalModel | str | Path | None = None
+    fs_hz: float = 20000.0
+    duration_s: float = 2.0
+    control_on_s: float = 0.25
+    sensors: tuple[str, ...] = MOUNTING_POINTS
+    actuators: tuple[str, ...] = ("P10",)
+    excitation: Excitation = field(default_factory=Excitation)
+    controller: ControllerConfig | None = None
+    path_phase_error_deg: float = 0.0  # fault: the controller's table rotated by this
+    path_gain_error: float = 1.0
+    sensor_faults: dict[str, tuple[str, float]] = field(default_factory=dict)  # name -> (kind, at_s)
+    actuator_dead_s: dict[str, float] = field(default_factory=dict)
+    chain: SensorChain = field(default_factory=SensorChain)
+    amplifier: Amplifier = field(default_factory=Amplifier)
+    ima: ImaParams = field(default_factory=ImaParams)
+    table_points: int = 1024
+    coefficient_decimation: int = 20
+
+
+@dataclass
+class Plant:
+    """Everything built from the model for one sensor and actuator set."""
+
+    model: ModalModel
+    fs_hz: float
+    sensors: tuple[str, ...]
+    actuators: tuple[str, ...]
+    chain: SensorChain
+    amplifier: Amplifier
+    kernel: KernelPlant
+    primary_response: Any  # ContinuousModal: bearing forces -> sensor displacement
+    discrete: Any  # DiscreteModal: actuator volts -> sensor displacement
+
+    def secondary(self, freqs_hz: np.ndarray) -> np.ndarray:
+        """Exact discrete secondary path in sensor volts per actuator volt, (F, ns, na)."""
+        mech = self.discrete.frf(freqs_hz)
+        return mech * (self.chain.volts_per_m * self.chain.response(freqs_hz, self.fs_hz))[:, None, None]
+
+
+def build_plant(
+    model: ModalModel,
+    fs_hz: float,
+    sensors: tuple[str, ...],
+    actuators: tuple[str, ...],
+    chain: SensorChain | None = None,
+    amplifier: Amplifier | None = None,
+    ima: ImaParams | None = None,
+) -> Plant:
+    chain = chain or SensorChain()
+    amplifier = amplifier or Amplifier()
+    ss = coupled_state_space(model, list(actuators), ima or ImaParams())
+    outputs = model.indices(list(sensors))
+    na = len(actuators)
+    disc = discretise(ss, fs_hz, outputs)
+    disc.beta = disc.beta[:, :na]  # the kernel's inputs are the actuator voltages
+    bearing_inputs = [na + i for i in model.indices(model.bearings)]
+    primary = continuous_modal(ss, outputs, bearing_inputs)
+    kernel = KernelPlant(
+        lam=disc.lam,
+        beta=disc.beta,
+        c=disc.c * chain.volts_per_m,
+        sos=chain.sos(fs_hz),
+        bias_v=chain.bias_v,
+        adc_vref_v=chain.adc_vref_v,
+        dac_vref_v=amplifier.dac_vref_v,
+        amp_gain=amplifier.gain,
+        amp_min_v=amplifier.min_v,
+        amp_max_v=amplifier.max_v,
+        operating_v=amplifier.operating_v,
+        adc_channel=list(range(len(sensors))),
+    )
+    return Plant(model, fs_hz, sensors, actuators, chain, amplifier, kernel, primary, disc)
+
+
+def primary_volts(plant: Plant, excitation: Excitation, n: int, noise_seed: int = 7) -> np.ndarray:
+    """Open-loop disturbance at the sensors in volts (conditioned, noise added, no bias)."""
+    from scipy import signal
+
+    x = primary_displacement(plant.model, plant.primary_response, excitation, plant.fs_hz, n)
+    v = signal.sosfilt(plant.chain.sos(plant.fs_hz), x * plant.chain.volts_per_m, axis=0)
+    rng = np.random.default_rng(noise_seed)
+    v += plant.chain.noise_v_rms * rng.standard_normal(v.shape)
+    return v.astype(np.float32)
+
+
+def table_grid(fs_hz: float, points: int, exact: list[float]) -> np.ndarray:
+    """Controller table frequencies: a uniform grid with the scenario's fixed tones on it."""
+    grid = np.linspace(100.0, 0.45 * fs_hz, points - len(exact))
+    return np.unique(np.concatenate([grid, np.asarray(exact, dtype=float)]))
+
+
+@dataclass
+class SimResult:
+    fs_hz: float
+    sensor_names: list[str]
+    actuator_names: list[str]
+    sensor_volts: np.ndarray
+    actuator_volts: np.ndarray
+    primary_volts: np.ndarray
+    control_on_s: float
+    coefficients: np.ndarray
+    coefficient_times_s: np.ndarray
+    state: np.ndarray
+    counters: dict[str, int]
+    table_freqs_hz: np.ndarray
+    secondary: np.ndarray
+    multiplications_per_sample: int
+    timing_s: dict[str, float]
+
+    def save_npz(self, path: str | Path) -> None:
+        np.savez_compressed(
+            path,
+            fs_hz=self.fs_hz,
+            sensor_names=np.array(self.sensor_names),
+            actuator_names=np.array(self.actuator_names),
+            sensor_volts=self.sensor_volts,
+            actuator_volts=self.actuator_volts,
+            primary_volts=self.primary_volts,
+            control_on_s=self.control_on_s,
+            coefficients=self.coefficients,
+            coefficient_times_s=self.coefficient_times_s,
+            state=self.state,
+        )
+
+
+def run(scenario: Scenario, progress: bool = False, chunk_s: float = 0.5) -> SimResult:
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+    model = scenario.model if isinstance(scenario.model, ModalModel) else load_model(scenario.model)
+    plant = build_plant(
+        model, scenario.fs_hz, scenario.sensors, scenario.actuators, scenario.chain, scenario.amplifier, scenario.ima
+    )
+    timing["plant_s"] = time.perf_counter() - t0
+    n = int(round(scenario.duration_s * scenario.fs_hz))
+    t1 = time.perf_counter()
+    primary = primary_volts(plant, scenario.excitation, n)
+    timing["primary_s"] = time.perf_counter() - t1
+    exact = (
+        list(scenario.controller.fixed_hz or [])
+        if scenario.controller is not None and scenario.controller.orders is None
+        else []
+    )
+    freqs = table_grid(scenario.fs_hz, scenario.table_points, exact)
+    secondary = plant.secondary(freqs)
+    table = secondary * scenario.path_gain_error * np.exp(1j * np.deg2rad(scenario.path_phase_error_deg))
+    t = np.arange(n) / scenario.fs_hz
+    rpm = scenario.excitation.rpm.at(t).astype(np.float32) if scenario.excitation.mesh is not None else None
+    index = {name: i for i, name in enumerate(scenario.sensors)}
+    faults = {index[name]: (kind, int(at * scenario.fs_hz)) for name, (kind, at) in scenario.sensor_faults.items()}
+    dead = {scenario.actuators.index(name): int(at * scenario.fs_hz) for name, at in scenario.actuator_dead_s.items()}
+    session = KernelSession(
+        plant.kernel,
+        scenario.controller,
+        (freqs, table) if scenario.controller else None,
+        enable_sample=int(scenario.control_on_s * scenario.fs_hz),
+        sensor_faults=faults,
+        actuator_dead=dead,
+    )
+    chunk = max(1, int(chunk_s * scenario.fs_hz))
+    pieces: list[dict[str, np.ndarray]] = []
+    t2 = time.perf_counter()
+    with tqdm(total=n, unit="sample", unit_scale=True, disable=not progress, desc="closed loop") as bar:
+        for start in range(0, n, chunk):
+            stop = min(n, start + chunk)
+            pieces.append(
+                session.run(
+                    primary[start:stop],
+                    None if rpm is None else rpm[start:stop],
+                    decimation=scenario.coefficient_decimation,
+                )
+            )
+            bar.update(stop - start)
+    timing["closed_loop_s"] = time.perf_counter() - t2
+    joined = {key: np.concatenate([p[key] for p in pieces]) for key in pieces[0]}
+    # Coefficients were decimated per chunk: their sample times follow each chunk's start.
+    coeff_times = np.concatenate(
+        [
+            (start + np.arange(p["coefficients"].shape[0]) * scenario.coefficient_decimation) / scenario.fs_hz
+            for start, p in zip(range(0, n, chunk), pieces, strict=True)
+        ]
+    )
+    from avc.controller import Controller
+
+    mults = 0
+    if scenario.controller is not None:
+        mults = Controller(scenario.controller, (freqs, table), enabled=False).multiplications_per_sample
+    return SimResult(
+        fs_hz=scenario.fs_hz,
+        sensor_names=list(scenario.sensors),
+        actuator_names=list(scenario.actuators),
+        sensor_volts=joined["sensor_volts"],
+        actuator_volts=joined["actuator_volts"],
+        primary_volts=primary,
+        control_on_s=scenario.control_on_s,
+        coefficients=joined["coefficients"],
+        coefficient_times_s=coeff_times,
+        state=joined["state"],
+        counters=session.counters(),
+        table_freqs_hz=freqs,
+        secondary=secondary,
+        multiplications_per_sample=mults,
+        timing_s=timing,
+    )

@@ -1,0 +1,79 @@
+"""MFC sensor chain (TOOLS.md section 4): strain from the housing motion, charge
+amplifier and gain stage, conditioning filters, bias, noise, ADC range.
+
+The MFC measures strain; the housing's strain at a mounting point is modelled as
+``strain_per_m`` times its normal displacement (curvature times half the wall thickness
+for bending waves: about 1/m for a 4 mm wall and a 0.3 m wavelength). The electrical
+sensitivity follows the study's design formulas: q = l b d31 Y1 per unit strain, the
+charge amplifier gives q / Cf, the second stage 1 + Rg1 / Rg2. The three first-order
+corners (input R-C, charge-amp R-C and anti-alias R-C) run as their bilinear,
+pre-warped discrete equivalent at the loop rate, on the primary and the secondary part alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+
+@dataclass(frozen=True)
+class SensorChain:
+    length_m: float = 14e-3
+    width_m: float = 7e-3
+    d31_c_per_n: float = 170e-12
+    youngs_pa: float = 30.3e9
+    capacitance_f: float = 11e-9
+    series_r_ohm: float = 1e3  # Rp
+    feedback_c_f: float = 500e-12  # Cf
+    feedback_r_ohm: float = 20e6  # Rf
+    gain_r1_ohm: float = 10e3  # Rg1
+    gain_r2_ohm: float = 30e3  # Rg2
+    antialias_r_ohm: float = 3e3  # R2
+    antialias_c_f: float = 4.7e-9  # C1
+    strain_per_m: float = 1.0
+    bias_v: float = 1.65
+    noise_v_rms: float = 0.3e-3
+    adc_vref_v: float = 2.5
+
+    @property
+    def charge_per_strain_c(self) -> float:
+        return self.length_m * self.width_m * self.d31_c_per_n * self.youngs_pa
+
+    @property
+    def volts_per_strain(self) -> float:
+        return self.charge_per_strain_c / self.feedback_c_f * (1.0 + self.gain_r1_ohm / self.gain_r2_ohm)
+
+    @property
+    def volts_per_m(self) -> float:
+        return self.volts_per_strain * self.strain_per_m
+
+    @property
+    def corners_hz(self) -> dict[str, float]:
+        return {
+            "input_lowpass": 1.0 / (2 * np.pi * self.series_r_ohm * self.capacitance_f),
+            "charge_amp_highpass": 1.0 / (2 * np.pi * self.feedback_r_ohm * self.feedback_c_f),
+            "antialias_lowpass": 1.0 / (2 * np.pi * self.antialias_r_ohm * self.antialias_c_f),
+        }
+
+    def sos(self, fs_hz: float, match_hz: float = 2500.0) -> np.ndarray:
+        """Conditioning as second-order sections at fs (unity gain in the pass band).
+
+        Bilinear transform pre-warped at match_hz, the middle of the control band: the
+        in-band response follows the analog chain (corners above Nyquist included)."""
+        corners = self.corners_hz
+        w_lp1 = 2 * np.pi * corners["input_lowpass"]
+        w_lp2 = 2 * np.pi * corners["antialias_lowpass"]
+        w_hp = 2 * np.pi * corners["charge_amp_highpass"]
+        zeros = np.array([0.0])
+        poles = np.array([-w_lp1, -w_lp2, -w_hp])
+        gain = w_lp1 * w_lp2
+        fs_warped = np.pi * match_hz / np.tan(np.pi * match_hz / fs_hz)
+        z, p, k = signal.bilinear_zpk(zeros, poles, gain, fs_warped)
+        return signal.zpk2sos(z, p, k)
+
+    def response(self, freqs_hz: np.ndarray, fs_hz: float) -> np.ndarray:
+        """Discrete response of the conditioning filters (without the strain gain)."""
+        _, h = signal.sosfreqz(self.sos(fs_hz), worN=np.asarray(freqs_hz, dtype=float), fs=fs_hz)
+        return h

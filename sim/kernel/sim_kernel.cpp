@@ -1,0 +1,301 @@
+// Closed-loop kernel: plant, sensor chain, virtual chips and the firmware sample loop.
+#include <math.h>
+#include <string.h>
+
+#include <new>
+
+#include "avc/app/sample_loop.hpp"
+#include "avc/native/virtual_chips.hpp"
+#include "avc_sim.h"
+
+struct avc_sim {
+    // Firmware side, the same objects the board builds.
+    avc::native::Ad7928Model adc_chip;
+    avc::native::Mcp4922Model dac_chip;
+    avc::native::VirtualSpiBus adc_bus;
+    avc::native::VirtualSpiBus dac_bus;
+    avc::native::LdacWire ldac{dac_chip};
+    avc::native::ManualClock clock;
+    avc::Ad7928 adc;
+    avc::Mcp4922 dac;
+    avc::Controller controller;
+    avc::SampleQueue queue;
+    avc::SampleLoop loop;
+    // Plant.
+    avc_sim_plant_t plant{};
+    int32_t m = 0, ns = 0, na = 0, sections = 0;
+    alignas(64) float lr_f[AVC_SIM_MAX_MODES];
+    alignas(64) float li_f[AVC_SIM_MAX_MODES];
+    alignas(64) float br_f[AVC_MAX_ACTUATORS][AVC_SIM_MAX_MODES];
+    alignas(64) float bi_f[AVC_MAX_ACTUATORS][AVC_SIM_MAX_MODES];
+    alignas(64) float cr_f[AVC_MAX_SENSORS][AVC_SIM_MAX_MODES];
+    alignas(64) float ci_f[AVC_MAX_SENSORS][AVC_SIM_MAX_MODES];
+    alignas(64) float zr_f[AVC_SIM_MAX_MODES];
+    alignas(64) float zi_f[AVC_SIM_MAX_MODES];
+    double sos[AVC_MAX_SENSORS][AVC_SIM_MAX_SECTIONS][5];  // b0 b1 b2 a1 a2, a0 = 1
+    double sos_state[AVC_MAX_SENSORS][AVC_SIM_MAX_SECTIONS][2];
+    double chain_out[AVC_MAX_SENSORS];
+    avc_sim_faults_t faults{};
+    avc_sim_counters_t counters{};
+    int64_t sample = 0;
+    int64_t enable_sample = 0;
+    bool closed_loop = false;
+    float last_rpm = -1.0f;
+    int32_t rpm_hold = 0;
+};
+
+namespace {
+
+constexpr int32_t kRpmUpdateSamples = 20;  // the controller takes a new rpm at 1 kHz (20 kHz loop)
+
+void fail(avc_error_t* err, int32_t code, const char* field) {
+    if (err != nullptr) *err = avc_error_t{code, -1, field};
+}
+
+// Secondary part: advance the modes with the actuator inputs, then the outputs through
+// the conditioning filters. Written as plain loops over separate re/im arrays so the
+// compiler vectorises them.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define AVC_SIM_CLONES __attribute__((target_clones("arch=haswell", "default")))
+#else
+#define AVC_SIM_CLONES
+#endif
+
+AVC_SIM_CLONES
+void advance_plant(avc_sim* s, const double* u) {
+    // Single precision throughout: rounding the eigenvalues to float moves a mode by
+    // about 1e-4 Hz and its damping by 0.05 %, and the recursion error stays near
+    // -100 dB of the response (checked against double), far below the ADC's 12 bits.
+    const int32_t m = s->m;
+    float* __restrict zr = s->zr_f;
+    float* __restrict zi = s->zi_f;
+    const float* __restrict lr = s->lr_f;
+    const float* __restrict li = s->li_f;
+    const float* __restrict b0r = s->br_f[0];
+    const float* __restrict b0i = s->bi_f[0];
+    const float* __restrict b1r = s->br_f[1];
+    const float* __restrict b1i = s->bi_f[1];
+    const float u0 = static_cast<float>(u[0]);
+    const float u1 = s->na > 1 ? static_cast<float>(u[1]) : 0.0f;
+#pragma omp simd
+    for (int32_t i = 0; i < m; ++i) {
+        const float a = lr[i] * zr[i] - li[i] * zi[i] + b0r[i] * u0 + b1r[i] * u1;
+        const float b = li[i] * zr[i] + lr[i] * zi[i] + b0i[i] * u0 + b1i[i] * u1;
+        zr[i] = a;
+        zi[i] = b;
+    }
+    // Four sensors per pass: four independent sums keep the FMA units busy. Rows past
+    // n_sensors are zero.
+    double y[AVC_MAX_SENSORS];
+    for (int32_t k0 = 0; k0 < s->ns; k0 += 4) {
+        const float* __restrict r0 = s->cr_f[k0];
+        const float* __restrict r1 = s->cr_f[k0 + 1];
+        const float* __restrict r2 = s->cr_f[k0 + 2];
+        const float* __restrict r3 = s->cr_f[k0 + 3];
+        const float* __restrict i0 = s->ci_f[k0];
+        const float* __restrict i1 = s->ci_f[k0 + 1];
+        const float* __restrict i2 = s->ci_f[k0 + 2];
+        const float* __restrict i3 = s->ci_f[k0 + 3];
+        float y0 = 0.0f, y1 = 0.0f, y2 = 0.0f, y3 = 0.0f;
+#pragma omp simd reduction(+ : y0, y1, y2, y3)
+        for (int32_t i = 0; i < m; ++i) {
+            const float a = zr[i];
+            const float b = zi[i];
+            y0 += r0[i] * a - i0[i] * b;
+            y1 += r1[i] * a - i1[i] * b;
+            y2 += r2[i] * a - i2[i] * b;
+            y3 += r3[i] * a - i3[i] * b;
+        }
+        y[k0] = y0;
+        y[k0 + 1] = y1;
+        y[k0 + 2] = y2;
+        y[k0 + 3] = y3;
+    }
+    for (int32_t k = 0; k < s->ns; ++k) {
+        double v = y[k];
+        for (int32_t j = 0; j < s->sections; ++j) {
+            const double* c = s->sos[k][j];
+            double* w = s->sos_state[k][j];
+            const double out = c[0] * v + w[0];
+            w[0] = c[1] * v - c[3] * out + w[1];
+            w[1] = c[2] * v - c[4] * out;
+            v = out;
+        }
+        s->chain_out[k] = v;
+    }
+}
+
+}  // namespace
+
+extern "C" {
+
+size_t avc_sim_size(void) { return sizeof(avc_sim); }
+
+int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim_faults_t* faults,
+                     const avc_config_t* controller, const avc_table_t* secondary_path,
+                     const avc_table_t* transmissibility, int64_t enable_sample, avc_error_t* err) {
+    avc_sim* s = new (static_cast<void*>(sim)) avc_sim();
+    if (plant == nullptr) return fail(err, AVC_ERR_NULL, "plant"), AVC_ERR_NULL;
+    if (plant->n_modes < 1 || plant->n_modes > AVC_SIM_MAX_MODES) return fail(err, AVC_ERR_SIZE, "plant.n_modes"), AVC_ERR_SIZE;
+    if (plant->n_sensors < 1 || plant->n_sensors > AVC_MAX_SENSORS) return fail(err, AVC_ERR_SIZE, "plant.n_sensors"), AVC_ERR_SIZE;
+    if (plant->n_actuators < 1 || plant->n_actuators > AVC_MAX_ACTUATORS) return fail(err, AVC_ERR_SIZE, "plant.n_actuators"), AVC_ERR_SIZE;
+    if (plant->n_sections < 0 || plant->n_sections > AVC_SIM_MAX_SECTIONS) return fail(err, AVC_ERR_SIZE, "plant.n_sections"), AVC_ERR_SIZE;
+    s->plant = *plant;
+    s->m = plant->n_modes;
+    s->ns = plant->n_sensors;
+    s->na = plant->n_actuators;
+    s->sections = plant->n_sections;
+    for (int32_t i = 0; i < s->m; ++i) {
+        s->lr_f[i] = static_cast<float>(plant->lam_re[i]);
+        s->li_f[i] = static_cast<float>(plant->lam_im[i]);
+        for (int32_t a = 0; a < s->na; ++a) {
+            s->br_f[a][i] = static_cast<float>(plant->beta_re[i * s->na + a]);
+            s->bi_f[a][i] = static_cast<float>(plant->beta_im[i * s->na + a]);
+        }
+        for (int32_t k = 0; k < s->ns; ++k) {
+            s->cr_f[k][i] = static_cast<float>(plant->c_re[k * s->m + i]);
+            s->ci_f[k][i] = static_cast<float>(plant->c_im[k * s->m + i]);
+        }
+    }
+    for (int32_t k = 0; k < s->ns; ++k) {
+        for (int32_t j = 0; j < s->sections; ++j) {
+            const double* c = plant->sos + (k * s->sections + j) * 6;
+            const double a0 = c[3];
+            s->sos[k][j][0] = c[0] / a0;
+            s->sos[k][j][1] = c[1] / a0;
+            s->sos[k][j][2] = c[2] / a0;
+            s->sos[k][j][3] = c[4] / a0;
+            s->sos[k][j][4] = c[5] / a0;
+        }
+        const int32_t ch = plant->adc_channel[k];
+        if (ch < 0 || ch > 7) return fail(err, AVC_ERR_INDEX, "plant.adc_channel"), AVC_ERR_INDEX;
+    }
+    if (faults != nullptr) {
+        s->faults = *faults;
+    } else {
+        for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) s->faults.actuator_dead_sample[a] = -1;
+    }
+    // The chips on their buses, the firmware's drivers on top: the board's own wiring.
+    s->adc_bus.attach(0, &s->adc_chip);
+    s->dac_bus.attach(0, &s->dac_chip);
+    for (int ch = 0; ch < 8; ++ch) s->adc_chip.set_input(ch, plant->bias_v);
+    s->adc.init(s->adc_bus, 0, 8, avc::Ad7928Addressing::kExplicit);
+    s->dac.init(s->dac_bus, 0, s->ldac, false);
+    s->controller.init();
+    s->closed_loop = controller != nullptr;
+    if (controller != nullptr) {
+        if (controller->n_sensors != s->ns || controller->n_actuators != s->na) {
+            return fail(err, AVC_ERR_SIZE, "controller sizes differ from the plant's"), AVC_ERR_SIZE;
+        }
+        const int32_t code = s->controller.configure(*controller, secondary_path, transmissibility, err);
+        if (code != AVC_OK) return code;
+    }
+    avc::SampleLoopConfig lc;
+    lc.fs_hz = controller != nullptr ? controller->fs_hz : 20000.0f;
+    lc.adc_channels = 8;
+    lc.adc_vref_v = plant->adc_vref_v;
+    lc.bias_v = plant->bias_v;
+    for (int k = 0; k < s->ns; ++k) lc.sensor_channel[k] = static_cast<uint8_t>(plant->adc_channel[k]);
+    s->loop.init(lc, s->adc, s->dac, s->controller, s->clock, s->queue);
+    s->enable_sample = enable_sample;
+    if (!s->closed_loop) {
+        // Open loop: hold the operating point until a drive sample arrives.
+        const uint16_t code = static_cast<uint16_t>(plant->operating_v / plant->amp_gain / plant->dac_vref_v * 4096.0f + 0.5f);
+        s->dac.write(code, code);
+    }
+    if (err != nullptr) *err = avc_error_t{AVC_OK, -1, nullptr};
+    return AVC_OK;
+}
+
+int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float* rpm, const float* drive,
+                    float* sensor_v, float* actuator_v, float* coefficients, int32_t decimation, uint8_t* state) {
+    avc_sim* s = sim;
+    const avc_sim_plant_t& p = s->plant;
+    const int32_t ns = s->ns;
+    const int32_t na = s->na;
+    const float lsb = p.adc_vref_v / 4096.0f;
+    const int32_t nh = s->controller.configured() ? s->controller.config().n_harmonics : 0;
+    if (decimation < 1) decimation = 1;
+    for (int32_t k = 0; k < n; ++k, ++s->sample) {
+        const int64_t t = s->sample;
+        // Sensor voltages at this sample, with injected faults, clipped by the ADC input.
+        for (int32_t j = 0; j < ns; ++j) {
+            float v = p.bias_v + primary[k * ns + j] + static_cast<float>(s->chain_out[j]);
+            if (s->faults.sensor_fault[j] != AVC_SIM_SENSOR_OK && t >= s->faults.sensor_fault_sample[j]) {
+                switch (s->faults.sensor_fault[j]) {
+                    case AVC_SIM_SENSOR_STUCK_LOW: v = 0.0f; break;
+                    case AVC_SIM_SENSOR_STUCK_HIGH: v = p.adc_vref_v; break;
+                    default: v = p.bias_v; break;
+                }
+            }
+            if (v < 0.0f) v = 0.0f;
+            if (v > p.adc_vref_v) v = p.adc_vref_v;
+            s->adc_chip.set_input(p.adc_channel[j], v);
+        }
+        if (s->closed_loop) {
+            if (t == s->enable_sample) s->controller.enable();
+            if (rpm != nullptr && (--s->rpm_hold <= 0 || k == 0)) {
+                if (rpm[k] != s->last_rpm) {
+                    s->controller.set_rpm(rpm[k]);
+                    s->last_rpm = rpm[k];
+                }
+                s->rpm_hold = kRpmUpdateSamples;
+            }
+        }
+        s->loop.on_sample(static_cast<uint32_t>(t));
+        if (drive != nullptr) {
+            uint16_t codes[2] = {0, 0};
+            for (int32_t a = 0; a < na; ++a) {
+                float c = (p.operating_v + drive[k * na + a]) / p.amp_gain / p.dac_vref_v * 4096.0f + 0.5f;
+                if (c < 0.0f) c = 0.0f;
+                if (c > 4095.0f) c = 4095.0f;
+                codes[a] = static_cast<uint16_t>(c);
+            }
+            s->dac.write(codes[0], codes[1]);
+        }
+        avc::SampleRecord record;
+        bool got = false;
+        while (s->queue.pop(record)) got = true;
+        if (sensor_v != nullptr) {
+            for (int32_t j = 0; j < ns; ++j) {
+                const uint16_t code = got ? record.adc[p.adc_channel[j]] : 0;
+                sensor_v[k * ns + j] = (static_cast<float>(code) + 0.5f) * lsb - p.bias_v;
+            }
+        }
+        if (state != nullptr) state[k] = got ? record.controller_state : 0;
+        // The amplifier drives the actuators from the DAC outputs (held until the next sample).
+        double u[AVC_MAX_ACTUATORS] = {0.0, 0.0};
+        for (int32_t a = 0; a < na; ++a) {
+            float v = p.amp_gain * s->dac_chip.output_v(a);
+            if (v < p.amp_min_v || v > p.amp_max_v) ++s->counters.amp_clipped_samples;
+            if (v < p.amp_min_v) v = p.amp_min_v;
+            if (v > p.amp_max_v) v = p.amp_max_v;
+            const bool dead = s->faults.actuator_dead_sample[a] >= 0 && t >= s->faults.actuator_dead_sample[a];
+            u[a] = dead ? 0.0 : static_cast<double>(v - p.operating_v);
+            if (actuator_v != nullptr) actuator_v[k * na + a] = v - p.operating_v;
+        }
+        advance_plant(s, u);
+        if (coefficients != nullptr && nh > 0 && (k % decimation) == 0) {
+            s->controller.coefficients(coefficients + static_cast<int64_t>(k / decimation) * na * nh * 2);
+        }
+    }
+    s->counters.samples = static_cast<uint64_t>(s->sample);
+    return AVC_OK;
+}
+
+void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out) {
+    *out = sim->counters;
+    out->adc_frames = sim->adc_chip.frames();
+    out->adc_protocol_errors = sim->adc_chip.protocol_errors();
+    out->adc_id_errors = sim->adc.id_errors();
+    out->dac_words = sim->dac_chip.words();
+    out->dac_latches = sim->dac_chip.latches();
+    out->dac_shutdown_words = sim->dac_chip.shutdown_words();
+    out->missed_ticks = sim->loop.status().missed_ticks;
+    out->flagged_samples = sim->loop.status().flagged_samples;
+    out->ring_dropped = sim->queue.dropped();
+}
+
+void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out) { sim->controller.status(out); }
+
+}  // extern "C"
