@@ -36,7 +36,8 @@ test-native:
 	cmake --build build/native -j $(JOBS)
 	ctest --test-dir build/native --output-on-failure -j $(JOBS)
 
-# The same C++ tests with AddressSanitizer and UndefinedBehaviorSanitizer.
+# The same C++ tests with AddressSanitizer and UndefinedBehaviorSanitizer (no vptr
+# check: it needs RTTI, which the firmware is built without).
 test-sanitize:
 	cmake -S . -B build/sanitize -DCMAKE_BUILD_TYPE=Debug \
 	  -DCMAKE_CXX_FLAGS="-O1 -fsanitize=address,undefined -fno-sanitize=vptr -fno-sanitize-recover=all -fno-omit-frame-pointer" \
@@ -50,7 +51,7 @@ arm:
 	cmake --build build/arm -j $(JOBS)
 
 lint:
-	$(VENV)/bin/ruff check host tests
+	$(VENV)/bin/ruff check host sim tests
 	$(VENV)/bin/mypy
 
 test-python:

@@ -45,6 +45,27 @@ def _cmd_bench_m7(args: argparse.Namespace) -> int:
     return 0 if all(c["ok"] for c in report["configs"]) else 1
 
 
+def _cmd_bench_sim(args: argparse.Namespace) -> int:
+    from avc_sim import bench
+
+    report = bench.measure(seconds=args.seconds, repeats=args.repeats)
+    print(json.dumps(report, indent=2) if args.json else bench.format_report(report))
+    return 0
+
+
+def _cmd_plant_export(args: argparse.Namespace) -> int:
+    from avc_sim.export import export_frf
+    from avc_sim.model import load_model
+
+    model = load_model(args.plant)
+    data = export_frf(model, args.out, fs_hz=args.fs, gear=args.gear)
+    print(
+        f"wrote {args.out}: secondary {data['secondary'].shape} (freqs, points, candidates), "
+        f"primary {data['primary'].shape}, {data['freqs_hz'][0]:.0f}-{data['freqs_hz'][-1]:.0f} Hz"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="avc",
@@ -93,18 +114,46 @@ def build_parser() -> argparse.ArgumentParser:
     )
     m7.add_argument("--json", action="store_true", help="print the report as JSON")
     m7.set_defaults(func=_cmd_bench_m7)
+    simb = bench_sub.add_parser(
+        "sim",
+        help="closed-loop simulator speed against real time",
+        description="Run the default closed loop (demonstration gearbox, 8 sensors, 1 actuator, 4 harmonics, "
+        "20 kHz, firmware in the loop) and print how many times faster than real time it runs.",
+    )
+    simb.add_argument("--seconds", type=float, default=10.0, help="simulated time per repeat (default 10)")
+    simb.add_argument("--repeats", type=int, default=3, help="repeats, best reported (default 3)")
+    simb.add_argument("--json", action="store_true", help="print the report as JSON")
+    simb.set_defaults(func=_cmd_bench_sim)
+
+    plant = sub.add_parser(
+        "plant", help="plant models: FRF export", description="Work with modal plant models (the simulator's UUT)."
+    )
+    plant_sub = plant.add_subparsers(dest="plant_command", metavar="ACTION", required=True)
+    export = plant_sub.add_parser(
+        "export",
+        help="write secondary and primary FRFs as npz",
+        description="Export the discrete-time secondary paths (every candidate to every sensor point, sensor volts "
+        "per actuator volt, coupled actuator) and the primary path of a gear as an npz file.",
+    )
+    export.add_argument("out", help="output .npz")
+    export.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
+    export.add_argument("--fs", type=float, default=20000.0, help="loop rate in Hz (default 20000)")
+    export.add_argument("--gear", type=int, default=3, help="gear of the primary path (default 3)")
+    export.set_defaults(func=_cmd_plant_export)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from avc_sim.model import ModelError
+
     from .controller import ConfigError
     from .native import NativeBuildError
 
     try:
         return int(args.func(args))
-    except (ConfigError, NativeBuildError) as exc:
+    except (ConfigError, NativeBuildError, ModelError) as exc:
         print(f"avc: error: {exc}", file=sys.stderr)
         return 2
 

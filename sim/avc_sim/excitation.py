@@ -119,13 +119,14 @@ def primary_displacement(
         orders: list[tuple[int, float, float]] = [(h, float(z * h), 1.0) for h in mesh.harmonics]
         orders += [(h, z_fd * ratio * h, mesh.final_drive_share) for h in mesh.final_drive_harmonics]
         phases = _bearing_phases(model, exc.seed, len(orders))
-        grid = np.arange(0.0, 0.5 * fs_hz + grid_step_hz, grid_step_hz)
-        h_grid = response.frf(grid)  # (G, out, bearings)
         scale = (mesh.torque_nm / mesh.torque_ref_nm) ** 0.8
         for i, (h, teeth_per_rev, share) in enumerate(orders):
             pattern = load[mesh.gear - 1] * np.exp(1j * phases[i])
-            p = h_grid @ pattern  # (G, out)
             f = rpm / 60.0 * teeth_per_rev
+            # The response on a fine grid over the frequencies this order sweeps.
+            lo, hi = float(f.min()), float(min(f.max(), 0.5 * fs_hz))
+            grid = np.arange(lo, hi + 2 * grid_step_hz, grid_step_hz)
+            p = response.frf(grid) @ pattern  # (G, out)
             amp: np.ndarray = mesh.force_ref_n * share * scale * np.sqrt(np.maximum(rpm, 0.0) / mesh.rpm_ref) / h
             amp = np.where(f < 0.5 * fs_hz, amp, 0.0)
             theta = 2 * np.pi * teeth_per_rev * rev
@@ -147,7 +148,7 @@ def primary_displacement(
 
 
 def broadband_displacement(
-    response: ContinuousModal, force_rms: float, fs_hz: float, n: int, seed: int, block: int = 1 << 16
+    response: ContinuousModal, force_rms: float, fs_hz: float, n: int, seed: int, block: int = 1 << 14
 ) -> np.ndarray:
     rng = np.random.default_rng(seed)
     freqs = np.fft.rfftfreq(block, 1.0 / fs_hz)

@@ -7,8 +7,9 @@ Regenerate with ``python -m avc_sim.generate [--seed N] [OUT.json]``. What it bu
 - damping drawn log-uniformly from 0.3-1 % below 2 kHz and 0.1-0.3 % above 3 kHz, with
   the bounds interpolated in between;
 - mode shapes at every named point as sums of plane waves with random directions whose
-  wavelength shrinks as 1/sqrt(f) (bending waves): 0.9 m at 300 Hz, 0.17 m at 8 kHz, so
-  nearby points move in phase at low frequency and diverge at high frequency;
+  wavelength shrinks as 1/sqrt(f) (bending waves): 1.8 m at 300 Hz, 0.35 m at 8 kHz, so
+  points on one housing half mostly move in phase at low frequency and their phases are
+  unrelated at high frequency;
 - two housing halves: the clutch case (bolted to the engine) responds with 0.45 times
   the amplitude of the transverse case; each mode also has its own share in each half;
 - modal masses 1.5-6 kg (shapes are mass-normalised);
@@ -69,7 +70,7 @@ def damping_bounds(f_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def wavelength_m(f_hz: np.ndarray) -> np.ndarray:
-    return 0.9 * np.sqrt(300.0 / f_hz)
+    return 1.8 * np.sqrt(300.0 / f_hz)
 
 
 def generate(seed: int = 20240611, n_modes: int = 130, f_lo: float = 300.0, f_hi: float = 8000.0) -> ModalModel:

@@ -136,13 +136,25 @@ def coupled_receptance(
 ) -> np.ndarray:
     """Displacement per actuator volt (m/V), (n_freqs, n_outputs, n_actuators), by impedance
     coupling in the frequency domain: an independent check of the state-space model."""
+    forces = joint_forces(model, freqs_hz, actuator_points, ima, joints)
+    g_oa = model.receptance(freqs_hz, outputs, actuator_points)  # (F, O, na)
+    return np.einsum("foa,fab->fob", g_oa, forces)
+
+
+def joint_forces(
+    model: ModalModel,
+    freqs_hz: np.ndarray,
+    actuator_points: list[str],
+    ima: ImaParams | None = None,
+    joints: dict[str, Joint] | None = None,
+) -> np.ndarray:
+    """Force each joint puts on the housing per volt of each actuator, (n_freqs, na, na)."""
     joints = joints or JOINTS
     ima = ima or ImaParams()
     na = len(actuator_points)
     w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)
     g_aa = model.receptance(freqs_hz, actuator_points, actuator_points)  # (F, na, na)
-    g_oa = model.receptance(freqs_hz, outputs, actuator_points)  # (F, O, na)
-    out = np.empty((w.size, len(outputs), na), dtype=complex)
+    out = np.empty((w.size, na, na), dtype=complex)
     for f, wi in enumerate(w):
         # Unknowns per actuator: xa, xb, and the joint force F on the housing.
         n = 3 * na
@@ -166,8 +178,7 @@ def coupled_receptance(
             for other in range(na):
                 m[i_f, 2 * na + other] += zj * g_aa[f, k, other]
         sol = np.linalg.solve(m, rhs)  # (n, na)
-        forces = sol[2 * na :, :]  # joint forces per volt of each actuator
-        out[f] = g_oa[f] @ forces
+        out[f] = sol[2 * na :, :]  # joint forces per volt of each actuator
     return out
 
 
@@ -179,10 +190,16 @@ class ContinuousModal:
     c: np.ndarray  # (n_outputs, n)
     b: np.ndarray  # (n, n_inputs)
 
-    def frf(self, freqs_hz: np.ndarray) -> np.ndarray:
-        jw = 2j * np.pi * np.asarray(freqs_hz, dtype=float)
-        g = 1.0 / (jw[:, None] - self.evals[None, :])
-        return np.einsum("on,fn,ni->foi", self.c, g, self.b)
+    def frf(self, freqs_hz: np.ndarray, chunk: int = 4096) -> np.ndarray:
+        """(n_freqs, n_outputs, n_inputs), as a sum of residues / (j w - s): one matmul."""
+        freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+        n_out, n_in = self.c.shape[0], self.b.shape[1]
+        residues = (self.c.T[:, :, None] * self.b[:, None, :]).reshape(self.evals.size, n_out * n_in)
+        out = np.empty((freqs.size, n_out * n_in), dtype=complex)
+        for start in range(0, freqs.size, chunk):
+            jw = 2j * np.pi * freqs[start : start + chunk]
+            out[start : start + chunk] = (1.0 / (jw[:, None] - self.evals[None, :])) @ residues
+        return out.reshape(freqs.size, n_out, n_in)
 
 
 def continuous_modal(ss: StateSpace, outputs: list[int], inputs: list[int]) -> ContinuousModal:

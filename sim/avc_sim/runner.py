@@ -166,7 +166,9 @@ class SimResult:
         )
 
 
-def run(scenario: Scenario, progress: bool = False, chunk_s: float = 0.5) -> SimResult:
+def run(scenario: Scenario, progress: bool = False, chunk_s: float = 0.5, drive: np.ndarray | None = None) -> SimResult:
+    """Run a scenario. drive: open-loop actuator volts (n_samples, n_actuators) around V_DC
+    instead of the controller (identification runs); scenario.controller must be None."""
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     model = scenario.model if isinstance(scenario.model, ModalModel) else load_model(scenario.model)
@@ -209,6 +211,7 @@ def run(scenario: Scenario, progress: bool = False, chunk_s: float = 0.5) -> Sim
                 session.run(
                     primary[start:stop],
                     None if rpm is None else rpm[start:stop],
+                    None if drive is None else drive[start:stop],
                     decimation=scenario.coefficient_decimation,
                 )
             )

@@ -1,0 +1,280 @@
+"""The gearbox simulator against independent expectations: the modal-sum formula, the
+impedance-coupled actuator, the aliasing sum of the continuous response, least-squares
+optima, and identification from recorded runs."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from avc import ControllerConfig, Fault
+from avc_sim import ModelError, load_model
+from avc_sim.actuator import rigid_base_force
+from avc_sim.excitation import Broadband, Excitation, GearMesh, RpmProfile, Tones
+from avc_sim.export import export_frf
+from avc_sim.generate import generate
+from avc_sim.plant import continuous_modal, coupled_receptance, coupled_state_space, discretise, joint_forces
+from avc_sim.runner import MOUNTING_POINTS, Scenario, build_plant, run
+
+FS = 20000.0
+TEST_FREQS = np.geomspace(520.0, 4900.0, 20)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model()
+
+
+def phasor(x: np.ndarray, f: float, start: int, fs: float = FS) -> np.ndarray:
+    k = np.arange(start, x.shape[0])
+    return 2.0 * (x[start:] * np.exp(-2j * np.pi * f * k / fs)[:, None]).mean(axis=0)
+
+
+def before_control(result, f: float) -> np.ndarray:
+    """Open-loop phasors from 0.1 s (past the conditioning filters' start) to control on."""
+    return phasor(result.sensor_volts[: int(result.control_on_s * FS)], f, int(0.1 * FS))
+
+
+def db(x):
+    return 20 * np.log10(np.abs(x))
+
+
+# -- the model and its file -------------------------------------------------------------------
+
+
+def test_model_file_round_trips_and_bad_files_name_the_key(model, tmp_path) -> None:
+    path = tmp_path / "m.json"
+    model.save(path)
+    again = load_model(path)
+    np.testing.assert_allclose(again.shapes, model.shapes, atol=1e-8)
+    assert again.point_names == model.point_names
+    data = json.loads(path.read_text())
+    data["modes"]["damping"][3] = -0.1
+    path.write_text(json.dumps(data))
+    with pytest.raises(ModelError, match="damping"):
+        load_model(path)
+    data = model.to_json()
+    del data["gears"]
+    path.write_text(json.dumps(data))
+    with pytest.raises(ModelError, match="'gears'"):
+        load_model(path)
+    with pytest.raises(ModelError, match="no such model file"):
+        load_model(tmp_path / "missing.json")
+
+
+def test_generator_builds_the_demonstration_gearbox_the_issue_describes() -> None:
+    m = generate()
+    f = m.freqs_hz
+    assert 100 <= f.size <= 150 and f.min() >= 300 and f.max() <= 8000
+    # Density rises with frequency: more modes in the upper half of the band.
+    assert np.sum(f > 4150) > 2 * np.sum(f < 4150) * 0.9
+    assert np.all((m.damping[f < 2000] >= 0.003) & (m.damping[f < 2000] <= 0.01))
+    assert np.all((m.damping[f > 3000] >= 0.001) & (m.damping[f > 3000] <= 0.003))
+    # The clutch case responds less than the transverse case.
+    clutch = m.indices(["MPF1", "MPF2", "MPF3"])
+    trans = m.indices(["MPB1", "MPB2", "MPB3", "MPB4"])
+    assert np.abs(m.shapes[:, clutch]).mean() < 0.7 * np.abs(m.shapes[:, trans]).mean()
+    # Points on one housing half move together at low frequency; at high frequency their
+    # phases are unrelated (same sign about half the time).
+    idx = m.indices(m.sensors)
+    pairs = [(i, j) for n, i in enumerate(idx) for j in idx[n + 1 :] if m.points[i].housing == m.points[j].housing]
+
+    def same_sign(mask: np.ndarray) -> float:
+        return float(np.mean([np.mean(np.sign(m.shapes[mask, i]) == np.sign(m.shapes[mask, j])) for i, j in pairs]))
+
+    low, high = same_sign(f < 2000), same_sign(f > 5000)
+    assert low > 0.6 and high < 0.6 and low > high + 0.1
+    # 1st gear, 12-tooth pinion: 608 Hz at 3040 rpm.
+    assert m.gears.mesh_frequency_hz(1, 3040.0) == pytest.approx(608.0)
+
+
+# -- plant against the formulas ---------------------------------------------------------------
+
+
+def test_state_space_matches_the_modal_sum_formula(model) -> None:
+    bare = coupled_state_space(model, [])
+    outputs = model.indices(list(MOUNTING_POINTS))
+    inputs = model.indices(model.bearings)
+    h = continuous_modal(bare, outputs, inputs).frf(TEST_FREQS)
+    expected = model.receptance(TEST_FREQS, list(MOUNTING_POINTS), model.bearings)
+    assert np.max(np.abs(db(h / expected))) < 0.5
+    assert np.max(np.abs(np.degrees(np.angle(h / expected)))) < 3.0
+
+
+@pytest.mark.parametrize("point", ["P10", "P1"])
+def test_coupled_actuator_matches_impedance_coupling(model, point) -> None:
+    ss = coupled_state_space(model, [point])
+    h = continuous_modal(ss, model.indices(list(MOUNTING_POINTS)), [0]).frf(TEST_FREQS)[:, :, 0]
+    expected = coupled_receptance(model, TEST_FREQS, [point], list(MOUNTING_POINTS))[:, :, 0]
+    np.testing.assert_allclose(h, expected, rtol=1e-6, atol=1e-6 * np.abs(expected).max())
+
+
+def test_discrete_secondary_path_is_the_aliasing_sum_of_the_continuous_one(model) -> None:
+    disc = discretise(coupled_state_space(model, ["P10"]), FS, model.indices(list(MOUNTING_POINTS)))
+    f = np.array([700.0, 2500.0, 4300.0])
+    hd = disc.frf(f, [0])[:, :, 0]
+    total = np.zeros_like(hd)
+    for k in range(-60, 61):
+        fk = f + k * FS
+        hc = coupled_receptance(model, np.abs(fk), ["P10"], list(MOUNTING_POINTS))[:, :, 0]
+        hc = np.where((fk < 0)[:, None], np.conj(hc), hc)
+        w = 2 * np.pi * fk / FS
+        total += hc * ((1 - np.exp(-1j * w)) / (1j * w))[:, None]  # zero-order hold
+    np.testing.assert_allclose(hd, total, rtol=2e-3)
+
+
+def test_actuator_on_a_rigid_base_gives_the_two_dof_force_and_on_the_housing_it_differs(model) -> None:
+    f = np.linspace(500.0, 5000.0, 91)
+    heavy = replace(model, shapes=model.shapes * 1e-4)  # 10^8 times the modal mass: a rigid base
+    for point in ("P1", "P10"):
+        housing = model.housing(point)
+        from avc_sim.actuator import JOINTS
+
+        rigid = rigid_base_force(f, joint=JOINTS[housing])
+        on_heavy = joint_forces(heavy, f, [point])[:, 0, 0]
+        np.testing.assert_allclose(on_heavy, rigid, rtol=1e-3)
+        # Momentum balance of the 2-DOF actuator on a rigid base (thesis eq. 5.3).
+        assert np.all(np.abs(rigid) > 0)
+    on_clutch = joint_forces(model, f, ["P1"])[:, 0, 0]
+    rigid_clutch = rigid_base_force(f, joint=JOINTS["clutch"])
+    assert np.max(np.abs(db(on_clutch / rigid_clutch))) > 1.0
+
+
+# -- the closed-loop kernel -------------------------------------------------------------------
+
+
+def test_simulated_sine_response_matches_the_exported_frf(model) -> None:
+    """A 40 V tone through the DAC at each of 20 frequencies; the steady-state response at
+    every mounting point against the exported discrete FRF (which the tests above tie to
+    the modal-sum formula and the impedance-coupled actuator)."""
+    plant = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
+    freqs = np.round(TEST_FREQS)  # whole hertz: a 1 s window holds whole periods
+    expected = plant.secondary(freqs)[:, :, 0]
+    n = int(1.5 * FS)
+    k = np.arange(n)
+    for i, f in enumerate(freqs):
+        # As much drive as keeps every sensor within the ADC range (0.5 V peak).
+        volts = min(40.0, 0.5 / np.abs(expected[i]).max())
+        drive = (volts * np.cos(2 * np.pi * f * k / FS)).astype(np.float32)[:, None]
+        scenario = Scenario(model=model, duration_s=1.5, excitation=Excitation(broadband=None))
+        result = run(scenario, drive=drive)
+        start = n - int(FS)
+        h = phasor(result.sensor_volts, f, start) / phasor(result.actuator_volts, f, start)[0]
+        assert np.max(np.abs(db(h / expected[i]))) < 0.5, f
+        assert np.max(np.abs(np.degrees(np.angle(h / expected[i])))) < 3.0, f
+        c = result.counters
+        assert c["adc_protocol_errors"] == 0 and c["adc_id_errors"] == 0 and c["flagged_samples"] == 0
+        assert c["adc_frames"] == 8 * n + 3 and c["dac_latches"] >= n
+
+
+def test_identification_from_a_noise_run_gives_back_the_exported_frf(model, tmp_path) -> None:
+    n = int(8.0 * FS)
+    rng = np.random.default_rng(11)
+    b, a = signal.butter(4, [300.0, 6000.0], btype="band", fs=FS)
+    drive = (8.0 * signal.lfilter(b, a, rng.standard_normal(n))).astype(np.float32)
+    scenario = Scenario(model=model, duration_s=8.0, excitation=Excitation(broadband=None))
+    result = run(scenario, drive=drive[:, None])
+    exported = export_frf(model, tmp_path / "frf.npz", fs_hz=FS, freqs_hz=np.linspace(500, 5000, 451))
+    c = list(exported["candidate_names"]).index("P10")
+    points = list(exported["point_names"])
+    u = result.actuator_volts[:, 0].astype(float)
+    for s, name in enumerate(MOUNTING_POINTS):
+        y = result.sensor_volts[:, s].astype(float)
+        f, pxy = signal.csd(u, y, fs=FS, nperseg=8192)
+        _, pxx = signal.welch(u, fs=FS, nperseg=8192)
+        _, coh = signal.coherence(u, y, fs=FS, nperseg=8192)
+        h1 = pxy / pxx
+        want = np.interp(
+            f, exported["freqs_hz"], exported["secondary"][:, points.index(name), c].real
+        ) + 1j * np.interp(f, exported["freqs_hz"], exported["secondary"][:, points.index(name), c].imag)
+        band = (f > 600) & (f < 4800) & (coh > 0.99)
+        assert band.sum() > 200, name
+        err_db = np.abs(db(h1[band] / want[band]))
+        err_deg = np.abs(np.degrees(np.angle(h1[band] / want[band])))
+        assert np.median(err_db) < 0.3 and np.percentile(err_db, 95) < 1.0, name
+        assert np.median(err_deg) < 2.0 and np.percentile(err_deg, 95) < 6.0, name
+
+
+def simo_scenario(model, **kwargs) -> Scenario:
+    tones = (2500.0, 2936.0)
+    base = Scenario(
+        model=model,
+        duration_s=2.5,
+        control_on_s=0.3,
+        excitation=Excitation(tones=Tones(freqs_hz=tones, force_n=(2.0, 2.0)), broadband=Broadband(0.005)),
+        controller=ControllerConfig(n_sensors=7, algorithm="simo", weights="path", fixed_hz=tones, tau_s=0.05),
+    )
+    return replace(base, **kwargs)
+
+
+def test_simo_with_exported_paths_settles_at_the_least_squares_optimum(model, tmp_path) -> None:
+    scenario = simo_scenario(model)
+    result = run(scenario)
+    tones = scenario.controller.fixed_hz
+    exported = export_frf(model, tmp_path / "frf.npz", fs_hz=FS, freqs_hz=np.array(tones))
+    points = list(exported["point_names"])
+    rows = [points.index(p) for p in MOUNTING_POINTS]
+    c = list(exported["candidate_names"]).index("P10")
+    n = result.sensor_volts.shape[0]
+    for i, f in enumerate(tones):
+        h = exported["secondary"][i, rows, c][:, None]
+        d = before_control(result, f)
+        a = np.abs(h[:, 0])
+        b = a / np.sum(a**2)  # path weights, eq. 6.11
+        w = np.sqrt(b)[:, None]
+        u, *_ = np.linalg.lstsq(w * h, -(w[:, 0] * d), rcond=None)
+        optimum = np.sum(b * np.abs(d + h @ u) ** 2)
+        after = np.sum(b * np.abs(phasor(result.sensor_volts, f, n - int(0.5 * FS))) ** 2)
+        before = np.sum(b * np.abs(d) ** 2)
+        assert 10 * np.log10(optimum / before) < -3.0, f
+        assert abs(10 * np.log10(after / optimum)) < 0.5, f
+
+
+# -- faults -----------------------------------------------------------------------------------
+
+
+def test_a_sensor_stuck_at_a_rail_is_dropped_and_control_goes_on(model) -> None:
+    result = run(simo_scenario(model, duration_s=1.5, sensor_faults={"MPB2": ("stuck-low", 0.8)}))
+    n = result.sensor_volts.shape[0]
+    assert np.all(result.sensor_volts[-100:, 4] < -1.6)  # code 0 minus the bias
+    assert result.state[-1] == 2  # still running
+    # The stuck sensor is not fed back: the others keep their reduction.
+    d = before_control(result, 2500.0)
+    e = phasor(result.sensor_volts, 2500.0, n - 4000)
+    others = [0, 1, 2, 3, 5, 6]
+    assert np.sum(np.abs(e[others]) ** 2) < np.sum(np.abs(d[others]) ** 2)
+
+
+def test_a_dead_actuator_changes_nothing_at_the_sensors(model) -> None:
+    result = run(simo_scenario(model, duration_s=1.5, actuator_dead_s={"P10": 0.0}))
+    n = result.sensor_volts.shape[0]
+    d = before_control(result, 2500.0)
+    e = phasor(result.sensor_volts, 2500.0, n - 4000)
+    np.testing.assert_allclose(np.abs(e), np.abs(d), rtol=0.05)
+
+
+def test_a_secondary_path_off_by_more_than_90_degrees_trips_the_guard(model) -> None:
+    scenario = simo_scenario(model, duration_s=3.0, path_phase_error_deg=120.0)
+    scenario.controller.guard_time_s = 0.1
+    result = run(scenario)
+    assert result.state[-1] == 4  # FAULTED
+    assert np.all(result.actuator_volts[-100:] < -59.0)  # DAC shut down: amplifier at 0 V
+
+
+def test_the_controller_tracks_an_rpm_step(model) -> None:
+    mesh = GearMesh(gear=3, torque_nm=100.0, harmonics=(1,), final_drive_harmonics=())
+    exc = Excitation(mesh=mesh, rpm=RpmProfile.step(5000.0, 5600.0, 1.5), broadband=Broadband(0.005))
+    cfg = ControllerConfig(n_sensors=7, algorithm="simo", orders=(1.0,), teeth=23, rpm=5000.0, tau_s=0.05)
+    result = run(Scenario(model=model, duration_s=3.0, control_on_s=0.3, excitation=exc, controller=cfg))
+    n = result.sensor_volts.shape[0]
+    f_after = 5600.0 / 60 * 23
+    # Open-loop level at the new frequency from a run without control.
+    open_loop = run(Scenario(model=model, duration_s=3.0, excitation=exc))
+    before = np.sum(np.abs(phasor(open_loop.sensor_volts, f_after, n - 4000)) ** 2)
+    after = np.sum(np.abs(phasor(result.sensor_volts, f_after, n - 4000)) ** 2)
+    assert after < 0.8 * before
+    assert Fault.NONE == 0 and result.state[-1] == 2
