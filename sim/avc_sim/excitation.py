@@ -69,6 +69,14 @@ class GearMesh:
     torque_ref_nm: float = 100.0
     rpm_ref: float = 3000.0
     final_drive_share: float = 0.5
+    # Under load the mesh force shifts between the shafts' bearings (deflection): the
+    # share of the odd-numbered bearings grows and the even ones shrinks with torque.
+    load_shift_per_ref: float = 0.3
+
+    def bearing_pattern(self, load_row: np.ndarray) -> np.ndarray:
+        shift = self.load_shift_per_ref * (self.torque_nm / self.torque_ref_nm - 1.0)
+        sides = np.where(np.arange(load_row.size) % 2 == 0, 1.0, -1.0)
+        return load_row * np.clip(1.0 + shift * sides, 0.1, None)
 
 
 @dataclass(frozen=True)
@@ -121,7 +129,7 @@ def primary_displacement(
         phases = _bearing_phases(model, exc.seed, len(orders))
         scale = (mesh.torque_nm / mesh.torque_ref_nm) ** 0.8
         for i, (h, teeth_per_rev, share) in enumerate(orders):
-            pattern = load[mesh.gear - 1] * np.exp(1j * phases[i])
+            pattern = mesh.bearing_pattern(load[mesh.gear - 1]) * np.exp(1j * phases[i])
             f = rpm / 60.0 * teeth_per_rev
             # The response on a fine grid over the frequencies this order sweeps.
             lo, hi = float(f.min()), float(min(f.max(), 0.5 * fs_hz))

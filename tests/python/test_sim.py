@@ -278,3 +278,44 @@ def test_the_controller_tracks_an_rpm_step(model) -> None:
     after = np.sum(np.abs(phasor(result.sensor_volts, f_after, n - 4000)) ** 2)
     assert after < 0.8 * before
     assert Fault.NONE == 0 and result.state[-1] == 2
+
+
+def test_primary_path_depends_on_gear_and_load_and_the_secondary_does_not(model) -> None:
+    from avc_sim.excitation import primary_displacement
+
+    plant = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
+
+    def shape(gear: int, torque: float) -> np.ndarray:
+        exc = Excitation(mesh=GearMesh(gear=gear, torque_nm=torque, harmonics=(1,), final_drive_harmonics=()),
+                         rpm=RpmProfile.steady(3000.0), broadband=None)
+        y = primary_displacement(model, plant.primary_response, exc, FS, 4000)
+        f = 3000.0 / 60 * model.gears.pinion_teeth[gear - 1]
+        p = phasor(y, f, 0)
+        return p / np.linalg.norm(p)  # the pattern over the mounting points, level removed
+
+    base = shape(3, 100.0)
+    assert np.linalg.norm(shape(3, 300.0) - base * np.vdot(base, shape(3, 300.0))) > 0.05  # load
+    other_gear = shape(4, 100.0)
+    assert np.linalg.norm(other_gear - base * np.vdot(base, other_gear)) > 0.05  # gear
+    # The secondary path is the plant's alone: built twice for two operating points, identical.
+    again = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
+    np.testing.assert_array_equal(plant.secondary(TEST_FREQS), again.secondary(TEST_FREQS))
+
+
+def test_two_actuators_reach_the_least_squares_optimum(model) -> None:
+    tones = (2500.0,)
+    scenario = Scenario(
+        model=model, duration_s=3.0, control_on_s=0.3, actuators=("P1", "P10"),
+        excitation=Excitation(tones=Tones(freqs_hz=tones, force_n=(2.0,)), broadband=Broadband(0.005)),
+        controller=ControllerConfig(n_sensors=7, n_actuators=2, algorithm="simo", fixed_hz=tones, tau_s=0.05),
+    )
+    result = run(scenario)
+    plant = build_plant(model, FS, MOUNTING_POINTS, ("P1", "P10"))
+    h = plant.secondary(np.array(tones))[0]  # (7, 2)
+    d = before_control(result, 2500.0)
+    u, *_ = np.linalg.lstsq(h, -d, rcond=None)
+    optimum = np.sum(np.abs(d + h @ u) ** 2)
+    n = result.sensor_volts.shape[0]
+    after = np.sum(np.abs(phasor(result.sensor_volts, 2500.0, n - int(0.5 * FS))) ** 2)
+    assert 10 * np.log10(optimum / np.sum(np.abs(d) ** 2)) < -3.0
+    assert abs(10 * np.log10(after / optimum)) < 0.5
