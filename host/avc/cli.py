@@ -17,15 +17,18 @@ def _cmd_version(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from . import demo_core
+    from pathlib import Path
 
-    results = demo_core.run(seconds=args.seconds, progress=not args.json)
+    from . import demo
+
+    results = demo.run_demo(Path(args.out), seconds=args.seconds, progress=not args.json)
     if args.json:
-        print(json.dumps({"fs_hz": demo_core.FS_HZ, "cases": [r.__dict__ for r in results]}, indent=2))
+        print(json.dumps(results, indent=2, default=str))
     else:
-        print("Controller demonstration: the firmware core in closed loop with a seeded narrowband")
-        print("stand-in for the study's 2500 Hz case (7 mounting points, 1 actuator at P10).")
-        print(demo_core.format_results(results))
+        print("The study's controller case on the simulated demonstration gearbox: 3rd gear rig tones")
+        print("1958/2500/2936/4056 Hz, control at 2500 Hz, actuator at P10, firmware in the loop.\n")
+        print(demo.format_results(results))
+        print(f"\nreport: {args.out}/summary.html, results.json, plots")
     return 0
 
 
@@ -86,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every FxLMS variant of the firmware core in closed loop on the study's 2500 Hz case "
         "and print levels before and after control next to the least-squares optimum.",
     )
-    demo.add_argument("--seconds", type=float, default=1.5, help="simulated time per case (default 1.5)")
+    demo.add_argument("--seconds", type=float, default=2.5, help="simulated time per case (default 2.5)")
+    demo.add_argument("--out", default="reports/demo", help="report folder (default reports/demo)")
     demo.add_argument("--json", action="store_true", help="print the results as JSON")
     demo.set_defaults(func=_cmd_demo)
 

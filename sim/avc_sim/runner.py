@@ -149,6 +149,7 @@ class SimResult:
     secondary: np.ndarray
     multiplications_per_sample: int
     timing_s: dict[str, float]
+    plant: Plant | None = None
 
     def save_npz(self, path: str | Path) -> None:
         np.savez_compressed(
@@ -166,9 +167,16 @@ class SimResult:
         )
 
 
-def run(scenario: Scenario, progress: bool = False, chunk_s: float = 0.5, drive: np.ndarray | None = None) -> SimResult:
+def run(
+    scenario: Scenario,
+    progress: bool = False,
+    chunk_s: float = 0.5,
+    drive: np.ndarray | None = None,
+    transmissibility: tuple[np.ndarray, np.ndarray] | None = None,
+) -> SimResult:
     """Run a scenario. drive: open-loop actuator volts (n_samples, n_actuators) around V_DC
-    instead of the controller (identification runs); scenario.controller must be None."""
+    instead of the controller (identification runs); scenario.controller must be None.
+    transmissibility: (freqs_hz, T_vp) for a projected-error controller."""
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     model = scenario.model if isinstance(scenario.model, ModalModel) else load_model(scenario.model)
@@ -197,6 +205,7 @@ def run(scenario: Scenario, progress: bool = False, chunk_s: float = 0.5, drive:
         plant.kernel,
         scenario.controller,
         (freqs, table) if scenario.controller else None,
+        transmissibility=transmissibility,
         enable_sample=int(scenario.control_on_s * scenario.fs_hz),
         sensor_faults=faults,
         actuator_dead=dead,
@@ -229,7 +238,7 @@ def run(scenario: Scenario, progress: bool = False, chunk_s: float = 0.5, drive:
 
     mults = 0
     if scenario.controller is not None:
-        mults = Controller(scenario.controller, (freqs, table), enabled=False).multiplications_per_sample
+        mults = Controller(scenario.controller, (freqs, table), transmissibility, enabled=False).multiplications_per_sample
     return SimResult(
         fs_hz=scenario.fs_hz,
         sensor_names=list(scenario.sensors),
@@ -246,4 +255,5 @@ def run(scenario: Scenario, progress: bool = False, chunk_s: float = 0.5, drive:
         secondary=secondary,
         multiplications_per_sample=mults,
         timing_s=timing,
+        plant=plant,
     )

@@ -1,0 +1,97 @@
+"""`avc demo`: the study's controller case on the simulated demonstration gearbox.
+
+3rd gear rig excitation with the study's tones (1958, 2500, 2936, 4056 Hz), control at
+2500 Hz with one actuator at P10, every multi-point strategy of the study in closed loop
+through the firmware; then all four tones at once, and two actuators (clutch-case P1
+plus transverse-case P10). Each case is reported next to the least-squares optimum of
+its own objective (CONTROL.md section 7).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from avc_sim.excitation import Broadband, Excitation, Tones
+from avc_sim.model import load_model
+from avc_sim.runner import MOUNTING_POINTS, Scenario, run
+
+from .cases import evaluate
+from .controller import ControllerConfig
+from .levels import tone_phasors
+from .report import case_table, write_case, write_report
+
+STUDY_TONES = (1958.0, 2500.0, 2936.0, 4056.0)
+CONTROL_HZ = 2500.0
+CLUTCH = [0, 1, 2]  # MPF1-3
+TRANSVERSE = [3, 4, 5, 6]  # MPB1-4
+
+
+def base_scenario(seconds: float) -> Scenario:
+    return Scenario(
+        model=load_model(),
+        duration_s=seconds,
+        control_on_s=0.3,
+        sensors=MOUNTING_POINTS,
+        actuators=("P10",),
+        excitation=Excitation(tones=Tones(freqs_hz=STUDY_TONES, force_n=(3.0, 3.0, 3.0, 3.0)),
+                              broadband=Broadband(0.01)),
+    )
+
+
+def transmissibility(scenario: Scenario, measured: int, virtual: int) -> complex:
+    """T_vp at the control frequency from an open-loop recording (TOOLS.md 1: G_pv / G_pp)."""
+    open_loop = run(replace(scenario, duration_s=0.6, controller=None))
+    fs = open_loop.fs_hz
+    d = tone_phasors(open_loop.sensor_volts, CONTROL_HZ, fs, int(0.1 * fs), open_loop.sensor_volts.shape[0])
+    return complex(d[virtual] / d[measured])
+
+
+def cases(seconds: float) -> list[tuple[str, Scenario, Any]]:
+    """(name, scenario, transmissibility) per case. Two actuators get a shorter tau and a
+    longer run: with path weights the two modes of H^H B H differ about 50-fold in speed."""
+    base = base_scenario(seconds)
+    one = ControllerConfig(n_sensors=7, fixed_hz=(CONTROL_HZ,), tau_s=0.1)
+    t_vp = transmissibility(base, measured=6, virtual=0)
+    ratio = (np.array([100.0, 9000.0]), np.array([t_vp, t_vp]))
+    return [
+        ("SIMO equal weights", replace(base, controller=replace(one, algorithm="simo")), None),
+        ("SIMO path weights", replace(base, controller=replace(one, algorithm="simo", weights="path")), None),
+        ("switched 1 ms", replace(base, controller=replace(one, algorithm="switched", switch_period_s=0.001,
+                                                            tau_s=0.3)), None),
+        ("switched 0.1 s", replace(base, duration_s=seconds + 1.5,
+                                   controller=replace(one, algorithm="switched", switch_period_s=0.1, tau_s=0.3)), None),
+        ("mixed clutch case", replace(base, controller=replace(one, algorithm="mixed", mix_groups=[CLUTCH])), None),
+        ("mixed transverse case", replace(base, controller=replace(one, algorithm="mixed", mix_groups=[TRANSVERSE])),
+         None),
+        ("projected MPB4 -> MPF1", replace(base, controller=replace(one, algorithm="projected", projected_measured=6,
+                                                                     projected_virtual=0)), ratio),
+        ("SIMO all four tones", replace(base, controller=replace(one, algorithm="simo", weights="path",
+                                                                  fixed_hz=STUDY_TONES)), None),
+        ("two actuators P1 + P10", replace(base, actuators=("P1", "P10"), duration_s=seconds + 3.5,
+                                           controller=replace(one, n_actuators=2, algorithm="simo", weights="path",
+                                                              tau_s=0.02)),
+         None),
+    ]
+
+
+def run_demo(out: Path, seconds: float = 2.5, progress: bool = True) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    reports = []
+    for name, scenario, ratio in tqdm(cases(seconds), desc="cases", disable=not progress):
+        result = run(scenario, transmissibility=ratio)
+        case = evaluate(name, scenario, result)
+        write_case(out, case, scenario, result)
+        reports.append(case)
+    title = ("AVC demo: the study's 2500 Hz case on the simulated demonstration gearbox "
+             "(3rd gear rig tones, actuator at P10, firmware in the loop)")
+    write_report(out, 20000.0, reports, title, {"tones_hz": list(STUDY_TONES), "control_hz": CONTROL_HZ})
+    return {"fs_hz": 20000.0, "cases": reports}
+
+
+def format_results(results: dict[str, Any]) -> str:
+    return "\n\n".join(case_table(c) for c in results["cases"])
