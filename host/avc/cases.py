@@ -78,8 +78,9 @@ def evaluate(name: str, scenario: Scenario, result: SimResult, after_window_s: f
     plant = result.plant
     if plant is None:
         model = scenario.model if isinstance(scenario.model, ModalModel) else load_model(scenario.model)
-        plant = build_plant(model, fs, scenario.sensors, scenario.actuators, scenario.chain, scenario.amplifier,
-                            scenario.ima)
+        plant = build_plant(
+            model, fs, scenario.sensors, scenario.actuators, scenario.chain, scenario.amplifier, scenario.ima
+        )
     freqs = case_frequencies(scenario)
     on = int(scenario.control_on_s * fs)
     before_start = min(int(0.1 * fs), on // 2)
@@ -105,8 +106,12 @@ def evaluate(name: str, scenario: Scenario, result: SimResult, after_window_s: f
     convergence = convergence_time(result.sensor_volts @ c0.T, freqs, fs, on)
     algorithm = cfg.algorithm if isinstance(cfg.algorithm, str) else cfg.algorithm.name.lower()
     points = {
-        p: {"before_db": round(float(before[s]), 2), "after_db": round(float(after[s]), 2),
-            "change_db": round(float(after[s] - before[s]), 2), "optimum_db": round(float(optimum[s]), 2)}
+        p: {
+            "before_db": round(float(before[s]), 2),
+            "after_db": round(float(after[s]), 2),
+            "change_db": round(float(after[s] - before[s]), 2),
+            "optimum_db": round(float(optimum[s]), 2),
+        }
         for s, p in enumerate(scenario.sensors)
     }
     return {

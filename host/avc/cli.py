@@ -56,6 +56,58 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sim_run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from avc_sim.runner import run
+
+    from . import report, scenario
+    from .cases import evaluate
+
+    loaded = scenario.load(args.scenario)
+    out = Path(args.out or f"reports/{loaded.path.stem}")
+    out.mkdir(parents=True, exist_ok=True)
+    result = run(loaded.scenario, progress=not args.json)
+    result.save_npz(out / "timeseries.npz")
+    cases = []
+    if loaded.scenario.controller is not None:
+        case = evaluate(loaded.path.stem, loaded.scenario, result)
+        report.write_case(out, case, loaded.scenario, result)
+        cases.append(case)
+    extra = {
+        "scenario": str(loaded.path),
+        "duration_s": loaded.scenario.duration_s,
+        "control_on_s": loaded.scenario.control_on_s,
+        "timing_s": result.timing_s,
+    }
+    report.write_report(out, result.fs_hz, cases, f"avc sim run {loaded.path.name}", extra)
+    if args.json:
+        print((out / "results.json").read_text())
+    else:
+        for case in cases:
+            print(report.case_table(case))
+        print(f"\nreport: {out}/summary.html, results.json, timeseries.npz")
+    return 0
+
+
+def _cmd_sim_examples(args: argparse.Namespace) -> int:
+    from .scenario import EXAMPLES
+
+    for path in sorted(EXAMPLES.glob("*.toml")):
+        first = path.read_text().splitlines()[0].lstrip("# ")
+        print(f"{path.stem:<22}{first}")
+    return 0
+
+
+def _cmd_plant_show(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .plant_show import show
+
+    print(show(args.plant, Path(args.out)))
+    return 0
+
+
 def _cmd_plant_export(args: argparse.Namespace) -> int:
     from avc_sim.export import export_frf
     from avc_sim.model import load_model
@@ -144,6 +196,38 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--fs", type=float, default=20000.0, help="loop rate in Hz (default 20000)")
     export.add_argument("--gear", type=int, default=3, help="gear of the primary path (default 3)")
     export.set_defaults(func=_cmd_plant_export)
+    show = plant_sub.add_parser(
+        "show",
+        help="summary and plots of a plant's modes and FRFs",
+        description="Print a plant model's modes, damping and points, and plot its mode "
+        "table and the secondary paths of every candidate.",
+    )
+    show.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
+    show.add_argument("--out", default="reports/plant", help="folder for the plots (default reports/plant)")
+    show.set_defaults(func=_cmd_plant_show)
+
+    sim = sub.add_parser(
+        "sim",
+        help="run simulated scenarios",
+        description="Closed-loop runs of the simulated gearbox with the firmware in the loop.",
+    )
+    sim_sub = sim.add_subparsers(dest="sim_command", metavar="ACTION", required=True)
+    sim_run = sim_sub.add_parser(
+        "run",
+        help="run a scenario file (or a shipped example by name)",
+        description="Run a scenario TOML file (keys: see `avc sim examples` and host/avc/scenario.py) and write "
+        "results.json, timeseries.npz, plots and a summary.",
+    )
+    sim_run.add_argument("scenario", help="scenario .toml, or the name of a shipped example")
+    sim_run.add_argument("--out", default=None, help="report folder (default reports/<scenario name>)")
+    sim_run.add_argument("--json", action="store_true", help="print results.json")
+    sim_run.set_defaults(func=_cmd_sim_run)
+    sim_examples = sim_sub.add_parser(
+        "examples",
+        help="list the shipped example scenarios",
+        description="List the example scenarios that ship with the package.",
+    )
+    sim_examples.set_defaults(func=_cmd_sim_examples)
     return parser
 
 
@@ -154,10 +238,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from .controller import ConfigError
     from .native import NativeBuildError
+    from .scenario import ScenarioError
 
     try:
         return int(args.func(args))
-    except (ConfigError, NativeBuildError, ModelError) as exc:
+    except (ConfigError, NativeBuildError, ModelError, ScenarioError) as exc:
         print(f"avc: error: {exc}", file=sys.stderr)
         return 2
 

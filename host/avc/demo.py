@@ -38,8 +38,9 @@ def base_scenario(seconds: float) -> Scenario:
         control_on_s=0.3,
         sensors=MOUNTING_POINTS,
         actuators=("P10",),
-        excitation=Excitation(tones=Tones(freqs_hz=STUDY_TONES, force_n=(3.0, 3.0, 3.0, 3.0)),
-                              broadband=Broadband(0.01)),
+        excitation=Excitation(
+            tones=Tones(freqs_hz=STUDY_TONES, force_n=(3.0, 3.0, 3.0, 3.0)), broadband=Broadband(0.01)
+        ),
     )
 
 
@@ -61,21 +62,46 @@ def cases(seconds: float) -> list[tuple[str, Scenario, Any]]:
     return [
         ("SIMO equal weights", replace(base, controller=replace(one, algorithm="simo")), None),
         ("SIMO path weights", replace(base, controller=replace(one, algorithm="simo", weights="path")), None),
-        ("switched 1 ms", replace(base, controller=replace(one, algorithm="switched", switch_period_s=0.001,
-                                                            tau_s=0.3)), None),
-        ("switched 0.1 s", replace(base, duration_s=seconds + 1.5,
-                                   controller=replace(one, algorithm="switched", switch_period_s=0.1, tau_s=0.3)), None),
+        (
+            "switched 1 ms",
+            replace(base, controller=replace(one, algorithm="switched", switch_period_s=0.001, tau_s=0.3)),
+            None,
+        ),
+        (
+            "switched 0.1 s",
+            replace(
+                base,
+                duration_s=seconds + 1.5,
+                controller=replace(one, algorithm="switched", switch_period_s=0.1, tau_s=0.3),
+            ),
+            None,
+        ),
         ("mixed clutch case", replace(base, controller=replace(one, algorithm="mixed", mix_groups=[CLUTCH])), None),
-        ("mixed transverse case", replace(base, controller=replace(one, algorithm="mixed", mix_groups=[TRANSVERSE])),
-         None),
-        ("projected MPB4 -> MPF1", replace(base, controller=replace(one, algorithm="projected", projected_measured=6,
-                                                                     projected_virtual=0)), ratio),
-        ("SIMO all four tones", replace(base, controller=replace(one, algorithm="simo", weights="path",
-                                                                  fixed_hz=STUDY_TONES)), None),
-        ("two actuators P1 + P10", replace(base, actuators=("P1", "P10"), duration_s=seconds + 3.5,
-                                           controller=replace(one, n_actuators=2, algorithm="simo", weights="path",
-                                                              tau_s=0.02)),
-         None),
+        (
+            "mixed transverse case",
+            replace(base, controller=replace(one, algorithm="mixed", mix_groups=[TRANSVERSE])),
+            None,
+        ),
+        (
+            "projected MPB4 -> MPF1",
+            replace(base, controller=replace(one, algorithm="projected", projected_measured=6, projected_virtual=0)),
+            ratio,
+        ),
+        (
+            "SIMO all four tones",
+            replace(base, controller=replace(one, algorithm="simo", weights="path", fixed_hz=STUDY_TONES)),
+            None,
+        ),
+        (
+            "two actuators P1 + P10",
+            replace(
+                base,
+                actuators=("P1", "P10"),
+                duration_s=seconds + 3.5,
+                controller=replace(one, n_actuators=2, algorithm="simo", weights="path", tau_s=0.02),
+            ),
+            None,
+        ),
     ]
 
 
@@ -87,8 +113,10 @@ def run_demo(out: Path, seconds: float = 2.5, progress: bool = True) -> dict[str
         case = evaluate(name, scenario, result)
         write_case(out, case, scenario, result)
         reports.append(case)
-    title = ("AVC demo: the study's 2500 Hz case on the simulated demonstration gearbox "
-             "(3rd gear rig tones, actuator at P10, firmware in the loop)")
+    title = (
+        "AVC demo: the study's 2500 Hz case on the simulated demonstration gearbox "
+        "(3rd gear rig tones, actuator at P10, firmware in the loop)"
+    )
     write_report(out, 20000.0, reports, title, {"tones_hz": list(STUDY_TONES), "control_hz": CONTROL_HZ})
     return {"fs_hz": 20000.0, "cases": reports}
 

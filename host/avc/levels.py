@@ -35,8 +35,15 @@ def objective_optimum(h: np.ndarray, d: np.ndarray, c: np.ndarray) -> np.ndarray
     return d + h @ u
 
 
-def convergence_time(e: np.ndarray, f_hz: float | list[float], fs_hz: float, start: int, block_s: float = 0.05,
-                     settle_db: float = 1.0, depth_db: float = 40.0) -> float | None:
+def convergence_time(
+    e: np.ndarray,
+    f_hz: float | list[float],
+    fs_hz: float,
+    start: int,
+    block_s: float = 0.05,
+    settle_db: float = 1.0,
+    depth_db: float = 40.0,
+) -> float | None:
     """Seconds after `start` until the tone level of e (the case's objective signals, one
     column each) first comes within settle_db of its final level (the median of the last
     0.3 s), or within settle_db of initial - depth_db when it goes deeper than that.
@@ -51,7 +58,7 @@ def convergence_time(e: np.ndarray, f_hz: float | list[float], fs_hz: float, sta
         a = start + i * block
         power = sum(np.sum(np.abs(tone_phasors(e, f, fs_hz, a, a + block)) ** 2) for f in freqs)
         levels[i] = 10 * np.log10(power + 1e-30)
-    final = float(np.median(levels[-max(2, int(0.3 / block_s)):]))
+    final = float(np.median(levels[-max(2, int(0.3 / block_s)) :]))
     target = max(final, levels[0] - depth_db) + settle_db
     inside = np.nonzero(levels <= target)[0]
     if inside.size == 0:

@@ -13,8 +13,9 @@ import numpy as np  # noqa: E402
 from scipy import signal  # noqa: E402
 
 
-def spectra(path: Path, title: str, fs_hz: float, names: list[str], before: np.ndarray, after: np.ndarray,
-            marks_hz: list[float]) -> None:
+def spectra(
+    path: Path, title: str, fs_hz: float, names: list[str], before: np.ndarray, after: np.ndarray, marks_hz: list[float]
+) -> None:
     """Welch spectra before and after control at every sensor (volts; dB re 1 V^2/Hz)."""
     cols = 2
     rows = (len(names) + 1) // cols
@@ -47,8 +48,12 @@ def convergence(path: Path, title: str, times_s: np.ndarray, coefficients: np.nd
     na, nh = coefficients.shape[1], coefficients.shape[2]
     for a in range(na):
         for h in range(nh):
-            ax.plot(times_s, np.hypot(coefficients[:, a, h, 0], coefficients[:, a, h, 1]), lw=1,
-                    label=f"actuator {a + 1}, harmonic {h + 1}")
+            ax.plot(
+                times_s,
+                np.hypot(coefficients[:, a, h, 0], coefficients[:, a, h, 1]),
+                lw=1,
+                label=f"actuator {a + 1}, harmonic {h + 1}",
+            )
     ax.axvline(control_on_s, color="k", lw=0.5, ls="--")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("|U| (V)")

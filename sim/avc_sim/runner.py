@@ -238,7 +238,9 @@ def run(
 
     mults = 0
     if scenario.controller is not None:
-        mults = Controller(scenario.controller, (freqs, table), transmissibility, enabled=False).multiplications_per_sample
+        mults = Controller(
+            scenario.controller, (freqs, table), transmissibility, enabled=False
+        ).multiplications_per_sample
     return SimResult(
         fs_hz=scenario.fs_hz,
         sensor_names=list(scenario.sensors),

@@ -174,15 +174,6 @@ def test_cli_bench_core_json_keys() -> None:
         assert c["native_ns_per_step"] > 0
 
 
-def test_cli_demo_reaches_the_optimum_for_simo_and_mixed() -> None:
-    result = _avc("demo", "--json", "--seconds", "1.0")
-    assert result.returncode == 0, result.stderr
-    cases = {c["name"]: c for c in json.loads(result.stdout)["cases"]}
-    for name in ("SIMO equal weights", "SIMO path weights", "mixed clutch case", "mixed transverse case"):
-        case = cases[name]
-        assert np.allclose(case["after_db"], case["optimum_db"], atol=0.5), name
-
-
 def test_cli_help_lists_the_subcommands() -> None:
     result = _avc("--help")
     assert result.returncode == 0

@@ -286,8 +286,11 @@ def test_primary_path_depends_on_gear_and_load_and_the_secondary_does_not(model)
     plant = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
 
     def shape(gear: int, torque: float) -> np.ndarray:
-        exc = Excitation(mesh=GearMesh(gear=gear, torque_nm=torque, harmonics=(1,), final_drive_harmonics=()),
-                         rpm=RpmProfile.steady(3000.0), broadband=None)
+        exc = Excitation(
+            mesh=GearMesh(gear=gear, torque_nm=torque, harmonics=(1,), final_drive_harmonics=()),
+            rpm=RpmProfile.steady(3000.0),
+            broadband=None,
+        )
         y = primary_displacement(model, plant.primary_response, exc, FS, 4000)
         f = 3000.0 / 60 * model.gears.pinion_teeth[gear - 1]
         p = phasor(y, f, 0)
@@ -305,7 +308,10 @@ def test_primary_path_depends_on_gear_and_load_and_the_secondary_does_not(model)
 def test_two_actuators_reach_the_least_squares_optimum(model) -> None:
     tones = (2500.0,)
     scenario = Scenario(
-        model=model, duration_s=3.0, control_on_s=0.3, actuators=("P1", "P10"),
+        model=model,
+        duration_s=3.0,
+        control_on_s=0.3,
+        actuators=("P1", "P10"),
         excitation=Excitation(tones=Tones(freqs_hz=tones, force_n=(2.0,)), broadband=Broadband(0.005)),
         controller=ControllerConfig(n_sensors=7, n_actuators=2, algorithm="simo", fixed_hz=tones, tau_s=0.05),
     )

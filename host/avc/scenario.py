@@ -1,0 +1,341 @@
+"""Scenario files (TOML) for `avc sim run`: read, check every key, build the run.
+
+Every section and key is listed in SCHEMA with its type; anything else is an error that
+names the file, the section and key, and what is allowed. Values the controller core
+rejects come back the same way (the core is the single judge of controller settings).
+Nothing runs until the whole file has been checked and the controller configured.
+
+    [plant]       file = "model.json" (default: the demonstration gearbox), fs_hz = 20000
+    [run]         duration_s = 2.0, control_on_s = 0.3
+    [sensors]     names = ["MPF1", ...]           (default: the seven mounting points)
+    [actuators]   positions = ["P10"]
+    [excitation]  tones_hz = [...], tone_force_n = 3.0 | [...]   (rig tones)
+                  gear = 3, torque_nm = 100, rpm = 3000 | rpm_profile = "runup" | [[t, rpm], ...]
+                  harmonics = [1, 2, 3], final_drive_harmonics = [1, 2], broadband_n_rms = 0.01, seed = 1
+    [controller]  algorithm = "siso" | "simo" | "switched" | "mixed" | "projected"
+                  harmonics_hz = [...] (fixed) | orders = [...] (rpm-synchronous, the gear's pinion teeth)
+                  weights = "equal" | "path" | [...], tau_s, mu, leakage, siso_sensor = "MPB1",
+                  switch_order = [...names], switch_period_s, mix_groups = [[...names]],
+                  projected_measured = "MPB4", projected_virtual = "MPF1",
+                  guard_margin_db, guard_time_s, fade_time_s, v_dc, v_min, v_max
+    [faults]      sensors = [{name = "MPB2", kind = "stuck-low" | "stuck-high" | "disconnected", at_s = 1.0}]
+                  actuators_dead = [{name = "P10", at_s = 1.0}], path_phase_error_deg, path_gain_error
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from avc_sim.excitation import Broadband, Excitation, GearMesh, RpmProfile, Tones
+from avc_sim.model import ModalModel, ModelError, load_model
+from avc_sim.runner import MOUNTING_POINTS, Scenario
+
+from .controller import ConfigError, Controller, ControllerConfig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+EXAMPLES = Path(__file__).parent / "scenarios"
+
+NUMBER = (int, float)
+SCHEMA: dict[str, dict[str, Any]] = {
+    "plant": {"file": str, "fs_hz": NUMBER},
+    "run": {"duration_s": NUMBER, "control_on_s": NUMBER},
+    "sensors": {"names": list},
+    "actuators": {"positions": list},
+    "excitation": {
+        "tones_hz": list,
+        "tone_force_n": (int, float, list),
+        "gear": int,
+        "torque_nm": NUMBER,
+        "rpm": NUMBER,
+        "rpm_profile": (str, list),
+        "harmonics": list,
+        "final_drive_harmonics": list,
+        "broadband_n_rms": NUMBER,
+        "seed": int,
+    },
+    "controller": {
+        "algorithm": str,
+        "weights": (str, list),
+        "harmonics_hz": list,
+        "orders": list,
+        "tau_s": NUMBER,
+        "mu": NUMBER,
+        "leakage": NUMBER,
+        "siso_sensor": str,
+        "switch_order": list,
+        "switch_period_s": NUMBER,
+        "mix_groups": list,
+        "projected_measured": str,
+        "projected_virtual": str,
+        "guard_margin_db": NUMBER,
+        "guard_time_s": NUMBER,
+        "fade_time_s": NUMBER,
+        "v_dc": NUMBER,
+        "v_min": NUMBER,
+        "v_max": NUMBER,
+    },
+    "faults": {"sensors": list, "actuators_dead": list, "path_phase_error_deg": NUMBER, "path_gain_error": NUMBER},
+}
+SENSOR_FAULT_KINDS = ("stuck-low", "stuck-high", "disconnected")
+CORE_FIELD = {"fixed_hz": "harmonics_hz", "initial_rpm": "orders"}
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot run; the message names the file, section and key."""
+
+
+@dataclass
+class LoadedScenario:
+    path: Path
+    scenario: Scenario
+    model: ModalModel
+    raw: dict[str, Any]
+
+
+def _type_name(kind: Any) -> str:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    names = {int: "integer", float: "number", str: "string", list: "list"}
+    return " or ".join(dict.fromkeys(names.get(k, k.__name__) for k in kinds))
+
+
+def resolve(path_or_name: str) -> Path:
+    """A file path, or the name of a shipped example (see `avc sim examples`)."""
+    path = Path(path_or_name)
+    if path.is_file():
+        return path
+    example = EXAMPLES / f"{path_or_name.removesuffix('.toml')}.toml"
+    if example.is_file():
+        return example
+    raise ScenarioError(
+        f"{path_or_name}: no such file and no example of that name "
+        f"(examples: {', '.join(sorted(p.stem for p in EXAMPLES.glob('*.toml')))})"
+    )
+
+
+def load(path_or_name: str) -> LoadedScenario:
+    path = resolve(path_or_name)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    where = str(path)
+
+    def fail(section: str, key: str | None, problem: str) -> ScenarioError:
+        at = f"[{section}]" + (f" {key}" if key else "")
+        return ScenarioError(f"{where}: {at}: {problem}")
+
+    for section, body in raw.items():
+        if section not in SCHEMA:
+            raise ScenarioError(f"{where}: unknown section [{section}]; allowed: {', '.join(SCHEMA)}")
+        if not isinstance(body, dict):
+            raise fail(section, None, "must be a table")
+        for key, value in body.items():
+            allowed = SCHEMA[section]
+            if key not in allowed:
+                raise fail(section, key, f"unknown key; allowed in [{section}]: {', '.join(allowed)}")
+            kind = allowed[key]
+            if isinstance(value, bool) or not isinstance(value, kind):
+                raise fail(section, key, f"expected {_type_name(kind)}, got {type(value).__name__} {value!r}")
+
+    def get(section: str, key: str, default: Any = None) -> Any:
+        return raw.get(section, {}).get(key, default)
+
+    plant_file = get("plant", "file")
+    try:
+        model = load_model((path.parent / plant_file) if plant_file else None)
+    except ModelError as exc:
+        raise fail("plant", "file", str(exc)) from None
+    fs = float(get("plant", "fs_hz", 20000.0))
+    if not 5000.0 <= fs <= 200000.0:
+        raise fail("plant", "fs_hz", f"{fs} Hz is outside 5000-200000 Hz")
+    duration = float(get("run", "duration_s", 2.0))
+    control_on = float(get("run", "control_on_s", 0.3))
+    if not 0.0 < duration <= 600.0:
+        raise fail("run", "duration_s", "must be above 0 and at most 600 s")
+    if not 0.0 <= control_on < duration:
+        raise fail("run", "control_on_s", f"must lie in [0, duration_s = {duration})")
+
+    def names(section: str, key: str, values: list[Any], kinds: tuple[str, ...]) -> list[str]:
+        allowed = [p.name for p in model.points if p.kind in kinds]
+        out = []
+        for v in values:
+            if not isinstance(v, str) or v not in allowed:
+                raise fail(section, key, f"{v!r} is not one of {', '.join(allowed)}")
+            out.append(v)
+        if len(set(out)) != len(out):
+            raise fail(section, key, "names repeat")
+        return out
+
+    sensors = names("sensors", "names", get("sensors", "names", list(MOUNTING_POINTS)), ("sensor", "reference"))
+    if not 1 <= len(sensors) <= 8:
+        raise fail("sensors", "names", "1 to 8 sensors")
+    actuators = names("actuators", "positions", get("actuators", "positions", ["P10"]), ("candidate",))
+    if not 1 <= len(actuators) <= 2:
+        raise fail("actuators", "positions", "1 or 2 actuators")
+
+    excitation, teeth = _excitation(raw.get("excitation", {}), model, fs, fail)
+    controller = _controller(raw.get("controller"), sensors, len(actuators), teeth, excitation, fs, fail)
+    faults = raw.get("faults", {})
+    sensor_faults: dict[str, tuple[str, float]] = {}
+    for i, item in enumerate(faults.get("sensors", [])):
+        if not isinstance(item, dict) or set(item) - {"name", "kind", "at_s"}:
+            raise fail("faults", f"sensors[{i}]", "must be {name = ..., kind = ..., at_s = ...}")
+        name = names("faults", f"sensors[{i}].name", [item.get("name")], ("sensor", "reference"))[0]
+        if name not in sensors:
+            raise fail("faults", f"sensors[{i}].name", f"{name} is not one of the run's sensors")
+        kind = item.get("kind")
+        if kind not in SENSOR_FAULT_KINDS:
+            raise fail("faults", f"sensors[{i}].kind", f"{kind!r} is not one of {', '.join(SENSOR_FAULT_KINDS)}")
+        sensor_faults[name] = (kind, float(item.get("at_s", 0.0)))
+    dead: dict[str, float] = {}
+    for i, item in enumerate(faults.get("actuators_dead", [])):
+        if not isinstance(item, dict) or item.get("name") not in actuators:
+            raise fail("faults", f"actuators_dead[{i}]", f"needs name = one of {', '.join(actuators)}")
+        dead[item["name"]] = float(item.get("at_s", 0.0))
+    scenario = Scenario(
+        model=model,
+        fs_hz=fs,
+        duration_s=duration,
+        control_on_s=control_on,
+        sensors=tuple(sensors),
+        actuators=tuple(actuators),
+        excitation=excitation,
+        controller=controller,
+        path_phase_error_deg=float(faults.get("path_phase_error_deg", 0.0)),
+        path_gain_error=float(faults.get("path_gain_error", 1.0)),
+        sensor_faults=sensor_faults,
+        actuator_dead_s=dead,
+    )
+    if controller is not None:
+        _check_controller(scenario, fail)
+    return LoadedScenario(path, scenario, model, raw)
+
+
+def _excitation(body: dict[str, Any], model: ModalModel, fs: float, fail: Any) -> tuple[Excitation, int]:
+    gear = int(body.get("gear", 3))
+    if not 1 <= gear <= len(model.gears.pinion_teeth):
+        raise fail("excitation", "gear", f"must be 1..{len(model.gears.pinion_teeth)}")
+    tones = None
+    if "tones_hz" in body:
+        freqs = [float(f) for f in body["tones_hz"]]
+        if any(not 0 < f < 0.5 * fs for f in freqs):
+            raise fail("excitation", "tones_hz", f"tones must lie in (0, {0.5 * fs:g}) Hz")
+        force = body.get("tone_force_n", 3.0)
+        forces = [float(force)] * len(freqs) if isinstance(force, int | float) else [float(v) for v in force]
+        if len(forces) != len(freqs):
+            raise fail("excitation", "tone_force_n", "one force per tone")
+        tones = Tones(tuple(freqs), tuple(forces), gear)
+    mesh = None
+    rpm = RpmProfile.steady(0.0)
+    if "rpm" in body or "rpm_profile" in body:
+        profile = body.get("rpm_profile")
+        if profile is None:
+            rpm = RpmProfile.steady(float(body["rpm"]))
+        elif profile == "runup":
+            rpm = RpmProfile.study_runup()
+        elif isinstance(profile, list) and all(isinstance(p, list) and len(p) == 2 for p in profile):
+            times = [float(p[0]) for p in profile]
+            if any(b < a for a, b in zip(times, times[1:], strict=False)):
+                raise fail("excitation", "rpm_profile", "times must not decrease")
+            rpm = RpmProfile(tuple(times), tuple(float(p[1]) for p in profile))
+        else:
+            raise fail("excitation", "rpm_profile", 'use "runup" or a list of [time_s, rpm] pairs')
+        if np.any(np.asarray(rpm.rpm) < 0):
+            raise fail("excitation", "rpm", "rpm must not be negative")
+        mesh = GearMesh(
+            gear=gear,
+            torque_nm=float(body.get("torque_nm", 100.0)),
+            harmonics=tuple(int(h) for h in body.get("harmonics", [1, 2, 3])),
+            final_drive_harmonics=tuple(int(h) for h in body.get("final_drive_harmonics", [1, 2])),
+        )
+    level = float(body.get("broadband_n_rms", 0.01))
+    if level < 0:
+        raise fail("excitation", "broadband_n_rms", "must not be negative")
+    exc = Excitation(
+        mesh=mesh,
+        rpm=rpm,
+        tones=tones,
+        broadband=Broadband(level) if level > 0 else None,
+        seed=int(body.get("seed", 1)),
+    )
+    return exc, model.gears.pinion_teeth[gear - 1]
+
+
+def _controller(
+    body: dict[str, Any] | None, sensors: list[str], n_actuators: int, teeth: int, exc: Excitation, fs: float, fail: Any
+) -> ControllerConfig | None:
+    if body is None:
+        return None
+
+    def index(key: str, name: Any) -> int:
+        if name not in sensors:
+            raise fail("controller", key, f"{name!r} is not one of the run's sensors ({', '.join(sensors)})")
+        return sensors.index(name)
+
+    harmonics = body.get("harmonics_hz")
+    orders = body.get("orders")
+    if (harmonics is None) == (orders is None):
+        raise fail("controller", "harmonics_hz", "give harmonics_hz (fixed) or orders (rpm-synchronous), not both")
+    settings: dict[str, Any] = {
+        "n_sensors": len(sensors),
+        "n_actuators": n_actuators,
+        "fs_hz": fs,
+        "algorithm": body.get("algorithm", "simo"),
+        "weights": body.get("weights", "equal"),
+    }
+    if harmonics is not None:
+        settings["fixed_hz"] = tuple(float(f) for f in harmonics)
+    elif orders is not None:
+        settings.update(
+            orders=tuple(float(o) for o in orders),
+            fixed_hz=None,
+            teeth=float(teeth),
+            rpm=float(exc.rpm.at(np.array([0.0]))[0]),
+        )
+    for key in (
+        "tau_s",
+        "mu",
+        "leakage",
+        "switch_period_s",
+        "guard_margin_db",
+        "guard_time_s",
+        "fade_time_s",
+        "v_dc",
+        "v_min",
+        "v_max",
+    ):
+        if key in body:
+            settings[key] = float(body[key])
+    if "siso_sensor" in body:
+        settings["siso_sensor"] = index("siso_sensor", body["siso_sensor"])
+    if "switch_order" in body:
+        settings["switch_order"] = [index("switch_order", n) for n in body["switch_order"]]
+    if "mix_groups" in body:
+        settings["mix_groups"] = [[index("mix_groups", n) for n in group] for group in body["mix_groups"]]
+    if "projected_measured" in body:
+        settings["projected_measured"] = index("projected_measured", body["projected_measured"])
+    if "projected_virtual" in body:
+        settings["projected_virtual"] = index("projected_virtual", body["projected_virtual"])
+    return ControllerConfig(**settings)
+
+
+def _check_controller(scenario: Scenario, fail: Any) -> None:
+    """Let the core judge the whole controller configuration before anything runs."""
+    cfg = scenario.controller
+    assert cfg is not None
+    freqs = np.array([100.0, 0.45 * scenario.fs_hz])
+    table = np.full((2, len(scenario.sensors), len(scenario.actuators)), 0.1 + 0j)
+    ratio = (freqs, np.ones(2, dtype=complex)) if str(cfg.algorithm) == "projected" else None
+    try:
+        Controller(cfg, (freqs, table), ratio, enabled=False)
+    except ConfigError as exc:
+        raise fail("controller", CORE_FIELD.get(exc.field, exc.field), str(exc).split(": ", 1)[-1]) from None

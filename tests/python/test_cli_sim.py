@@ -1,0 +1,153 @@
+"""The `avc` front door on the simulator: the demo, scenario runs and their reports, and
+scenario files that must be refused with a message a user can act on."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+
+def avc(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "avc.cli", *args], capture_output=True, text=True, check=False)
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("demo")
+    result = avc("demo", "--json", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    return {"out": out, "printed": json.loads(result.stdout)}
+
+
+def test_demo_writes_the_report_folder(demo) -> None:
+    out: Path = demo["out"]
+    results = json.loads((out / "results.json").read_text())
+    assert results["fs_hz"] == 20000.0
+    names = [c["name"] for c in results["cases"]]
+    for wanted in (
+        "SIMO equal weights",
+        "SIMO path weights",
+        "switched 1 ms",
+        "switched 0.1 s",
+        "mixed clutch case",
+        "mixed transverse case",
+        "projected MPB4 -> MPF1",
+        "SIMO all four tones",
+        "two actuators P1 + P10",
+    ):
+        assert wanted in names
+    for case in results["cases"]:
+        assert {"name", "algorithm", "frequencies_hz", "points", "convergence_s", "multiplications_per_sample"} <= set(
+            case
+        )
+        assert set(case["points"]) == {"MPF1", "MPF2", "MPF3", "MPB1", "MPB2", "MPB3", "MPB4"}
+        for plot in case["plots"]:
+            assert (out / plot).stat().st_size > 10000
+    assert (out / "change.png").is_file() and "MPB4" in (out / "summary.html").read_text()
+    assert "dB re 1 um/s^2" in (out / "summary.txt").read_text()
+
+
+def test_demo_simo_cases_with_exact_paths_sit_at_their_optimum(demo) -> None:
+    for case in demo["printed"]["cases"]:
+        if case["algorithm"] != "simo":
+            continue
+        for name, p in case["points"].items():
+            assert abs(p["after_db"] - p["optimum_db"]) < 0.5, (case["name"], name)
+        assert case["convergence_s"] is not None
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    return path
+
+
+SHORT = """
+[run]
+duration_s = 1.2
+control_on_s = 0.3
+[excitation]
+tones_hz = [2500]
+[controller]
+algorithm = "simo"
+harmonics_hz = [2500]
+tau_s = 0.05
+"""
+
+
+def test_sim_run_writes_results_series_and_plots(tmp_path) -> None:
+    out = tmp_path / "report"
+    result = avc("sim", "run", str(write(tmp_path, SHORT)), "--out", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    results = json.loads(result.stdout)
+    case = results["cases"][0]
+    assert case["frequencies_hz"] == [2500.0]
+    # The run reduced the level where the optimum says it can.
+    total_before = sum(10 ** (p["before_db"] / 10) for p in case["points"].values())
+    total_after = sum(10 ** (p["after_db"] / 10) for p in case["points"].values())
+    assert total_after < total_before
+    series = np.load(out / "timeseries.npz")
+    n = int(1.2 * 20000)
+    assert series["fs_hz"] == 20000.0 and float(series["control_on_s"]) == 0.3
+    assert series["sensor_volts"].shape == (n, 7) and series["actuator_volts"].shape == (n, 1)
+    assert list(series["sensor_names"]) == ["MPF1", "MPF2", "MPF3", "MPB1", "MPB2", "MPB3", "MPB4"]
+    assert abs(float(np.mean(series["sensor_volts"]))) < 0.01  # bias removed
+    assert (out / "summary.html").is_file() and (out / "change.png").is_file()
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (SHORT.replace("tau_s = 0.05", "tau_s = 0.05\nspeed = 3"), ["[controller] speed", "unknown key", "allowed"]),
+        (SHORT + "\n[gearbox]\nx = 1\n", ["unknown section [gearbox]", "allowed"]),
+        (SHORT.replace("duration_s = 1.2", 'duration_s = "long"'), ["[run] duration_s", "expected"]),
+        (SHORT.replace("duration_s = 1.2", "duration_s = -1"), ["[run] duration_s", "above 0"]),
+        (SHORT.replace("harmonics_hz = [2500]", "harmonics_hz = [9500]"), ["[controller] harmonics_hz", "0.45 fs"]),
+        (SHORT.replace('algorithm = "simo"', 'algorithm = "fast"'), ["[controller] algorithm", "unknown algorithm"]),
+        (SHORT.replace("tau_s = 0.05", "tau_s = -0.1"), ["[controller] tau_s", "step size"]),
+        (SHORT + '\n[sensors]\nnames = ["MPF1", "MPX9"]\n', ["[sensors] names", "'MPX9' is not one of"]),
+        (
+            SHORT + '\n[faults]\nsensors = [{name = "MPF1", kind = "melted", at_s = 0.5}]\n',
+            ["[faults] sensors[0].kind", "stuck-low"],
+        ),
+    ],
+)
+def test_bad_scenarios_name_the_file_the_key_and_what_is_allowed(tmp_path, text, expected) -> None:
+    path = write(tmp_path, text)
+    result = avc("sim", "run", str(path), "--out", str(tmp_path / "out"))
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert str(path) in result.stderr
+    for part in expected:
+        assert part in result.stderr, result.stderr
+    assert not (tmp_path / "out" / "timeseries.npz").exists()  # nothing ran
+
+
+def test_shipped_examples_all_load() -> None:
+    from avc.scenario import EXAMPLES, load
+
+    names = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
+    assert {"steady_state", "runup", "rig_tones", "fault_stuck_sensor", "fault_phase_error"} <= set(names)
+    for name in names:
+        assert load(name).scenario.duration_s > 0
+
+
+def test_fault_example_trips_the_guard(tmp_path) -> None:
+    result = avc("sim", "run", "fault_phase_error", "--out", str(tmp_path), "--json")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["cases"][0]["final_state"] == 4  # FAULTED
+
+
+def test_plant_show_and_export(tmp_path) -> None:
+    result = avc("plant", "show", "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    assert "130 modes" in result.stdout and (tmp_path / "secondary_paths.png").is_file()
+    result = avc("plant", "export", str(tmp_path / "frf.npz"))
+    assert result.returncode == 0, result.stderr
+    data = np.load(tmp_path / "frf.npz")
+    assert data["secondary"].shape == (data["freqs_hz"].size, data["point_names"].size, data["candidate_names"].size)
+    assert np.iscomplexobj(data["secondary"]) and "P10" in list(data["candidate_names"])
