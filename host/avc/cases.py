@@ -4,13 +4,13 @@ the case's own objective, with the convergence time and the controller's cost.""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from avc_sim.model import ModalModel, load_model
-from avc_sim.runner import Scenario, SimResult, build_plant
+from avc_sim.runner import Scenario, SimResult, build_plant, run
 
 from .controller import Algorithm, ControllerConfig, _algorithm
 from .levels import accel_db, convergence_time, objective_optimum, power_sum_db, tone_phasors
@@ -54,13 +54,29 @@ def objective_matrix(cfg: ControllerConfig, h: np.ndarray) -> np.ndarray:
     return np.diag(np.sqrt(weights(members)))
 
 
-def case_frequencies(scenario: Scenario) -> list[float]:
+def evaluation_window(scenario: Scenario, length_s: float) -> tuple[int, int, float]:
+    """(start, stop, rpm) of the last window of length_s with steady, non-zero rpm (the
+    end of the run when the speed is constant; the hold of a run-up), else around the top speed."""
+    fs = scenario.fs_hz
+    n = int(round(scenario.duration_s * fs))
+    t = np.arange(n) / fs
+    rpm = scenario.excitation.rpm.at(t)
+    w = int(length_s * fs)
+    for stop in range(n, w, -max(1, w // 4)):
+        seg = rpm[stop - w : stop]
+        if seg.min() > 0 and seg.max() - seg.min() < 1e-6 * max(1.0, seg.max()):
+            return stop - w, stop, float(seg[0])
+    top = int(np.argmax(rpm))
+    start = int(np.clip(top - w // 2, 0, n - w))
+    return start, start + w, float(rpm[start : start + w].mean())
+
+
+def case_frequencies(scenario: Scenario, rpm: float | None = None) -> list[float]:
     cfg = scenario.controller
     assert cfg is not None
     if cfg.orders is not None:
-        t_end = scenario.duration_s
-        rpm = float(scenario.excitation.rpm.at(np.array([t_end]))[0])
-        return [float(o) * float(cfg.teeth or 12) * rpm / 60.0 for o in cfg.orders]
+        speed = rpm if rpm is not None else float(scenario.excitation.rpm.at(np.array([scenario.duration_s]))[0])
+        return [float(o) * float(cfg.teeth or 12) * speed / 60.0 for o in cfg.orders]
     return [float(f) for f in (cfg.fixed_hz or [])]
 
 
@@ -81,16 +97,24 @@ def evaluate(name: str, scenario: Scenario, result: SimResult, after_window_s: f
         plant = build_plant(
             model, fs, scenario.sensors, scenario.actuators, scenario.chain, scenario.amplifier, scenario.ima
         )
-    freqs = case_frequencies(scenario)
     on = int(scenario.control_on_s * fs)
-    before_start = min(int(0.1 * fs), on // 2)
-    after_start = n - int(after_window_s * fs)
+    if cfg.orders is not None:
+        # The speed changes: compare with an open-loop twin over the same steady window.
+        after_start, after_stop, rpm = evaluation_window(scenario, after_window_s)
+        freqs = case_frequencies(scenario, rpm)
+        reference = run(replace(scenario, controller=None)).sensor_volts
+        before_start, before_stop = after_start, after_stop
+    else:
+        freqs = case_frequencies(scenario)
+        reference = result.sensor_volts
+        before_start, before_stop = min(int(0.1 * fs), on // 2), on
+        after_start, after_stop = n - int(after_window_s * fs), n
     chain_gain = plant.chain.volts_per_m * plant.chain.response(np.array(freqs), fs)
     before_db, after_db, optimum_db = [], [], []
     objective_signals = []
     for i, f in enumerate(freqs):
-        d = tone_phasors(result.sensor_volts, f, fs, before_start, on)
-        e = tone_phasors(result.sensor_volts, f, fs, after_start, n)
+        d = tone_phasors(reference, f, fs, before_start, before_stop)
+        e = tone_phasors(result.sensor_volts, f, fs, after_start, after_stop)
         h = plant.secondary(np.array([f]))[0]
         c = objective_matrix(cfg, h)
         residual = objective_optimum(h, d, c)
@@ -103,7 +127,7 @@ def evaluate(name: str, scenario: Scenario, result: SimResult, after_window_s: f
     after = power_sum_db(np.array(after_db))
     optimum = power_sum_db(np.array(optimum_db))
     c0 = objective_signals[0]
-    convergence = convergence_time(result.sensor_volts @ c0.T, freqs, fs, on)
+    convergence = None if cfg.orders is not None else convergence_time(result.sensor_volts @ c0.T, freqs, fs, on)
     algorithm = cfg.algorithm if isinstance(cfg.algorithm, str) else cfg.algorithm.name.lower()
     points = {
         p: {
@@ -123,6 +147,7 @@ def evaluate(name: str, scenario: Scenario, result: SimResult, after_window_s: f
         "convergence_s": None if convergence is None else round(convergence, 3),
         "multiplications_per_sample": result.multiplications_per_sample,
         "final_state": int(result.state[-1]),
-        "actuator_peak_v": round(float(np.abs(result.actuator_volts[after_start:]).max()), 2),
+        "evaluation_window_s": [round(after_start / fs, 3), round(after_stop / fs, 3)],
+        "actuator_peak_v": round(float(np.abs(result.actuator_volts[after_start:after_stop]).max()), 2),
         "chip_counters": result.counters,
     }

@@ -130,6 +130,7 @@ class ControllerConfig:
     guard_time_s: float | None = None
     fade_time_s: float | None = None
     level_average_s: float | None = None
+    guard_retake_fraction: float | None = None
 
     @property
     def n_harmonics(self) -> int:
@@ -178,6 +179,7 @@ class ControllerConfig:
             "guard_time_s": "guard_time_s",
             "fade_time_s": "fade_time_s",
             "level_average_s": "level_average_s",
+            "guard_retake_fraction": "guard_retake_fraction",
         }
         for name, c_name in scalars.items():
             value = getattr(self, name)

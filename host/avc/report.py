@@ -15,7 +15,7 @@ from . import plots
 
 
 def case_table(case: dict[str, Any]) -> str:
-    conv = "not settled" if case["convergence_s"] is None else f"{case['convergence_s']:.2f} s"
+    conv = "n/a" if case["convergence_s"] is None else f"{case['convergence_s']:.2f} s"
     freqs = ", ".join(f"{f:.0f}" for f in case["frequencies_hz"])
     lines = [
         f"{case['name']}  [{case['algorithm']}, {freqs} Hz, actuators {', '.join(case['actuators'])}, "

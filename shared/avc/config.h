@@ -130,6 +130,8 @@ typedef struct {
     float guard_time_s;
     float fade_time_s;
     float level_average_s;     /* time constant of the e^2 averages, and length of arming */
+    float guard_retake_fraction; /* re-take the reference level when a harmonic moves this
+                                    fraction from where it was taken (run-ups); 0: never */
 } avc_config_t;
 
 /* A complex transfer table over frequency. Values are laid out [point][row][column]

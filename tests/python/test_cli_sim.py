@@ -151,3 +151,28 @@ def test_plant_show_and_export(tmp_path) -> None:
     data = np.load(tmp_path / "frf.npz")
     assert data["secondary"].shape == (data["freqs_hz"].size, data["point_names"].size, data["candidate_names"].size)
     assert np.iscomplexobj(data["secondary"]) and "P10" in list(data["candidate_names"])
+
+
+RUNUP = """
+[run]
+duration_s = 8.0
+control_on_s = 0.5
+[excitation]
+gear = 3
+rpm_profile = [[0, 0], [1, 0], [6, 4000], [8, 4000]]
+torque_nm = 150
+[controller]
+algorithm = "simo"
+orders = [1, 2]
+tau_s = 0.05
+"""
+
+
+def test_a_run_up_with_rpm_tracking_ends_at_the_optimum_without_a_false_fault(tmp_path) -> None:
+    result = avc("sim", "run", str(write(tmp_path, RUNUP)), "--out", str(tmp_path / "out"), "--json")
+    assert result.returncode == 0, result.stderr
+    case = json.loads(result.stdout)["cases"][0]
+    assert case["final_state"] == 2  # still running: the guard re-took its reference as the speed rose
+    assert case["frequencies_hz"] == pytest.approx([4000 / 60 * 23, 2 * 4000 / 60 * 23])
+    for name, p in case["points"].items():
+        assert abs(p["after_db"] - p["optimum_db"]) < 0.5, name

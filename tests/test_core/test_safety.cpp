@@ -295,3 +295,55 @@ TEST(Counts, MultiplicationsFollowTheLoopStructure) {
 }
 
 }  // namespace
+
+namespace {
+
+// A run-up: the tone's frequency and level rise together (level x4 in 2 s). With the
+// guard re-taking its reference as the operating point moves, a correct controller is
+// never stopped; with a fixed reference (re-take off) the rising level trips it.
+uint32_t run_up_faults(float retake_fraction) {
+    // Two sensors, one actuator: the optimum leaves a residual that grows with the tone.
+    FirPlant plant(2, 1, 4, kFs);
+    plant.randomise(9);
+    const PathTable table = path_table(plant, grid_with(200.0, 5000.0, 25.0, {}));
+    avc_config_t cfg = avc::default_config();
+    cfg.n_sensors = 2;
+    cfg.algorithm = AVC_ALGO_SIMO;
+    cfg.reference_mode = AVC_REF_RPM;
+    cfg.teeth = 20.0f;
+    cfg.initial_rpm = 3000.0f;
+    cfg.tau_s = 0.05f;
+    cfg.sensor_rail_low_v = -100.0f;
+    cfg.sensor_rail_high_v = 100.0f;
+    cfg.guard_retake_fraction = retake_fraction;
+    auto c = make_controller();
+    const avc_table_t view = table.view();
+    EXPECT_EQ(c->configure(cfg, &view, nullptr, nullptr), AVC_OK);
+    c->enable();
+    double phase = 0.0;
+    const long n = static_cast<long>(3.0 * kFs);
+    for (long k = 0; k < n; ++k) {
+        const double t = static_cast<double>(k) / kFs;
+        const double ramp = t < 0.5 ? 0.0 : std::min(1.0, (t - 0.5) / 2.0);
+        const double rpm = 3000.0 + 600.0 * ramp;
+        if (k % 20 == 0) c->set_rpm(static_cast<float>(rpm));
+        phase += kTwoPi * rpm / 60.0 * 20.0 / kFs;
+        float e[2], u[1];
+        plant.output(k, {}, e);
+        const double level = 0.02 * (1.0 + 3.0 * ramp);
+        e[0] += static_cast<float>(level * std::cos(phase));
+        e[1] += static_cast<float>(level * std::sin(phase + 0.7));
+        c->step(e, u, nullptr);
+        plant.push(u);
+    }
+    avc_status_t st;
+    c->status(&st);
+    return st.faults;
+}
+
+TEST(Guard, RetakesItsReferenceDuringARunUp) {
+    EXPECT_EQ(run_up_faults(0.005f), 0u);
+    EXPECT_TRUE(run_up_faults(0.0f) & AVC_FAULT_DIVERGENCE);
+}
+
+}  // namespace

@@ -35,9 +35,12 @@ void Controller::init() {
     multiplications_ = 0;
     rpm_ = 0.0f;
     output_gain_ = 0.0f;
+    guard_ref_active_ = 0;
+    guard_retake_ = false;
     for (int n = 0; n < AVC_MAX_HARMONICS; ++n) {
         harmonic_[n] = Harmonic{};
         harmonic_[n].phase.reset();
+        guard_ref_hz_[n] = 0.0f;
     }
     reset_coefficients();
 }
@@ -341,6 +344,13 @@ void Controller::refresh_harmonic(int n) {
     }
     h.f_hz = f;
     h.phase.set_frequency(active ? f : 0.0f, fs);
+    // A new operating point invalidates the guard's level before control: re-take it.
+    if (cfg_.guard_retake_fraction > 0.0f && state_ == AVC_STATE_RUNNING) {
+        const bool was = (guard_ref_active_ >> n) & 1u;
+        const float ref = guard_ref_hz_[n];
+        const float moved = ref > 0.0f ? fabsf(f - ref) / ref : 1.0f;
+        if (was != active || (active && moved > cfg_.guard_retake_fraction)) guard_retake_ = true;
+    }
     if (!active) {
         // Switched off, not aliased: its drive stops and restarts from zero.
         if (h.active) clear_harmonic_coefficients(n);
@@ -542,6 +552,15 @@ void Controller::fail_sensor(int s) {
     if (!has_error_signal()) begin_fade(AVC_FAULT_NO_ERROR_SENSOR);
 }
 
+void Controller::mark_guard_reference() {
+    guard_ref_active_ = 0;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) {
+        guard_ref_hz_[n] = harmonic_[n].f_hz;
+        if (harmonic_[n].active) guard_ref_active_ |= bit(n);
+    }
+    guard_retake_ = false;
+}
+
 void Controller::begin_fade(uint32_t fault) {
     faults_ |= fault;
     if (state_ == AVC_STATE_RUNNING) {
@@ -740,12 +759,21 @@ void Controller::update_levels(const float* e, float ev) {
             state_ = AVC_STATE_RUNNING;
             output_gain_ = 1.0f;
             over_count_ = 0;
+            mark_guard_reference();
         }
         return;
     }
     for (int s = 0; s < ns; ++s) level_[s] += level_alpha_ * (e[s] * e[s] - level_[s]);
     if (projected) virtual_level_ += level_alpha_ * (ev * ev - virtual_level_);
     if (state_ != AVC_STATE_RUNNING) return;
+    // With no harmonic active the drive is zero and nothing can diverge: the reference
+    // follows the level until control has something to do.
+    if (guard_retake_ || guard_ref_active_ == 0) {
+        for (int s = 0; s < ns; ++s) level_before_[s] = level_[s];
+        virtual_level_before_ = virtual_level_;
+        over_count_ = 0;
+        mark_guard_reference();
+    }
 
     const float floor_level = cfg_.sensor_lsb_v * cfg_.sensor_lsb_v;
     const uint32_t mask = objective_mask();

@@ -165,6 +165,7 @@ avc_config_t default_config() {
     c.guard_time_s = 0.2f;
     c.fade_time_s = 0.05f;
     c.level_average_s = 0.02f;
+    c.guard_retake_fraction = 0.005f;
     return c;
 }
 
@@ -313,6 +314,7 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
     if ((code = check_positive(r, c.fade_time_s, "fade_time_s"))) return code;
     if ((code = check_positive(r, c.level_average_s, "level_average_s"))) return code;
     if (c.level_average_s * c.fs_hz < 1.0f) return r.fail(AVC_ERR_RANGE, "level_average_s");
+    if ((code = check_range(r, c.guard_retake_fraction, 0.0f, 1.0f, "guard_retake_fraction"))) return code;
     return r.fail(AVC_OK, nullptr);
 }
 

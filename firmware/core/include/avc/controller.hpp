@@ -106,6 +106,7 @@ private:
     void reset_coefficients();
     void clear_harmonic_coefficients(int n);
     void begin_fade(uint32_t fault);
+    void mark_guard_reference();
     void fail_sensor(int s);
     uint32_t objective_mask() const;
     bool sensor_usable(int s) const;
@@ -155,6 +156,10 @@ private:
     float arming_virtual_sum_;
     uint32_t arming_count_, arming_samples_, arming_settle_;
     uint32_t over_count_, guard_samples_;
+    // Where the guard's reference level was taken: re-taken when the operating point moves.
+    float guard_ref_hz_[AVC_MAX_HARMONICS];
+    uint32_t guard_ref_active_;
+    bool guard_retake_;
     float guard_factor_;
     uint32_t stuck_count_[AVC_MAX_SENSORS];
     uint32_t stuck_samples_;
