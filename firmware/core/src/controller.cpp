@@ -767,10 +767,15 @@ void Controller::update_levels(const float* e, float ev) {
     if (projected) virtual_level_ += level_alpha_ * (ev * ev - virtual_level_);
     if (state_ != AVC_STATE_RUNNING) return;
     // With no harmonic active the drive is zero and nothing can diverge: the reference
-    // follows the level until control has something to do.
-    if (guard_retake_ || guard_ref_active_ == 0) {
-        for (int s = 0; s < ns; ++s) level_before_[s] = level_[s];
-        virtual_level_before_ = virtual_level_;
+    // follows the level until control has something to do. When the operating point
+    // moves, the reference may only rise (a run-up raises the uncontrolled level; a
+    // step must not trade the uncontrolled reference for a momentarily controlled one).
+    if (guard_ref_active_ == 0 || guard_retake_) {
+        const bool follow = guard_ref_active_ == 0;
+        for (int s = 0; s < ns; ++s) {
+            level_before_[s] = follow || level_[s] > level_before_[s] ? level_[s] : level_before_[s];
+        }
+        if (follow || virtual_level_ > virtual_level_before_) virtual_level_before_ = virtual_level_;
         over_count_ = 0;
         mark_guard_reference();
     }
