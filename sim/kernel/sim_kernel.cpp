@@ -4,23 +4,12 @@
 
 #include <new>
 
-#include "avc/app/sample_loop.hpp"
-#include "avc/native/virtual_chips.hpp"
+#include "avc/native/virtual_board.hpp"
 #include "avc_sim.h"
 
 struct avc_sim {
     // Firmware side, the same objects the board builds.
-    avc::native::Ad7928Model adc_chip;
-    avc::native::Mcp4922Model dac_chip;
-    avc::native::VirtualSpiBus adc_bus;
-    avc::native::VirtualSpiBus dac_bus;
-    avc::native::LdacWire ldac{dac_chip};
-    avc::native::ManualClock clock;
-    avc::Ad7928 adc;
-    avc::Mcp4922 dac;
-    avc::Controller controller;
-    avc::SampleQueue queue;
-    avc::SampleLoop loop;
+    avc::native::VirtualBoard board;
     // Plant.
     avc_sim_plant_t plant{};
     int32_t m = 0, ns = 0, na = 0, sections = 0;
@@ -176,18 +165,13 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
         for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) s->faults.actuator_dead_sample[a] = -1;
     }
     // The chips on their buses, the firmware's drivers on top: the board's own wiring.
-    s->adc_bus.attach(0, &s->adc_chip);
-    s->dac_bus.attach(0, &s->dac_chip);
-    for (int ch = 0; ch < 8; ++ch) s->adc_chip.set_input(ch, plant->bias_v);
-    s->adc.init(s->adc_bus, 0, 8, avc::Ad7928Addressing::kExplicit);
-    s->dac.init(s->dac_bus, 0, s->ldac, false);
-    s->controller.init();
+    s->board.wire(8, plant->bias_v);
     s->closed_loop = controller != nullptr;
     if (controller != nullptr) {
         if (controller->n_sensors != s->ns || controller->n_actuators != s->na) {
             return fail(err, AVC_ERR_SIZE, "controller sizes differ from the plant's"), AVC_ERR_SIZE;
         }
-        const int32_t code = s->controller.configure(*controller, secondary_path, transmissibility, err);
+        const int32_t code = s->board.controller.configure(*controller, secondary_path, transmissibility, err);
         if (code != AVC_OK) return code;
     }
     avc::SampleLoopConfig lc;
@@ -196,12 +180,12 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
     lc.adc_vref_v = plant->adc_vref_v;
     lc.bias_v = plant->bias_v;
     for (int k = 0; k < s->ns; ++k) lc.sensor_channel[k] = static_cast<uint8_t>(plant->adc_channel[k]);
-    s->loop.init(lc, s->adc, s->dac, s->controller, s->clock, s->queue);
+    s->board.start(lc);
     s->enable_sample = enable_sample;
     if (!s->closed_loop) {
         // Open loop: hold the operating point until a drive sample arrives.
         const uint16_t code = static_cast<uint16_t>(plant->operating_v / plant->amp_gain / plant->dac_vref_v * 4096.0f + 0.5f);
-        s->dac.write(code, code);
+        s->board.dac.write(code, code);
     }
     if (err != nullptr) *err = avc_error_t{AVC_OK, -1, nullptr};
     return AVC_OK;
@@ -214,7 +198,7 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
     const int32_t ns = s->ns;
     const int32_t na = s->na;
     const float lsb = p.adc_vref_v / 4096.0f;
-    const int32_t nh = s->controller.configured() ? s->controller.config().n_harmonics : 0;
+    const int32_t nh = s->board.controller.configured() ? s->board.controller.config().n_harmonics : 0;
     if (decimation < 1) decimation = 1;
     for (int32_t k = 0; k < n; ++k, ++s->sample) {
         const int64_t t = s->sample;
@@ -230,19 +214,19 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
             }
             if (v < 0.0f) v = 0.0f;
             if (v > p.adc_vref_v) v = p.adc_vref_v;
-            s->adc_chip.set_input(p.adc_channel[j], v);
+            s->board.adc_chip.set_input(p.adc_channel[j], v);
         }
         if (s->closed_loop) {
-            if (t == s->enable_sample) s->controller.enable();
+            if (t == s->enable_sample) s->board.controller.enable();
             if (rpm != nullptr && (--s->rpm_hold <= 0 || k == 0)) {
                 if (rpm[k] != s->last_rpm) {
-                    s->controller.set_rpm(rpm[k]);
+                    s->board.controller.set_rpm(rpm[k]);
                     s->last_rpm = rpm[k];
                 }
                 s->rpm_hold = kRpmUpdateSamples;
             }
         }
-        s->loop.on_sample(static_cast<uint32_t>(t));
+        s->board.loop.on_sample(static_cast<uint32_t>(t));
         if (drive != nullptr) {
             uint16_t codes[2] = {0, 0};
             for (int32_t a = 0; a < na; ++a) {
@@ -251,11 +235,11 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
                 if (c > 4095.0f) c = 4095.0f;
                 codes[a] = static_cast<uint16_t>(c);
             }
-            s->dac.write(codes[0], codes[1]);
+            s->board.dac.write(codes[0], codes[1]);
         }
         avc::SampleRecord record;
         bool got = false;
-        while (s->queue.pop(record)) got = true;
+        while (s->board.queue.pop(record)) got = true;
         if (sensor_v != nullptr) {
             for (int32_t j = 0; j < ns; ++j) {
                 const uint16_t code = got ? record.adc[p.adc_channel[j]] : 0;
@@ -266,7 +250,7 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
         // The amplifier drives the actuators from the DAC outputs (held until the next sample).
         double u[AVC_MAX_ACTUATORS] = {0.0, 0.0};
         for (int32_t a = 0; a < na; ++a) {
-            float v = p.amp_gain * s->dac_chip.output_v(a);
+            float v = p.amp_gain * s->board.dac_chip.output_v(a);
             if (v < p.amp_min_v || v > p.amp_max_v) ++s->counters.amp_clipped_samples;
             if (v < p.amp_min_v) v = p.amp_min_v;
             if (v > p.amp_max_v) v = p.amp_max_v;
@@ -276,7 +260,7 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
         }
         advance_plant(s, u);
         if (coefficients != nullptr && nh > 0 && (k % decimation) == 0) {
-            s->controller.coefficients(coefficients + static_cast<int64_t>(k / decimation) * na * nh * 2);
+            s->board.controller.coefficients(coefficients + static_cast<int64_t>(k / decimation) * na * nh * 2);
         }
     }
     s->counters.samples = static_cast<uint64_t>(s->sample);
@@ -285,17 +269,17 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
 
 void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out) {
     *out = sim->counters;
-    out->adc_frames = sim->adc_chip.frames();
-    out->adc_protocol_errors = sim->adc_chip.protocol_errors();
-    out->adc_id_errors = sim->adc.id_errors();
-    out->dac_words = sim->dac_chip.words();
-    out->dac_latches = sim->dac_chip.latches();
-    out->dac_shutdown_words = sim->dac_chip.shutdown_words();
-    out->missed_ticks = sim->loop.status().missed_ticks;
-    out->flagged_samples = sim->loop.status().flagged_samples;
-    out->ring_dropped = sim->queue.dropped();
+    out->adc_frames = sim->board.adc_chip.frames();
+    out->adc_protocol_errors = sim->board.adc_chip.protocol_errors();
+    out->adc_id_errors = sim->board.adc.id_errors();
+    out->dac_words = sim->board.dac_chip.words();
+    out->dac_latches = sim->board.dac_chip.latches();
+    out->dac_shutdown_words = sim->board.dac_chip.shutdown_words();
+    out->missed_ticks = sim->board.loop.status().missed_ticks;
+    out->flagged_samples = sim->board.loop.status().flagged_samples;
+    out->ring_dropped = sim->board.queue.dropped();
 }
 
-void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out) { sim->controller.status(out); }
+void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out) { sim->board.controller.status(out); }
 
 }  // extern "C"

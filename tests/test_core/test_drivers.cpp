@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "avc/app/sample_loop.hpp"
-#include "avc/native/virtual_chips.hpp"
+#include "avc/native/virtual_board.hpp"
 #include "test_plant.hpp"
 
 #ifndef AVC_LONG_TEST_SAMPLES
@@ -157,24 +157,9 @@ TEST(Mcp4922, OutputsChangeOnlyAtTheLdacEdge) {
 }
 
 // The whole per-sample path with virtual chips.
-struct Rig {
-    Ad7928Model adc_chip;
-    Mcp4922Model dac_chip;
-    avc::native::VirtualSpiBus adc_bus, dac_bus;
-    avc::native::LdacWire ldac{dac_chip};
-    avc::native::ManualClock clock;
-    avc::Ad7928 adc;
-    avc::Mcp4922 dac;
-    avc::Controller controller;
-    avc::SampleQueue queue;
-    avc::SampleLoop loop;
-
+struct Rig : avc::native::VirtualBoard {
     explicit Rig(int n_sensors, bool configure = true) {
-        adc_bus.attach(0, &adc_chip);
-        dac_bus.attach(0, &dac_chip);
-        adc.init(adc_bus, 0, 8, avc::Ad7928Addressing::kExplicit);
-        dac.init(dac_bus, 0, ldac, false);
-        controller.init();
+        wire();
         if (configure) {
             avc_config_t cfg = avc::default_config();
             cfg.n_sensors = n_sensors;
@@ -186,8 +171,7 @@ struct Rig {
             EXPECT_EQ(controller.configure(cfg, &t, nullptr, nullptr), AVC_OK);
             controller.enable();
         }
-        avc::SampleLoopConfig lc;
-        loop.init(lc, adc, dac, controller, clock, queue);
+        start(avc::SampleLoopConfig{});
     }
 };
 
