@@ -12,6 +12,7 @@ from pathlib import Path
 
 from setuptools import setup
 from setuptools.command.build_py import build_py
+from setuptools.dist import Distribution
 
 ROOT = Path(__file__).parent.resolve()
 
@@ -35,4 +36,11 @@ class BuildPyWithNativeCore(build_py):
         shutil.copy2(ROOT / "sim" / "kernel" / "avc_sim.h", target / "include" / "avc_sim.h")
 
 
-setup(cmdclass={"build_py": BuildPyWithNativeCore})
+class BinaryDistribution(Distribution):
+    """The wheel carries native libraries: tag it for the platform, not py3-none-any."""
+
+    def has_ext_modules(self) -> bool:
+        return True
+
+
+setup(cmdclass={"build_py": BuildPyWithNativeCore}, distclass=BinaryDistribution)
