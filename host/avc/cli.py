@@ -121,6 +121,195 @@ def _cmd_plant_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _placement_frf(args: argparse.Namespace):  # noqa: ANN202
+    from .placement.frfset import FrfSet
+
+    points = args.points.split(",") if args.points else None
+    frf = FrfSet.load(args.frf, points)
+    if points is None:  # the mounting points by default, not the EOL reference
+        frf = frf.with_points([p for p in frf.point_names if p != "EOL"])
+    if args.clutch_points:
+        clutch = set(args.clutch_points.split(","))
+        frf = _replace_housing(frf, "point_housing", frf.point_names, clutch)
+    if args.clutch_candidates:
+        clutch = set(args.clutch_candidates.split(","))
+        frf = _replace_housing(frf, "candidate_housing", frf.candidate_names, clutch)
+    return frf.band(*args.band)
+
+
+def _replace_housing(frf, field: str, names, clutch):  # noqa: ANN001, ANN202
+    from dataclasses import replace
+
+    return replace(frf, **{field: tuple("clutch" if n in clutch else "transverse" for n in names)})
+
+
+def _frequency_weights(args: argparse.Namespace, freqs):  # noqa: ANN001, ANN202
+    if not args.weights:
+        return None
+    import numpy as np
+
+    table = np.loadtxt(args.weights, delimiter=",")
+    return np.interp(freqs, table[:, 0], table[:, 1])
+
+
+def _cmd_place_single(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .placement import report
+    from .placement.scores import single_scores
+
+    frf = _placement_frf(args)
+    result = single_scores(frf, args.beta, _frequency_weights(args, frf.freqs_hz))
+    if args.plot:
+        report.modal_map(Path(args.plot), frf.candidate_names, frf.freqs_hz, result["modal_map"], args.beta)
+    result.pop("modal_map")
+    print(json.dumps(result, indent=2) if args.json else report.singles_table(result))
+    return 0
+
+
+def _cmd_place_pairs(args: argparse.Namespace) -> int:
+    from .placement import report
+    from .placement.scores import decide_pairs, direct_cross, pair_scores, set_scores
+
+    frf = _placement_frf(args)
+    weights = _frequency_weights(args, frf.freqs_hz)
+    if args.size != 2:
+        result = set_scores(frf, args.size, args.beta, weights)
+        print(
+            json.dumps(result, indent=2)
+            if args.json
+            else "\n".join(
+                f"{'+'.join(r['set']):<20}{r['modal_direct']:>8.0f}{r['spatial_hat_direct']:>8.3f}"
+                f"{r['spatial_hat_cross']:>8.3f}"
+                for r in result["sets"][:20]
+            )
+            + f"\nchoice: {result['choice']}"
+        )
+        return 0
+    client = None
+    if args.workers or args.scheduler:
+        from distributed import Client, LocalCluster
+
+        client = (
+            Client(args.scheduler)
+            if args.scheduler
+            else Client(LocalCluster(n_workers=args.workers, threads_per_worker=1, dashboard_address=None))
+        )
+    try:
+        scores = pair_scores(
+            direct_cross(frf), frf.candidate_housing, args.beta, weights, executor=client, progress=not args.json
+        )
+    finally:
+        if client is not None:
+            client.close()
+    result = decide_pairs(frf.candidate_names, scores, frf.freqs_hz.size)
+    print(json.dumps(result, indent=2) if args.json else report.pairs_table(result))
+    return 0
+
+
+def _cmd_place_attenuation(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .placement import report
+    from .placement.attenuation import disagreements, singles_and_pairs
+    from .placement.scores import single_scores
+
+    frf = _placement_frf(args)
+    tones = [float(t) for t in args.tones.split(",")]
+    data = np.load(args.frf)
+    if args.recording:
+        from .levels import tone_phasors
+
+        rec = np.load(args.recording)
+        names = [str(n) for n in rec["sensor_names"]]
+        fs = float(rec["fs_hz"])
+        stop = int(float(rec["control_on_s"]) * fs) if float(rec["control_on_s"]) > 0 else rec["sensor_volts"].shape[0]
+        volts = rec["sensor_volts"][:, [names.index(p) for p in frf.point_names]]
+        disturbance = np.array([tone_phasors(volts, f, fs, min(int(0.1 * fs), stop // 2), stop) for f in tones])
+    else:
+        rows = [list(map(str, data["point_names"])).index(p) for p in frf.point_names]
+        prim = data["primary"][:, rows]
+        disturbance = np.array(
+            [
+                np.interp(f, data["freqs_hz"], prim[:, k].real) + 1j * np.interp(f, data["freqs_hz"], prim[:, k].imag)
+                for f in tones
+                for k in range(len(rows))
+            ]
+        ).reshape(len(tones), -1)
+        disturbance *= args.force
+    result = singles_and_pairs(frf, tones, disturbance, args.amplitude_limit)
+    energy = [c["name"] for c in single_scores(frf, args.beta)["candidates"]]
+    result["compare_with_energy"] = disagreements(energy, [r["set"][0] for r in result["singles"]])
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print("singles by achievable attenuation (dB, sum over the mounting points):")
+        print(report.attenuation_table(result["singles"]))
+        print("\npairs:")
+        print(report.attenuation_table(result["pairs"], top=8))
+        cmp = result["compare_with_energy"]
+        print(
+            f"\nenergy-based choice {cmp['energy_choice']}, attenuation-based choice {cmp['attenuation_choice']}"
+            + ("" if cmp["same_choice"] else "  <- they disagree")
+        )
+        for m in cmp["moved_two_or_more"]:
+            print(f"  {m['name']}: rank {m['energy_rank']} by energy, {m['attenuation_rank']} by attenuation")
+    return 0
+
+
+def _cmd_place_check(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from avc_sim.model import load_model
+
+    from .placement.check import consistency
+
+    with tempfile.TemporaryDirectory() as tmp:
+        result = consistency(
+            load_model(args.plant), f"{tmp}/frf.npz", seconds=args.seconds, beta=args.beta, progress=not args.json
+        )
+    print(
+        json.dumps(result, indent=2)
+        if args.json
+        else "\n".join(
+            [
+                f"exact FRFs:      single {result['exact']['single']}, pair {'+'.join(result['exact']['pair'])}",
+                f"identified FRFs: single {result['identified']['single']}, "
+                f"pair {'+'.join(result['identified']['pair'])}",
+                f"median coherence {result['median_coherence']:.3f}",
+                *result["notes"],
+            ]
+        )
+    )
+    return 0
+
+
+def _cmd_bench_place(args: argparse.Namespace) -> int:
+    from .placement import bench
+
+    report = bench.measure(args.candidates, args.freqs, tuple(args.workers))
+    print(json.dumps(report, indent=2) if args.json else bench.format_report(report))
+    return 0
+
+
+def _add_placement_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("frf", help="FRF npz in the simulator's export layout (avc plant export)")
+    p.add_argument(
+        "--band",
+        nargs=2,
+        type=float,
+        default=(500.0, 5000.0),
+        metavar=("LO", "HI"),
+        help="frequency band in Hz (default 500 5000)",
+    )
+    p.add_argument("--beta", type=float, default=0.8, help="modal controllability threshold beta_m (default 0.8)")
+    p.add_argument("--points", help="comma-separated mounting points (default: all but EOL)")
+    p.add_argument("--clutch-points", help="points on the clutch case (default: from the file)")
+    p.add_argument("--clutch-candidates", help="candidates on the clutch case (default: from the file)")
+    p.add_argument("--weights", help="CSV of frequency,weight pairs (interpolated) for the scores")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="avc",
@@ -180,6 +369,17 @@ def build_parser() -> argparse.ArgumentParser:
     simb.add_argument("--repeats", type=int, default=3, help="repeats, best reported (default 3)")
     simb.add_argument("--json", action="store_true", help="print the report as JSON")
     simb.set_defaults(func=_cmd_bench_sim)
+    placeb = bench_sub.add_parser(
+        "place",
+        help="FE-size placement: singles, pairs, memory, 1 and 2 Dask workers",
+        description="Build a synthetic FE-size case (2000 candidates, 7 sensors, 25000 frequencies) in frequency "
+        "chunks and time singles and all pairs in this process and on local Dask clusters.",
+    )
+    placeb.add_argument("--candidates", type=int, default=2000)
+    placeb.add_argument("--freqs", type=int, default=25000)
+    placeb.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    placeb.add_argument("--json", action="store_true")
+    placeb.set_defaults(func=_cmd_bench_place)
 
     plant = sub.add_parser(
         "plant", help="plant models: FRF export", description="Work with modal plant models (the simulator's UUT)."
@@ -205,6 +405,60 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
     show.add_argument("--out", default="reports/plant", help="folder for the plots (default reports/plant)")
     show.set_defaults(func=_cmd_plant_show)
+
+    place = sub.add_parser(
+        "place",
+        help="actuator placement: scores, pairs, attenuation, checks",
+        description="Actuator placement from secondary-path FRFs (TOOLS.md section 6).",
+    )
+    place_sub = place.add_subparsers(dest="place_command", metavar="ACTION", required=True)
+    single = place_sub.add_parser(
+        "single",
+        help="modal and spatial scores of single candidates",
+        description="Rank single candidates by modal score, then spatial score.",
+    )
+    _add_placement_options(single)
+    single.add_argument("--plot", help="write the modal controllability colour map (PNG)")
+    single.set_defaults(func=_cmd_place_single)
+    pairs = place_sub.add_parser(
+        "pairs",
+        help="clutch x transverse pairs (or --size 3 sets)",
+        description="Direct and cross modal and spatial scores of every pair with one "
+        "candidate per housing half, and the study's decision.",
+    )
+    _add_placement_options(pairs)
+    pairs.add_argument("--size", type=int, default=2, help="set size (2: the study's pairs; 3: triples)")
+    pairs.add_argument("--workers", type=int, default=0, help="local Dask worker processes (default: none)")
+    pairs.add_argument("--scheduler", help="address of a running Dask scheduler (a cluster)")
+    pairs.set_defaults(func=_cmd_place_pairs)
+    att = place_sub.add_parser(
+        "attenuation",
+        help="rank by the least-squares optimum reduction",
+        description="Rank candidates and pairs by the reduction the least-squares optimum "
+        "achieves at given tones, with the actuator voltage it needs.",
+    )
+    _add_placement_options(att)
+    att.add_argument("--tones", required=True, help="comma-separated tone frequencies in Hz")
+    att.add_argument("--recording", help="timeseries.npz of a run: the disturbance before control")
+    att.add_argument("--force", type=float, default=3.0, help="mesh force in N for the file's primary path")
+    att.add_argument(
+        "--amplitude-limit",
+        type=float,
+        default=60.0,
+        help="drive amplitude available around V_DC in volts (default 60: 60 V DC, 150 V limit)",
+    )
+    att.set_defaults(func=_cmd_place_attenuation)
+    check = place_sub.add_parser(
+        "check",
+        help="exact against identified FRFs: do the choices agree?",
+        description="Identify every candidate's paths on simulated noise runs and compare "
+        "the placement decisions with those from the exact FRFs.",
+    )
+    check.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
+    check.add_argument("--seconds", type=float, default=6.0, help="noise run per candidate (default 6 s)")
+    check.add_argument("--beta", type=float, default=0.8)
+    check.add_argument("--json", action="store_true")
+    check.set_defaults(func=_cmd_place_check)
 
     sim = sub.add_parser(
         "sim",
