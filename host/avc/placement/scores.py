@@ -135,6 +135,10 @@ def pair_block(
     return {"modal_direct": modal_d, "modal_cross": modal_c, "s_direct": np.sqrt(sd), "s_cross": np.sqrt(sc)}
 
 
+def _pair_task(block: tuple[np.ndarray, np.ndarray], *args: Any) -> dict[str, np.ndarray]:
+    return pair_block(block[0], block[1], *args)
+
+
 def pair_scores(
     dc: DirectCross,
     housing: tuple[str, ...],
@@ -171,18 +175,9 @@ def pair_scores(
                 out[k][s : s + block] = r[k]
     else:
         shared = executor.scatter([db, cb, peak_d, peak_c, w], broadcast=True)
-        futures = [
-            executor.submit(
-                pair_block,
-                dc.direct[a_idx[s : s + block]],
-                dc.cross[a_idx[s : s + block]],
-                *shared[:4],
-                beta,
-                shared[4],
-                pure=False,
-            )
-            for s in starts
-        ]
+        # Each block's rows go to the cluster as data, not inside the task graph.
+        blocks = executor.scatter([(dc.direct[a_idx[s : s + block]], dc.cross[a_idx[s : s + block]]) for s in starts])
+        futures = [executor.submit(_pair_task, blk, *shared[:4], beta, shared[4], pure=False) for blk in blocks]
         from distributed import as_completed
 
         index = {f.key: s for f, s in zip(futures, starts, strict=True)}
