@@ -50,7 +50,14 @@ def synthetic_direct_cross(
 
 
 def peak_rss_mb() -> float:
+    """Peak resident memory of the calling process (a worker's own when run on a worker)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _worker_peak_rss_mb() -> float:
+    import resource as res
+
+    return res.getrusage(res.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def measure(n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
@@ -61,9 +68,11 @@ def measure(n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, 
     modal_spatial(dc.direct + dc.cross)
     singles_s = time.perf_counter() - t0
     runs = []
+    before = peak_rss_mb()
     t0 = time.perf_counter()
     local = pair_scores(dc, housing)
-    runs.append({"executor": "this process", "pairs_s": time.perf_counter() - t0, "peak_rss_mb": peak_rss_mb()})
+    runs.append({"executor": "this process", "pairs_s": time.perf_counter() - t0, "peak_rss_mb": peak_rss_mb(),
+                 "peak_rss_before_pairs_mb": before})
     from distributed import Client, LocalCluster
 
     for n in workers:
@@ -75,7 +84,7 @@ def measure(n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, 
             t0 = time.perf_counter()
             remote = pair_scores(dc, housing, executor=client)
             elapsed = time.perf_counter() - t0
-            worker_rss = max(client.run(peak_rss_mb).values())
+            worker_rss = max(client.run(_worker_peak_rss_mb).values())
         same = all(np.array_equal(local[k], remote[k]) for k in local)
         runs.append(
             {

@@ -129,9 +129,14 @@ def pair_block(
         thr_c = beta * peak_cross[sl]
         modal_d += ((direct_a[:, None, sl] + direct_b[None, :, sl]) >= thr_d) @ w[sl]
         modal_c += ((cross_a[:, None, sl] + cross_b[None, :, sl]) >= thr_c) @ w[sl]
-    da, db_, ca, cb = (x.astype(np.float64) for x in (direct_a, direct_b, cross_a, cross_b))
-    sd = (w * da**2).sum(1)[:, None] + (w * db_**2).sum(1)[None, :] + 2 * (da * w) @ db_.T
-    sc = (w * ca**2).sum(1)[:, None] + (w * cb**2).sum(1)[None, :] + 2 * (ca * w) @ cb.T
+    from threadpoolctl import threadpool_limits
+
+    da, db_, ca, cb = (np.asarray(x, dtype=np.float64) for x in (direct_a, direct_b, cross_a, cross_b))
+    # One BLAS thread: a threaded product rounds differently, and a block must give the
+    # same bits in this process as on a Dask worker (parallelism comes from the blocks).
+    with threadpool_limits(limits=1, user_api="blas"):
+        sd = (w * da**2).sum(1)[:, None] + (w * db_**2).sum(1)[None, :] + 2 * (da * w) @ db_.T
+        sc = (w * ca**2).sum(1)[:, None] + (w * cb**2).sum(1)[None, :] + 2 * (ca * w) @ cb.T
     return {"modal_direct": modal_d, "modal_cross": modal_c, "s_direct": np.sqrt(sd), "s_cross": np.sqrt(sc)}
 
 
@@ -160,7 +165,9 @@ def pair_scores(
     # The best pair at each frequency is the best of each half: additivity.
     peak_d = dc.direct[a_idx].max(0) + dc.direct[b_idx].max(0)
     peak_c = dc.cross[a_idx].max(0) + dc.cross[b_idx].max(0)
-    db, cb = dc.direct[b_idx], dc.cross[b_idx]
+    # Float64 once here, so the blocks only convert their own rows.
+    db = np.asarray(dc.direct[b_idx], dtype=np.float64)
+    cb = np.asarray(dc.cross[b_idx], dtype=np.float64)
     starts = list(range(0, a_idx.size, block))
     out: dict[str, np.ndarray] = {
         k: np.empty((a_idx.size, b_idx.size)) for k in ("modal_direct", "modal_cross", "s_direct", "s_cross")
