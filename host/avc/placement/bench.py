@@ -54,10 +54,12 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _worker_peak_rss_mb() -> float:
-    import resource as res
+def _worker_rss_mb() -> float:
+    """Resident memory of a worker now (its peak is not separable: a forked worker's
+    high-water mark starts at the parent's size)."""
+    import psutil
 
-    return res.getrusage(res.RUSAGE_SELF).ru_maxrss / 1024.0
+    return psutil.Process().memory_info().rss / 2**20
 
 
 def measure(n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
@@ -71,8 +73,14 @@ def measure(n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, 
     before = peak_rss_mb()
     t0 = time.perf_counter()
     local = pair_scores(dc, housing)
-    runs.append({"executor": "this process", "pairs_s": time.perf_counter() - t0, "peak_rss_mb": peak_rss_mb(),
-                 "peak_rss_before_pairs_mb": before})
+    runs.append(
+        {
+            "executor": "this process",
+            "pairs_s": time.perf_counter() - t0,
+            "peak_rss_mb": peak_rss_mb(),
+            "peak_rss_before_pairs_mb": before,
+        }
+    )
     from distributed import Client, LocalCluster
 
     for n in workers:
@@ -84,13 +92,13 @@ def measure(n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, 
             t0 = time.perf_counter()
             remote = pair_scores(dc, housing, executor=client)
             elapsed = time.perf_counter() - t0
-            worker_rss = max(client.run(_worker_peak_rss_mb).values())
+            worker_rss = max(client.run(_worker_rss_mb).values())
         same = all(np.array_equal(local[k], remote[k]) for k in local)
         runs.append(
             {
                 "executor": f"dask, {n} worker process(es)",
                 "pairs_s": elapsed,
-                "peak_rss_mb": worker_rss,
+                "worker_rss_mb": worker_rss,
                 "identical_to_single_process": same,
             }
         )
