@@ -128,8 +128,11 @@ def format_report(r: dict[str, Any]) -> str:
             if "identical_to_single_process" not in run
             else f", identical to single process: {run['identical_to_single_process']}"
         )
-        lines.append(
-            f"  pairs, {run['executor']}: {run['pairs_s']:.1f} s, peak memory {run['peak_rss_mb']:.0f} MB{same}"
+        memory = (
+            f"peak memory {run['peak_rss_mb']:.0f} MB"
+            if "peak_rss_mb" in run
+            else f"worker memory after the run {run['worker_rss_mb']:.0f} MB"
         )
+        lines.append(f"  pairs, {run['executor']}: {run['pairs_s']:.1f} s, {memory}{same}")
     lines.append(f"  main process peak memory: {r['main_peak_rss_mb']:.0f} MB")
     return "\n".join(lines)
