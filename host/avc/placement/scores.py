@@ -120,6 +120,12 @@ def pair_block(
 ) -> dict[str, np.ndarray]:
     """Scores of every pair (a in block A, b in B): modal counts by streaming over
     frequencies, spatial sums through the additivity S^2(a+b) = S_a^2 + S_b^2 + 2 <f_a, f_b>_w."""
+    # Fresh float64 copies: arrays unpickled on a worker can sit at any alignment, and
+    # numpy's vectorised sums split their work by alignment, which changes the last bit.
+    direct_a, cross_a, direct_b, cross_b, peak_direct, peak_cross, w = (
+        np.array(x, dtype=np.float64, copy=True)
+        for x in (direct_a, cross_a, direct_b, cross_b, peak_direct, peak_cross, w)
+    )
     na, nb = direct_a.shape[0], direct_b.shape[0]
     modal_d = np.zeros((na, nb))
     modal_c = np.zeros((na, nb))
@@ -131,7 +137,7 @@ def pair_block(
         modal_c += ((cross_a[:, None, sl] + cross_b[None, :, sl]) >= thr_c) @ w[sl]
     from threadpoolctl import threadpool_limits
 
-    da, db_, ca, cb = (np.asarray(x, dtype=np.float64) for x in (direct_a, direct_b, cross_a, cross_b))
+    da, db_, ca, cb = direct_a, direct_b, cross_a, cross_b
     # One BLAS thread: a threaded product rounds differently, and a block must give the
     # same bits in this process as on a Dask worker (parallelism comes from the blocks).
     with threadpool_limits(limits=1, user_api="blas"):
