@@ -4,7 +4,7 @@ the case's own objective, with the convergence time and the controller's cost.""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -78,12 +78,6 @@ def case_frequencies(scenario: Scenario, rpm: float | None = None) -> list[float
         speed = rpm if rpm is not None else float(scenario.excitation.rpm.at(np.array([scenario.duration_s]))[0])
         return [float(o) * float(cfg.teeth or 12) * speed / 60.0 for o in cfg.orders]
     return [float(f) for f in (cfg.fixed_hz or [])]
-
-
-@dataclass
-class CaseReport:
-    name: str
-    data: dict[str, Any]
 
 
 def evaluate(name: str, scenario: Scenario, result: SimResult, after_window_s: float = 0.5) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -513,7 +513,3 @@ def _shape_ok(config: ControllerConfig) -> bool:
         and 1 <= config.n_sensors <= limits["AVC_MAX_SENSORS"]
         and 1 <= config.n_actuators <= limits["AVC_MAX_ACTUATORS"]
     )
-
-
-def config_fields() -> list[str]:
-    return [f.name for f in fields(ControllerConfig)]

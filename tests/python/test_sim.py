@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from avc import ControllerConfig, Fault
+from avc import ControllerConfig
 from avc_sim import ModelError, load_model
-from avc_sim.actuator import rigid_base_force
+from avc_sim.actuator import JOINTS, ImaParams, rigid_base_force
 from avc_sim.excitation import Broadband, Excitation, GearMesh, RpmProfile, Tones
 from avc_sim.export import export_frf
 from avc_sim.generate import generate
@@ -132,13 +132,15 @@ def test_actuator_on_a_rigid_base_gives_the_two_dof_force_and_on_the_housing_it_
     heavy = replace(model, shapes=model.shapes * 1e-4)  # 10^8 times the modal mass: a rigid base
     for point in ("P1", "P10"):
         housing = model.housing(point)
-        from avc_sim.actuator import JOINTS
-
         rigid = rigid_base_force(f, joint=JOINTS[housing])
         on_heavy = joint_forces(heavy, f, [point])[:, 0, 0]
         np.testing.assert_allclose(on_heavy, rigid, rtol=1e-3)
-        # Momentum balance of the 2-DOF actuator on a rigid base (thesis eq. 5.3).
-        assert np.all(np.abs(rigid) > 0)
+    # Independent check far below the stack resonance (10.7 kHz): the moving mass rides on
+    # the stack spring, so the force on a rigid base is Ke m_a w^2 / k_p (to (f/f_r)^2).
+    ima = ImaParams()
+    low = np.array([150.0, 250.0])
+    expected = ima.force_constant_n_per_v * ima.moving_mass_kg * (2 * np.pi * low) ** 2 / ima.stack_stiffness_n_per_m
+    np.testing.assert_allclose(np.abs(rigid_base_force(low, joint=JOINTS["transverse"])), expected, rtol=0.01)
     on_clutch = joint_forces(model, f, ["P1"])[:, 0, 0]
     rigid_clutch = rigid_base_force(f, joint=JOINTS["clutch"])
     assert np.max(np.abs(db(on_clutch / rigid_clutch))) > 1.0
@@ -277,7 +279,7 @@ def test_the_controller_tracks_an_rpm_step(model) -> None:
     before = np.sum(np.abs(phasor(open_loop.sensor_volts, f_after, n - 4000)) ** 2)
     after = np.sum(np.abs(phasor(result.sensor_volts, f_after, n - 4000)) ** 2)
     assert after < 0.8 * before
-    assert Fault.NONE == 0 and result.state[-1] == 2
+    assert result.state[-1] == 2
 
 
 def test_primary_path_depends_on_gear_and_load_and_the_secondary_does_not(model) -> None:
