@@ -48,7 +48,7 @@ set_target_properties(avc_core PROPERTIES CXX_VISIBILITY_PRESET default)
 # firmware sample loop in one compiled loop (sim/kernel).
 add_library(avc_sim SHARED sim/kernel/sim_kernel.cpp)
 target_include_directories(avc_sim PUBLIC sim/kernel)
-target_link_libraries(avc_sim PRIVATE avc_control)
+target_link_libraries(avc_sim PRIVATE avc_control avc_native_io)
 target_compile_options(avc_sim PRIVATE -O3 -fopenmp-simd -Wall -Wextra -Werror -fno-exceptions -fno-rtti)
 
 if(AVC_BUILD_TESTS)

@@ -2,10 +2,10 @@
 PYTHON ?= python3
 VENV := .venv
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
-APT_PACKAGES := cmake g++ make git libgtest-dev python3-venv qemu-system-arm \
-                gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib
+APT_PACKAGES := cmake g++ make git libgtest-dev python3-venv python3-dev qemu-system-arm \
+                gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib clang
 
-.PHONY: setup system-packages venv demo test test-native test-sanitize arm lint test-python bench clean
+.PHONY: setup system-packages venv demo test test-native test-sanitize arm lint test-python fuzz fuzz-build bench clean
 
 setup: system-packages venv
 
@@ -29,7 +29,7 @@ venv:
 demo:
 	$(VENV)/bin/avc demo
 
-test: test-native test-sanitize arm lint test-python
+test: test-native test-sanitize arm fuzz lint test-python
 
 test-native:
 	cmake -S . -B build/native -DCMAKE_BUILD_TYPE=Release
@@ -49,6 +49,33 @@ test-sanitize:
 arm:
 	cmake -S firmware/arm -B build/arm -DCMAKE_TOOLCHAIN_FILE=$(CURDIR)/firmware/arm/toolchain.cmake
 	cmake --build build/arm -j $(JOBS)
+
+# libFuzzer targets (clang, with AddressSanitizer and UndefinedBehaviorSanitizer) for the
+# frame decoder, the command parser and the log scanner. `make test` runs a short pass;
+# `make fuzz FUZZ_RUNS=1000000` is the long one. Corpora grow in build/fuzz/corpus_*.
+FUZZ_RUNS ?= 100000
+FUZZ_TARGETS := frame_decoder command_parser log_reader
+FUZZ_SOURCES := $(wildcard firmware/app/src/*.cpp firmware/core/src/*.cpp firmware/drivers/src/*.cpp)
+FUZZ_FLAGS := -std=c++17 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
+              -fno-sanitize=vptr -fno-exceptions -fno-rtti \
+              -Ifirmware/core/include -Ishared -Ifirmware/hal/include -Ifirmware/drivers/include \
+              -Ifirmware/app/include -Ifirmware/native/include
+
+fuzz-build: $(FUZZ_TARGETS:%=build/fuzz/%)
+
+build/fuzz/%: tests/fuzz/fuzz_%.cpp $(FUZZ_SOURCES) $(wildcard firmware/*/include/avc/*/*.hpp shared/avc/*.h)
+	@mkdir -p build/fuzz
+	@command -v clang++ >/dev/null || { echo "clang++ not found: make system-packages installs clang"; exit 1; }
+	clang++ $(FUZZ_FLAGS) $< $(FUZZ_SOURCES) -o $@
+
+fuzz: fuzz-build
+	@for t in $(FUZZ_TARGETS); do \
+	  mkdir -p build/fuzz/corpus_$$t; \
+	  echo "fuzz $$t: $(FUZZ_RUNS) inputs"; \
+	  build/fuzz/$$t -runs=$(FUZZ_RUNS) -max_len=4096 -timeout=10 -print_final_stats=1 build/fuzz/corpus_$$t \
+	    2>build/fuzz/$$t.log || { tail -40 build/fuzz/$$t.log; exit 1; }; \
+	  grep -E "stat::number_of_executed_units|stat::peak_rss_mb|Done" build/fuzz/$$t.log; \
+	done
 
 lint:
 	$(VENV)/bin/ruff check host sim tests

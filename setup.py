@@ -31,7 +31,8 @@ class BuildPyWithNativeCore(build_py):
             built = native_build.build_library(ROOT, Path(tmp))
             for name in (native_build.LIBRARY_NAME, native_build.SIM_LIBRARY_NAME):
                 shutil.copy2(built / name, target / name)
-        shutil.copy2(ROOT / "shared" / "avc" / "config.h", target / "include" / "config.h")
+        for shared_header in ("config.h", "protocol.h", "log_format.h"):
+            shutil.copy2(ROOT / "shared" / "avc" / shared_header, target / "include" / shared_header)
         shutil.copy2(ROOT / "firmware" / "abi" / "avc_core.h", target / "include" / "avc_core.h")
         shutil.copy2(ROOT / "sim" / "kernel" / "avc_sim.h", target / "include" / "avc_sim.h")
 

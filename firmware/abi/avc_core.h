@@ -14,6 +14,7 @@
 #include <stdint.h>
 
 #include "avc/config.h"
+#include "avc/log_format.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -64,6 +65,15 @@ void avc_get_status(const avc_controller_t* ctrl, avc_status_t* out);
 void avc_get_config(const avc_controller_t* ctrl, avc_config_t* out);
 int32_t avc_multiplications_per_sample(const avc_controller_t* ctrl);
 const char* avc_error_name(int32_t code);
+
+/* Log files (shared/avc/log_format.h): the next intact record at or after offset.
+ * Returns 1 and fills out, or 0 when no intact record is left. */
+int32_t avc_log_scan(const uint8_t* data, uint64_t size, uint64_t offset, avc_log_scan_t* out);
+/* CRC-32 as the firmware computes it (frames and log records). */
+uint32_t avc_crc32(const uint8_t* data, size_t size);
+/* One link frame, encoded as the firmware sends it (COBS, CRC, delimiter); returns the
+ * bytes written to out (capacity AVC_LINK_MAX_ENCODED), 0 if the payload is too long. */
+size_t avc_encode_frame(const avc_frame_header_t* header, const uint8_t* payload, size_t size, uint8_t* out);
 /* cffi:end */
 
 #ifdef __cplusplus

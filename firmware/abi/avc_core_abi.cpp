@@ -3,6 +3,9 @@
 
 #include <new>
 
+#include "avc/app/crc32.hpp"
+#include "avc/app/frame_codec.hpp"
+#include "avc/app/log_writer.hpp"
 #include "avc/controller.hpp"
 
 #ifndef AVC_BUILD_ID
@@ -102,5 +105,15 @@ int32_t avc_multiplications_per_sample(const avc_controller_t* ctrl) {
 }
 
 const char* avc_error_name(int32_t code) { return avc::error_name(code); }
+
+int32_t avc_log_scan(const uint8_t* data, uint64_t size, uint64_t offset, avc_log_scan_t* out) {
+    return avc::log_scan(data, size, offset, out) ? 1 : 0;
+}
+
+uint32_t avc_crc32(const uint8_t* data, size_t size) { return avc::crc32(data, size); }
+
+size_t avc_encode_frame(const avc_frame_header_t* header, const uint8_t* payload, size_t size, uint8_t* out) {
+    return avc::encode_frame(*header, payload, size, out);
+}
 
 }  // extern "C"

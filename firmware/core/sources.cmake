@@ -8,7 +8,11 @@ set(AVC_CORE_SOURCES
 set(AVC_APP_SOURCES
     ${AVC_FIRMWARE_DIR}/drivers/src/ad7928.cpp
     ${AVC_FIRMWARE_DIR}/drivers/src/mcp4922.cpp
-    ${AVC_FIRMWARE_DIR}/app/src/sample_loop.cpp)
+    ${AVC_FIRMWARE_DIR}/app/src/sample_loop.cpp
+    ${AVC_FIRMWARE_DIR}/app/src/identifier.cpp
+    ${AVC_FIRMWARE_DIR}/app/src/frame_codec.cpp
+    ${AVC_FIRMWARE_DIR}/app/src/log_writer.cpp
+    ${AVC_FIRMWARE_DIR}/app/src/device.cpp)
 set(AVC_FIRMWARE_INCLUDES
     ${AVC_CORE_DIR}/include
     ${AVC_FIRMWARE_DIR}/../shared

@@ -15,6 +15,7 @@
 #include <stdint.h>
 
 #include "avc/config.h"
+#include "avc/protocol.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -89,6 +90,22 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
                     uint8_t* state);
 void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out);
 void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out);
+
+/* The virtual board: this kernel's plant and chips with the board's full main-loop
+ * application (firmware/app/device: protocol, stream, SD logger) on a byte link (a
+ * pseudo-terminal's fd) and a directory as its SD card. The caller paces it. */
+typedef struct avc_vboard avc_vboard_t;
+size_t avc_vboard_size(void);
+int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const avc_sim_faults_t* faults, float fs_hz,
+                        int32_t link_fd, const char* log_dir, uint32_t serial, const char* build, avc_error_t* err);
+/* n samples of primary[n][n_sensors]; the device's main loop runs every poll_every samples. */
+int32_t avc_vboard_run(avc_vboard_t* vb, int32_t n, const float* primary, int32_t poll_every);
+void avc_vboard_poll(avc_vboard_t* vb);
+float avc_vboard_fs(const avc_vboard_t* vb);
+float avc_vboard_rpm(const avc_vboard_t* vb);
+int32_t avc_vboard_gear(const avc_vboard_t* vb);
+void avc_vboard_status(const avc_vboard_t* vb, avc_msg_status_t* out);
+void avc_vboard_shutdown(avc_vboard_t* vb);
 /* cffi:end */
 
 #ifdef __cplusplus

@@ -4,6 +4,8 @@
 
 #include <new>
 
+#include "avc/app/device.hpp"
+#include "avc/native/posix_io.hpp"
 #include "avc/native/virtual_board.hpp"
 #include "avc_sim.h"
 
@@ -114,6 +116,57 @@ void advance_plant(avc_sim* s, const double* u) {
     }
 }
 
+// One sample period: sensor voltages into the ADC model, the firmware's sample loop,
+// the amplifier and the plant. drain: pop the ring here (batch runs); the virtual board
+// leaves the ring to its main loop (the device code), as on the board.
+bool sample_once(avc_sim* s, const float* primary_row, const float* drive_row, bool drain, avc::SampleRecord* record,
+                 float* actuator_row) {
+    const avc_sim_plant_t& p = s->plant;
+    const int64_t t = s->sample;
+    for (int32_t j = 0; j < s->ns; ++j) {
+        float v = p.bias_v + primary_row[j] + static_cast<float>(s->chain_out[j]);
+        if (s->faults.sensor_fault[j] != AVC_SIM_SENSOR_OK && t >= s->faults.sensor_fault_sample[j]) {
+            switch (s->faults.sensor_fault[j]) {
+                case AVC_SIM_SENSOR_STUCK_LOW: v = 0.0f; break;
+                case AVC_SIM_SENSOR_STUCK_HIGH: v = p.adc_vref_v; break;
+                default: v = p.bias_v; break;
+            }
+        }
+        if (v < 0.0f) v = 0.0f;
+        if (v > p.adc_vref_v) v = p.adc_vref_v;
+        s->board.adc_chip.set_input(p.adc_channel[j], v);
+    }
+    s->board.loop.on_sample(static_cast<uint32_t>(t));
+    if (drive_row != nullptr) {
+        uint16_t codes[2] = {0, 0};
+        for (int32_t a = 0; a < s->na; ++a) {
+            float c = (p.operating_v + drive_row[a]) / p.amp_gain / p.dac_vref_v * 4096.0f + 0.5f;
+            if (c < 0.0f) c = 0.0f;
+            if (c > 4095.0f) c = 4095.0f;
+            codes[a] = static_cast<uint16_t>(c);
+        }
+        s->board.dac.write(codes[0], codes[1]);
+    }
+    bool got = false;
+    if (drain) {
+        while (s->board.queue.pop(*record)) got = true;
+    }
+    // The amplifier drives the actuators from the DAC outputs (held until the next sample).
+    double u[AVC_MAX_ACTUATORS] = {0.0, 0.0};
+    for (int32_t a = 0; a < s->na; ++a) {
+        float v = p.amp_gain * s->board.dac_chip.output_v(a);
+        if (v < p.amp_min_v || v > p.amp_max_v) ++s->counters.amp_clipped_samples;
+        if (v < p.amp_min_v) v = p.amp_min_v;
+        if (v > p.amp_max_v) v = p.amp_max_v;
+        const bool dead = s->faults.actuator_dead_sample[a] >= 0 && t >= s->faults.actuator_dead_sample[a];
+        u[a] = dead ? 0.0 : static_cast<double>(v - p.operating_v);
+        if (actuator_row != nullptr) actuator_row[a] = v - p.operating_v;
+    }
+    advance_plant(s, u);
+    ++s->sample;
+    return got;
+}
+
 }  // namespace
 
 extern "C" {
@@ -179,6 +232,7 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
     lc.adc_channels = 8;
     lc.adc_vref_v = plant->adc_vref_v;
     lc.bias_v = plant->bias_v;
+    lc.n_sensors = static_cast<uint8_t>(s->ns);
     for (int k = 0; k < s->ns; ++k) lc.sensor_channel[k] = static_cast<uint8_t>(plant->adc_channel[k]);
     s->board.start(lc);
     s->enable_sample = enable_sample;
@@ -200,22 +254,8 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
     const float lsb = p.adc_vref_v / 4096.0f;
     const int32_t nh = s->board.controller.configured() ? s->board.controller.config().n_harmonics : 0;
     if (decimation < 1) decimation = 1;
-    for (int32_t k = 0; k < n; ++k, ++s->sample) {
+    for (int32_t k = 0; k < n; ++k) {
         const int64_t t = s->sample;
-        // Sensor voltages at this sample, with injected faults, clipped by the ADC input.
-        for (int32_t j = 0; j < ns; ++j) {
-            float v = p.bias_v + primary[k * ns + j] + static_cast<float>(s->chain_out[j]);
-            if (s->faults.sensor_fault[j] != AVC_SIM_SENSOR_OK && t >= s->faults.sensor_fault_sample[j]) {
-                switch (s->faults.sensor_fault[j]) {
-                    case AVC_SIM_SENSOR_STUCK_LOW: v = 0.0f; break;
-                    case AVC_SIM_SENSOR_STUCK_HIGH: v = p.adc_vref_v; break;
-                    default: v = p.bias_v; break;
-                }
-            }
-            if (v < 0.0f) v = 0.0f;
-            if (v > p.adc_vref_v) v = p.adc_vref_v;
-            s->board.adc_chip.set_input(p.adc_channel[j], v);
-        }
         if (s->closed_loop) {
             if (t == s->enable_sample) s->board.controller.enable();
             if (rpm != nullptr && (--s->rpm_hold <= 0 || k == 0)) {
@@ -226,20 +266,9 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
                 s->rpm_hold = kRpmUpdateSamples;
             }
         }
-        s->board.loop.on_sample(static_cast<uint32_t>(t));
-        if (drive != nullptr) {
-            uint16_t codes[2] = {0, 0};
-            for (int32_t a = 0; a < na; ++a) {
-                float c = (p.operating_v + drive[k * na + a]) / p.amp_gain / p.dac_vref_v * 4096.0f + 0.5f;
-                if (c < 0.0f) c = 0.0f;
-                if (c > 4095.0f) c = 4095.0f;
-                codes[a] = static_cast<uint16_t>(c);
-            }
-            s->board.dac.write(codes[0], codes[1]);
-        }
-        avc::SampleRecord record;
-        bool got = false;
-        while (s->board.queue.pop(record)) got = true;
+        avc::SampleRecord record{};
+        const bool got = sample_once(s, primary + k * ns, drive != nullptr ? drive + k * na : nullptr, true, &record,
+                                     actuator_v != nullptr ? actuator_v + k * na : nullptr);
         if (sensor_v != nullptr) {
             for (int32_t j = 0; j < ns; ++j) {
                 const uint16_t code = got ? record.adc[p.adc_channel[j]] : 0;
@@ -247,18 +276,6 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
             }
         }
         if (state != nullptr) state[k] = got ? record.controller_state : 0;
-        // The amplifier drives the actuators from the DAC outputs (held until the next sample).
-        double u[AVC_MAX_ACTUATORS] = {0.0, 0.0};
-        for (int32_t a = 0; a < na; ++a) {
-            float v = p.amp_gain * s->board.dac_chip.output_v(a);
-            if (v < p.amp_min_v || v > p.amp_max_v) ++s->counters.amp_clipped_samples;
-            if (v < p.amp_min_v) v = p.amp_min_v;
-            if (v > p.amp_max_v) v = p.amp_max_v;
-            const bool dead = s->faults.actuator_dead_sample[a] >= 0 && t >= s->faults.actuator_dead_sample[a];
-            u[a] = dead ? 0.0 : static_cast<double>(v - p.operating_v);
-            if (actuator_v != nullptr) actuator_v[k * na + a] = v - p.operating_v;
-        }
-        advance_plant(s, u);
         if (coefficients != nullptr && nh > 0 && (k % decimation) == 0) {
             s->board.controller.coefficients(coefficients + static_cast<int64_t>(k / decimation) * na * nh * 2);
         }
@@ -281,5 +298,95 @@ void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out) {
 }
 
 void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out) { sim->board.controller.status(out); }
+
+}  // extern "C"
+
+// ---------------------------------------------------------------- virtual board
+
+namespace {
+
+// The board layer of the virtual board: the sample "timer" is the caller's loop.
+class VirtualBoardControl final : public avc::BoardControl {
+public:
+    void stop_sampling() override { running = false; }
+    // The plant is discretised at one rate: the virtual timer runs at that rate only.
+    bool start_sampling(float hz) override {
+        running = true;
+        return hz == plant_fs_hz;
+    }
+    uint32_t uptime_ms() override { return static_cast<uint32_t>(static_cast<double>(samples) * 1000.0 / fs_hz); }
+    float fs_hz = 20000.0f;
+    float plant_fs_hz = 20000.0f;
+    bool running = true;
+    uint64_t samples = 0;
+};
+
+}  // namespace
+
+struct avc_vboard {
+    avc_sim sim;
+    avc::Identifier identifier;
+    avc::Device device;
+    avc::native::FdLink link;
+    avc::native::DirectoryFileStore store;
+    VirtualBoardControl control;
+    avc::PathTable secondary;
+    avc::ScalarTable transmissibility;
+    alignas(64) uint8_t log_buffer[1u << 16];
+    alignas(64) uint8_t tx_buffer[1u << 16];
+    char build[32];
+};
+
+extern "C" {
+
+size_t avc_vboard_size(void) { return sizeof(avc_vboard); }
+
+int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const avc_sim_faults_t* faults, float fs_hz,
+                        int32_t link_fd, const char* log_dir, uint32_t serial, const char* build, avc_error_t* err) {
+    avc_vboard* v = new (static_cast<void*>(vb)) avc_vboard();
+    const int32_t code = avc_sim_init(&v->sim, plant, faults, nullptr, nullptr, nullptr, 0, err);
+    if (code != AVC_OK) return code;
+    if (log_dir == nullptr || !v->store.init(log_dir)) return fail(err, AVC_ERR_RANGE, "log_dir"), AVC_ERR_RANGE;
+    v->link.attach(link_fd);
+    avc_board_config_t board = avc::default_board_config();
+    board.fs_hz = fs_hz;  // the rate the plant was discretised at
+    board.n_sensors = static_cast<uint8_t>(plant->n_sensors);
+    for (int k = 0; k < plant->n_sensors; ++k) board.sensor_channel[k] = static_cast<uint8_t>(plant->adc_channel[k]);
+    board.adc_vref_v = plant->adc_vref_v;
+    board.bias_v = plant->bias_v;
+    v->sim.board.loop.init(avc::sample_loop_config(board), v->sim.board.adc, v->sim.board.dac, v->sim.board.controller,
+                           v->sim.board.clock, v->sim.board.queue);
+    v->control.fs_hz = board.fs_hz;
+    v->control.plant_fs_hz = board.fs_hz;
+    size_t i = 0;
+    for (; build != nullptr && build[i] != '\0' && i + 1 < sizeof(v->build); ++i) v->build[i] = build[i];
+    v->build[i] = '\0';
+    const avc::DeviceParts parts{&v->sim.board.loop, &v->sim.board.controller, &v->sim.board.queue, &v->identifier,
+                                 &v->sim.board.adc, &v->link, &v->store, &v->control};
+    const avc::DeviceBuffers buffers{&v->secondary, &v->transmissibility, v->log_buffer, sizeof(v->log_buffer),
+                                     v->tx_buffer, sizeof(v->tx_buffer)};
+    v->device.init(parts, buffers, avc::DeviceIdentity{"avc-firmware", v->build, "virtual-teensy41", serial}, board);
+    return AVC_OK;
+}
+
+int32_t avc_vboard_run(avc_vboard_t* vb, int32_t n, const float* primary, int32_t poll_every) {
+    if (poll_every < 1) poll_every = 1;
+    for (int32_t k = 0; k < n; ++k) {
+        if (vb->control.running) {
+            sample_once(&vb->sim, primary + static_cast<int64_t>(k) * vb->sim.ns, nullptr, false, nullptr, nullptr);
+            ++vb->control.samples;
+        }
+        // The main loop runs between interrupts, as often as the board's would.
+        if ((k + 1) % poll_every == 0) vb->device.poll();
+    }
+    return AVC_OK;
+}
+
+void avc_vboard_poll(avc_vboard_t* vb) { vb->device.poll(); }
+float avc_vboard_fs(const avc_vboard_t* vb) { return vb->control.fs_hz; }
+float avc_vboard_rpm(const avc_vboard_t* vb) { return vb->device.rpm(); }
+int32_t avc_vboard_gear(const avc_vboard_t* vb) { return vb->device.gear(); }
+void avc_vboard_status(const avc_vboard_t* vb, avc_msg_status_t* out) { vb->device.status(out); }
+void avc_vboard_shutdown(avc_vboard_t* vb) { vb->device.shutdown(); }
 
 }  // extern "C"

@@ -33,9 +33,15 @@ void SampleLoop::on_sample(uint32_t tick) {
     record.bad_channels = static_cast<uint8_t>(bad);
     if (bad != 0) ++status_.flagged_samples;
 
+    // Sensor volts for every mapped sensor, configured controller or not (the
+    // identification needs them before any configuration exists).
+    const int ns = cfg_.n_sensors;
+    const bool hold = hold_.load(std::memory_order_acquire);
+    const bool use_controller = !hold && controller_->configured();
     const avc_config_t& cc = controller_->config();
-    const int ns = controller_->configured() ? cc.n_sensors : 0;
-    float e[AVC_MAX_SENSORS];
+    const float rail_low = use_controller ? cc.sensor_rail_low_v : -cfg_.bias_v;
+    const float rail_high = use_controller ? cc.sensor_rail_high_v : cfg_.adc_vref_v - cfg_.bias_v;
+    float e[AVC_MAX_SENSORS] = {};
     for (int s = 0; s < ns; ++s) {
         const uint8_t ch = cfg_.sensor_channel[s];
         const uint16_t code = record.adc[ch];
@@ -46,7 +52,7 @@ void SampleLoop::on_sample(uint32_t tick) {
         if (code == 0u || code == 4095u) {
             // At a rail: hand the controller its configured rail so its stuck-sensor
             // detector sees it, whatever the bias estimate has drifted to.
-            e[s] = code == 0u ? cc.sensor_rail_low_v : cc.sensor_rail_high_v;
+            e[s] = code == 0u ? rail_low : rail_high;
             continue;
         }
         const float v = (static_cast<float>(code) + 0.5f) * volts_per_code_;  // mid-code
@@ -55,20 +61,38 @@ void SampleLoop::on_sample(uint32_t tick) {
     }
 
     uint16_t codes[AVC_MAX_ACTUATORS] = {0, 0};
-    if (ns > 0) {
-        controller_->step(e, nullptr, codes);
-        const int32_t state = controller_->state();
-        record.controller_state = static_cast<uint8_t>(state);
-        // Idle and arming hold V_DC (the core's output then); only a fault shuts down.
-        if (state == AVC_STATE_FAULTED) {
-            if (!output_shut_) {
-                dac_->shutdown();
-                output_shut_ = true;
-                ++status_.dac_shutdowns;
-            }
-        } else {
-            dac_->write(codes[0], cc.n_actuators > 1 ? codes[1] : 0u);
+    if (hold) {
+        held_generation_.store(hold_generation_.load(std::memory_order_acquire), std::memory_order_release);
+        codes[0] = hold_codes_[0];
+        codes[1] = hold_codes_[1];
+        dac_->write(codes[0], codes[1]);
+        output_shut_ = false;
+    } else {
+        const uint8_t action = action_.exchange(kNoAction, std::memory_order_acq_rel);
+        if (action == kEnable) controller_->enable();
+        if (action == kDisable) controller_->disable();
+        if (action == kClearFaults) controller_->clear_faults();
+        if (rpm_posted_.exchange(false, std::memory_order_acq_rel)) {
+            controller_->set_rpm(rpm_.load(std::memory_order_relaxed));
+        }
+        if (identifier_ != nullptr && identifier_->step(e, codes)) {
+            dac_->write(codes[0], codes[1]);
             output_shut_ = false;
+        } else if (use_controller) {
+            controller_->step(e, nullptr, codes);
+            const int32_t state = controller_->state();
+            record.controller_state = static_cast<uint8_t>(state);
+            // Idle and arming hold V_DC (the core's output then); only a fault shuts down.
+            if (state == AVC_STATE_FAULTED) {
+                if (!output_shut_) {
+                    dac_->shutdown();
+                    output_shut_ = true;
+                    ++status_.dac_shutdowns;
+                }
+            } else {
+                dac_->write(codes[0], cc.n_actuators > 1 ? codes[1] : 0u);
+                output_shut_ = false;
+            }
         }
     }
     record.dac[0] = codes[0];
@@ -81,6 +105,18 @@ void SampleLoop::on_sample(uint32_t tick) {
     status_.total_cycles += cycles;
     if (cycles > status_.max_cycles) status_.max_cycles = cycles;
     if (cycles > budget_cycles_) ++status_.late_samples;
+}
+
+void SampleLoop::post_rpm(float rpm) {
+    rpm_.store(rpm, std::memory_order_relaxed);
+    rpm_posted_.store(true, std::memory_order_release);
+}
+
+void SampleLoop::request_hold(uint16_t code0, uint16_t code1) {
+    hold_codes_[0] = code0;
+    hold_codes_[1] = code1;
+    hold_generation_.store(hold_generation_.load(std::memory_order_relaxed) + 1u, std::memory_order_release);
+    hold_.store(true, std::memory_order_release);
 }
 
 void SampleLoop::stop() {

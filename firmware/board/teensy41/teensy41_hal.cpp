@@ -81,22 +81,50 @@ int32_t SdFileStore::read(int32_t handle, uint8_t* data, uint32_t capacity) {
     return f != nullptr ? static_cast<int32_t>(f->read(data, capacity)) : -1;
 }
 
+bool SdFileStore::seek(int32_t handle, uint32_t offset) {
+    FsFile* f = file(handle);
+    return f != nullptr && f->seekSet(offset);
+}
+
+bool SdFileStore::preallocate(int32_t handle, uint32_t bytes) {
+    FsFile* f = file(handle);
+    if (f == nullptr || !f->preAllocate(bytes)) return false;
+    preallocated_[handle] = true;
+    return true;
+}
+
 bool SdFileStore::close(int32_t handle) {
     FsFile* f = file(handle);
-    return f != nullptr && f->close();
+    if (f == nullptr) return false;
+    // Give back the preallocated clusters past the last byte written.
+    const bool trimmed = !preallocated_[handle] || f->truncate();
+    preallocated_[handle] = false;
+    return f->close() && trimmed;
 }
 
 bool SdFileStore::remove(const char* name) { return ready_ && sd_.remove(name); }
 
-bool SdFileStore::busy(int32_t handle) {
-    FsFile* f = file(handle);
-    return f == nullptr || f->isBusy();
+bool SdFileStore::entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) {
+    if (!ready_) return false;
+    FsFile root;
+    if (!root.open("/")) return false;
+    FsFile f;
+    uint32_t seen = 0;
+    bool found = false;
+    while (f.openNext(&root, O_RDONLY)) {
+        if (!f.isDir() && seen++ == index) {
+            found = f.getName(name, capacity) > 0;
+            if (size != nullptr) *size = static_cast<uint32_t>(f.fileSize());
+            f.close();
+            break;
+        }
+        f.close();
+    }
+    root.close();
+    return found;
 }
 
-bool SdFileStore::preallocate(int32_t handle, uint64_t bytes) {
-    FsFile* f = file(handle);
-    return f != nullptr && f->preAllocate(bytes);
-}
+bool SdFileStore::busy() { return !ready_ || sd_.card()->isBusy(); }
 
 }  // namespace board
 }  // namespace avc

@@ -47,16 +47,20 @@ public:
     int32_t open(const char* name, bool for_writing) override;
     int32_t write(int32_t handle, const uint8_t* data, uint32_t size) override;
     int32_t read(int32_t handle, uint8_t* data, uint32_t capacity) override;
+    bool seek(int32_t handle, uint32_t offset) override;
+    // Contiguous clusters reserved up front (SdFat preAllocate); close() truncates.
+    bool preallocate(int32_t handle, uint32_t bytes) override;
     bool close(int32_t handle) override;
     bool remove(const char* name) override;
-    // The card is free for a whole-sector write (SdFat's busy check).
-    bool busy(int32_t handle);
-    bool preallocate(int32_t handle, uint64_t bytes);
+    bool entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) override;
+    // The card is still programming (SdFat's busy check): the logger waits, not the loop.
+    bool busy() override;
 
 private:
     FsFile* file(int32_t handle);
     SdFs sd_;
     FsFile files_[kMaxOpen];
+    bool preallocated_[kMaxOpen] = {};
     bool ready_ = false;
 };
 

@@ -1,6 +1,7 @@
 #include "avc/native/posix_io.hpp"
 
 #include <errno.h>
+#include <dirent.h>
 #include <fcntl.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -53,6 +54,7 @@ int32_t DirectoryFileStore::open(const char* name, bool for_writing) {
         const int fd = for_writing ? ::open(path, O_RDWR | O_CREAT | O_TRUNC, 0644) : ::open(path, O_RDONLY);
         if (fd < 0) return -1;
         fds_[h] = fd;
+        preallocated_[h] = false;
         return h;
     }
     return -1;
@@ -76,9 +78,29 @@ int32_t DirectoryFileStore::read(int32_t handle, uint8_t* data, uint32_t capacit
     return n >= 0 ? static_cast<int32_t>(n) : -1;
 }
 
+bool DirectoryFileStore::seek(int32_t handle, uint32_t offset) {
+    if (handle < 0 || handle >= kMaxOpen || fds_[handle] < 0) return false;
+    return ::lseek(fds_[handle], static_cast<off_t>(offset), SEEK_SET) == static_cast<off_t>(offset);
+}
+
+bool DirectoryFileStore::preallocate(int32_t handle, uint32_t bytes) {
+    if (handle < 0 || handle >= kMaxOpen || fds_[handle] < 0) return false;
+    // As on the card: the file is that long (zero-filled) until close() trims it, so a
+    // process killed mid-log leaves a tail of zeros for the reader to pass over.
+    if (posix_fallocate(fds_[handle], 0, static_cast<off_t>(bytes)) != 0) return false;
+    preallocated_[handle] = true;
+    return true;
+}
+
 bool DirectoryFileStore::close(int32_t handle) {
     if (handle < 0 || handle >= kMaxOpen || fds_[handle] < 0) return false;
-    const bool ok = ::close(fds_[handle]) == 0;
+    bool trimmed = true;
+    if (preallocated_[handle]) {
+        const off_t end = ::lseek(fds_[handle], 0, SEEK_CUR);
+        trimmed = end >= 0 && ::ftruncate(fds_[handle], end) == 0;
+        preallocated_[handle] = false;
+    }
+    const bool ok = ::close(fds_[handle]) == 0 && trimmed;
     fds_[handle] = -1;
     return ok;
 }
@@ -86,6 +108,29 @@ bool DirectoryFileStore::close(int32_t handle) {
 bool DirectoryFileStore::remove(const char* name) {
     char path[kMaxPath];
     return root_[0] != '\0' && path_of(name, path) && ::unlink(path) == 0;
+}
+
+bool DirectoryFileStore::entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) {
+    if (root_[0] == '\0' || name == nullptr || capacity == 0) return false;
+    DIR* dir = ::opendir(root_);
+    if (dir == nullptr) return false;
+    uint32_t seen = 0;
+    bool found = false;
+    // Regular files in name order would need a sort buffer; readdir order is stable for
+    // an unchanged directory, which is all a listing needs.
+    while (struct dirent* e = ::readdir(dir)) {
+        char path[kMaxPath];
+        struct stat st {};
+        if (!path_of(e->d_name, path) || stat(path, &st) != 0 || !S_ISREG(st.st_mode)) continue;
+        if (strlen(e->d_name) + 1 > capacity) continue;
+        if (seen++ != index) continue;
+        strcpy(name, e->d_name);
+        if (size != nullptr) *size = static_cast<uint32_t>(st.st_size);
+        found = true;
+        break;
+    }
+    ::closedir(dir);
+    return found;
 }
 
 }  // namespace native

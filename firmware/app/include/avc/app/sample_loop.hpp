@@ -6,6 +6,9 @@
 
 #include <stdint.h>
 
+#include <atomic>
+
+#include "avc/app/identifier.hpp"
 #include "avc/app/sample_ring.hpp"
 #include "avc/controller.hpp"
 #include "avc/drivers/ad7928.hpp"
@@ -17,6 +20,7 @@ namespace avc {
 struct SampleLoopConfig {
     float fs_hz = 20000.0f;
     uint8_t adc_channels = 8;                    // frames per sample
+    uint8_t n_sensors = 8;                       // sensors converted to volts (bias tracked)
     uint8_t sensor_channel[AVC_MAX_SENSORS] = {0, 1, 2, 3, 4, 5, 6, 7};  // channel map
     float adc_vref_v = 2.5f;                     // REFIN: code 4095 = vref (RANGE = 1)
     float bias_v = 1.65f;                        // starting estimate of the conditioning bias
@@ -45,7 +49,27 @@ public:
     // Stop driving: DAC shutdown words.
     void stop();
 
+    // Main-loop side. The interrupt owns the controller while it runs; the main loop
+    // changes it only through these, so no call ever races a step():
+    //  - post_rpm / post_action: picked up at the start of the next sample;
+    //  - request_hold(codes): from the next sample on the controller is not stepped and
+    //    the DAC holds codes (V_DC); once held() is true the main loop may configure
+    //    the controller, then release_hold(). Acquisition never pauses.
+    enum Action : uint8_t { kNoAction = 0, kEnable, kDisable, kClearFaults };
+    void post_rpm(float rpm);
+    void post_action(Action a) { action_.store(a, std::memory_order_release); }
+    void request_hold(uint16_t code0, uint16_t code1);
+    bool held() const {
+        return held_generation_.load(std::memory_order_acquire) == hold_generation_.load(std::memory_order_relaxed);
+    }
+    void release_hold() { hold_.store(false, std::memory_order_release); }
+    // While an identification runs, it drives the DAC instead of the controller.
+    void attach_identifier(Identifier* identifier) { identifier_ = identifier; }
+
     const SampleLoopStatus& status() const { return status_; }
+    uint32_t budget_cycles() const { return budget_cycles_; }
+    Mcp4922* dac_driver() const { return dac_; }
+    hal::Clock* clock_source() const { return clock_; }
     float bias_v(int sensor) const { return bias_[sensor]; }
 
 private:
@@ -63,6 +87,16 @@ private:
     uint32_t last_tick_ = 0;
     bool started_ = false;
     bool output_shut_ = true;
+    Identifier* identifier_ = nullptr;
+    std::atomic<uint8_t> action_{kNoAction};
+    std::atomic<bool> rpm_posted_{false};
+    std::atomic<float> rpm_{0.0f};
+    std::atomic<bool> hold_{false};
+    // held() compares generations, so a hold requested while the interrupt is midway
+    // through a sample is never mistaken for the previous, already released one.
+    std::atomic<uint32_t> hold_generation_{0};
+    std::atomic<uint32_t> held_generation_{0};
+    uint16_t hold_codes_[AVC_MAX_ACTUATORS] = {};
 };
 
 }  // namespace avc

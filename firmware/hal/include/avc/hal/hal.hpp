@@ -61,14 +61,24 @@ protected:
     ~ByteLink() = default;
 };
 
-// Flat file store (SD card on the board, a directory natively).
+// Flat file store (SD card on the board, a directory natively). One writer at a time
+// is enough for the logger; readers may be open beside it.
 class FileStore {
 public:
     virtual int32_t open(const char* name, bool for_writing) = 0;  // handle >= 0, or < 0
     virtual int32_t write(int32_t handle, const uint8_t* data, uint32_t size) = 0;
     virtual int32_t read(int32_t handle, uint8_t* data, uint32_t capacity) = 0;
+    virtual bool seek(int32_t handle, uint32_t offset) = 0;
+    // Reserve contiguous space for a file being written, so that later writes never wait
+    // for cluster allocation; close() gives back what was not written.
+    virtual bool preallocate(int32_t handle, uint32_t bytes) = 0;
     virtual bool close(int32_t handle) = 0;
     virtual bool remove(const char* name) = 0;
+    // The index-th file (0-based, any stable order): its name and size; false past the end.
+    virtual bool entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) = 0;
+    // True while the medium is still programming a previous write (SD busy): the logger
+    // then keeps its data buffered instead of stalling the main loop.
+    virtual bool busy() = 0;
 
 protected:
     ~FileStore() = default;

@@ -32,13 +32,18 @@ public:
     int32_t open(const char* name, bool for_writing) override;
     int32_t write(int32_t handle, const uint8_t* data, uint32_t size) override;
     int32_t read(int32_t handle, uint8_t* data, uint32_t capacity) override;
+    bool seek(int32_t handle, uint32_t offset) override;
+    bool preallocate(int32_t handle, uint32_t bytes) override;
     bool close(int32_t handle) override;
     bool remove(const char* name) override;
+    bool entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) override;
+    bool busy() override { return false; }
 
 private:
     bool path_of(const char* name, char* out) const;
     char root_[kMaxPath] = {};
     int fds_[kMaxOpen] = {-1, -1, -1, -1, -1, -1, -1, -1};
+    bool preallocated_[kMaxOpen] = {};
 };
 
 }  // namespace native
