@@ -56,6 +56,15 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_link(args: argparse.Namespace) -> int:
+    from . import bench_link
+
+    rates = [float(r) for r in args.rates.split(",")]
+    report = bench_link.measure(rates, args.seconds, progress=not args.json)
+    print(json.dumps(report, indent=2) if args.json else bench_link.format_report(report))
+    return 0
+
+
 def _cmd_sim_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -380,6 +389,16 @@ def build_parser() -> argparse.ArgumentParser:
     placeb.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     placeb.add_argument("--json", action="store_true")
     placeb.set_defaults(func=_cmd_bench_place)
+    linkb = bench_sub.add_parser(
+        "link",
+        help="highest lossless streaming rate of the virtual board; USB budget at 100 kHz",
+        description="Stream all channels from virtual boards at increasing rates through their ptys and count "
+        "lost samples; print the real board's USB budget at 100 kHz (arithmetic).",
+    )
+    linkb.add_argument("--rates", default="20000,50000,100000,150000,200000")
+    linkb.add_argument("--seconds", type=float, default=10.0)
+    linkb.add_argument("--json", action="store_true")
+    linkb.set_defaults(func=_cmd_bench_link)
 
     plant = sub.add_parser(
         "plant", help="plant models: FRF export", description="Work with modal plant models (the simulator's UUT)."
@@ -482,6 +501,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="List the example scenarios that ship with the package.",
     )
     sim_examples.set_defaults(func=_cmd_sim_examples)
+
+    from . import board_cli
+
+    board_cli.register(sub)
     return parser
 
 
@@ -490,13 +513,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from avc_sim.model import ModelError
 
+    from .board_config import BoardConfigError
     from .controller import ConfigError
+    from .link import BoardError
+    from .logs import LogFormatError
     from .native import NativeBuildError
     from .scenario import ScenarioError
 
     try:
         return int(args.func(args))
-    except (ConfigError, NativeBuildError, ModelError, ScenarioError) as exc:
+    except (
+        ConfigError,
+        NativeBuildError,
+        ModelError,
+        ScenarioError,
+        BoardError,
+        BoardConfigError,
+        LogFormatError,
+        ValueError,
+        OSError,
+    ) as exc:
         print(f"avc: error: {exc}", file=sys.stderr)
         return 2
 

@@ -29,6 +29,87 @@ class KernelPlant:
     adc_channel: list[int]
 
 
+def plant_struct(plant: KernelPlant, keep: list[Any]) -> Any:
+    """The kernel's avc_sim_plant_t over arrays kept alive in keep."""
+    ns, na = plant.c.shape[0], plant.beta.shape[1]
+    p = ffi.new("avc_sim_plant_t *")
+    p.n_modes, p.n_sensors, p.n_actuators = plant.lam.size, ns, na
+    for name, arr in (
+        ("lam_re", plant.lam.real),
+        ("lam_im", plant.lam.imag),
+        ("beta_re", plant.beta.real),
+        ("beta_im", plant.beta.imag),
+        ("c_re", plant.c.real),
+        ("c_im", plant.c.imag),
+        ("sos", np.tile(plant.sos[None], (ns, 1, 1))),
+    ):
+        buf = np.ascontiguousarray(arr, dtype=np.float64)
+        keep.append(buf)
+        setattr(p, name, ffi.from_buffer("double[]", buf))
+    p.n_sections = plant.sos.shape[0]
+    p.bias_v, p.adc_vref_v, p.dac_vref_v = plant.bias_v, plant.adc_vref_v, plant.dac_vref_v
+    p.amp_gain, p.amp_min_v, p.amp_max_v, p.operating_v = (
+        plant.amp_gain,
+        plant.amp_min_v,
+        plant.amp_max_v,
+        plant.operating_v,
+    )
+    for i, ch in enumerate(plant.adc_channel):
+        p.adc_channel[i] = ch
+    keep.append(p)
+    return p
+
+
+class VirtualBoardKernel:
+    """The virtual board in native memory: plant, chips and the board's full main-loop
+    application (protocol, stream, logger) on a file descriptor and a log directory."""
+
+    def __init__(
+        self, plant: KernelPlant, fs_hz: float, link_fd: int, log_dir: str, serial: int = 1, build: str = ""
+    ) -> None:
+        self.ns = plant.c.shape[0]
+        self._keep: list[Any] = []
+        p = plant_struct(plant, self._keep)
+        faults = ffi.new("avc_sim_faults_t *")
+        for a in range(2):
+            faults.actuator_dead_sample[a] = -1
+        self._keep.append(faults)
+        self._storage = ffi.new("uint64_t[]", (int(sim_lib.avc_vboard_size()) + 7) // 8)
+        self._ptr = ffi.cast("avc_vboard_t *", self._storage)
+        err = ffi.new("avc_error_t *")
+        log_dir_c = ffi.new("char[]", log_dir.encode())
+        build_c = ffi.new("char[]", build.encode())
+        code = sim_lib.avc_vboard_init(self._ptr, p, faults, fs_hz, link_fd, log_dir_c, serial, build_c, err)
+        _raise_for(code, err)
+
+    def run(self, primary: np.ndarray, poll_every: int = 20) -> None:
+        block = np.ascontiguousarray(primary, dtype=np.float32)
+        sim_lib.avc_vboard_run(self._ptr, block.shape[0], ffi.from_buffer("float[]", block), poll_every)
+
+    def poll(self) -> None:
+        sim_lib.avc_vboard_poll(self._ptr)
+
+    @property
+    def fs_hz(self) -> float:
+        return float(sim_lib.avc_vboard_fs(self._ptr))
+
+    @property
+    def rpm(self) -> float:
+        return float(sim_lib.avc_vboard_rpm(self._ptr))
+
+    @property
+    def gear(self) -> int:
+        return int(sim_lib.avc_vboard_gear(self._ptr))
+
+    def status(self) -> Any:
+        s = ffi.new("avc_msg_status_t *")
+        sim_lib.avc_vboard_status(self._ptr, s)
+        return s
+
+    def shutdown(self) -> None:
+        sim_lib.avc_vboard_shutdown(self._ptr)
+
+
 class KernelSession:
     """One closed-loop (or open-loop drive) simulation in native memory."""
 
@@ -44,30 +125,7 @@ class KernelSession:
     ) -> None:
         self.ns, self.na = plant.c.shape[0], plant.beta.shape[1]
         self._keep: list[Any] = []
-        p = ffi.new("avc_sim_plant_t *")
-        p.n_modes, p.n_sensors, p.n_actuators = plant.lam.size, self.ns, self.na
-        for name, arr in (
-            ("lam_re", plant.lam.real),
-            ("lam_im", plant.lam.imag),
-            ("beta_re", plant.beta.real),
-            ("beta_im", plant.beta.imag),
-            ("c_re", plant.c.real),
-            ("c_im", plant.c.imag),
-            ("sos", np.tile(plant.sos[None], (self.ns, 1, 1))),
-        ):
-            buf = np.ascontiguousarray(arr, dtype=np.float64)
-            self._keep.append(buf)
-            setattr(p, name, ffi.from_buffer("double[]", buf))
-        p.n_sections = plant.sos.shape[0]
-        p.bias_v, p.adc_vref_v, p.dac_vref_v = plant.bias_v, plant.adc_vref_v, plant.dac_vref_v
-        p.amp_gain, p.amp_min_v, p.amp_max_v, p.operating_v = (
-            plant.amp_gain,
-            plant.amp_min_v,
-            plant.amp_max_v,
-            plant.operating_v,
-        )
-        for i, ch in enumerate(plant.adc_channel):
-            p.adc_channel[i] = ch
+        p = plant_struct(plant, self._keep)
         faults = ffi.new("avc_sim_faults_t *")
         for a in range(2):
             faults.actuator_dead_sample[a] = -1
@@ -94,7 +152,7 @@ class KernelSession:
                 self._keep.append(ratio)
                 ratio_view = ratio.view
         code = sim_lib.avc_sim_init(self._ptr, p, faults, cfg_c, path_view, ratio_view, enable_sample, err)
-        self._keep += [p, faults, cfg_c]
+        self._keep += [faults, cfg_c]
         _raise_for(code, err)
 
     def run(

@@ -59,8 +59,7 @@ sim_lib: Any = _LazyLib(_load_sim)
 
 @lru_cache(maxsize=1)
 def constants() -> dict[str, int]:
-    """Every AVC_* integer constant of the shared header, by name."""
-    config_header = header_paths()[0]
-    text = _declarations(config_header)
+    """Every AVC_* integer constant of the shared headers, by name."""
+    text = "".join(_declarations(path) for path in header_paths()[:3])
     names = re.findall(r"#define\s+(AVC_[A-Z0-9_]+)\s", text)
     return {name: int(getattr(_load(), name)) for name in names}

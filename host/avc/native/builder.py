@@ -59,13 +59,26 @@ def fingerprint(root: Path) -> str:
     return digest.hexdigest()
 
 
-def header_paths() -> tuple[Path, Path, Path]:
-    """(shared config header, core ABI header, simulator ABI header), checkout or package."""
+HEADERS = ("config.h", "protocol.h", "log_format.h", "avc_core.h", "avc_sim.h")
+
+
+def header_paths() -> tuple[Path, ...]:
+    """The headers cffi reads, in dependency order (HEADERS), checkout or package.
+
+    shared/avc holds the definitions both sides use: the config, the wire protocol and
+    the log format."""
     root = repo_root()
     if root is not None:
-        return root / "shared" / "avc" / "config.h", root / _MARKER, root / "sim" / "kernel" / "avc_sim.h"
+        shared = root / "shared" / "avc"
+        return (
+            shared / "config.h",
+            shared / "protocol.h",
+            shared / "log_format.h",
+            root / _MARKER,
+            root / "sim" / "kernel" / "avc_sim.h",
+        )
     here = Path(__file__).parent / "include"
-    return here / "config.h", here / "avc_core.h", here / "avc_sim.h"
+    return tuple(here / name for name in HEADERS)
 
 
 def build_library(root: Path, build_dir: Path) -> Path:

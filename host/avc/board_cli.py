@@ -1,0 +1,379 @@
+"""`avc` subcommands that talk to a board (or the virtual board): devices, flash,
+monitor, record, config, control, rpm, identify, logs, virtual-board."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def _board(args: argparse.Namespace) -> Any:
+    from .link import Board, find_boards
+
+    port = args.port
+    if port is None:
+        boards = find_boards()
+        if not boards:
+            raise SystemExit("avc: error: no Teensy board found; give --port (a virtual board prints its port)")
+        port = boards[0].device
+    return Board(port, timeout_s=args.timeout)
+
+
+def _cmd_devices(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from .link import find_boards
+
+    boards = find_boards()
+    if args.json:
+        print(json.dumps([asdict(b) for b in boards], indent=2))
+    elif not boards:
+        print("no Teensy serial ports found (USB ID 16c0:0483 and friends)")
+    for b in boards if not args.json else []:
+        print(f"{b.device}  serial {b.serial_number or '?'}  {b.usb_type}  {b.description}")
+    return 0
+
+
+def _cmd_flash(args: argparse.Namespace) -> int:
+    from .flash import FlashError, flash
+    from .native.builder import repo_root
+
+    root = repo_root()
+    if root is None:
+        print("avc: error: flashing builds the firmware from a source checkout; run it there", file=sys.stderr)
+        return 2
+    try:
+        identity = flash(root, args.env, args.port)
+    except FlashError as exc:
+        print(f"avc: error: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(identity, indent=2) if args.json else f"flashed and identified: {identity}")
+    return 0
+
+
+def _cmd_monitor(args: argparse.Namespace) -> int:
+    from .monitor import monitor
+
+    with _board(args) as board:
+        try:
+            monitor(board, args.interval, args.count)
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    from .link.stream import parse_channels
+    from .record import record
+
+    mask = parse_channels(args.channels)
+    with _board(args) as board:
+        rec = record(board, args.seconds, mask, args.decimation, args.out, progress=not args.json)
+    summary = {
+        "out": str(rec.path),
+        "samples": rec.samples,
+        "lost_samples": rec.lost_samples,
+        "board_stream_dropped": rec.board_stream_dropped,
+        "board_ring_dropped": rec.board_ring_dropped,
+        "gaps": rec.gaps[:20],
+    }
+    print(
+        json.dumps(summary, indent=2)
+        if args.json
+        else f"wrote {rec.path}: {rec.samples} samples, {rec.lost_samples} lost "
+        f"(board: stream dropped {rec.board_stream_dropped}, ring dropped {rec.board_ring_dropped})"
+    )
+    return 0 if rec.lost_samples == 0 else 1
+
+
+def _cmd_config_get(args: argparse.Namespace) -> int:
+    from .board_config import describe
+
+    with _board(args) as board:
+        data = describe(board.get_config())
+    text = json.dumps(data, indent=2)
+    if args.out:
+        Path(args.out).write_text(text + "\n")
+    print(text)
+    return 0
+
+
+def _cmd_config_set(args: argparse.Namespace) -> int:
+    from . import board_config
+    from .link import BoardError
+    from .link.protocol import C
+
+    with _board(args) as board:
+        msg = board_config.load(args.file, board.get_config())
+        try:
+            if args.secondary:
+                freqs, h = board_config.load_table(args.secondary, _names(args.sensors), _names(args.actuators))
+                board.write_table(C["AVC_TABLE_SECONDARY"], freqs, h)
+            if args.transmissibility:
+                freqs, t = board_config.load_table(args.transmissibility)
+                board.write_table(C["AVC_TABLE_TRANSMISSIBILITY"], freqs, t.reshape(-1, 1, 1))
+            board.set_config(msg, use_transmissibility=bool(args.transmissibility))
+        except BoardError as exc:
+            print(f"avc: error: the board kept its running configuration: {exc}", file=sys.stderr)
+            return 1
+    print("configuration applied")
+    return 0
+
+
+def _names(text: str | None) -> list[str] | None:
+    return text.split(",") if text else None
+
+
+def _cmd_control(args: argparse.Namespace) -> int:
+    with _board(args) as board:
+        board.control(args.action)
+    return 0
+
+
+def _cmd_rpm(args: argparse.Namespace) -> int:
+    with _board(args) as board:
+        board.set_rpm(args.rpm, args.gear)
+    return 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from . import identify
+
+    settings = identify.IdentifySettings(
+        actuator=args.actuator,
+        n_actuators=args.n_actuators,
+        points=args.points,
+        f_start_hz=args.f_start,
+        f_stop_hz=args.f_stop,
+        amplitude_v=args.amplitude,
+        settle_s=args.settle,
+        measure_s=args.measure,
+        apply=args.apply,
+        log_spacing=not args.linear,
+    )
+    with _board(args) as board:
+        freqs, h = identify.run(board, settings, progress=not args.json)
+        cfg = board.get_config()
+        channels = list(cfg.board.sensor_channel)[: cfg.board.n_sensors]
+        identify.save(args.out, freqs, h, float(cfg.board.fs_hz), channels)
+    plot = args.plot or str(Path(args.out).with_suffix(".png"))
+    identify.plot(plot, freqs, h)
+    summary = {"out": args.out, "plot": plot, "points": int(freqs.size), "shape": list(h.shape)}
+    print(json.dumps(summary, indent=2) if args.json else f"wrote {args.out} {h.shape} and {plot}")
+    return 0
+
+
+def _cmd_logs_list(args: argparse.Namespace) -> int:
+    with _board(args) as board:
+        files = board.log_list()
+    if args.json:
+        print(json.dumps([{"name": n, "bytes": s} for n, s in files], indent=2))
+    for name, size in files if not args.json else []:
+        print(f"{size:>12}  {name}")
+    return 0
+
+
+def _cmd_logs_pull(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with _board(args) as board:
+        sizes = dict(board.log_list())
+        for name in args.names:
+            if name not in sizes:
+                print(f"avc: error: no log {name!r} on the board", file=sys.stderr)
+                return 1
+            with tqdm(total=sizes[name], unit="B", unit_scale=True, desc=name, disable=args.json) as bar:
+                data = board.log_read(name, progress=bar.update)
+            (out_dir / name).write_bytes(data)
+            if not args.json:
+                print(f"pulled {name} ({len(data)} bytes) to {out_dir}")
+    return 0
+
+
+def _cmd_logs_delete(args: argparse.Namespace) -> int:
+    with _board(args) as board:
+        for name in args.names:
+            board.log_delete(name)
+    return 0
+
+
+def _cmd_logs_convert(args: argparse.Namespace) -> int:
+    from .logs import read_log
+    from .logs.convert import to_csv, to_npz
+
+    log = read_log(args.file)
+    out = Path(args.out or Path(args.file).with_suffix("." + args.to))
+    (to_npz if args.to == "npz" else to_csv)(log, out)
+    summary = log.summary()
+    if args.json:
+        print(json.dumps({"out": str(out), **summary}, indent=2, default=str))
+    else:
+        print(
+            f"wrote {out}: {summary['samples']} samples in {summary['blocks']} blocks; "
+            f"lost blocks {summary['lost_blocks'] or 'none'}; damaged byte ranges {summary['damaged_ranges'] or 'none'}"
+            f"; dropouts declared by the board {summary['dropouts'] or 'none'}"
+        )
+    return 0
+
+
+def _cmd_logs_check(args: argparse.Namespace) -> int:
+    from .logs import read_log
+
+    log = read_log(args.file)
+    print(json.dumps(log.summary(), indent=2, default=str))
+    return 0 if not (log.lost_records or log.damaged_ranges) else 1
+
+
+def _cmd_virtual_board(args: argparse.Namespace) -> int:
+    from .virtual_board import VirtualBoardOptions, run_cli
+
+    options = VirtualBoardOptions(
+        log_dir=Path(args.log_dir), model=args.plant, serial=args.serial, realtime=not args.fast, fs_hz=args.fs
+    )
+    return run_cli(options, args.seconds, Path(args.port_file) if args.port_file else None)
+
+
+def _port_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--port", help="serial port (default: the first Teensy found; a virtual board prints its own)")
+    p.add_argument("--timeout", type=float, default=1.0, help="seconds per try of a request (default 1)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def register(sub: Any) -> None:
+    devices = sub.add_parser(
+        "devices",
+        help="list connected Teensy boards by USB ID",
+        description="List serial ports of Teensy boards (PJRC USB vendor ID 0x16C0).",
+    )
+    devices.add_argument("--json", action="store_true")
+    devices.set_defaults(func=_cmd_devices)
+
+    fl = sub.add_parser(
+        "flash",
+        help="build and upload the firmware (PlatformIO), then identify the board",
+        description="pio run -e ENV -t upload with the build identity set to git describe, then "
+        "wait for the board and check it reports that build.",
+    )
+    fl.add_argument("--env", default="teensy41")
+    fl.add_argument("--port", help="upload port")
+    fl.add_argument("--json", action="store_true")
+    fl.set_defaults(func=_cmd_flash)
+
+    mon = sub.add_parser(
+        "monitor",
+        help="live levels and status in the terminal",
+        description="Poll the board's status and show levels, faults and every error counter.",
+    )
+    _port_args(mon)
+    mon.add_argument("--interval", type=float, default=0.5, help="seconds between updates")
+    mon.add_argument("--count", type=int, help="stop after this many updates (default: until Ctrl-C)")
+    mon.set_defaults(func=_cmd_monitor)
+
+    rec = sub.add_parser(
+        "record",
+        help="stream channels to an npz file",
+        description="Stream raw ADC/DAC codes to an npz (codes, volts, ticks, metadata); exit 1 if "
+        "any sample was lost.",
+    )
+    _port_args(rec)
+    rec.add_argument("--seconds", type=float, default=10.0)
+    rec.add_argument("--channels", default="all", help="e.g. adc0-7,dac0-1 (default all)")
+    rec.add_argument("--decimation", type=int, default=1)
+    rec.add_argument("--out", default="recording.npz")
+    rec.set_defaults(func=_cmd_record)
+
+    config = sub.add_parser("config", help="get or set the board's configuration")
+    config_sub = config.add_subparsers(dest="config_command", metavar="ACTION", required=True)
+    get = config_sub.add_parser("get", help="print the running configuration as JSON")
+    _port_args(get)
+    get.add_argument("--out", help="also write it to this file")
+    get.set_defaults(func=_cmd_config_get)
+    put = config_sub.add_parser(
+        "set",
+        help="apply a TOML configuration (and tables)",
+        description="Apply [board] and [controller] settings from a TOML file. The board "
+        "validates everything first; a rejected configuration leaves the running one.",
+    )
+    _port_args(put)
+    put.add_argument("file")
+    put.add_argument("--secondary", help="secondary-path npz (avc identify / avc frf output, or a plant export)")
+    put.add_argument("--sensors", help="with a plant export: its point names for the rows")
+    put.add_argument("--actuators", help="with a plant export: its candidate names for the columns")
+    put.add_argument("--transmissibility", help="transmissibility npz (projected error)")
+    put.set_defaults(func=_cmd_config_set)
+
+    ctl = sub.add_parser("control", help="start, stop or clear faults of the controller")
+    _port_args(ctl)
+    ctl.add_argument("action", choices=["start", "stop", "clear"])
+    ctl.set_defaults(func=_cmd_control)
+
+    rpm = sub.add_parser("rpm", help="tell the board the input speed and gear")
+    _port_args(rpm)
+    rpm.add_argument("rpm", type=float)
+    rpm.add_argument("--gear", type=int, default=0)
+    rpm.set_defaults(func=_cmd_rpm)
+
+    ident = sub.add_parser(
+        "identify",
+        help="run the on-board secondary-path identification",
+        description="Stepped sine with synchronous demodulation on the board (TOOLS.md 1); "
+        "the table is saved (npz) and plotted, and with --apply becomes the controller's.",
+    )
+    _port_args(ident)
+    ident.add_argument("--actuator", type=int, default=0)
+    ident.add_argument("--n-actuators", type=int, default=1)
+    ident.add_argument("--points", type=int, default=120)
+    ident.add_argument("--f-start", type=float, default=300.0)
+    ident.add_argument("--f-stop", type=float, default=6000.0)
+    ident.add_argument("--linear", action="store_true", help="linear instead of log spacing")
+    ident.add_argument("--amplitude", type=float, default=20.0, help="drive amplitude, amplifier volts")
+    ident.add_argument("--settle", type=float, default=0.1, help="seconds before each measurement (default 0.1)")
+    ident.add_argument("--measure", type=float, default=0.1, help="seconds of correlation per point (default 0.1)")
+    ident.add_argument("--apply", action="store_true", help="hand the result to the configured controller")
+    ident.add_argument("--out", default="secondary_path.npz")
+    ident.add_argument("--plot", help="plot file (default: next to --out)")
+    ident.set_defaults(func=_cmd_identify)
+
+    logs = sub.add_parser("logs", help="list, pull, delete, convert or check SD logs")
+    logs_sub = logs.add_subparsers(dest="logs_command", metavar="ACTION", required=True)
+    ls = logs_sub.add_parser("list", help="files on the board's card")
+    _port_args(ls)
+    ls.set_defaults(func=_cmd_logs_list)
+    pull = logs_sub.add_parser("pull", help="download logs")
+    _port_args(pull)
+    pull.add_argument("names", nargs="+")
+    pull.add_argument("--out", default="logs")
+    pull.set_defaults(func=_cmd_logs_pull)
+    delete = logs_sub.add_parser("delete", help="delete logs on the card")
+    _port_args(delete)
+    delete.add_argument("names", nargs="+")
+    delete.set_defaults(func=_cmd_logs_delete)
+    conv = logs_sub.add_parser("convert", help="log file to npz or CSV (units and metadata kept)")
+    conv.add_argument("file")
+    conv.add_argument("--to", choices=["npz", "csv"], default="npz")
+    conv.add_argument("--out")
+    conv.add_argument("--json", action="store_true")
+    conv.set_defaults(func=_cmd_logs_convert)
+    check = logs_sub.add_parser("check", help="report what a log holds and what was lost (exit 1 if damaged)")
+    check.add_argument("file")
+    check.set_defaults(func=_cmd_logs_check)
+
+    vb = sub.add_parser(
+        "virtual-board",
+        help="the firmware and the simulated gearbox behind a serial port",
+        description="Run the firmware's native build with the simulator behind a pseudo-terminal "
+        "and print its port; every board command works against it (flash excepted).",
+    )
+    vb.add_argument("--log-dir", default="virtual-sd", help="directory that serves as the SD card")
+    vb.add_argument("--plant", help="modal model JSON (default: the demo gearbox)")
+    vb.add_argument("--seconds", type=float, help="stop after this much simulated time")
+    vb.add_argument("--port-file", help="also write the port name to this file")
+    vb.add_argument("--serial", type=int, default=1, help="serial number it reports")
+    vb.add_argument("--fast", action="store_true", help="do not pace to real time")
+    vb.add_argument("--fs", type=float, default=20000.0, help="sample rate (the plant is built for it; default 20000)")
+    vb.set_defaults(func=_cmd_virtual_board)

@@ -1,0 +1,102 @@
+"""`avc identify`: the board's own stepped-sine identification of the secondary path
+(TOOLS.md section 1) — start it, follow it, read the table back, save and plot it."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .link import Board, BoardError
+from .link.protocol import C
+
+TIMING = (
+    "H: board stepped-sine result, drive u[k] = A cos(theta_k) in amplifier volts around v_dc to the sensor "
+    "volts the controller reads at the same sample (bias removed); the controller's own convention"
+)
+
+
+@dataclass
+class IdentifySettings:
+    actuator: int = 0
+    n_actuators: int = 1
+    points: int = 120
+    f_start_hz: float = 300.0
+    f_stop_hz: float = 6000.0
+    log_spacing: bool = True
+    amplitude_v: float = 20.0
+    settle_s: float = 0.1  # lightly damped modes (0.5 % at 1 kHz) need ~30 ms per e-fold
+    measure_s: float = 0.1
+    apply: bool = False
+
+
+def run(board: Board, settings: IdentifySettings, progress: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    config = board.get_config()
+    c = config.controller
+    board.ident_start(
+        actuator=settings.actuator,
+        n_actuators=settings.n_actuators,
+        log_spacing=1 if settings.log_spacing else 0,
+        apply=1 if settings.apply else 0,
+        n_points=settings.points,
+        f_start_hz=settings.f_start_hz,
+        f_stop_hz=settings.f_stop_hz,
+        amplitude_v=settings.amplitude_v,
+        settle_s=settings.settle_s,
+        measure_s=settings.measure_s,
+        v_dc=c.v_dc,
+        amp_gain=c.amp_gain,
+        dac_vref=c.dac_vref,
+    )
+    expected_s = settings.points * (settings.settle_s + settings.measure_s) + 0.05 * settings.points / 10
+    bar = tqdm(total=settings.points, unit="point", disable=not progress, desc="identify")
+    deadline = time.monotonic() + 3 * expected_s + 10
+    try:
+        while True:
+            st = board.ident_status()
+            bar.n = st.point
+            bar.refresh()
+            if st.state == C["AVC_IDENT_DONE"]:
+                break
+            if st.state != C["AVC_IDENT_RUNNING"]:
+                raise BoardError("identify", "aborted", f"stopped after {st.point} of {st.n_points} points")
+            if time.monotonic() > deadline:
+                raise BoardError(
+                    "identify", "timeout", f"{st.point} of {st.n_points} points after {3 * expected_s:.0f} s"
+                )
+            time.sleep(0.1)
+    finally:
+        bar.close()
+    return board.read_table(C["AVC_TABLE_SECONDARY"])
+
+
+def save(path: str | Path, freqs_hz: np.ndarray, h: np.ndarray, fs_hz: float, sensor_channel: list[int]) -> None:
+    np.savez_compressed(
+        path, freqs_hz=freqs_hz, H=h, fs_hz=fs_hz, sensor_channel=np.array(sensor_channel), timing=TIMING
+    )
+
+
+def plot(path: str | Path, freqs_hz: np.ndarray, h: np.ndarray, title: str = "on-board identification") -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_mag, ax_ph) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for s in range(h.shape[1]):
+        for a in range(h.shape[2]):
+            ax_mag.semilogx(freqs_hz, 20 * np.log10(np.abs(h[:, s, a]) + 1e-30), label=f"sensor {s} / act {a}")
+            ax_ph.semilogx(freqs_hz, np.degrees(np.unwrap(np.angle(h[:, s, a]))))
+    ax_mag.set_ylabel("|H| dB re 1 V/V")
+    ax_ph.set_ylabel("phase (deg)")
+    ax_ph.set_xlabel("frequency (Hz)")
+    ax_mag.set_title(title)
+    ax_mag.legend(fontsize=7, ncol=2)
+    for ax in (ax_mag, ax_ph):
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

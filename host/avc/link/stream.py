@@ -1,0 +1,102 @@
+"""Live samples from STREAM_DATA frames: assembled in order, every gap counted.
+
+Each frame says which timer tick its first sample had and the decimation, so a missing
+frame (lost on the link, or never sent because the board's transmit buffer was full)
+shows as a jump in ticks; nothing is interpolated.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from avc.native import ffi
+
+from .protocol import C, Frame, unpack
+
+_HEAD = ffi.sizeof("avc_msg_stream_data_t")
+
+
+def channel_names(mask: int) -> list[str]:
+    names = [f"adc{c}" for c in range(8) if mask & (1 << c)]
+    names += [f"dac{a}" for a in range(2) if mask & (1 << (C["AVC_STREAM_DAC_SHIFT"] + a))]
+    return names
+
+
+def parse_channels(text: str) -> int:
+    """'adc0-7,dac0-1' or 'adc0,adc3,dac0' or 'all' -> channel mask."""
+    if text == "all":
+        return 0x3FF
+    mask = 0
+    for part in text.split(","):
+        part = part.strip()
+        kind = "adc" if part.startswith("adc") else "dac" if part.startswith("dac") else None
+        if kind is None:
+            raise ValueError(f"channel {part!r}: expected adcN, dacN, a range like adc0-7, or 'all'")
+        span = part[3:]
+        lo, _, hi = span.partition("-")
+        try:
+            first, last = int(lo), int(hi or lo)
+        except ValueError:
+            raise ValueError(f"channel {part!r}: not a number") from None
+        top = 7 if kind == "adc" else 1
+        if not 0 <= first <= last <= top:
+            raise ValueError(f"channel {part!r}: {kind} channels are 0..{top}")
+        shift = 0 if kind == "adc" else C["AVC_STREAM_DAC_SHIFT"]
+        for c in range(first, last + 1):
+            mask |= 1 << (shift + c)
+    return mask
+
+
+class StreamAssembler:
+    """Collects stream frames (a Board subscriber) into arrays; thread-safe."""
+
+    def __init__(self, channel_mask: int, decimation: int) -> None:
+        self.channel_mask = channel_mask
+        self.decimation = decimation
+        self.n_channels = bin(channel_mask).count("1")
+        self._chunks: list[np.ndarray] = []
+        self._ticks: list[np.ndarray] = []
+        self._lock = threading.Lock()
+        self._next_tick: int | None = None
+        self._tick_base = 0
+        self.samples = 0
+        self.lost_samples = 0
+        self.frames = 0
+        self.board_ring_dropped = 0
+        self.board_stream_dropped = 0
+        self.gaps: list[tuple[int, int]] = []  # (first missing tick, samples)
+
+    def __call__(self, frame: Frame) -> None:
+        h = unpack("avc_msg_stream_data_t", frame.payload)
+        if h.channel_mask != self.channel_mask or h.decimation != self.decimation:
+            return  # frames of an earlier stream setting still in flight
+        n = h.n_samples
+        values = np.frombuffer(frame.payload, np.uint16, n * self.n_channels, _HEAD).reshape(n, self.n_channels)
+        with self._lock:
+            first = int(h.first_tick)
+            if self._next_tick is not None:
+                step = (first - self._next_tick) & 0xFFFFFFFF
+                if step >= 0x80000000:  # earlier than expected: the board restarted sampling
+                    step = 0
+                if step:
+                    missing = step // self.decimation
+                    self.lost_samples += missing
+                    self.gaps.append((self._tick_base + self._next_tick, missing))
+            if self._next_tick is not None and first < (self._next_tick & 0xFFFFFFFF) - (1 << 31):
+                self._tick_base += 1 << 32  # 32-bit tick wrapped
+            ticks = self._tick_base + first + self.decimation * np.arange(n, dtype=np.int64)
+            self._chunks.append(values.copy())
+            self._ticks.append(ticks)
+            self._next_tick = (first + n * self.decimation) & 0xFFFFFFFF
+            self.samples += n
+            self.frames += 1
+            self.board_ring_dropped = int(h.ring_dropped)
+            self.board_stream_dropped = int(h.stream_dropped)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        with self._lock:
+            if not self._chunks:
+                return np.zeros(0, np.int64), np.zeros((0, self.n_channels), np.uint16)
+            return np.concatenate(self._ticks), np.concatenate(self._chunks)

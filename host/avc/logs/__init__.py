@@ -1,0 +1,5 @@
+"""SD log files (shared/avc/log_format.h): reading with damage reports, conversion."""
+
+from .reader import LogFile, LogFormatError, read_log
+
+__all__ = ["LogFile", "LogFormatError", "read_log"]

@@ -1,0 +1,130 @@
+"""Board logs to npz or CSV, with units and metadata kept."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .reader import LogFile
+
+EVENT_NAMES = {
+    1: "start",
+    2: "stop",
+    3: "config",
+    4: "fault",
+    5: "rpm",
+    6: "log-start",
+    7: "ident-start",
+    8: "ident-done",
+}
+
+
+def _metadata(log: LogFile) -> dict[str, Any]:
+    events = [
+        {"sample": int(e["sample"]), "event": EVENT_NAMES.get(int(e["code"]), str(e["code"])), "value": int(e["value"])}
+        for e in log.events
+    ]
+    return {"header": log.header, "events": events, "damage": log.summary()}
+
+
+def _scales(log: LogFile) -> tuple[float, float]:
+    if log.header is None:
+        return float("nan"), float("nan")
+    return float(log.header["adc_volts_per_code"]), float(log.header["dac_volts_per_code"])
+
+
+def per_sample_block_values(log: LogFile) -> dict[str, np.ndarray]:
+    """Block-level values (rpm, gear, state, faults) repeated for each sample."""
+    reps = [b.n_samples for b in log.blocks]
+    return {
+        "rpm": np.repeat([b.rpm for b in log.blocks], reps).astype(np.float32),
+        "gear": np.repeat([b.gear for b in log.blocks], reps).astype(np.uint8),
+        "state": np.repeat([b.state for b in log.blocks], reps).astype(np.uint8),
+        "faults": np.repeat([b.faults for b in log.blocks], reps).astype(np.uint32),
+    }
+
+
+def to_npz(log: LogFile, path: str | Path) -> Path:
+    adc_vpc, dac_vpc = _scales(log)
+    samples = log.samples()
+    adc = log.adc_codes()
+    dac = log.dac_codes()
+    fs = log.fs_hz
+    extra = per_sample_block_values(log)
+    coef_shapes = {b.coefficients.shape for b in log.blocks}
+    coefficients = np.stack([b.coefficients for b in log.blocks]) if len(coef_shapes) == 1 else np.zeros((0, 0, 0, 2))
+    sensor_volts = None
+    if log.header is not None:
+        board = log.header["board"]
+        channels = board["sensor_channel"][: board["n_sensors"]]
+        sensor_volts = (adc[:, channels].astype(np.float32) + 0.5) * adc_vpc
+    np.savez_compressed(
+        path,
+        fs_hz=fs,
+        sample=samples,
+        time_s=samples / fs,
+        adc_codes=adc,
+        dac_codes=dac,
+        adc_volts=(adc.astype(np.float32) + 0.5) * adc_vpc,
+        dac_volts=dac.astype(np.float32) * dac_vpc,
+        sensor_volts=sensor_volts if sensor_volts is not None else np.zeros((0, 0), np.float32),
+        bad_channels=np.concatenate([b.bad for b in log.blocks]) if log.blocks else np.zeros(0, np.uint8),
+        block_first_sample=np.array([b.first_sample for b in log.blocks], dtype=np.int64),
+        coefficients=coefficients,
+        units=json.dumps(
+            {
+                "adc_volts": "V at the ADC pin",
+                "dac_volts": "V at the DAC output",
+                "rpm": "1/min",
+                "coefficients": "amplifier V (Uc, Us)",
+                "time_s": "s",
+            }
+        ),
+        metadata=json.dumps(_metadata(log), default=str),
+        **extra,  # type: ignore[arg-type]
+    )
+    return Path(path)
+
+
+def to_csv(log: LogFile, path: str | Path) -> Path:
+    adc_vpc, dac_vpc = _scales(log)
+    samples = log.samples()
+    adc = log.adc_codes()
+    dac = log.dac_codes()
+    extra = per_sample_block_values(log)
+    with open(path, "w", newline="") as f:
+        meta = _metadata(log)
+        f.write(
+            f"# avc log {log.path.name}; fs_hz {log.fs_hz}; adc_volts_per_code {adc_vpc}; "
+            f"dac_volts_per_code {dac_vpc}\n"
+        )
+        f.write(f"# damage {json.dumps(meta['damage'], default=str)}\n")
+        f.write(f"# events {json.dumps(meta['events'])}\n")
+        w = csv.writer(f)
+        w.writerow(
+            ["sample", "time_s"]
+            + [f"adc{c}_V" for c in range(adc.shape[1])]
+            + [f"dac{a}_V" for a in range(dac.shape[1])]
+            + ["rpm", "gear", "state", "faults"]
+        )
+        t = samples / log.fs_hz
+        adc_v = (adc.astype(np.float64) + 0.5) * adc_vpc
+        dac_v = dac.astype(np.float64) * dac_vpc
+        for i in range(samples.size):
+            w.writerow(
+                [
+                    int(samples[i]),
+                    f"{t[i]:.6f}",
+                    *(f"{v:.5f}" for v in adc_v[i]),
+                    *(f"{v:.4f}" for v in dac_v[i]),
+                    f"{extra['rpm'][i]:.1f}",
+                    int(extra["gear"][i]),
+                    int(extra["state"][i]),
+                    int(extra["faults"][i]),
+                ]
+            )
+    return Path(path)

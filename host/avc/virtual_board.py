@@ -1,0 +1,159 @@
+"""The virtual board: the firmware's main-loop application and sample path (native
+library) with the simulated gearbox, behind a pseudo-terminal that the host opens like
+a Teensy's USB serial port. Samples advance in real time (paced by the wall clock);
+the rpm and gear the host sets drive the simulated mesh.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tty
+from dataclasses import dataclass
+from pathlib import Path
+
+from avc_sim.kernel import VirtualBoardKernel
+from avc_sim.live import LivePrimary
+from avc_sim.model import load_model
+from avc_sim.runner import MOUNTING_POINTS, build_plant
+
+from .native import ffi, lib
+
+
+@dataclass
+class VirtualBoardOptions:
+    log_dir: Path
+    model: str | None = None
+    sensors: tuple[str, ...] = MOUNTING_POINTS
+    actuators: tuple[str, ...] = ("P10",)
+    torque_nm: float = 100.0
+    broadband_n_rms: float = 0.02
+    serial: int = 1
+    fs_hz: float = 20000.0  # the plant is discretised at this rate, and the board samples at it
+    block_s: float = 0.005  # simulated per wall-clock step
+    poll_every: int = 20  # samples between main-loop passes (1 ms at 20 kHz)
+    realtime: bool = True
+
+
+class VirtualBoard:
+    def __init__(self, options: VirtualBoardOptions) -> None:
+        self.options = options
+        options.log_dir.mkdir(parents=True, exist_ok=True)
+        model = load_model(options.model)
+        fs = options.fs_hz
+        self.plant = build_plant(model, fs, options.sensors, options.actuators)
+        self.primary = LivePrimary(self.plant, options.torque_nm, options.broadband_n_rms)
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # binary link: no echo, no line discipline, no CR/LF mapping
+        self.port = os.ttyname(self._slave)
+        build = ffi.string(lib.avc_version()).decode()
+        self.kernel = VirtualBoardKernel(
+            self.plant.kernel, fs, self._master, str(options.log_dir), options.serial, build
+        )
+        self.late_steps = 0
+        self.samples = 0
+        self._stop = threading.Event()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def serve(self, duration_s: float | None = None) -> None:
+        """Run until stop() (or duration_s of simulated time); the log is closed cleanly."""
+        start = time.monotonic()
+        simulated = 0.0
+        try:
+            while not self._stop.is_set() and (duration_s is None or simulated < duration_s):
+                fs = self.kernel.fs_hz
+                n = max(1, int(round(self.options.block_s * fs)))
+                block = self.primary.block(n, self.kernel.rpm, self.kernel.gear or 3)
+                if block.shape[0] != n:
+                    raise RuntimeError("primary block size")
+                self.kernel.run(block, self.options.poll_every)
+                self.samples += n
+                simulated += n / fs
+                if self.options.realtime:
+                    ahead = start + simulated - time.monotonic()
+                    if ahead > 0:
+                        time.sleep(ahead)
+                    elif ahead < -0.25:
+                        # Far behind (machine stalled): re-anchor instead of racing, and say so.
+                        self.late_steps += 1
+                        start = time.monotonic() - simulated
+        finally:
+            self.kernel.shutdown()
+
+    def close(self) -> None:
+        for fd in (self._master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
+def run_cli(options: VirtualBoardOptions, duration_s: float | None, port_file: Path | None) -> int:
+    board = VirtualBoard(options)
+    print(f"virtual board on {board.port} (logs in {options.log_dir}); Ctrl-C stops", flush=True)
+    if port_file is not None:
+        port_file.write_text(board.port + "\n")
+
+    def _stop(signum: int, frame: object) -> None:
+        board.stop()
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    board.serve(duration_s)
+    st = board.kernel.status()
+    print(
+        f"stopped after {board.samples} samples; ring dropped {st.ring_dropped}, stream dropped {st.stream_dropped}, "
+        f"late steps {board.late_steps}",
+        file=sys.stderr,
+    )
+    board.close()
+    return 0
+
+
+class VirtualBoardProcess:
+    """`avc virtual-board` as a user runs it: its own process, a real pty."""
+
+    def __init__(self, log_dir: Path, extra: tuple[str, ...] = ()) -> None:
+        log_dir.parent.mkdir(parents=True, exist_ok=True)
+        port_file = log_dir.parent / f"{log_dir.name}.port"
+        port_file.unlink(missing_ok=True)
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "avc.cli",
+                "virtual-board",
+                "--log-dir",
+                str(log_dir),
+                "--port-file",
+                str(port_file),
+                *extra,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        deadline = time.monotonic() + 60
+        while not port_file.exists() or not port_file.read_text().strip():
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(
+                    f"virtual board did not start: {self.proc.stderr.read() if self.proc.stderr else ''}"
+                )
+            time.sleep(0.05)
+        self.port = port_file.read_text().strip()
+        self.log_dir = log_dir
+
+    def stop(self) -> str:
+        self.proc.terminate()
+        try:
+            _, err = self.proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        return err

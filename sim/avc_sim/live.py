@@ -1,0 +1,89 @@
+"""Primary vibration generated block by block at whatever speed and gear the host sets
+(the virtual board's disturbance), phase-continuous across blocks.
+
+The same physics as excitation.primary_displacement for a steady speed: each mesh order
+is a tone through the coupled plant's response to its bearing-force pattern, then the
+sensor chain's response at that frequency (an LTI chain applied exactly to a tone);
+broadband noise is a looped, pre-filtered record. Volts at the ADC input, no bias.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+from .excitation import GearMesh, _bearing_phases, broadband_displacement
+
+
+class LivePrimary:
+    def __init__(
+        self,
+        plant: object,
+        torque_nm: float = 100.0,
+        broadband_n_rms: float = 0.02,
+        seed: int = 1,
+        noise_seconds: float = 6.5536,
+    ) -> None:
+        self.plant = plant
+        self.torque_nm = torque_nm
+        self.seed = seed
+        self._phase: dict[tuple[int, int], float] = {}  # (gear, order) -> cycles
+        self._cache: dict[tuple[int, float], list[tuple[float, np.ndarray]]] = {}
+        fs = plant.fs_hz  # type: ignore[attr-defined]
+        n_noise = int(noise_seconds * fs)
+        chain = plant.chain  # type: ignore[attr-defined]
+        rng = np.random.default_rng(seed + 5)
+        noise = np.zeros((n_noise, len(plant.sensors)))  # type: ignore[attr-defined]
+        if broadband_n_rms > 0:
+            x = broadband_displacement(plant.primary_response, broadband_n_rms, fs, n_noise, seed + 2)  # type: ignore[attr-defined]
+            noise = signal.sosfilt(chain.sos(fs), x * chain.volts_per_m, axis=0)
+        self._noise = (noise + chain.noise_v_rms * rng.standard_normal(noise.shape)).astype(np.float32)
+        self._noise_at = 0
+
+    def _orders(self, gear: int, rpm: float) -> list[tuple[float, np.ndarray]]:
+        """(frequency, complex volts per sensor) of every mesh order at this speed."""
+        key = (gear, round(rpm, 1))
+        if key in self._cache:
+            return self._cache[key]
+        p = self.plant
+        model = p.model  # type: ignore[attr-defined]
+        mesh = GearMesh(gear=gear, torque_nm=self.torque_nm)
+        z = model.gears.pinion_teeth[gear - 1]
+        ratio = z / model.gears.wheel_teeth[gear - 1]
+        orders = [(h, float(z * h), 1.0) for h in mesh.harmonics]
+        orders += [
+            (h, model.gears.final_pinion_teeth * ratio * h, mesh.final_drive_share) for h in mesh.final_drive_harmonics
+        ]
+        phases = _bearing_phases(model, self.seed, len(orders))
+        scale = (mesh.torque_nm / mesh.torque_ref_nm) ** 0.8
+        fs = p.fs_hz  # type: ignore[attr-defined]
+        chain = p.chain  # type: ignore[attr-defined]
+        out: list[tuple[float, np.ndarray]] = []
+        for i, (h, teeth_per_rev, share) in enumerate(orders):
+            f = rpm / 60.0 * teeth_per_rev
+            if not 0 < f < 0.5 * fs:
+                out.append((f, np.zeros(len(p.sensors), dtype=complex)))  # type: ignore[attr-defined]
+                continue
+            pattern = mesh.bearing_pattern(model.gears.bearing_load[gear - 1]) * np.exp(1j * phases[i])
+            response = p.primary_response.frf(np.array([f]))[0] @ pattern  # type: ignore[attr-defined]
+            amp = mesh.force_ref_n * share * scale * np.sqrt(rpm / mesh.rpm_ref) / h
+            volts = response * amp * chain.volts_per_m * chain.response(np.array([f]), fs)[0]
+            out.append((f, volts))
+        if len(self._cache) > 4096:
+            self._cache.clear()
+        self._cache[key] = out
+        return out
+
+    def block(self, n: int, rpm: float, gear: int) -> np.ndarray:
+        fs = self.plant.fs_hz  # type: ignore[attr-defined]
+        idx = (self._noise_at + np.arange(n)) % self._noise.shape[0]
+        y = self._noise[idx].astype(np.float64)
+        self._noise_at = int((self._noise_at + n) % self._noise.shape[0])
+        if rpm > 0 and gear > 0:
+            t = np.arange(n) / fs
+            for k, (f, volts) in enumerate(self._orders(gear, rpm)):
+                start = self._phase.get((gear, k), 0.0)
+                theta = 2 * np.pi * (start + f * t)
+                y += np.real(volts[None, :] * np.exp(1j * theta)[:, None])
+                self._phase[(gear, k)] = (start + f * n / fs) % 1.0
+        return y.astype(np.float32)

@@ -1,0 +1,395 @@
+"""The board link end to end: the host tools against the virtual board (the firmware's
+native build and the simulator behind a real pseudo-terminal), framing cross-checked
+between the two implementations, damage on the link, and every error answered."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import serial
+from cobs import cobs
+from vboard_helpers import FaultyLink, VirtualBoardProcess
+
+from avc.link import Board, BoardError
+from avc.link import protocol as proto
+from avc.link.protocol import C
+from avc.native import ffi, lib
+
+
+def avc(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "avc.cli", *args], capture_output=True, text=True, check=False, timeout=timeout
+    )
+
+
+@pytest.fixture(scope="module")
+def vboard(tmp_path_factory):
+    board = VirtualBoardProcess(tmp_path_factory.mktemp("sd") / "card")
+    yield board
+    board.stop()
+
+
+# ---------------------------------------------------------------- framing, both sides
+
+
+def test_firmware_crc_is_zlib_crc32() -> None:
+    rng = np.random.default_rng(1)
+    for size in (0, 1, 9, 255, 4096):
+        data = rng.integers(0, 256, size, dtype=np.uint8).tobytes()
+        assert lib.avc_crc32(ffi.from_buffer("uint8_t[]", data), size) == zlib.crc32(data)
+
+
+def test_firmware_frames_decode_with_the_cobs_package_and_back() -> None:
+    rng = np.random.default_rng(2)
+    out = ffi.new("uint8_t[]", C["AVC_LINK_MAX_ENCODED"])
+    for size in (0, 1, 253, 254, 255, 1000, C["AVC_LINK_MAX_PAYLOAD"]):
+        payload = rng.integers(0, 3, size, dtype=np.uint8).tobytes()  # many zeros
+        header = ffi.new("avc_frame_header_t *", {"version": 1, "kind": 3, "seq": 7, "command": 128})
+        n = lib.avc_encode_frame(header, ffi.from_buffer("uint8_t[]", payload), size, out)
+        wire = bytes(ffi.buffer(out, n))
+        assert wire[-1] == 0 and 0 not in wire[:-1]
+        frame = proto.decode(wire[:-1])
+        assert (frame.kind, frame.seq, frame.command, frame.payload) == (3, 7, 128, payload)
+        # The host's encoder gives the very same bytes.
+        assert proto.encode(3, 7, 128, payload) == wire
+
+
+def test_host_decoder_names_what_is_wrong() -> None:
+    good = proto.encode(2, 5, 1, b"abc")[:-1]
+    raw = bytearray(cobs.decode(good))
+    raw[-1] ^= 1
+    with pytest.raises(proto.FrameError, match="crc"):
+        proto.decode(cobs.encode(bytes(raw)))
+    with pytest.raises(proto.FrameError, match="cobs"):
+        proto.decode(b"\x05\x01")
+    body = bytearray(cobs.decode(good)[:-4])
+    body[0] = 9
+    with pytest.raises(proto.FrameError, match="version"):
+        proto.decode(cobs.encode(bytes(body) + zlib.crc32(bytes(body)).to_bytes(4, "little")))
+
+
+# ---------------------------------------------------------------- commands
+
+
+def test_identify_and_status(vboard) -> None:
+    with Board(vboard.port) as board:
+        ident = board.identify()
+        assert ident["board"] == "virtual-teensy41"
+        assert ident["protocol_version"] == C["AVC_PROTOCOL_VERSION"]
+        assert ident["fs_hz"] == 20000.0
+        a = board.status()
+        time.sleep(0.3)
+        b = board.status()
+        # Real time: about 0.3 s of samples between the two (generous for a loaded machine).
+        assert 0.2 * 20000 < b.samples - a.samples < 0.6 * 20000
+        assert b.missed_ticks == 0 and b.ring_dropped == 0
+        # Sensors carry the simulated housing's noise: levels are measured without a controller.
+        assert all(b.level_v2[s] > 0 for s in range(7))
+
+
+def test_malformed_and_unknown_frames_are_counted_answered_and_not_acted_on(vboard) -> None:
+    raw = serial.Serial(vboard.port, timeout=0.2)
+    try:
+
+        def exchange(data: bytes, wait: float = 0.3) -> list[proto.Frame]:
+            raw.reset_input_buffer()
+            raw.write(data)
+            time.sleep(wait)
+            frames = []
+            for chunk in proto.FrameSplitter().feed(raw.read(raw.in_waiting or 1)):
+                try:
+                    frames.append(proto.decode(chunk))
+                except proto.FrameError:
+                    pass
+            return frames
+
+        def status() -> object:
+            frames = exchange(proto.encode(C["AVC_KIND_REQUEST"], 9000, C["AVC_CMD_STATUS"]))
+            answer = [f for f in frames if f.kind == C["AVC_KIND_RESPONSE"] and f.ack == 9000]
+            return proto.unpack("avc_msg_status_t", answer[0].payload)
+
+        before = status()
+        frames = exchange(b"\x11\x22\x33\x00")  # not a frame
+        errors = [f for f in frames if f.command == C["AVC_CMD_EVENT_FRAME_ERROR"]]
+        assert errors and errors[0].status in (C["AVC_LINK_ERR_COBS"], C["AVC_LINK_ERR_LENGTH"], C["AVC_LINK_ERR_CRC"])
+        frames = exchange(proto.encode(C["AVC_KIND_REQUEST"], 9001, 99))
+        assert [f.status for f in frames if f.ack == 9001] == [C["AVC_LINK_ERR_UNKNOWN_COMMAND"]]
+        frames = exchange(proto.encode(C["AVC_KIND_REQUEST"], 9002, C["AVC_CMD_SET_RPM"], b"\x00" * 3))
+        assert [f.status for f in frames if f.ack == 9002] == [C["AVC_LINK_ERR_LENGTH"]]
+        bad = bytearray(proto.encode(C["AVC_KIND_REQUEST"], 9003, C["AVC_CMD_CONTROL"], b"\x01\x00\x00\x00"))
+        bad[3] ^= 0x40  # damaged: the controller must not start
+        exchange(bytes(bad))
+        after = status()
+        assert after.link.rx_unknown_commands == before.link.rx_unknown_commands + 1
+        assert after.link.rx_length_errors == before.link.rx_length_errors + 1
+        damaged = lambda s: s.link.rx_crc_errors + s.link.rx_cobs_errors + s.link.rx_length_errors  # noqa: E731
+        assert damaged(after) >= damaged(before) + 3
+        assert after.controller.state == before.controller.state
+    finally:
+        raw.close()
+
+
+def test_a_retransmitted_request_is_answered_again_but_done_once(vboard) -> None:
+    raw = serial.Serial(vboard.port, timeout=0.2)
+    try:
+        name = proto.pack("avc_msg_log_start_t", name="retry.avclog", preallocate_bytes=1 << 20)
+        request = proto.encode(C["AVC_KIND_REQUEST"], 31000, C["AVC_CMD_LOG_START"], name)
+        raw.reset_input_buffer()
+        raw.write(request)
+        time.sleep(0.2)
+        raw.write(request)  # as if the first answer had been lost
+        time.sleep(0.3)
+        answers = []
+        for chunk in proto.FrameSplitter().feed(raw.read(raw.in_waiting or 1)):
+            f = proto.decode(chunk)
+            if f.kind == C["AVC_KIND_RESPONSE"] and f.ack == 31000:
+                answers.append(f.status)
+        assert answers == [C["AVC_LINK_OK"], C["AVC_LINK_OK"]]  # a second start would say "state"
+    finally:
+        raw.close()
+    with Board(vboard.port) as board:
+        board.log_stop()
+        assert ("retry.avclog", pytest.approx(0, abs=10**9)) in [(n, s) for n, s in board.log_list()]
+        log = board.log_read("retry.avclog")
+    from avc.logs.reader import read_log
+
+    path = vboard.log_dir / "retry.pulled"
+    path.write_bytes(log)
+    parsed = read_log(path)
+    assert sum(1 for e in parsed.events if e["code"] == C["AVC_EVENT_LOG_START"]) == 1
+    assert parsed.end is not None and not parsed.lost_records
+
+
+def _plant():
+    from avc_sim.model import load_model
+    from avc_sim.runner import MOUNTING_POINTS, build_plant
+
+    return build_plant(load_model(None), 20000.0, MOUNTING_POINTS, ("P10",))
+
+
+# The 2nd and 3rd mesh orders of 3rd gear (23 teeth): 2300 and 3450 Hz at 3000 rpm, where
+# the actuator at P10 reaches MPB1 (sensor 3) strongly enough to cancel them within its
+# voltage limits (the 1st order would need about 150 V there: the guard rightly stops it).
+MESH_ORDERS = "[2, 3]"
+
+
+def _grid() -> np.ndarray:
+    """The controller's table: 1024 points with the tones of 3000 rpm exactly on it (the
+    paths have modes a few hertz wide; a coarse grid would misplace their phase)."""
+    from avc_sim.runner import table_grid
+
+    tones = [3000.0 / 60.0 * 23.0 * float(o) for o in json.loads(MESH_ORDERS)]
+    return table_grid(20000.0, 1024, tones)
+
+
+def _simo_config(board: Board, grid: np.ndarray, algorithm: str = "simo") -> object:
+    """A controller on MESH_ORDERS with the exact secondary path staged; SISO on MPB1."""
+    from avc.board_config import load
+
+    cfg_file = Path(os.environ.get("TMPDIR", "/tmp")) / f"simo-{os.getpid()}.toml"
+    cfg_file.write_text(
+        f'[board]\nn_sensors = 7\n[controller]\nn_sensors = 7\nalgorithm = "{algorithm}"\nsiso_sensor = 3\n'
+        f"orders = {MESH_ORDERS}\nteeth = 23\ntau_s = 0.05\n"
+    )
+    plant = _plant()
+    board.write_table(C["AVC_TABLE_SECONDARY"], grid, plant.secondary(grid))
+    return load(cfg_file, board.get_config())
+
+
+def test_config_round_trip_and_a_bad_config_leaves_the_running_one(vboard) -> None:
+    grid = _grid()
+    with Board(vboard.port) as board:
+        msg = _simo_config(board, grid)
+        board.set_config(msg)
+        running = board.get_config()
+        assert running.flags == 1 and running.controller.algorithm == C["AVC_ALGO_SIMO"]
+        assert running.controller.n_sensors == 7 and list(running.controller.orders)[:2] == [2.0, 3.0]
+        freqs, h = board.read_table(C["AVC_TABLE_SECONDARY"])
+        np.testing.assert_array_equal(freqs, grid.astype(np.float32))
+        np.testing.assert_array_equal(h, _plant().secondary(grid).astype(np.complex64))
+        bad = board.get_config()
+        bad.controller.tau_s = -1.0
+        with pytest.raises(BoardError, match="config.*tau_s"):
+            board.set_config(bad)
+        bad = board.get_config()
+        bad.board.sensor_channel[1] = bad.board.sensor_channel[0]
+        with pytest.raises(BoardError, match="range.*sensor_channel"):
+            board.set_config(bad)
+        kept = board.get_config()
+        assert bytes(ffi.buffer(kept)) == bytes(ffi.buffer(running))
+
+
+def _tone_levels(board: Board, channel: int, freqs: list[float], seconds: float = 0.5) -> np.ndarray:
+    """Amplitudes (V) of the given tones on one ADC channel, from the live stream."""
+    from avc.link.stream import StreamAssembler
+
+    assembler = StreamAssembler(1 << channel, 1)
+    board.subscribe(assembler)
+    board.stream(1 << channel, 1)
+    while assembler.samples < seconds * 20000:
+        time.sleep(0.05)
+    board.stream(0, 1)
+    board.unsubscribe(assembler)
+    _, codes = assembler.arrays()
+    x = codes[: int(seconds * 20000), 0] * (2.5 / 4096)
+    t = np.arange(x.size) / 20000.0
+    return np.array([2 * abs(np.mean(x * np.exp(-2j * np.pi * f * t))) for f in freqs])
+
+
+def test_control_through_the_link_cancels_the_mesh_orders(vboard) -> None:
+    """Configure, set the speed, start: the firmware controls the simulated gearbox, and
+    the streamed sensor shows the tones gone."""
+    tones = [2300.0, 3450.0]
+    with Board(vboard.port) as board:
+        board.set_config(_simo_config(board, _grid(), "siso"))
+        board.set_rpm(3000.0, gear=3)
+        time.sleep(0.3)
+        before = _tone_levels(board, 3, tones)
+        board.control("start")
+        time.sleep(2.0)
+        after = _tone_levels(board, 3, tones)
+        st = board.status()
+        board.control("stop")
+    c = st.controller
+    assert c.state == C["AVC_STATE_RUNNING"] and c.faults == 0
+    reduction_db = 20 * np.log10(after / before)
+    assert np.all(reduction_db < -20.0), reduction_db
+
+
+def test_on_board_identification_matches_the_plant(vboard, tmp_path) -> None:
+    with Board(vboard.port) as board:
+        board.set_rpm(0.0, gear=0)  # gearbox at rest: identify without the mesh tones
+    out = tmp_path / "path.npz"
+    result = avc(
+        "identify",
+        "--port",
+        vboard.port,
+        "--points",
+        "30",
+        "--f-start",
+        "400",
+        "--f-stop",
+        "5000",
+        "--amplitude",
+        "30",
+        "--out",
+        str(out),
+        "--json",
+    )
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "path.png").is_file()
+    with np.load(out) as z:
+        freqs, h = z["freqs_hz"], z["H"]
+    assert h.shape == (30, 7, 1)
+    exact = _plant().secondary(freqs)
+    strong = np.abs(exact) > 0.1 * np.abs(exact).max(axis=0, keepdims=True)
+    db = 20 * np.log10(np.abs(h[strong]) / np.abs(exact[strong]))
+    deg = np.degrees(np.angle(h[strong] / exact[strong]))
+    assert np.median(np.abs(db)) < 0.3 and np.percentile(np.abs(db), 90) < 1.0
+    assert np.median(np.abs(deg)) < 2.0 and np.percentile(np.abs(deg), 90) < 6.0
+
+
+def test_logs_list_pull_convert_through_the_cli(vboard, tmp_path) -> None:
+    with Board(vboard.port) as board:
+        board.log_start("cli.avclog")
+        board.set_rpm(2500.0, gear=2)
+        time.sleep(1.0)
+        board.log_stop()
+    listed = avc("logs", "list", "--port", vboard.port, "--json")
+    assert listed.returncode == 0, listed.stderr
+    assert "cli.avclog" in [f["name"] for f in json.loads(listed.stdout)]
+    pulled = avc("logs", "pull", "--port", vboard.port, "cli.avclog", "--out", str(tmp_path), "--json")
+    assert pulled.returncode == 0, pulled.stderr
+    assert (tmp_path / "cli.avclog").read_bytes() == (vboard.log_dir / "cli.avclog").read_bytes()
+    conv = avc("logs", "convert", str(tmp_path / "cli.avclog"), "--to", "npz", "--json")
+    assert conv.returncode == 0, conv.stderr
+    with np.load(tmp_path / "cli.npz") as z:
+        samples = z["sample"]
+        assert np.all(np.diff(samples) == 1)  # nothing lost, nothing repeated
+        assert 0.8 * 20000 < samples.size < 1.6 * 20000
+        assert z["adc_codes"].shape == (samples.size, 8)
+        meta = json.loads(str(z["metadata"]))
+        assert meta["header"]["board"]["fs_hz"] == 20000.0
+        assert z["rpm"][-1] == 2500.0 and z["gear"][-1] == 2
+    csv = avc("logs", "convert", str(tmp_path / "cli.avclog"), "--to", "csv")
+    assert csv.returncode == 0, csv.stderr
+    lines = (tmp_path / "cli.csv").read_text().splitlines()
+    assert lines[0].startswith("# avc log") and lines[3].startswith("sample,time_s,adc0_V")
+    assert len(lines) == 4 + samples.size
+
+
+def test_config_set_rejects_a_file_naming_the_bad_setting(vboard, tmp_path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[controller]\nalgoritm = 'simo'\n")
+    result = avc("config", "set", "--port", vboard.port, str(bad))
+    assert result.returncode == 2
+    assert "algoritm" in result.stderr and "did you mean 'algorithm'" in result.stderr
+
+
+# ---------------------------------------------------------------- the link under stress
+
+
+def test_sixty_seconds_of_all_channels_at_20khz_lose_no_sample(vboard, tmp_path) -> None:
+    out = tmp_path / "rec.npz"
+    result = avc(
+        "record", "--port", vboard.port, "--seconds", "60", "--channels", "adc0-7,dac0-1", "--out", str(out), "--json"
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["lost_samples"] == 0 and summary["board_stream_dropped"] == 0
+    with np.load(out) as z:
+        ticks = z["tick"]
+        assert ticks.size == 60 * 20000
+        assert np.all(np.diff(ticks) == 1)
+        assert z["codes"].shape == (60 * 20000, 10)
+
+
+def test_one_percent_damaged_bytes_cost_only_the_damaged_frames(vboard) -> None:
+    link = FaultyLink(vboard.port, rate=0.01, seed=3)
+    try:
+        board = Board(link.port, timeout_s=0.3, retries=40)
+        with board:
+            grid = _grid()
+            link.enabled = False
+            board.set_config(_simo_config(board, grid))
+            board.set_rpm(3000.0, gear=3)
+            board.control("start")
+            # Small stream frames so some survive; a 2 KB frame rarely would at 1 %.
+            board.stream(0x0003, 1, max_samples=4)
+            link.enabled = True
+            t_end = time.monotonic() + 8.0
+            answers = 0
+            while time.monotonic() < t_end:
+                board.set_rpm(3000.0, gear=3)  # requests keep working, with retries
+                assert board.identify()["board"] == "virtual-teensy41"
+                answers += 1
+            link.enabled = False
+            board.stream(0, 1)
+            time.sleep(0.5)
+            after = board.status()  # the same session recovers: no restart, first try
+            retries_before = board.counters.retries
+            st2 = board.status()
+            assert board.counters.retries == retries_before
+    finally:
+        link.close()
+    assert answers > 5
+    # Every frame the link damaged is missing on the host, and nothing else is.
+    assert len(link.lost_frames) > 50
+    assert sorted(board.counters.missing) == link.lost_seqs()
+    damaged = sum(board.counters.errors[k] for k in ("crc", "cobs", "length", "version"))
+    assert damaged > 0
+    # The board counted the requests that reached it damaged.
+    board_damaged = after.link.rx_crc_errors + after.link.rx_cobs_errors + after.link.rx_length_errors
+    assert board_damaged > 0 and link.damaged_up > 0
+    # Control carried on through all of it.
+    assert st2.controller.state == C["AVC_STATE_RUNNING"] and st2.missed_ticks == 0
+    with Board(vboard.port) as clean:
+        clean.control("stop")
