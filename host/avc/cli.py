@@ -76,7 +76,7 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
     loaded = scenario.load(args.scenario)
     out = Path(args.out or f"reports/{loaded.path.stem}")
     out.mkdir(parents=True, exist_ok=True)
-    result = run(loaded.scenario, progress=not args.json)
+    result = run(loaded.scenario, progress=not args.json, drive=loaded.drive())
     result.save_npz(out / "timeseries.npz")
     cases = []
     if loaded.scenario.controller is not None:
@@ -502,9 +502,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim_examples.set_defaults(func=_cmd_sim_examples)
 
-    from . import board_cli
+    from . import board_cli, design_cli
 
     board_cli.register(sub)
+    design_cli.register(sub)
     return parser
 
 

@@ -84,6 +84,8 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "v_max": NUMBER,
     },
     "faults": {"sensors": list, "actuators_dead": list, "path_phase_error_deg": NUMBER, "path_gain_error": NUMBER},
+    # Open-loop band-limited noise on the actuators instead of a controller (FRF runs).
+    "drive": {"noise_v_rms": NUMBER, "band_hz": list, "seed": int},
 }
 SENSOR_FAULT_KINDS = ("stuck-low", "stuck-high", "disconnected")
 CORE_FIELD = {"fixed_hz": "harmonics_hz", "initial_rpm": "orders"}
@@ -99,6 +101,21 @@ class LoadedScenario:
     scenario: Scenario
     model: ModalModel
     raw: dict[str, Any]
+
+    def drive(self) -> np.ndarray | None:
+        """The [drive] noise, (n_samples, n_actuators) amplifier volts around V_DC, or None."""
+        body = self.raw.get("drive")
+        if body is None:
+            return None
+        from scipy import signal
+
+        sc = self.scenario
+        n = int(round(sc.duration_s * sc.fs_hz))
+        lo, hi = body.get("band_hz", [200.0, 0.45 * sc.fs_hz])
+        b, a = signal.butter(4, [lo, hi], btype="band", fs=sc.fs_hz)
+        rng = np.random.default_rng(int(body.get("seed", 5)))
+        x = signal.lfilter(b, a, rng.standard_normal((n, len(sc.actuators))), axis=0)
+        return (float(body.get("noise_v_rms", 8.0)) * x / x.std(axis=0)).astype(np.float32)
 
 
 def _type_name(kind: Any) -> str:
@@ -217,6 +234,14 @@ def load(path_or_name: str) -> LoadedScenario:
     )
     if controller is not None:
         _check_controller(scenario, fail)
+    if "drive" in raw:
+        if controller is not None:
+            raise fail("drive", None, "a noise drive replaces the controller: remove [controller]")
+        band = raw["drive"].get("band_hz", [200.0, 0.45 * fs])
+        if len(band) != 2 or not 0 < band[0] < band[1] < 0.5 * fs:
+            raise fail("drive", "band_hz", f"needs [lo, hi] with 0 < lo < hi < {0.5 * fs:.0f} Hz")
+        if not 0 < float(raw["drive"].get("noise_v_rms", 8.0)) <= 40.0:
+            raise fail("drive", "noise_v_rms", "must be above 0 and at most 40 V (the amplifier swings +-60 V)")
     return LoadedScenario(path, scenario, model, raw)
 
 

@@ -18,6 +18,7 @@ domain through the same response.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -108,11 +109,21 @@ def _bearing_phases(model: ModalModel, seed: int, count: int) -> np.ndarray:
 
 
 def primary_displacement(
-    model: ModalModel, response: ContinuousModal, exc: Excitation, fs_hz: float, n: int, grid_step_hz: float = 0.25
+    model: ModalModel,
+    response: ContinuousModal,
+    exc: Excitation,
+    fs_hz: float,
+    n: int,
+    grid_step_hz: float = 0.25,
+    output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> np.ndarray:
     """Displacement (m) at the plant's outputs, (n, n_outputs), from the bearing forces.
 
-    response must map the bearing forces (in model order) to the outputs."""
+    response must map the bearing forces (in model order) to the outputs. output_filter
+    (freqs (G,) -> multiplier (G, n_outputs)) turns displacement into what a transducer
+    gives (an accelerometer, the MFC chain), applied exactly to every tone and to the
+    noise spectrum; the same seeds give the same forces, so two transducers at one point
+    see one vibration."""
     t = np.arange(n) / fs_hz
     n_out = response.c.shape[0]
     y = np.zeros((n, n_out))
@@ -135,6 +146,8 @@ def primary_displacement(
             lo, hi = float(f.min()), float(min(f.max(), 0.5 * fs_hz))
             grid = np.arange(lo, hi + 2 * grid_step_hz, grid_step_hz)
             p = response.frf(grid) @ pattern  # (G, out)
+            if output_filter is not None:
+                p = p * output_filter(grid)
             amp: np.ndarray = mesh.force_ref_n * share * scale * np.sqrt(np.maximum(rpm, 0.0) / mesh.rpm_ref) / h
             amp = np.where(f < 0.5 * fs_hz, amp, 0.0)
             theta = 2 * np.pi * teeth_per_rev * rev
@@ -147,20 +160,32 @@ def primary_displacement(
         tones = exc.tones
         phases = _bearing_phases(model, exc.seed + 1, len(tones.freqs_hz))
         h_tones = response.frf(np.asarray(tones.freqs_hz))
+        if output_filter is not None:
+            h_tones = h_tones * output_filter(np.asarray(tones.freqs_hz))[:, :, None]
         for i, (f_tone, force) in enumerate(zip(tones.freqs_hz, tones.force_n, strict=True)):
             pattern = load[tones.gear - 1] * np.exp(1j * phases[i])
             y += np.real((h_tones[i] @ pattern)[None, :] * force * np.exp(2j * np.pi * f_tone * t)[:, None])
     if exc.broadband is not None and exc.broadband.force_n_rms > 0:
-        y += broadband_displacement(response, exc.broadband.force_n_rms, fs_hz, n, exc.seed + 2)
+        y += broadband_displacement(
+            response, exc.broadband.force_n_rms, fs_hz, n, exc.seed + 2, output_filter=output_filter
+        )
     return y
 
 
 def broadband_displacement(
-    response: ContinuousModal, force_rms: float, fs_hz: float, n: int, seed: int, block: int = 1 << 14
+    response: ContinuousModal,
+    force_rms: float,
+    fs_hz: float,
+    n: int,
+    seed: int,
+    block: int = 1 << 14,
+    output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> np.ndarray:
     rng = np.random.default_rng(seed)
     freqs = np.fft.rfftfreq(block, 1.0 / fs_hz)
     h = response.frf(freqs)  # (F, out, bearings)
+    if output_filter is not None:
+        h = h * output_filter(freqs)[:, :, None]
     out = np.empty((n, h.shape[1]))
     scale = force_rms * np.sqrt(block / 2.0)
     for start in range(0, n, block):

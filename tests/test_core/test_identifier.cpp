@@ -98,6 +98,9 @@ TEST(Identifier, RejectsRequestsItCannotRunAndNamesTheField) {
     avc_msg_ident_t r = request(10, 100.0f, 9500.0f);  // above 0.45 fs
     EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);
     EXPECT_STREQ(field, "f_start_hz/f_stop_hz");
+    r = request(10, 1e-30f, 5000.0f);  // found by the fuzzer: one period would last forever
+    EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);
+    EXPECT_STREQ(field, "f_start_hz/f_stop_hz");
     r = request(10, 100.0f, 5000.0f);
     r.amplitude_v = 70.0f;  // V_DC - 70 V is below the amplifier's 0 V
     EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);

@@ -17,7 +17,8 @@ uint8_t Identifier::start(const avc_msg_ident_t& r, int n_sensors, float fs_hz, 
     const int n_actuators = r.n_actuators;
     if (r.actuator >= n_actuators) return bad("actuator");
     if (r.n_points < 2 || r.n_points > AVC_MAX_TABLE_POINTS) return bad("n_points");
-    if (!(r.f_start_hz > 0.0f) || !(r.f_stop_hz > r.f_start_hz) || !(r.f_stop_hz < 0.45f * fs_hz)) {
+    // From 1 Hz: a whole period must fit a measurement of bounded length.
+    if (!(r.f_start_hz >= 1.0f) || !(r.f_stop_hz > r.f_start_hz) || !(r.f_stop_hz < 0.45f * fs_hz)) {
         return bad("f_start_hz/f_stop_hz");
     }
     if (!(r.amplitude_v > 0.0f) || !(r.amplitude_v < 1000.0f)) return bad("amplitude_v");

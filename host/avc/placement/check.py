@@ -16,6 +16,7 @@ from avc_sim.export import export_frf, sensor_points
 from avc_sim.model import ModalModel
 from avc_sim.runner import Scenario, run
 
+from ..design.frf import estimate
 from .frfset import FrfSet
 from .scores import decide_pairs, direct_cross, pair_scores, single_scores
 
@@ -42,14 +43,11 @@ def identified_frfs(
     for c, name in enumerate(tqdm(cands, disable=not progress, desc="identify")):
         result = run(replace(base, actuators=(name,)), drive=drive)
         u = result.actuator_volts[:, 0].astype(float)
+        est = estimate(u, result.sensor_volts.astype(float), fs_hz, nperseg=4096)
         for k in range(len(points)):
-            y = result.sensor_volts[:, k].astype(float)
-            f, pxy = signal.csd(u, y, fs=fs_hz, nperseg=4096)
-            _, pxx = signal.welch(u, fs=fs_hz, nperseg=4096)
-            _, cxy = signal.coherence(u, y, fs=fs_hz, nperseg=4096)
-            h1 = pxy / pxx
-            g[:, k, c] = np.interp(freqs_hz, f, h1.real) + 1j * np.interp(freqs_hz, f, h1.imag)
-            coh[:, k, c] = np.interp(freqs_hz, f, cxy)
+            h1 = est.h[:, k]
+            g[:, k, c] = np.interp(freqs_hz, est.freqs_hz, h1.real) + 1j * np.interp(freqs_hz, est.freqs_hz, h1.imag)
+            coh[:, k, c] = np.interp(freqs_hz, est.freqs_hz, est.coherence[:, k])
     housing = tuple(model.housing(p) for p in points)
     cand_h = tuple(model.housing(c) for c in cands)
     return FrfSet(freqs_hz, tuple(points), housing, tuple(cands), cand_h, g), coh

@@ -1,0 +1,205 @@
+"""MFC calibration against a reference accelerometer (TOOLS.md section 5, thesis
+eq. 4.10-4.13): fit
+
+    Vacc(s) = Gs (s^3 + Lm s^2 + Mm s + Nm) / (s^2 + Pa s + Qa) Vmfc(s)
+
+to the measured ratio H = Vacc / Vmfc of many runs at once, with s scaled by a reference
+frequency (s = j w / w0) so the unknowns are of similar size:
+
+1. linear least squares (Levy): H (s^2 + Pa s + Qa) = b3 s^3 + b2 s^2 + b1 s + b0, linear
+   in (b3, b2, b1, b0, Pa, Qa), solved with numpy.linalg.lstsq on stacked real and
+   imaginary rows, coherence-weighted;
+2. Sanathanan-Koerner iterations: the same with rows divided by |s^2 + Pa s + Qa| of the
+   previous solution, which turns Levy's equation error into the output error;
+3. nonlinear refinement of the relative error (model - H) / |H| with
+   scipy.optimize.least_squares (Levenberg-Marquardt).
+
+Gs = b3, Lm = b2 / b3, Mm = b1 / b3, Nm = b0 / b3. `apply` turns MFC volts into
+acceleration: the fitted ratio applied per FFT bin inside the fitted band (the model is
+improper, so nothing outside the band is extrapolated), divided by the accelerometer's
+sensitivity.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import optimize
+
+from .frf import estimate, load_recording
+
+PARAMS = ("Gs", "Lm", "Mm", "Nm", "Pa", "Qa")
+
+
+@dataclass
+class Calibration:
+    params: dict[str, float]  # in scaled s = j w / w0
+    w0_rad_s: float
+    band_hz: tuple[float, float]
+    sensitivity_v_per_ms2: float
+    fit_error: list[dict[str, Any]]
+
+    def response(self, freqs_hz: np.ndarray) -> np.ndarray:
+        return model_response(params_vector(self.params), np.asarray(freqs_hz, float), self.w0_rad_s)
+
+    def si_params(self) -> dict[str, float]:
+        """The same model in s = j w (rad/s)."""
+        p, w0 = self.params, self.w0_rad_s
+        return {
+            "Gs": p["Gs"] / w0,
+            "Lm": p["Lm"] * w0,
+            "Mm": p["Mm"] * w0**2,
+            "Nm": p["Nm"] * w0**3,
+            "Pa": p["Pa"] * w0,
+            "Qa": p["Qa"] * w0**2,
+        }
+
+    def save(self, path: str | Path) -> None:
+        data = asdict(self)
+        data["si_params"] = self.si_params()
+        data["model"] = "Vacc = Gs (s^3 + Lm s^2 + Mm s + Nm) / (s^2 + Pa s + Qa) Vmfc, s = j w / w0_rad_s"
+        Path(path).write_text(json.dumps(data, indent=2))
+
+    @staticmethod
+    def load(path: str | Path) -> Calibration:
+        d = json.loads(Path(path).read_text())
+        return Calibration(d["params"], d["w0_rad_s"], tuple(d["band_hz"]), d["sensitivity_v_per_ms2"], d["fit_error"])
+
+
+def params_vector(p: dict[str, float]) -> np.ndarray:
+    return np.array([p[k] for k in PARAMS], dtype=float)
+
+
+def model_response(theta: np.ndarray, freqs_hz: np.ndarray, w0: float) -> np.ndarray:
+    gs, lm, mm, nm, pa, qa = theta
+    s = 2j * np.pi * freqs_hz / w0
+    return gs * (s**3 + lm * s**2 + mm * s + nm) / (s**2 + pa * s + qa)
+
+
+def fit(
+    freqs_hz: np.ndarray,
+    h: np.ndarray,
+    weights: np.ndarray | None = None,
+    w0: float = 2 * np.pi * 1000.0,
+    sk_iterations: int = 10,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Fit the six parameters to H (any number of stacked measurements).
+    Returns the parameters and the intermediate stages (levy, sk) for reports and tests."""
+    f = np.asarray(freqs_hz, float)
+    h = np.asarray(h, complex)
+    w = np.ones(f.size) if weights is None else np.asarray(weights, float)
+    s = 2j * np.pi * f / w0
+    stages: dict[str, np.ndarray] = {}
+    den_prev = np.ones(f.size)
+    theta = np.zeros(6)
+    for it in range(sk_iterations + 1):
+        rw = w / np.abs(h) / den_prev  # relative error, SK-weighted
+        a = np.stack([s**3, s**2, s, np.ones_like(s), -h * s, -h], axis=1) * rw[:, None]
+        rhs = h * s**2 * rw
+        sol, *_ = np.linalg.lstsq(np.vstack([a.real, a.imag]), np.concatenate([rhs.real, rhs.imag]), rcond=None)
+        b3, b2, b1, b0, pa, qa = sol
+        theta = np.array([b3, b2 / b3, b1 / b3, b0 / b3, pa, qa])
+        den_prev = np.abs(s**2 + pa * s + qa)
+        stages["levy" if it == 0 else "sk"] = theta.copy()
+
+    def residual(t: np.ndarray) -> np.ndarray:
+        r = (model_response(t, f, w0) - h) / np.abs(h) * w
+        return np.concatenate([r.real, r.imag])
+
+    refined = optimize.least_squares(residual, theta, method="lm", x_scale="jac")
+    stages["refined"] = refined.x
+    return refined.x, stages
+
+
+def measured_ratio(path: str | Path, point: str, segments: int = 32) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """H = Vacc / Vmfc at one point of a campaign run, with its coherence (H1, the MFC as input)."""
+    rec = load_recording(path)
+    est = estimate(rec.get(point), rec.get(f"acc:{point}")[:, None], rec.fs_hz, segments=segments)
+    return est.freqs_hz, est.h[:, 0], est.coherence[:, 0]
+
+
+def calibrate(
+    runs: list[str | Path],
+    points: list[str],
+    band_hz: tuple[float, float] = (300.0, 5000.0),
+    segments: int = 32,
+    min_coherence: float = 0.9,
+    w0: float = 2 * np.pi * 1000.0,
+    sensitivity_v_per_ms2: float | None = None,
+) -> Calibration:
+    """One calibration from every run and point (the same MFC type and mounting)."""
+    fs_all, hs, ws, tags = [], [], [], []
+    for path in runs:
+        for point in points:
+            f, h, coh = measured_ratio(path, point, segments)
+            keep = (f >= band_hz[0]) & (f <= band_hz[1]) & (coh >= min_coherence)
+            if keep.sum() < 12:
+                raise ValueError(f"{path} {point}: only {keep.sum()} frequencies with coherence >= {min_coherence}")
+            fs_all.append(f[keep])
+            hs.append(h[keep])
+            ws.append(np.sqrt(coh[keep] / (1 - np.minimum(coh[keep], 0.999))))
+            tags.append((str(path), point))
+    theta, _ = fit(np.concatenate(fs_all), np.concatenate(hs), np.concatenate(ws), w0)
+    errors = []
+    for (path, point), f, h in zip(tags, fs_all, hs, strict=True):
+        ratio = model_response(theta, f, w0) / h
+        errors.append(
+            {
+                "run": Path(path).name,
+                "point": point,
+                "rms_db": float(np.sqrt(np.mean((20 * np.log10(np.abs(ratio))) ** 2))),
+                "rms_deg": float(np.sqrt(np.mean(np.degrees(np.angle(ratio)) ** 2))),
+                "frequencies": int(f.size),
+            }
+        )
+    if sensitivity_v_per_ms2 is None:
+        with np.load(runs[0]) as z:
+            sensitivity_v_per_ms2 = (
+                float(z["accel_sensitivity_v_per_ms2"]) if "accel_sensitivity_v_per_ms2" in z else 1.0
+            )
+    return Calibration(dict(zip(PARAMS, map(float, theta), strict=True)), w0, band_hz, sensitivity_v_per_ms2, errors)
+
+
+def apply(cal: Calibration, mfc_volts: np.ndarray, fs_hz: float) -> np.ndarray:
+    """Acceleration (m/s^2) from MFC volts, (n,) or (n, channels)."""
+    x = np.asarray(mfc_volts, float)
+    spectrum = np.fft.rfft(x, axis=0)
+    f = np.fft.rfftfreq(x.shape[0], 1 / fs_hz)
+    g = np.zeros(f.size, complex)
+    inside = (f >= cal.band_hz[0]) & (f <= cal.band_hz[1])
+    g[inside] = cal.response(f[inside])
+    shape = (-1,) + (1,) * (x.ndim - 1)
+    return np.fft.irfft(spectrum * g.reshape(shape), n=x.shape[0], axis=0) / cal.sensitivity_v_per_ms2
+
+
+def plot(cal: Calibration, runs: list[str | Path], points: list[str], path: str | Path, segments: int = 32) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for run in runs:
+        for point in points:
+            f, h, coh = measured_ratio(run, point, segments)
+            band = (f >= cal.band_hz[0]) & (f <= cal.band_hz[1])
+            a.semilogx(f[band], 20 * np.log10(np.abs(h[band])), color="0.7", lw=0.5)
+            b.semilogx(f[band], np.degrees(np.angle(h[band])), color="0.7", lw=0.5)
+    f = np.logspace(np.log10(cal.band_hz[0]), np.log10(cal.band_hz[1]), 400)
+    m = cal.response(f)
+    a.semilogx(f, 20 * np.log10(np.abs(m)), "k", lw=1.5, label="fit")
+    b.semilogx(f, np.degrees(np.angle(m)), "k", lw=1.5)
+    a.set_ylabel("|Vacc / Vmfc| (dB)")
+    b.set_ylabel("phase (deg)")
+    b.set_xlabel("frequency (Hz)")
+    a.set_title(f"MFC calibration: {len(runs)} runs x {len(points)} points (grey) and the fit")
+    a.legend()
+    for ax in (a, b):
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

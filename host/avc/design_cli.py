@@ -1,0 +1,371 @@
+"""`avc` subcommands of the design chain: design conditioning, frf, calibrate
+(campaign, mfc, apply), model (measure, update), force-requirement."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _dump(data: Any) -> str:
+    def default(o: Any) -> Any:
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, (np.floating, np.integer)):
+            return o.item()
+        return str(o)
+
+    return json.dumps(data, indent=2, default=default)
+
+
+def _cmd_conditioning(args: argparse.Namespace) -> int:
+    from .design import conditioning as cond
+
+    values = {f.name: getattr(args, f.name) for f in fields(cond.ConditioningSpec) if getattr(args, f.name) is not None}
+    result = cond.design(cond.ConditioningSpec(**values))
+    cond.plot(result, args.plot)
+    print(_dump(result) if args.json else cond.format_report(result) + f"\nplot: {args.plot}")
+    return 0
+
+
+def _cmd_frf(args: argparse.Namespace) -> int:
+    from .design import frf
+
+    if args.stepped:
+        est, fs = frf.from_stepped_sine(args.stepped)
+        outputs = [f"sensor{s}" for s in range(est.h.shape[1])]
+        with np.load(args.stepped) as z:
+            h = np.asarray(z["H"])
+        path = frf.write_npz(
+            args.out,
+            est,
+            fs,
+            outputs,
+            [f"actuator{a}" for a in range(h.shape[2])],
+            h=h,
+            coherence=np.full(h.shape, np.nan),
+        )
+        title = f"stepped sine ({args.stepped})"
+    else:
+        if not args.recording or not (args.input or args.reference):
+            raise ValueError("give a recording and --input CHANNEL (FRF) or --reference CHANNEL (transmissibility)")
+        rec = frf.load_recording(args.recording)
+        x_name = args.reference or args.input
+        outputs = (
+            args.outputs.split(",")
+            if args.outputs
+            else [
+                n
+                for n in rec.channels
+                if n != x_name
+                and not n.startswith(("acc:", "dac", "adc"))
+                and n not in ("actuator0", "actuator1")
+                and rec.units.get(n, "").startswith("V (ADC")
+            ]
+        )
+        if not outputs:
+            raise ValueError(f"no output channels; give --outputs from: {', '.join(rec.channels)}")
+        ys = np.stack([rec.get(o) for o in outputs], axis=1)
+        est = frf.estimate(rec.get(x_name), ys, rec.fs_hz, args.segments, args.estimator)
+        extra = {"reference": args.reference, "transmissibility": est.h} if args.reference else {}
+        path = frf.write_npz(
+            args.out, est, rec.fs_hz, outputs, [x_name], housing=frf.model_housing(outputs + [x_name]), extra=extra
+        )
+        title = ("transmissibility to " if args.reference else "FRF from ") + x_name
+    plot = args.plot or str(Path(args.out).with_suffix(".png"))
+    frf.plot(plot, est, outputs, title)
+    good = est.coherence[np.isfinite(est.coherence)]
+    summary = {
+        "out": str(path),
+        "plot": plot,
+        "frequencies": int(est.freqs_hz.size),
+        "outputs": outputs,
+        "estimator": est.estimator,
+        "segments": est.segments,
+        "median_coherence": float(np.median(good)) if good.size else None,
+    }
+    print(
+        _dump(summary)
+        if args.json
+        else f"wrote {path} ({len(outputs)} outputs, {est.freqs_hz.size} frequencies, "
+        f"{est.estimator}, {est.segments} segments) and {plot}"
+    )
+    return 0
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from avc_sim.calibration import write_campaign
+
+    files = write_campaign(
+        Path(args.out),
+        args.plant,
+        tuple(args.points.split(",")),
+        tuple(int(g) for g in args.gears.split(",")),
+        tuple(float(t) for t in args.torques.split(",")),
+        args.seconds,
+        progress=not args.json,
+    )
+    print(_dump([str(f) for f in files]) if args.json else f"wrote {len(files)} runs to {args.out}")
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from .design import calibration as cal_mod
+
+    points = args.points.split(",")
+    cal = cal_mod.calibrate(args.runs, points, tuple(args.band), args.segments)
+    cal.save(args.out)
+    plot = args.plot or str(Path(args.out).with_suffix(".png"))
+    cal_mod.plot(cal, args.runs, points, plot, args.segments)
+    if args.json:
+        print(_dump({"params": cal.params, "si_params": cal.si_params(), "fit_error": cal.fit_error, "plot": plot}))
+    else:
+        p = cal.params
+        print("Vacc = Gs (s^3 + Lm s^2 + Mm s + Nm) / (s^2 + Pa s + Qa) Vmfc, s = j w / (2 pi 1 kHz):")
+        print("  " + "  ".join(f"{k} {v:.5g}" for k, v in p.items()))
+        worst = max(cal.fit_error, key=lambda e: e["rms_db"])
+        print(
+            f"fit error per run: {min(e['rms_db'] for e in cal.fit_error):.2f}-{worst['rms_db']:.2f} dB rms "
+            f"(worst {worst['run']} {worst['point']}); wrote {args.out} and {plot}"
+        )
+    return 0
+
+
+def _cmd_apply(args: argparse.Namespace) -> int:
+    from .design import calibration as cal_mod
+    from .design.frf import load_recording
+
+    cal = cal_mod.Calibration.load(args.calibration)
+    rec = load_recording(args.recording)
+    names = (
+        args.channels.split(",") if args.channels else [n for n in rec.channels if rec.units[n].startswith("V (ADC")]
+    )
+    volts = np.stack([rec.get(n) for n in names], axis=1)
+    acc = cal_mod.apply(cal, volts, rec.fs_hz)
+    out = args.out or str(Path(args.recording).with_suffix(".accel.npz"))
+    rms = np.sqrt(np.mean(acc**2, axis=0))
+    np.savez_compressed(
+        out,
+        fs_hz=rec.fs_hz,
+        channel_names=np.array(names),
+        acceleration_m_s2=acc.astype(np.float32),
+        units="m/s^2",
+        calibration=Path(args.calibration).read_text(),
+    )
+    levels = {n: float(20 * np.log10(r / 1e-6)) for n, r in zip(names, rms, strict=True)}
+    print(
+        _dump({"out": out, "rms_db_re_1um_s2": levels})
+        if args.json
+        else f"wrote {out}: " + ", ".join(f"{n} {v:.1f} dB re 1 um/s^2" for n, v in levels.items())
+    )
+    return 0
+
+
+def _cmd_model_measure(args: argparse.Namespace) -> int:
+    from avc_sim.model import load_model
+
+    from .design.model_update import measure, save_measurement
+
+    model = load_model(args.plant)
+    freqs = np.arange(args.band[0], args.band[1], args.resolution)
+    outputs = args.outputs.split(",") if args.outputs else [p for p in model.sensors if p != "EOL"]
+    meas = measure(model, freqs, outputs, args.inputs.split(","), args.reference, args.noise, args.seed)
+    save_measurement(args.out, meas)
+    print(
+        f"wrote {args.out}: {meas.kind}, {len(outputs)} outputs x {len(meas.inputs)} inputs, {freqs.size} frequencies"
+    )
+    return 0
+
+
+def _cmd_model_update(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from avc_sim.model import load_model
+
+    from .design.model_update import load_measurement, update_damping
+
+    model = load_model(args.plant)
+    excitation = args.excitation.split(",") if args.excitation else model.bearings
+    meas = load_measurement(args.measurement, excitation)
+    result = update_damping(model, meas, args.min_sensitivity)
+    updated = replace(model, damping=result["damping"])
+    Path(args.out).write_text(json.dumps(updated.to_json(), indent=1))
+    if args.plot:
+        _plot_damping(result, args.plot)
+    if args.json:
+        print(_dump({k: v for k, v in result.items() if k != "damping"}))
+    else:
+        print(
+            f"{len(result['identified'])} identifiable modes in {result['groups']} groups; "
+            f"cost {result['cost_before']:.4g} -> {result['cost_after']:.4g}; wrote {args.out}"
+        )
+        for r in result["identified"][:12]:
+            print(f"  mode {r['mode']:>3} {r['freq_hz']:8.1f} Hz: zeta {r['initial']:.5f} -> {r['updated']:.5f}")
+        if len(result["identified"]) > 12:
+            print(f"  ... {len(result['identified']) - 12} more (--json lists all)")
+    return 0
+
+
+def _plot_damping(result: dict[str, Any], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ident = result["identified"]
+    ax.semilogy([r["freq_hz"] for r in ident], [r["initial"] for r in ident], "x", label="initial")
+    ax.semilogy([r["freq_hz"] for r in ident], [r["updated"] for r in ident], "o", mfc="none", label="updated")
+    ax.set_xlabel("mode frequency (Hz)")
+    ax.set_ylabel("damping ratio")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _cmd_force(args: argparse.Namespace) -> int:
+    from avc_sim.model import load_model
+
+    from .design import force
+
+    model = load_model(args.plant)
+    points = args.points.split(",") if args.points else [p for p in model.sensors if p != "EOL"]
+    cands = args.candidates.split(",") if args.candidates else model.candidates
+    op = force.OperatingRange(args.gear, args.torque, args.rpm[0], args.rpm[1], args.rpm_step)
+    result = force.requirement(model, op, points, cands, args.amplitude, tuple(args.band))
+    force.plot(result, args.plot)
+    if args.json:
+        print(_dump({k: v for k, v in result.items() if k not in ("required_n", "available_n", "freqs_hz")}))
+    else:
+        print(force.format_report(result) + f"\nplot: {args.plot}")
+    return 0
+
+
+def register(sub: Any) -> None:
+    from .design.conditioning import ConditioningSpec
+
+    design = sub.add_parser("design", help="design tools: sensor conditioning")
+    dsub = design.add_subparsers(dest="design_command", metavar="TOOL", required=True)
+    cond = dsub.add_parser(
+        "conditioning",
+        help="MFC charge amplifier, gain and anti-alias parts (E-series)",
+        description="Compute q, Vsens, Rp, Cf, Rf, gain resistors and the anti-alias R-C from the "
+        "formulas, round to E-series parts and report the resulting corners and swing; says where "
+        "the study's table disagrees with its formulas. Defaults: the study's MFC and ADC.",
+    )
+    for f in fields(ConditioningSpec):
+        flag = "--" + f.name.replace("_", "-")
+        cond.add_argument(
+            flag, dest=f.name, type=str if f.name == "series" else float, default=None, help=f"default {f.default}"
+        )
+    cond.add_argument("--plot", default="conditioning.png")
+    cond.add_argument("--json", action="store_true")
+    cond.set_defaults(func=_cmd_conditioning)
+
+    frf = sub.add_parser(
+        "frf",
+        help="H1/H2 FRF with coherence, or transmissibility, from a recording",
+        description="Welch-averaged FRF from an input channel to output channels of a simulator run, "
+        "a converted board log or an `avc record` file; --reference gives transmissibilities "
+        "T = G_pi / G_pp; --stepped converts an `avc identify` table. The npz has the simulator "
+        "export's layout.",
+    )
+    frf.add_argument("recording", nargs="?")
+    frf.add_argument("--input", help="input channel (an actuator command or a reference sensor)")
+    frf.add_argument("--reference", help="reference channel: transmissibilities instead of FRFs")
+    frf.add_argument("--outputs", help="comma-separated output channels (default: every sensor)")
+    frf.add_argument("--segments", type=int, default=16, help="Welch segments, 50 %% overlap (default 16)")
+    frf.add_argument("--estimator", choices=["h1", "h2"], default="h1")
+    frf.add_argument("--stepped", help="an `avc identify` npz to convert")
+    frf.add_argument("--out", default="frf.npz")
+    frf.add_argument("--plot")
+    frf.add_argument("--json", action="store_true")
+    frf.set_defaults(func=_cmd_frf)
+
+    cal = sub.add_parser("calibrate", help="MFC calibration against an accelerometer")
+    csub = cal.add_subparsers(dest="calibrate_command", metavar="STEP", required=True)
+    camp = csub.add_parser("campaign", help="simulate a calibration campaign (run-ups with MFC and accelerometer)")
+    camp.add_argument("--out", default="campaign")
+    camp.add_argument("--plant")
+    camp.add_argument("--points", default="MPB1,MPF2")
+    camp.add_argument("--gears", default="1,2,3")
+    camp.add_argument("--torques", default="50,100,150,200")
+    camp.add_argument("--seconds", type=float, default=20.0, help="per run-up, 1000 to 5000 rpm")
+    camp.add_argument("--json", action="store_true")
+    camp.set_defaults(func=_cmd_campaign)
+    mfc = csub.add_parser(
+        "mfc",
+        help="fit the calibration model to paired runs",
+        description="Linear least squares, Sanathanan-Koerner iterations and Levenberg-Marquardt "
+        "refinement of Vacc = Gs (s^3 + Lm s^2 + Mm s + Nm) / (s^2 + Pa s + Qa) Vmfc.",
+    )
+    mfc.add_argument("runs", nargs="+", help="recordings with MFC channels and acc:POINT accelerometer channels")
+    mfc.add_argument("--points", default="MPB1,MPF2")
+    mfc.add_argument("--band", type=float, nargs=2, default=(300.0, 5000.0), metavar=("LO", "HI"))
+    mfc.add_argument("--segments", type=int, default=32)
+    mfc.add_argument("--out", default="calibration.json")
+    mfc.add_argument("--plot")
+    mfc.add_argument("--json", action="store_true")
+    mfc.set_defaults(func=_cmd_calibrate)
+    app = csub.add_parser("apply", help="MFC volts to acceleration with a calibration")
+    app.add_argument("calibration")
+    app.add_argument("recording")
+    app.add_argument("--channels", help="MFC channels (default: every sensor)")
+    app.add_argument("--out")
+    app.add_argument("--json", action="store_true")
+    app.set_defaults(func=_cmd_apply)
+
+    model = sub.add_parser("model", help="modal model: simulated tests and damping update")
+    msub = model.add_subparsers(dest="model_command", metavar="STEP", required=True)
+    meas = msub.add_parser("measure", help="simulate an impact test (receptance) or an operating test (--reference)")
+    meas.add_argument("--plant")
+    meas.add_argument("--inputs", default="P1,P9,P10", help="force points (or excitation points with --reference)")
+    meas.add_argument("--outputs")
+    meas.add_argument("--reference", help="reference point: transmissibilities")
+    meas.add_argument("--band", type=float, nargs=2, default=(300.0, 8000.0), metavar=("LO", "HI"))
+    meas.add_argument("--resolution", type=float, default=0.25, help="Hz")
+    meas.add_argument("--noise", type=float, default=0.01, help="relative complex noise")
+    meas.add_argument("--seed", type=int, default=1)
+    meas.add_argument("--out", default="measurement.npz")
+    meas.set_defaults(func=_cmd_model_measure)
+    upd = msub.add_parser(
+        "update",
+        help="identify modal damping by Levenberg-Marquardt and write an updated plant",
+        description="Fit zeta = exp(theta) of the modes the data can see to measured receptances "
+        "or transmissibilities (output only); write the plant with the new damping.",
+    )
+    upd.add_argument("measurement", help="`avc model measure` npz, or an `avc frf --reference` npz")
+    upd.add_argument("--plant", help="the model to update (default: the demo gearbox)")
+    upd.add_argument("--excitation", help="transmissibility: uncorrelated force points (default: the bearings)")
+    upd.add_argument("--min-sensitivity", type=float, default=0.5)
+    upd.add_argument("--out", default="updated_plant.json")
+    upd.add_argument("--plot")
+    upd.add_argument("--json", action="store_true")
+    upd.set_defaults(func=_cmd_model_update)
+
+    fr = sub.add_parser(
+        "force-requirement",
+        help="actuator force needed to cancel the mesh vibration",
+        description="Force spectrum to cancel the gear-mesh acceleration at each mounting point "
+        "(required acceleration / transfer accelerance) over a speed range, worst case over points "
+        "and candidates, against the coupled actuator's force at its voltage limit.",
+    )
+    fr.add_argument("--plant")
+    fr.add_argument("--gear", type=int, default=3)
+    fr.add_argument("--torque", type=float, default=100.0)
+    fr.add_argument("--rpm", type=float, nargs=2, default=(1000.0, 5000.0), metavar=("LO", "HI"))
+    fr.add_argument("--rpm-step", type=float, default=25.0)
+    fr.add_argument("--points")
+    fr.add_argument("--candidates")
+    fr.add_argument("--amplitude", type=float, default=60.0, help="actuator voltage amplitude (V_DC 60 V)")
+    fr.add_argument("--band", type=float, nargs=2, default=(500.0, 5000.0), metavar=("LO", "HI"))
+    fr.add_argument("--plot", default="force_requirement.png")
+    fr.add_argument("--json", action="store_true")
+    fr.set_defaults(func=_cmd_force)
