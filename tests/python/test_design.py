@@ -193,6 +193,7 @@ def test_calibrated_mfc_reproduces_the_mesh_lines_of_the_accelerometer(tmp_path:
     for h in (1, 2, 3):
         e = np.exp(-2j * np.pi * h * gmf * t)[:, None]
         ratio_db = 20 * np.log10(np.abs((acc_mfc * e).mean(0)) / np.abs((acc_ref * e).mean(0)))
+        print(f"\nGMF harmonic {h} ({h * gmf:.0f} Hz): calibrated MFC - accelerometer = {ratio_db.round(3)} dB")
         assert np.all(np.abs(ratio_db) < 1.0), (h, ratio_db)
     cal.save(tmp_path / "cal.json")
     applied = avc("calibrate", "apply", str(tmp_path / "cal.json"), str(runs[0]), "--json")
@@ -219,6 +220,8 @@ def test_damping_update_from_receptances_recovers_the_true_damping(perturbed) ->
     ident = result["identified"]
     assert len(ident) > 60  # most modes in 300-8000 Hz show in these FRFs
     errors = np.array([r["updated"] / true.damping[r["mode"]] - 1 for r in ident])
+    worst = 100 * np.max(np.abs(errors))
+    print(f"\nreceptance update: {len(ident)} modes identifiable, worst damping error {worst:.2f} %")
     assert np.max(np.abs(errors)) < 0.05
     assert result["cost_after"] < 1e-2 * result["cost_before"]
 
@@ -233,6 +236,10 @@ def test_damping_update_from_transmissibilities(perturbed) -> None:
     result = model_update.update_damping(start, meas)
     errors = np.abs([r["updated"] / true.damping[r["mode"]] - 1 for r in result["identified"]])
     before = np.abs([r["initial"] / true.damping[r["mode"]] - 1 for r in result["identified"]])
+    print(
+        f"\ntransmissibility update: {len(errors)} modes, median error {100 * np.median(errors):.2f} % "
+        f"(from {100 * np.median(before):.0f} %), {100 * np.mean(errors < 0.05):.0f} % within 5 %"
+    )
     assert len(errors) > 60 and np.median(before) > 0.3
     assert np.median(errors) < 0.01 and np.mean(errors < 0.05) > 0.9
 

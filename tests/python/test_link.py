@@ -384,6 +384,12 @@ def test_one_percent_damaged_bytes_cost_only_the_damaged_frames(vboard) -> None:
     # Every frame the link damaged is missing on the host, and nothing else is.
     assert len(link.lost_frames) > 50
     assert sorted(board.counters.missing) == link.lost_seqs()
+    print(
+        f"\nlink at 1 %: {link.damaged_down} bytes damaged board->host, {len(link.lost_seqs())} frames spoiled, "
+        f"{board.counters.seq_gaps} missing on the host (the same sequence numbers), {board.counters.frames} good; "
+        f"{link.damaged_up} bytes damaged host->board, {after.link.rx_crc_errors + after.link.rx_cobs_errors} "
+        f"counted by the board; {answers} request pairs answered, {board.counters.retries} retries"
+    )
     damaged = sum(board.counters.errors[k] for k in ("crc", "cobs", "length", "version"))
     assert damaged > 0
     # The board counted the requests that reached it damaged.
