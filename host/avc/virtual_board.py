@@ -6,6 +6,7 @@ the rpm and gear the host sets drive the simulated mesh.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -13,6 +14,7 @@ import sys
 import threading
 import time
 import tty
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -92,6 +94,21 @@ class VirtualBoard:
                 os.close(fd)
             except OSError:
                 pass
+
+
+@contextlib.contextmanager
+def serving(options: VirtualBoardOptions) -> Iterator[VirtualBoard]:
+    """A virtual board serving in a thread of this process (scripts, tests); stopped,
+    with its log closed, on leaving the block."""
+    board = VirtualBoard(options)
+    thread = threading.Thread(target=board.serve, daemon=True, name="virtual board")
+    thread.start()
+    try:
+        yield board
+    finally:
+        board.stop()
+        thread.join()
+        board.close()
 
 
 def run_cli(options: VirtualBoardOptions, duration_s: float | None, port_file: Path | None) -> int:

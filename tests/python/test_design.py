@@ -293,28 +293,31 @@ def test_force_requirement_command(tmp_path: Path) -> None:
 def test_frf_from_a_board_log(tmp_path: Path) -> None:
     """A virtual board logs while its on-board identification sweeps the actuator; the
     converted log goes through `avc frf` like any recording."""
-    import threading
     import time
 
     from avc.link import Board
-    from avc.virtual_board import VirtualBoard, VirtualBoardOptions
+    from avc.virtual_board import VirtualBoardOptions, serving
 
-    board = VirtualBoard(VirtualBoardOptions(log_dir=tmp_path))
-    thread = threading.Thread(target=board.serve, daemon=True)
-    thread.start()
-    try:
-        with Board(board.port) as link:
-            link.log_start("sweep.avclog")
-            link.ident_start(actuator=0, n_actuators=1, log_spacing=1, apply=0, n_points=12, f_start_hz=500.0,
-                             f_stop_hz=4000.0, amplitude_v=30.0, settle_s=0.05, measure_s=0.25, v_dc=60.0,
-                             amp_gain=45.0, dac_vref=3.3)  # fmt: skip
-            while link.ident_status().state == 1:
-                time.sleep(0.2)
-            link.log_stop()
-    finally:
-        board.stop()
-        thread.join()
-        board.close()
+    with serving(VirtualBoardOptions(log_dir=tmp_path)) as board, Board(board.port) as link:
+        link.log_start("sweep.avclog")
+        link.ident_start(
+            actuator=0,
+            n_actuators=1,
+            log_spacing=1,
+            apply=0,
+            n_points=12,
+            f_start_hz=500.0,
+            f_stop_hz=4000.0,
+            amplitude_v=30.0,
+            settle_s=0.05,
+            measure_s=0.25,
+            v_dc=60.0,
+            amp_gain=45.0,
+            dac_vref=3.3,
+        )
+        while link.ident_status().state == 1:
+            time.sleep(0.2)
+        link.log_stop()
     conv = avc("logs", "convert", str(tmp_path / "sweep.avclog"), "--to", "npz", "--out", str(tmp_path / "log.npz"))
     assert conv.returncode == 0, conv.stderr
     made = avc("frf", str(tmp_path / "log.npz"), "--input", "actuator0", "--segments", "24", "--out",

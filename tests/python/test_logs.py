@@ -5,7 +5,6 @@ expectations come from a minimal independent parse of the format (shared/README.
 from __future__ import annotations
 
 import struct
-import threading
 import time
 import zlib
 from pathlib import Path
@@ -16,7 +15,7 @@ import pytest
 from avc.link import Board
 from avc.logs import LogFormatError, read_log
 from avc.native import constants
-from avc.virtual_board import VirtualBoard, VirtualBoardOptions
+from avc.virtual_board import VirtualBoardOptions, serving
 
 C = constants()
 MAGIC = 0x52435641
@@ -25,21 +24,13 @@ MAGIC = 0x52435641
 @pytest.fixture(scope="module")
 def clean_log(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("card")
-    board = VirtualBoard(VirtualBoardOptions(log_dir=folder))
-    thread = threading.Thread(target=board.serve, daemon=True)
-    thread.start()
-    try:
-        with Board(board.port) as link:
-            link.log_start("run.avclog")
-            link.set_rpm(2000.0, gear=2)
-            time.sleep(0.4)
-            link.set_rpm(2100.0, gear=3)  # an event between blocks
-            time.sleep(0.4)
-            link.log_stop()
-    finally:
-        board.stop()
-        thread.join()
-        board.close()
+    with serving(VirtualBoardOptions(log_dir=folder)) as board, Board(board.port) as link:
+        link.log_start("run.avclog")
+        link.set_rpm(2000.0, gear=2)
+        time.sleep(0.4)
+        link.set_rpm(2100.0, gear=3)  # an event between blocks
+        time.sleep(0.4)
+        link.log_stop()
     return folder / "run.avclog"
 
 
