@@ -70,6 +70,22 @@ def run(board: Board, settings: IdentifySettings, progress: bool = True) -> tupl
             time.sleep(0.1)
     finally:
         bar.close()
+    if settings.apply:
+        # The board hands the table to the controller at the next main-loop pass.
+        for _ in range(50):
+            result = board.ident_status().apply_result
+            if result != 0:
+                break
+            time.sleep(0.05)
+        if result == -100:
+            raise BoardError("identify", "state", "--apply: no configured controller of this table's shape")
+        if result < 0:
+            from .native import ffi, lib
+
+            raise BoardError("identify", "config", f"the controller refused the table: "
+                             f"{ffi.string(lib.avc_error_name(-result)).decode()}")  # fmt: skip
+        if result == 0:
+            raise BoardError("identify", "timeout", "--apply: the controller did not take the table")
     return board.read_table(C["AVC_TABLE_SECONDARY"])
 
 

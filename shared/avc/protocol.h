@@ -228,7 +228,8 @@ typedef struct {
     uint8_t actuator;
     uint16_t point;                      /* points finished */
     uint16_t n_points;
-    uint16_t reserved;
+    int16_t apply_result;                /* with apply: 0 pending or not asked, 1 the controller took it,
+                                            -AVC_ERR_* it refused the table, -100 it does not fit */
 } avc_msg_ident_status_t;
 
 typedef struct {

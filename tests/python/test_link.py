@@ -264,6 +264,40 @@ def test_control_through_the_link_cancels_the_mesh_orders(vboard) -> None:
     assert np.all(reduction_db < -20.0), reduction_db
 
 
+def test_identify_apply_gives_the_controller_the_measured_path(vboard) -> None:
+    """Configure with a path 150 degrees wrong (control would diverge), identify on the
+    board with --apply at the two mesh tones, then control: the measured path is used."""
+    from avc.board_config import load
+
+    grid = _grid()
+    cfg_file = Path(os.environ.get("TMPDIR", "/tmp")) / f"siso-{os.getpid()}.toml"
+    cfg_file.write_text(
+        f'[board]\nn_sensors = 7\n[controller]\nn_sensors = 7\nalgorithm = "siso"\nsiso_sensor = 3\n'
+        f"orders = {MESH_ORDERS}\nteeth = 23\ntau_s = 0.05\n"
+    )
+    with Board(vboard.port) as board:
+        board.set_rpm(0.0, gear=0)
+        board.write_table(C["AVC_TABLE_SECONDARY"], grid, _plant().secondary(grid) * np.exp(1j * np.radians(150)))
+        board.set_config(load(cfg_file, board.get_config()))
+    result = avc("identify", "--port", vboard.port, "--points", "2", "--linear", "--f-start", "2300", "--f-stop",
+                 "3450", "--amplitude", "30", "--apply", "--out", str(cfg_file.with_suffix(".npz")), "--json")
+    assert result.returncode == 0, result.stderr
+    tones = [2300.0, 3450.0]
+    with Board(vboard.port) as board:
+        assert board.ident_status().apply_result == 1
+        board.set_rpm(3000.0, gear=3)
+        time.sleep(0.3)
+        before = _tone_levels(board, 3, tones)
+        board.control("start")
+        time.sleep(2.0)
+        after = _tone_levels(board, 3, tones)
+        st = board.status()
+        board.control("stop")
+        board.set_rpm(0.0, gear=0)
+    assert st.controller.state == C["AVC_STATE_RUNNING"] and st.controller.faults == 0
+    assert np.all(20 * np.log10(after / before) < -20.0)
+
+
 def test_on_board_identification_matches_the_plant(vboard, tmp_path) -> None:
     with Board(vboard.port) as board:
         board.set_rpm(0.0, gear=0)  # gearbox at rest: identify without the mesh tones

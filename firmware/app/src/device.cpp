@@ -317,7 +317,7 @@ void Device::handle(const Frame& f) {
             return;
         case AVC_CMD_IDENT_STATUS: {
             if (!expect(0)) return;
-            const avc_msg_ident_status_t st = p_.identifier->status();
+            const avc_msg_ident_status_t st = ident_status();
             respond(f, AVC_LINK_OK, &st, sizeof(st));
             return;
         }
@@ -572,6 +572,7 @@ void Device::cmd_ident_start(const Frame& f) {
     const uint8_t code = p_.identifier->start(m, board_.n_sensors, board_.fs_hz, *buf_.secondary, &field);
     if (code != AVC_LINK_OK) return respond_error(f, code, 0, -1, field);
     ident_apply_ = m.apply != 0;
+    ident_apply_result_ = 0;
     last_ident_state_ = AVC_IDENT_RUNNING;
     log_event(AVC_EVENT_IDENT_START, m.actuator, &m, sizeof(m));
     respond(f, AVC_LINK_OK, nullptr, 0);
@@ -689,10 +690,17 @@ void Device::apply_pending() {
     } else if (pending_ == Pending::kSetPath) {
         const avc_table_t path = buf_.secondary->view();
         avc_error_t err{AVC_OK, -1, nullptr};
-        p_.controller->set_secondary_path(path, &err);
+        const int32_t code = p_.controller->set_secondary_path(path, &err);
         p_.loop->release_hold();
         pending_ = Pending::kNone;
+        ident_apply_result_ = static_cast<int16_t>(code == AVC_OK ? 1 : -code);
     }
+}
+
+avc_msg_ident_status_t Device::ident_status() const {
+    avc_msg_ident_status_t st = p_.identifier->status();
+    st.apply_result = ident_apply_result_;
+    return st;
 }
 
 // ---------------------------------------------------------------- data path
@@ -923,15 +931,19 @@ void Device::watch_events() {
     if (ident != last_ident_state_) {
         last_ident_state_ = ident;
         if (ident == AVC_IDENT_DONE || ident == AVC_IDENT_ABORTED) {
-            const avc_msg_ident_status_t st = p_.identifier->status();
-            send(AVC_KIND_EVENT, AVC_CMD_EVENT_IDENT_DONE, 0, 0, &st, sizeof(st), 0);
-            log_event(AVC_EVENT_IDENT_DONE, ident, &st, sizeof(st));
             const bool fits = p_.controller->configured() && buf_.secondary->rows == p_.controller->config().n_sensors &&
                               buf_.secondary->cols == p_.controller->config().n_actuators;
-            if (ident == AVC_IDENT_DONE && ident_apply_ && fits && pending_ == Pending::kNone) {
-                pending_ = Pending::kSetPath;
-                p_.loop->request_hold(idle_code(), idle_code());
+            if (ident == AVC_IDENT_DONE && ident_apply_) {
+                if (fits && pending_ == Pending::kNone) {
+                    pending_ = Pending::kSetPath;
+                    p_.loop->request_hold(idle_code(), idle_code());
+                } else {
+                    ident_apply_result_ = -100;  // no configured controller of this shape
+                }
             }
+            const avc_msg_ident_status_t st = ident_status();
+            send(AVC_KIND_EVENT, AVC_CMD_EVENT_IDENT_DONE, 0, 0, &st, sizeof(st), 0);
+            log_event(AVC_EVENT_IDENT_DONE, ident, &st, sizeof(st));
         }
     }
 }
@@ -980,7 +992,7 @@ void Device::status(avc_msg_status_t* out) const {
     st.rpm = rpm_;
     st.gear = gear_;
     st.configured = p_.controller->configured() ? 1u : 0u;
-    st.ident = p_.identifier->status();
+    st.ident = ident_status();
     for (int s = 0; s < AVC_MAX_SENSORS; ++s) {
         st.bias_v[s] = p_.loop->bias_v(s);
         st.level_v2[s] = s < board_.n_sensors ? level_v2_[s] : 0.0f;

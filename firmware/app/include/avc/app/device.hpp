@@ -155,6 +155,8 @@ private:
     uint32_t last_faults_ = 0;
     uint8_t last_ident_state_ = AVC_IDENT_IDLE;
     bool ident_apply_ = false;
+    int16_t ident_apply_result_ = 0;
+    avc_msg_ident_status_t ident_status() const;
 
     // sample indexing: the ring's 32-bit ticks extended to 64 bits
     bool have_tick_ = false;
