@@ -11,6 +11,7 @@ import sys
 import time
 import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -244,23 +245,30 @@ def _tone_levels(board: Board, channel: int, freqs: list[float], seconds: float 
     return np.array([2 * abs(np.mean(x * np.exp(-2j * np.pi * f * t))) for f in freqs])
 
 
+def _run_control(board: Board) -> tuple[np.ndarray, Any]:
+    """3rd gear at 3000 rpm: tone levels at MPB1 before and after 2 s of control (dB), and
+    the status at the end."""
+    tones = [2300.0, 3450.0]
+    board.set_rpm(3000.0, gear=3)
+    time.sleep(0.3)
+    before = _tone_levels(board, 3, tones)
+    board.control("start")
+    time.sleep(2.0)
+    after = _tone_levels(board, 3, tones)
+    st = board.status()
+    board.control("stop")
+    board.set_rpm(0.0, gear=0)
+    return 20 * np.log10(after / before), st
+
+
 def test_control_through_the_link_cancels_the_mesh_orders(vboard) -> None:
     """Configure, set the speed, start: the firmware controls the simulated gearbox, and
     the streamed sensor shows the tones gone."""
-    tones = [2300.0, 3450.0]
     with Board(vboard.port) as board:
         board.set_config(_simo_config(board, _grid(), "siso"))
-        board.set_rpm(3000.0, gear=3)
-        time.sleep(0.3)
-        before = _tone_levels(board, 3, tones)
-        board.control("start")
-        time.sleep(2.0)
-        after = _tone_levels(board, 3, tones)
-        st = board.status()
-        board.control("stop")
+        reduction_db, st = _run_control(board)
     c = st.controller
     assert c.state == C["AVC_STATE_RUNNING"] and c.faults == 0
-    reduction_db = 20 * np.log10(after / before)
     assert np.all(reduction_db < -20.0), reduction_db
 
 
@@ -282,20 +290,11 @@ def test_identify_apply_gives_the_controller_the_measured_path(vboard) -> None:
     result = avc("identify", "--port", vboard.port, "--points", "2", "--linear", "--f-start", "2300", "--f-stop",
                  "3450", "--amplitude", "30", "--apply", "--out", str(cfg_file.with_suffix(".npz")), "--json")
     assert result.returncode == 0, result.stderr
-    tones = [2300.0, 3450.0]
     with Board(vboard.port) as board:
         assert board.ident_status().apply_result == 1
-        board.set_rpm(3000.0, gear=3)
-        time.sleep(0.3)
-        before = _tone_levels(board, 3, tones)
-        board.control("start")
-        time.sleep(2.0)
-        after = _tone_levels(board, 3, tones)
-        st = board.status()
-        board.control("stop")
-        board.set_rpm(0.0, gear=0)
+        reduction_db, st = _run_control(board)
     assert st.controller.state == C["AVC_STATE_RUNNING"] and st.controller.faults == 0
-    assert np.all(20 * np.log10(after / before) < -20.0)
+    assert np.all(reduction_db < -20.0), reduction_db
 
 
 def test_on_board_identification_matches_the_plant(vboard, tmp_path) -> None:
