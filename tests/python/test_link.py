@@ -432,3 +432,28 @@ def test_one_percent_damaged_bytes_cost_only_the_damaged_frames(vboard) -> None:
     assert st2.controller.state == C["AVC_STATE_RUNNING"] and st2.missed_ticks == 0
     with Board(vboard.port) as clean:
         clean.control("stop")
+
+
+def test_flash_without_platformio_says_what_to_install(tmp_path) -> None:
+    env = dict(os.environ, PATH=str(tmp_path))  # no pio, no platformio on the path
+    result = subprocess.run([sys.executable, "-m", "avc.cli", "flash"], capture_output=True, text=True, env=env,
+                            check=False, timeout=120)  # fmt: skip
+    assert result.returncode == 1
+    assert "PlatformIO not found" in result.stderr and "pip install platformio" in result.stderr
+
+
+def test_devices_picks_teensy_serial_ports_by_usb_id(monkeypatch) -> None:
+    from types import SimpleNamespace
+
+    from avc.link import discovery
+
+    ports = [
+        SimpleNamespace(vid=0x16C0, pid=0x0483, device="/dev/ttyACM1", serial_number="123", description="Teensy"),
+        SimpleNamespace(vid=0x0403, pid=0x6001, device="/dev/ttyUSB0", serial_number="A1", description="FTDI"),
+        SimpleNamespace(vid=0x16C0, pid=0x0478, device="/dev/hidraw0", serial_number="", description="HalfKay"),
+        SimpleNamespace(vid=0x16C0, pid=0x048B, device="/dev/ttyACM0", serial_number="9", description="Teensy dual"),
+        SimpleNamespace(vid=None, pid=None, device="/dev/ttyS0", serial_number=None, description="n/a"),
+    ]
+    monkeypatch.setattr(discovery.list_ports, "comports", lambda: ports)
+    found = discovery.find_boards()
+    assert [(b.device, b.usb_type) for b in found] == [("/dev/ttyACM0", "dual serial"), ("/dev/ttyACM1", "serial")]
