@@ -56,18 +56,7 @@ def _cmd_frf(args: argparse.Namespace) -> int:
             raise ValueError("give a recording and --input CHANNEL (FRF) or --reference CHANNEL (transmissibility)")
         rec = frf.load_recording(args.recording)
         x_name = args.reference or args.input
-        outputs = (
-            args.outputs.split(",")
-            if args.outputs
-            else [
-                n
-                for n in rec.channels
-                if n != x_name
-                and not n.startswith(("acc:", "dac", "adc"))
-                and n not in ("actuator0", "actuator1")
-                and rec.units.get(n, "").startswith("V (ADC")
-            ]
-        )
+        outputs = args.outputs.split(",") if args.outputs else [n for n in rec.sensors() if n != x_name]
         if not outputs:
             raise ValueError(f"no output channels; give --outputs from: {', '.join(rec.channels)}")
         ys = np.stack([rec.get(o) for o in outputs], axis=1)
@@ -143,7 +132,7 @@ def _cmd_apply(args: argparse.Namespace) -> int:
     cal = cal_mod.Calibration.load(args.calibration)
     rec = load_recording(args.recording)
     names = (
-        args.channels.split(",") if args.channels else [n for n in rec.channels if rec.units[n].startswith("V (ADC")]
+        args.channels.split(",") if args.channels else rec.sensors()
     )
     volts = np.stack([rec.get(n) for n in names], axis=1)
     acc = cal_mod.apply(cal, volts, rec.fs_hz)

@@ -51,7 +51,7 @@ def run(board: Board, settings: IdentifySettings, progress: bool = True) -> tupl
         amp_gain=c.amp_gain,
         dac_vref=c.dac_vref,
     )
-    expected_s = settings.points * (settings.settle_s + settings.measure_s) + 0.05 * settings.points / 10
+    expected_s = settings.points * (settings.settle_s + settings.measure_s)
     bar = tqdm(total=settings.points, unit="point", disable=not progress, desc="identify")
     deadline = time.monotonic() + 3 * expected_s + 10
     try:
@@ -77,7 +77,7 @@ def run(board: Board, settings: IdentifySettings, progress: bool = True) -> tupl
             if result != 0:
                 break
             time.sleep(0.05)
-        if result == -100:
+        if result == C["AVC_IDENT_APPLY_NO_CONTROLLER"]:
             raise BoardError("identify", "state", "--apply: no configured controller of this table's shape")
         if result < 0:
             from .native import ffi, lib

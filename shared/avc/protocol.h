@@ -97,6 +97,8 @@
 #define AVC_IDENT_RUNNING 1
 #define AVC_IDENT_DONE 2
 #define AVC_IDENT_ABORTED 3
+/* avc_msg_ident_status_t.apply_result besides 1 (taken) and -AVC_ERR_* (refused) */
+#define AVC_IDENT_APPLY_NO_CONTROLLER -100
 
 /* log states */
 #define AVC_LOG_IDLE 0
@@ -229,7 +231,7 @@ typedef struct {
     uint16_t point;                      /* points finished */
     uint16_t n_points;
     int16_t apply_result;                /* with apply: 0 pending or not asked, 1 the controller took it,
-                                            -AVC_ERR_* it refused the table, -100 it does not fit */
+                                            -AVC_ERR_* it refused the table, AVC_IDENT_APPLY_NO_CONTROLLER */
 } avc_msg_ident_status_t;
 
 typedef struct {

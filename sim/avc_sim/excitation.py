@@ -108,6 +108,37 @@ def _bearing_phases(model: ModalModel, seed: int, count: int) -> np.ndarray:
     return rng.uniform(0, 2 * np.pi, (count, len(model.bearings)))
 
 
+@dataclass(frozen=True)
+class MeshOrder:
+    """One tone of a gear's mesh: harmonic h of the engaged pair or of the final drive."""
+
+    harmonic: int
+    teeth_per_rev: float  # tooth contacts per input-shaft revolution: f = rpm / 60 x this
+    share: float  # of the force of the engaged pair's 1st harmonic
+    pattern: np.ndarray  # complex force per bearing at unit amplitude (model bearing order)
+
+    def frequency_hz(self, rpm: np.ndarray | float) -> np.ndarray:
+        return np.asarray(rpm) / 60.0 * self.teeth_per_rev
+
+    def amplitude_n(self, mesh: GearMesh, rpm: np.ndarray | float) -> np.ndarray:
+        """F_ref share (T / T_ref)^0.8 (n / n_ref)^0.5 / h, the module docstring's law."""
+        scale = (mesh.torque_nm / mesh.torque_ref_nm) ** 0.8
+        return mesh.force_ref_n * self.share * scale * np.sqrt(np.maximum(rpm, 0.0) / mesh.rpm_ref) / self.harmonic
+
+
+def mesh_orders(model: ModalModel, mesh: GearMesh, seed: int) -> list[MeshOrder]:
+    """The mesh tones of mesh.gear with their bearing-force patterns and seeded phases:
+    the one force model the simulator, the virtual board and the force requirement use."""
+    z = model.gears.pinion_teeth[mesh.gear - 1]
+    ratio = z / model.gears.wheel_teeth[mesh.gear - 1]
+    z_fd = model.gears.final_pinion_teeth
+    orders = [(h, float(z * h), 1.0) for h in mesh.harmonics]
+    orders += [(h, z_fd * ratio * h, mesh.final_drive_share) for h in mesh.final_drive_harmonics]
+    phases = _bearing_phases(model, seed, len(orders))
+    base = mesh.bearing_pattern(model.gears.bearing_load[mesh.gear - 1])
+    return [MeshOrder(h, tpr, share, base * np.exp(1j * phases[i])) for i, (h, tpr, share) in enumerate(orders)]
+
+
 def primary_displacement(
     model: ModalModel,
     response: ContinuousModal,
@@ -132,25 +163,16 @@ def primary_displacement(
         mesh = exc.mesh
         rpm = exc.rpm.at(t)
         rev = exc.rpm.revolutions(t)
-        z = model.gears.pinion_teeth[mesh.gear - 1]
-        ratio = z / model.gears.wheel_teeth[mesh.gear - 1]
-        z_fd = model.gears.final_pinion_teeth
-        orders: list[tuple[int, float, float]] = [(h, float(z * h), 1.0) for h in mesh.harmonics]
-        orders += [(h, z_fd * ratio * h, mesh.final_drive_share) for h in mesh.final_drive_harmonics]
-        phases = _bearing_phases(model, exc.seed, len(orders))
-        scale = (mesh.torque_nm / mesh.torque_ref_nm) ** 0.8
-        for i, (h, teeth_per_rev, share) in enumerate(orders):
-            pattern = mesh.bearing_pattern(load[mesh.gear - 1]) * np.exp(1j * phases[i])
-            f = rpm / 60.0 * teeth_per_rev
+        for order in mesh_orders(model, mesh, exc.seed):
+            f = order.frequency_hz(rpm)
             # The response on a fine grid over the frequencies this order sweeps.
             lo, hi = float(f.min()), float(min(f.max(), 0.5 * fs_hz))
             grid = np.arange(lo, hi + 2 * grid_step_hz, grid_step_hz)
-            p = response.frf(grid) @ pattern  # (G, out)
+            p = response.frf(grid) @ order.pattern  # (G, out)
             if output_filter is not None:
                 p = p * output_filter(grid)
-            amp: np.ndarray = mesh.force_ref_n * share * scale * np.sqrt(np.maximum(rpm, 0.0) / mesh.rpm_ref) / h
-            amp = np.where(f < 0.5 * fs_hz, amp, 0.0)
-            theta = 2 * np.pi * teeth_per_rev * rev
+            amp = np.where(f < 0.5 * fs_hz, order.amplitude_n(mesh, rpm), 0.0)
+            theta = 2 * np.pi * order.teeth_per_rev * rev
             carrier = amp * np.exp(1j * theta)
             for o in range(n_out):
                 pr = np.interp(f, grid, p[:, o].real)

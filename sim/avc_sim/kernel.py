@@ -60,6 +60,21 @@ def plant_struct(plant: KernelPlant, keep: list[Any]) -> Any:
     return p
 
 
+def faults_struct(
+    sensor_faults: dict[int, tuple[str, int]] | None = None, actuator_dead: dict[int, int] | None = None
+) -> Any:
+    """avc_sim_faults_t: sensor index -> (kind, first sample); actuator index -> sample it dies."""
+    faults = ffi.new("avc_sim_faults_t *")
+    for a in range(2):
+        faults.actuator_dead_sample[a] = -1
+    for s, (kind, sample) in (sensor_faults or {}).items():
+        faults.sensor_fault[s] = SENSOR_FAULTS[kind]
+        faults.sensor_fault_sample[s] = sample
+    for a, sample in (actuator_dead or {}).items():
+        faults.actuator_dead_sample[a] = sample
+    return faults
+
+
 class VirtualBoardKernel:
     """The virtual board in native memory: plant, chips and the board's full main-loop
     application (protocol, stream, logger) on a file descriptor and a log directory."""
@@ -70,9 +85,7 @@ class VirtualBoardKernel:
         self.ns = plant.c.shape[0]
         self._keep: list[Any] = []
         p = plant_struct(plant, self._keep)
-        faults = ffi.new("avc_sim_faults_t *")
-        for a in range(2):
-            faults.actuator_dead_sample[a] = -1
+        faults = faults_struct()
         self._keep.append(faults)
         self._storage = ffi.new("uint64_t[]", (int(sim_lib.avc_vboard_size()) + 7) // 8)
         self._ptr = ffi.cast("avc_vboard_t *", self._storage)
@@ -126,14 +139,7 @@ class KernelSession:
         self.ns, self.na = plant.c.shape[0], plant.beta.shape[1]
         self._keep: list[Any] = []
         p = plant_struct(plant, self._keep)
-        faults = ffi.new("avc_sim_faults_t *")
-        for a in range(2):
-            faults.actuator_dead_sample[a] = -1
-        for s, (kind, sample) in (sensor_faults or {}).items():
-            faults.sensor_fault[s] = SENSOR_FAULTS[kind]
-            faults.sensor_fault_sample[s] = sample
-        for a, sample in (actuator_dead or {}).items():
-            faults.actuator_dead_sample[a] = sample
+        faults = faults_struct(sensor_faults, actuator_dead)
         self._storage = ffi.new("uint64_t[]", (int(sim_lib.avc_sim_size()) + 7) // 8)
         self._ptr = ffi.cast("avc_sim_t *", self._storage)
         err = ffi.new("avc_error_t *")

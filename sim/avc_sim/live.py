@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from .excitation import GearMesh, _bearing_phases, broadband_displacement
+from .excitation import GearMesh, broadband_displacement, mesh_orders
 
 
 class LivePrimary:
@@ -46,28 +46,17 @@ class LivePrimary:
         if key in self._cache:
             return self._cache[key]
         p = self.plant
-        model = p.model  # type: ignore[attr-defined]
         mesh = GearMesh(gear=gear, torque_nm=self.torque_nm)
-        z = model.gears.pinion_teeth[gear - 1]
-        ratio = z / model.gears.wheel_teeth[gear - 1]
-        orders = [(h, float(z * h), 1.0) for h in mesh.harmonics]
-        orders += [
-            (h, model.gears.final_pinion_teeth * ratio * h, mesh.final_drive_share) for h in mesh.final_drive_harmonics
-        ]
-        phases = _bearing_phases(model, self.seed, len(orders))
-        scale = (mesh.torque_nm / mesh.torque_ref_nm) ** 0.8
         fs = p.fs_hz  # type: ignore[attr-defined]
         chain = p.chain  # type: ignore[attr-defined]
         out: list[tuple[float, np.ndarray]] = []
-        for i, (h, teeth_per_rev, share) in enumerate(orders):
-            f = rpm / 60.0 * teeth_per_rev
+        for order in mesh_orders(p.model, mesh, self.seed):  # type: ignore[attr-defined]
+            f = float(order.frequency_hz(rpm))
             if not 0 < f < 0.5 * fs:
                 out.append((f, np.zeros(len(p.sensors), dtype=complex)))  # type: ignore[attr-defined]
                 continue
-            pattern = mesh.bearing_pattern(model.gears.bearing_load[gear - 1]) * np.exp(1j * phases[i])
-            response = p.primary_response.frf(np.array([f]))[0] @ pattern  # type: ignore[attr-defined]
-            amp = mesh.force_ref_n * share * scale * np.sqrt(rpm / mesh.rpm_ref) / h
-            volts = response * amp * chain.volts_per_m * chain.response(np.array([f]), fs)[0]
+            response = p.primary_response.frf(np.array([f]))[0] @ order.pattern  # type: ignore[attr-defined]
+            volts = response * order.amplitude_n(mesh, rpm) * chain.volts_per_m * chain.response(np.array([f]), fs)[0]
             out.append((f, volts))
         if len(self._cache) > 4096:
             self._cache.clear()

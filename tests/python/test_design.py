@@ -244,18 +244,26 @@ def test_damping_update_from_transmissibilities(perturbed) -> None:
     assert np.median(errors) < 0.01 and np.mean(errors < 0.05) > 0.9
 
 
-def test_model_commands_write_an_updated_plant(tmp_path: Path) -> None:
+def test_model_commands_write_an_updated_plant(tmp_path: Path, perturbed) -> None:
+    """The CLI round trip: a measurement of the true plant, an update of a perturbed one
+    written to a file, and the written plant carries the true damping of the modes seen."""
+    true, start = perturbed
+    start_file = tmp_path / "start.json"
+    start_file.write_text(json.dumps(start.to_json()))
     meas = tmp_path / "m.npz"
-    made = avc(
-        "model", "measure", "--inputs", "P10", "--outputs", "MPB1,MPB3", "--band", "400", "1500", "--out", str(meas)
-    )
+    made = avc("model", "measure", "--inputs", "P10", "--outputs", "MPB1,MPB3", "--band", "400", "1500", "--out",
+               str(meas))  # fmt: skip
     assert made.returncode == 0, made.stderr
     out = tmp_path / "updated.json"
-    upd = avc("model", "update", str(meas), "--out", str(out), "--json")
+    upd = avc("model", "update", str(meas), "--plant", str(start_file), "--out", str(out), "--json")
     assert upd.returncode == 0, upd.stderr
     updated = load_model(out)
-    assert updated.damping.shape == load_model(None).damping.shape
-    assert json.loads(upd.stdout)["identified"]
+    modes = [r["mode"] for r in json.loads(upd.stdout)["identified"]]
+    assert len(modes) >= 3
+    np.testing.assert_allclose(updated.damping[modes], true.damping[modes], rtol=0.05)
+    others = np.setdiff1d(np.arange(true.damping.size), modes)
+    # Untouched (the plant file keeps damping to 8 decimals).
+    np.testing.assert_allclose(updated.damping[others], start.damping[others], rtol=1e-5)
 
 
 # ---------------------------------------------------------------- force requirement
@@ -293,30 +301,16 @@ def test_force_requirement_command(tmp_path: Path) -> None:
 def test_frf_from_a_board_log(tmp_path: Path) -> None:
     """A virtual board logs while its on-board identification sweeps the actuator; the
     converted log goes through `avc frf` like any recording."""
-    import time
-
+    from avc.identify import IdentifySettings
+    from avc.identify import run as run_identification
     from avc.link import Board
     from avc.virtual_board import VirtualBoardOptions, serving
 
     with serving(VirtualBoardOptions(log_dir=tmp_path)) as board, Board(board.port) as link:
         link.log_start("sweep.avclog")
-        link.ident_start(
-            actuator=0,
-            n_actuators=1,
-            log_spacing=1,
-            apply=0,
-            n_points=12,
-            f_start_hz=500.0,
-            f_stop_hz=4000.0,
-            amplitude_v=30.0,
-            settle_s=0.05,
-            measure_s=0.25,
-            v_dc=60.0,
-            amp_gain=45.0,
-            dac_vref=3.3,
-        )
-        while link.ident_status().state == 1:
-            time.sleep(0.2)
+        settings = IdentifySettings(points=12, f_start_hz=500.0, f_stop_hz=4000.0, amplitude_v=30.0, settle_s=0.05,
+                                    measure_s=0.25)  # fmt: skip
+        run_identification(link, settings, progress=False)
         link.log_stop()
     conv = avc("logs", "convert", str(tmp_path / "sweep.avclog"), "--to", "npz", "--out", str(tmp_path / "log.npz"))
     assert conv.returncode == 0, conv.stderr

@@ -63,6 +63,25 @@ def test_firmware_frames_decode_with_the_cobs_package_and_back() -> None:
         assert proto.encode(3, 7, 128, payload) == wire
 
 
+def test_stream_assembly_extends_ticks_across_the_32_bit_wrap_and_counts_gaps() -> None:
+    from avc.link.stream import StreamAssembler
+
+    def frame(first_tick: int, n: int) -> proto.Frame:
+        head = proto.pack("avc_msg_stream_data_t", first_tick=first_tick & 0xFFFFFFFF, n_samples=n, decimation=2,
+                          channel_mask=0x3)  # fmt: skip
+        return proto.Frame(3, 0, 0, 128, 0, head + np.arange(2 * n, dtype=np.uint16).tobytes())
+
+    asm = StreamAssembler(0x3, 2)
+    start = (1 << 32) - 6  # three samples before the wrap
+    asm(frame(start, 3))
+    asm(frame(start + 6, 4))  # across the wrap, contiguous
+    asm(frame(start + 6 + 8 + 10, 2))  # five samples (ten ticks) missing
+    ticks, values = asm.arrays()
+    expected = np.concatenate([start + 2 * np.arange(7), start + 24 + 2 * np.arange(2)])
+    np.testing.assert_array_equal(ticks, expected)
+    assert asm.lost_samples == 5 and asm.gaps == [(start + 14, 5)] and values.shape == (9, 2)
+
+
 def test_host_decoder_names_what_is_wrong() -> None:
     good = proto.encode(2, 5, 1, b"abc")[:-1]
     raw = bytearray(cobs.decode(good))
@@ -158,7 +177,7 @@ def test_a_retransmitted_request_is_answered_again_but_done_once(vboard) -> None
         raw.close()
     with Board(vboard.port) as board:
         board.log_stop()
-        assert ("retry.avclog", pytest.approx(0, abs=10**9)) in [(n, s) for n, s in board.log_list()]
+        assert "retry.avclog" in [name for name, _ in board.log_list()]
         log = board.log_read("retry.avclog")
     from avc.logs.reader import read_log
 

@@ -105,7 +105,7 @@ void Device::init(const DeviceParts& parts, const DeviceBuffers& buffers, const 
     decoder_.reset();
     log_.init(*p_.store, buf_.log_buffer, buf_.log_capacity);
     p_.loop->attach_identifier(p_.identifier);
-    level_alpha_ = 1.0f / (0.1f * board_.fs_hz);
+    level_alpha_ = 1.0f / (0.1f * board_.fs_hz);  // the loop was started by the board layer
     buf_.secondary->n_points = 0;
     buf_.transmissibility->n_points = 0;
 }
@@ -118,7 +118,10 @@ bool Device::queue_bytes(const uint8_t* data, uint32_t n, uint32_t reserve) {
         ++link_.tx_dropped_frames;
         return false;
     }
-    for (uint32_t i = 0; i < n; ++i) buf_.tx_buffer[(tx_head_ + i) & (buf_.tx_capacity - 1u)] = data[i];
+    const uint32_t at = tx_head_ & (buf_.tx_capacity - 1u);
+    const uint32_t first = n < buf_.tx_capacity - at ? n : buf_.tx_capacity - at;  // up to the ring's end
+    memcpy(buf_.tx_buffer + at, data, first);
+    memcpy(buf_.tx_buffer, data + first, n - first);
     tx_head_ += n;
     ++link_.tx_frames;
     return true;
@@ -422,18 +425,9 @@ void Device::cmd_set_config(const Frame& f) {
         while (p_.queue->pop(r)) {
         }
         const avc_board_config_t previous = board_;
-        board_ = m.board;
-        p_.loop->init(sample_loop_config(board_), *p_.adc, *p_.loop->dac_driver(), *p_.controller,
-                      *p_.loop->clock_source(), *p_.queue);
-        have_tick_ = false;
-        level_alpha_ = 1.0f / (0.1f * board_.fs_hz);
-        if (!p_.board->start_sampling(board_.fs_hz)) {
+        if (!apply_board(m.board)) {
             // The timer cannot run at that rate: back to the settings that worked.
-            board_ = previous;
-            p_.loop->init(sample_loop_config(board_), *p_.adc, *p_.loop->dac_driver(), *p_.controller,
-                          *p_.loop->clock_source(), *p_.queue);
-            level_alpha_ = 1.0f / (0.1f * board_.fs_hz);
-            p_.board->start_sampling(board_.fs_hz);
+            apply_board(previous);
             respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "board.fs_hz: the sample timer cannot run at this rate");
             return;
         }
@@ -449,6 +443,42 @@ void Device::cmd_set_config(const Frame& f) {
     p_.loop->request_hold(idle_code_of(m.controller), idle_code_of(m.controller));
 }
 
+// One staged table's storage, whichever kind.
+struct StagedTable {
+    float* freqs;
+    float* re;
+    float* im;
+    uint16_t* n_points;
+    uint8_t* rows;
+    uint8_t* cols;
+    int max_rows;
+    int max_cols;
+};
+
+static bool staged_table(const DeviceBuffers& b, uint8_t table, StagedTable* out) {
+    if (table == AVC_TABLE_SECONDARY) {
+        PathTable& t = *b.secondary;
+        *out = {t.freqs_hz, t.re, t.im, &t.n_points, &t.rows, &t.cols, AVC_MAX_SENSORS, AVC_MAX_ACTUATORS};
+        return true;
+    }
+    if (table == AVC_TABLE_TRANSMISSIBILITY) {
+        ScalarTable& t = *b.transmissibility;
+        *out = {t.freqs_hz, t.re, t.im, &t.n_points, &t.rows, &t.cols, 1, 1};
+        return true;
+    }
+    return false;
+}
+
+// New board settings into the sample loop (the timer is stopped), then the timer restarted.
+bool Device::apply_board(const avc_board_config_t& board) {
+    board_ = board;
+    p_.loop->init(sample_loop_config(board_), *p_.adc, *p_.loop->dac_driver(), *p_.controller,
+                  *p_.loop->clock_source(), *p_.queue);
+    have_tick_ = false;  // sample numbering continues from the next record
+    level_alpha_ = 1.0f / (0.1f * board_.fs_hz);
+    return p_.board->start_sampling(board_.fs_hz);
+}
+
 void Device::cmd_table_write(const Frame& f) {
     const avc_frame_header_t& h = f.header;
     if (h.length < sizeof(avc_msg_table_chunk_t)) {
@@ -462,12 +492,10 @@ void Device::cmd_table_write(const Frame& f) {
         respond_error(f, AVC_LINK_ERR_STATE, 0, -1, "identification running");
         return;
     }
-    const bool secondary = c.table == AVC_TABLE_SECONDARY;
-    if (!secondary && c.table != AVC_TABLE_TRANSMISSIBILITY) return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "table");
-    const int max_rows = secondary ? AVC_MAX_SENSORS : 1;
-    const int max_cols = secondary ? AVC_MAX_ACTUATORS : 1;
-    if (c.rows < 1 || c.rows > max_rows) return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "rows");
-    if (c.cols < 1 || c.cols > max_cols) return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "cols");
+    StagedTable t;
+    if (!staged_table(buf_, c.table, &t)) return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "table");
+    if (c.rows < 1 || c.rows > t.max_rows) return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "rows");
+    if (c.cols < 1 || c.cols > t.max_cols) return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "cols");
     if (c.n_points < 1 || c.n_points > AVC_MAX_TABLE_POINTS) return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "n_points");
     if (c.count > AVC_TABLE_CHUNK_POINTS || c.first_point + c.count > c.n_points) {
         return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "first_point/count");
@@ -479,54 +507,43 @@ void Device::cmd_table_write(const Frame& f) {
         respond(f, AVC_LINK_ERR_LENGTH, nullptr, 0);
         return;
     }
-    float* freqs = secondary ? buf_.secondary->freqs_hz : buf_.transmissibility->freqs_hz;
-    float* re = secondary ? buf_.secondary->re : buf_.transmissibility->re;
-    float* im = secondary ? buf_.secondary->im : buf_.transmissibility->im;
-    uint16_t& n_points = secondary ? buf_.secondary->n_points : buf_.transmissibility->n_points;
-    uint8_t& rows = secondary ? buf_.secondary->rows : buf_.transmissibility->rows;
-    uint8_t& cols = secondary ? buf_.secondary->cols : buf_.transmissibility->cols;
     if (c.first_point == 0) {
-        n_points = 0;  // a new table: unusable until its last chunk arrives
-    } else if (rows != c.rows || cols != c.cols) {
+        *t.n_points = 0;  // a new table: unusable until its last chunk arrives
+    } else if (*t.rows != c.rows || *t.cols != c.cols) {
         return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "chunk shape differs from the table's first chunk");
     }
     const uint8_t* data = f.payload + sizeof(c);
     for (uint32_t k = 0; k < c.count; ++k) {
         const uint32_t point = c.first_point + k;
         const uint8_t* at = data + k * (1u + 2u * cells) * 4u;
-        memcpy(&freqs[point], at, 4);
+        memcpy(&t.freqs[point], at, 4);
         for (uint32_t j = 0; j < cells; ++j) {
-            memcpy(&re[point * cells + j], at + 4u + 8u * j, 4);
-            memcpy(&im[point * cells + j], at + 8u + 8u * j, 4);
+            memcpy(&t.re[point * cells + j], at + 4u + 8u * j, 4);
+            memcpy(&t.im[point * cells + j], at + 8u + 8u * j, 4);
         }
     }
-    rows = c.rows;
-    cols = c.cols;
+    *t.rows = c.rows;
+    *t.cols = c.cols;
     // The table becomes usable (non-zero n_points) only with its last chunk.
-    if (c.first_point + c.count == c.n_points) n_points = c.n_points;
+    if (c.first_point + c.count == c.n_points) *t.n_points = c.n_points;
     respond(f, AVC_LINK_OK, nullptr, 0);
 }
 
 void Device::cmd_table_read(const Frame& f) {
     avc_msg_table_read_t r;
     memcpy(&r, f.payload, sizeof(r));
-    if (r.table != AVC_TABLE_SECONDARY && r.table != AVC_TABLE_TRANSMISSIBILITY) {
-        return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "table");
-    }
+    StagedTable t;
+    if (!staged_table(buf_, r.table, &t)) return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "table");
     if (r.table == AVC_TABLE_SECONDARY && p_.identifier->state() == AVC_IDENT_RUNNING) {
         return respond_error(f, AVC_LINK_ERR_STATE, 0, -1, "identification running");
     }
-    const bool secondary = r.table == AVC_TABLE_SECONDARY;
-    const uint16_t n_points = secondary ? buf_.secondary->n_points : buf_.transmissibility->n_points;
-    const uint8_t rows = secondary ? buf_.secondary->rows : buf_.transmissibility->rows;
-    const uint8_t cols = secondary ? buf_.secondary->cols : buf_.transmissibility->cols;
+    const uint16_t n_points = *t.n_points;
+    const uint8_t rows = *t.rows;
+    const uint8_t cols = *t.cols;
     if (n_points == 0) return respond_error(f, AVC_LINK_ERR_NOT_FOUND, 0, -1, "table is empty");
     if (r.first_point >= n_points) return respond_error(f, AVC_LINK_ERR_RANGE, 0, -1, "first_point");
     uint16_t count = r.count > AVC_TABLE_CHUNK_POINTS ? AVC_TABLE_CHUNK_POINTS : r.count;
     if (r.first_point + count > n_points) count = static_cast<uint16_t>(n_points - r.first_point);
-    const float* freqs = secondary ? buf_.secondary->freqs_hz : buf_.transmissibility->freqs_hz;
-    const float* re = secondary ? buf_.secondary->re : buf_.transmissibility->re;
-    const float* im = secondary ? buf_.secondary->im : buf_.transmissibility->im;
     uint8_t out[AVC_LINK_MAX_PAYLOAD];
     avc_msg_table_chunk_t c{r.table, rows, cols, 0, n_points, r.first_point, count, 0};
     memcpy(out, &c, sizeof(c));
@@ -534,11 +551,11 @@ void Device::cmd_table_read(const Frame& f) {
     uint8_t* w = out + sizeof(c);
     for (uint32_t k = 0; k < count; ++k) {
         const uint32_t point = r.first_point + k;
-        memcpy(w, &freqs[point], 4);
+        memcpy(w, &t.freqs[point], 4);
         w += 4;
         for (uint32_t j = 0; j < cells; ++j) {
-            memcpy(w, &re[point * cells + j], 4);
-            memcpy(w + 4, &im[point * cells + j], 4);
+            memcpy(w, &t.re[point * cells + j], 4);
+            memcpy(w + 4, &t.im[point * cells + j], 4);
             w += 8;
         }
     }
@@ -746,7 +763,6 @@ void Device::on_record(const SampleRecord& r, uint64_t sample) {
     if (stream_channels_ > 0 && (sample % stream_decimation_) == 0) {
         if (stream_fill_ == 0) {
             stream_first_tick_ = r.tick;
-            stream_first_sample_ = sample;
         }
         uint16_t* v = stream_values_ + stream_fill_ * stream_channels_;
         for (int c = 0; c < 8; ++c) {
@@ -938,7 +954,7 @@ void Device::watch_events() {
                     pending_ = Pending::kSetPath;
                     p_.loop->request_hold(idle_code(), idle_code());
                 } else {
-                    ident_apply_result_ = -100;  // no configured controller of this shape
+                    ident_apply_result_ = AVC_IDENT_APPLY_NO_CONTROLLER;
                 }
             }
             const avc_msg_ident_status_t st = ident_status();

@@ -68,11 +68,14 @@ void SampleLoop::on_sample(uint32_t tick) {
         dac_->write(codes[0], codes[1]);
         output_shut_ = false;
     } else {
-        const uint8_t action = action_.exchange(kNoAction, std::memory_order_acq_rel);
-        if (action == kEnable) controller_->enable();
-        if (action == kDisable) controller_->disable();
-        if (action == kClearFaults) controller_->clear_faults();
-        if (rpm_posted_.exchange(false, std::memory_order_acq_rel)) {
+        // Plain loads first: the read-modify-write runs only when the main loop posted.
+        if (action_.load(std::memory_order_acquire) != kNoAction) {
+            const uint8_t action = action_.exchange(kNoAction, std::memory_order_acq_rel);
+            if (action == kEnable) controller_->enable();
+            if (action == kDisable) controller_->disable();
+            if (action == kClearFaults) controller_->clear_faults();
+        }
+        if (rpm_posted_.load(std::memory_order_acquire) && rpm_posted_.exchange(false, std::memory_order_acq_rel)) {
             controller_->set_rpm(rpm_.load(std::memory_order_relaxed));
         }
         if (identifier_ != nullptr && identifier_->step(e, codes)) {

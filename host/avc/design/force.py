@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from avc_sim.excitation import GearMesh, _bearing_phases
+from avc_sim.excitation import GearMesh, mesh_orders
 from avc_sim.model import ModalModel
 from avc_sim.plant import joint_forces
 
@@ -34,21 +34,17 @@ class OperatingRange:
 
 
 def primary_acceleration(model: ModalModel, op: OperatingRange, points: list[str], seed: int = 1) -> dict[str, Any]:
-    """Acceleration amplitude (m/s^2) at each point for each mesh harmonic over the speed
-    range: {'freqs_hz': (K, H), 'accel': (K, H, P) complex, 'rpm': (K,)}. Same force model
-    as the simulator's excitation (avc_sim.excitation)."""
+    """Acceleration amplitude (m/s^2) at each point for each mesh tone (engaged pair and
+    final drive) over the speed range: {'freqs_hz': (K, H), 'accel': (K, H, P) complex,
+    'rpm': (K,)}. The simulator's force model (avc_sim.excitation.mesh_orders)."""
     mesh = GearMesh(gear=op.gear, torque_nm=op.torque_nm)
     rpm = np.arange(op.rpm_lo, op.rpm_hi + 1e-9, op.rpm_step)
-    z = model.gears.pinion_teeth[op.gear - 1]
-    phases = _bearing_phases(model, seed, len(mesh.harmonics) + len(mesh.final_drive_harmonics))
-    scale = (mesh.torque_nm / mesh.torque_ref_nm) ** 0.8
-    pattern_base = mesh.bearing_pattern(model.gears.bearing_load[op.gear - 1])
-    freqs = np.empty((rpm.size, len(mesh.harmonics)))
-    accel = np.empty((rpm.size, len(mesh.harmonics), len(points)), dtype=complex)
-    for k, h in enumerate(mesh.harmonics):
-        f = rpm / 60.0 * z * h
-        amp = mesh.force_ref_n * scale * np.sqrt(rpm / mesh.rpm_ref) / h
-        force = amp[:, None] * (pattern_base * np.exp(1j * phases[k]))[None, :]  # (K, B)
+    orders = mesh_orders(model, mesh, seed)
+    freqs = np.empty((rpm.size, len(orders)))
+    accel = np.empty((rpm.size, len(orders), len(points)), dtype=complex)
+    for k, order in enumerate(orders):
+        f = order.frequency_hz(rpm)
+        force = order.amplitude_n(mesh, rpm)[:, None] * order.pattern[None, :]  # (K, B)
         g = model.receptance(f, points, model.bearings)  # (K, P, B)
         accel[:, k, :] = -((2 * np.pi * f) ** 2)[:, None] * np.einsum("kpb,kb->kp", g, force)
         freqs[:, k] = f

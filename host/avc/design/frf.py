@@ -36,6 +36,10 @@ class Recording:
     units: dict[str, str] = field(default_factory=dict)
     source: str = ""
 
+    def sensors(self) -> list[str]:
+        """The sensor channels: volts as the controller sees them (ADC, bias removed)."""
+        return [n for n in self.channels if self.units.get(n, "").startswith("V (ADC")]
+
     def get(self, name: str) -> np.ndarray:
         try:
             return self.channels[name]

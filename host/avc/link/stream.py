@@ -59,8 +59,7 @@ class StreamAssembler:
         self._chunks: list[np.ndarray] = []
         self._ticks: list[np.ndarray] = []
         self._lock = threading.Lock()
-        self._next_tick: int | None = None
-        self._tick_base = 0
+        self._next_tick: int | None = None  # 64-bit tick of the next sample expected
         self.samples = 0
         self.lost_samples = 0
         self.frames = 0
@@ -75,21 +74,21 @@ class StreamAssembler:
         n = h.n_samples
         values = np.frombuffer(frame.payload, np.uint16, n * self.n_channels, _HEAD).reshape(n, self.n_channels)
         with self._lock:
-            first = int(h.first_tick)
-            if self._next_tick is not None:
-                step = (first - self._next_tick) & 0xFFFFFFFF
-                if step >= 0x80000000:  # earlier than expected: the board restarted sampling
-                    step = 0
-                if step:
-                    missing = step // self.decimation
-                    self.lost_samples += missing
-                    self.gaps.append((self._tick_base + self._next_tick, missing))
-            if self._next_tick is not None and first < (self._next_tick & 0xFFFFFFFF) - (1 << 31):
-                self._tick_base += 1 << 32  # 32-bit tick wrapped
-            ticks = self._tick_base + first + self.decimation * np.arange(n, dtype=np.int64)
+            # Ticks are 32-bit on the wire; the distance from the expected one (mod 2^32)
+            # extends them to 64 bits and says how many samples did not arrive.
+            start = int(h.first_tick) if self._next_tick is None else self._next_tick
+            step = (int(h.first_tick) - start) & 0xFFFFFFFF
+            if 0 < step < 0x80000000:
+                missing = step // self.decimation
+                self.lost_samples += missing
+                self.gaps.append((start, missing))
+                start += step
+            # (step >= 2^31: earlier than expected, the board restarted its timer; the
+            # numbering here simply continues.)
+            ticks = start + self.decimation * np.arange(n, dtype=np.int64)
             self._chunks.append(values.copy())
             self._ticks.append(ticks)
-            self._next_tick = (first + n * self.decimation) & 0xFFFFFFFF
+            self._next_tick = start + n * self.decimation
             self.samples += n
             self.frames += 1
             self.board_ring_dropped = int(h.ring_dropped)

@@ -100,6 +100,7 @@ private:
     void flush();
 
     void cmd_set_config(const Frame& f);
+    bool apply_board(const avc_board_config_t& board);
     void cmd_table_write(const Frame& f);
     void cmd_table_read(const Frame& f);
     void cmd_stream(const Frame& f);
@@ -189,7 +190,6 @@ private:
     uint8_t stream_channels_ = 0;
     uint16_t stream_fill_ = 0;
     uint32_t stream_first_tick_ = 0;
-    uint64_t stream_first_sample_ = 0;
     uint32_t stream_dropped_ = 0;
     uint16_t stream_values_[(AVC_LINK_MAX_PAYLOAD - sizeof(avc_msg_stream_data_t)) / 2];
 
