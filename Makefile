@@ -3,7 +3,8 @@ PYTHON ?= python3
 VENV := .venv
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 APT_PACKAGES := cmake g++ make git libgtest-dev python3-venv python3-dev qemu-system-arm \
-                gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib clang
+                gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib clang \
+                libclang-rt-dev
 
 .PHONY: setup system-packages venv demo test test-native test-sanitize arm lint test-python fuzz fuzz-build bench clean
 
@@ -55,11 +56,12 @@ arm:
 # `make fuzz FUZZ_RUNS=1000000` is the long one. Corpora grow in build/fuzz/corpus_*.
 FUZZ_RUNS ?= 100000
 FUZZ_TARGETS := frame_decoder command_parser log_reader
-FUZZ_SOURCES := $(wildcard firmware/app/src/*.cpp firmware/core/src/*.cpp firmware/drivers/src/*.cpp)
+FUZZ_SOURCES := $(wildcard firmware/app/src/*.cpp firmware/core/src/*.cpp firmware/drivers/src/*.cpp) \
+                firmware/board/teensy41/lpspi_timing.cpp
 FUZZ_FLAGS := -std=c++17 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
               -fno-sanitize=vptr -fno-exceptions -fno-rtti \
               -Ifirmware/core/include -Ishared -Ifirmware/hal/include -Ifirmware/drivers/include \
-              -Ifirmware/app/include -Ifirmware/native/include
+              -Ifirmware/app/include -Ifirmware/native/include -Ifirmware/board/teensy41
 
 fuzz-build: $(FUZZ_TARGETS:%=build/fuzz/%)
 

@@ -74,6 +74,28 @@ uint32_t avc_crc32(const uint8_t* data, size_t size);
 /* One link frame, encoded as the firmware sends it (COBS, CRC, delimiter); returns the
  * bytes written to out (capacity AVC_LINK_MAX_ENCODED), 0 if the payload is too long. */
 size_t avc_encode_frame(const avc_frame_header_t* header, const uint8_t* payload, size_t size, uint8_t* out);
+
+/* The Teensy board's SPI bus settings, as its board layer computes them from the chips'
+ * data-sheet needs (firmware/board/teensy41/board_timing.hpp), and what they put on the
+ * wires. bus: 0 the AD7928's (LPSPI4), 1 the MCP4922's (LPSPI3). */
+typedef struct {
+    int32_t ok;                    /* 1: every need met within the register fields */
+    int32_t mode;                  /* SPI mode, CPOL << 1 | CPHA */
+    int32_t prescale;              /* LPSPI TCR PRESCALE */
+    int32_t sckdiv;                /* LPSPI CCR fields */
+    int32_t pcssck;
+    int32_t sckpcs;
+    int32_t dbt;
+    uint32_t functional_clock_hz;  /* LPSPI clock before the prescaler */
+    uint32_t input_setup_ns;       /* MCU input setup assumed for MISO */
+    uint32_t margin_ns;            /* added to every data-sheet minimum */
+    uint32_t sck_period_ps;
+    uint32_t sck_first_half_ps;    /* leading to trailing edge of a clock */
+    uint32_t cs_to_first_edge_ps;
+    uint32_t last_edge_to_cs_ps;
+    uint32_t min_cs_high_ps;
+} avc_bus_timing_t;
+void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out);
 /* cffi:end */
 
 #ifdef __cplusplus

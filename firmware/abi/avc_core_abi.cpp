@@ -7,6 +7,7 @@
 #include "avc/app/frame_codec.hpp"
 #include "avc/app/log_writer.hpp"
 #include "avc/controller.hpp"
+#include "board_timing.hpp"
 
 #ifndef AVC_BUILD_ID
 #define AVC_BUILD_ID "unknown"
@@ -40,7 +41,7 @@ void avc_default_config(avc_config_t* cfg) { *cfg = avc::default_config(); }
 int32_t avc_validate(const avc_config_t* cfg, const avc_table_t* secondary_path,
                      const avc_table_t* transmissibility, avc_error_t* err) {
     if (cfg == nullptr) {
-        if (err != nullptr) *err = avc_error_t{AVC_ERR_NULL, -1, "config"};
+        if (err != nullptr) *err = avc::make_error(AVC_ERR_NULL, "config");
         return AVC_ERR_NULL;
     }
     return avc::validate(*cfg, secondary_path, transmissibility, err);
@@ -50,7 +51,7 @@ int32_t avc_configure(avc_controller_t* ctrl, const avc_config_t* cfg,
                       const avc_table_t* secondary_path, const avc_table_t* transmissibility,
                       avc_error_t* err) {
     if (cfg == nullptr) {
-        if (err != nullptr) *err = avc_error_t{AVC_ERR_NULL, -1, "config"};
+        if (err != nullptr) *err = avc::make_error(AVC_ERR_NULL, "config");
         return AVC_ERR_NULL;
     }
     return impl(ctrl).configure(*cfg, secondary_path, transmissibility, err);
@@ -59,7 +60,7 @@ int32_t avc_configure(avc_controller_t* ctrl, const avc_config_t* cfg,
 int32_t avc_set_secondary_path(avc_controller_t* ctrl, const avc_table_t* secondary_path,
                                avc_error_t* err) {
     if (secondary_path == nullptr) {
-        if (err != nullptr) *err = avc_error_t{AVC_ERR_TABLE_MISSING, -1, "secondary_path"};
+        if (err != nullptr) *err = avc::make_error(AVC_ERR_TABLE_MISSING, "secondary_path");
         return AVC_ERR_TABLE_MISSING;
     }
     return impl(ctrl).set_secondary_path(*secondary_path, err);
@@ -117,3 +118,23 @@ size_t avc_encode_frame(const avc_frame_header_t* header, const uint8_t* payload
 }
 
 }  // extern "C"
+
+extern "C" void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out) {
+    const avc::board::LpspiTiming t = bus == 0 ? avc::board::adc_bus_timing() : avc::board::dac_bus_timing();
+    *out = avc_bus_timing_t{};
+    out->ok = t.ok ? 1 : 0;
+    out->mode = t.frame.mode;
+    out->prescale = t.prescale;
+    out->sckdiv = t.sckdiv;
+    out->pcssck = t.pcssck;
+    out->sckpcs = t.sckpcs;
+    out->dbt = t.dbt;
+    out->functional_clock_hz = avc::board::kLpspiClockHz;
+    out->input_setup_ns = avc::board::kLpspiInputSetupNs;
+    out->margin_ns = avc::board::kTimingMarginNs;
+    out->sck_period_ps = t.frame.sck_period_ps;
+    out->sck_first_half_ps = t.frame.sck_first_half_ps;
+    out->cs_to_first_edge_ps = t.frame.cs_to_first_edge_ps;
+    out->last_edge_to_cs_ps = t.frame.last_edge_to_cs_ps;
+    out->min_cs_high_ps = t.frame.min_cs_high_ps;
+}

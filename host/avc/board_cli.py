@@ -226,7 +226,7 @@ def _cmd_logs_check(args: argparse.Namespace) -> int:
 
     log = read_log(args.file)
     print(json.dumps(log.summary(), indent=2, default=str))
-    return 0 if not (log.lost_records or log.damaged_ranges) else 1
+    return 0 if log.intact else 1
 
 
 def _cmd_virtual_board(args: argparse.Namespace) -> int:

@@ -44,6 +44,7 @@ class Fault(enum.IntFlag):
     NOT_FINITE_STATE = 4
     SENSOR_FAILED = 8
     NO_ERROR_SENSOR = 16
+    BUS = 32
 
 
 class State(enum.IntEnum):
@@ -78,12 +79,16 @@ class ConfigError(ValueError):
     ``index`` the element within it (or None).
     """
 
-    def __init__(self, code: int, field: str, index: int | None, reason: str) -> None:
+    def __init__(
+        self, code: int, field: str, index: int | None, reason: str, allowed: tuple[float, float] | None = None
+    ) -> None:
         self.code = code
         self.field = field
         self.index = index
+        self.allowed = allowed
         where = field if index is None else f"{field}[{index}]"
-        super().__init__(f"{where}: {reason} (core error {code})")
+        limits = f"; allowed {allowed[0]:.6g} .. {allowed[1]:.6g}" if allowed is not None else ""
+        super().__init__(f"{where}: {reason}{limits} (core error {code})")
 
 
 @dataclass
@@ -342,7 +347,8 @@ def _raise_for(code: int, err: Any) -> None:
     field_name = ffi.string(err.field).decode() if err.field != ffi.NULL else "config"
     reason = ffi.string(lib.avc_error_name(code)).decode()
     index = None if err.index < 0 else int(err.index)
-    raise ConfigError(int(code), _PYTHON_FIELD.get(field_name, field_name), index, reason)
+    allowed = (float(err.lo), float(err.hi)) if err.has_range else None
+    raise ConfigError(int(code), _PYTHON_FIELD.get(field_name, field_name), index, reason, allowed)
 
 
 class Controller:

@@ -5,7 +5,7 @@
  * Plain C so that one definition serves the C++ core, the C ABI (native shared
  * library) and the Python binding (cffi reads the block between the cffi markers;
  * keep it to #define integer constants, typedefs, structs and prototypes).
- * Formulas: ../shared/design/CONTROL.md beside the repository.
+ * The algorithms and their formulas: docs/CONTROL.md.
  */
 #ifndef AVC_CONFIG_H
 #define AVC_CONFIG_H
@@ -62,6 +62,7 @@
 #define AVC_FAULT_NOT_FINITE_STATE 4u /* NaN or Inf in coefficients or output */
 #define AVC_FAULT_SENSOR_FAILED 8u    /* a sensor sat at a rail too long and was dropped */
 #define AVC_FAULT_NO_ERROR_SENSOR 16u /* every sensor the algorithm needs has failed */
+#define AVC_FAULT_BUS 32u             /* an SPI transfer did not complete in time: output shut down at once */
 
 /* controller state */
 #define AVC_STATE_IDLE 0     /* output zero (V_DC), levels tracked */
@@ -147,6 +148,9 @@ typedef struct {
     int32_t code;              /* AVC_OK or AVC_ERR_* */
     int32_t index;             /* array index within the field, or -1 */
     const char* field;         /* name of the offending field (static string) */
+    int32_t has_range;         /* 1: the field must lie in [lo, hi] (its physical range) */
+    float lo;
+    float hi;
 } avc_error_t;
 
 typedef struct {

@@ -7,7 +7,9 @@
  *     avc_log_record_header_t | payload (length bytes) | crc32 (LE)
  * where crc32 is the IEEE CRC (as zlib.crc32) of header|payload. The magic word lets a
  * reader find the next record after damage; the record sequence number (+1 per record)
- * tells exactly which records are missing. The first record is the file header.
+ * tells exactly which records are missing; the nonce, random per file and in every
+ * record, tells this file's records from an earlier file's left in reused clusters.
+ * The first record is the file header.
  * Little-endian, natural alignment, explicit reserved fields.
  */
 #ifndef AVC_LOG_FORMAT_H
@@ -19,9 +21,10 @@
 #include "avc/protocol.h"
 
 /* cffi:begin */
-#define AVC_LOG_FORMAT_MAJOR 1        /* readers refuse another major version */
+#define AVC_LOG_FORMAT_MAJOR 2        /* readers refuse another major version */
 #define AVC_LOG_FORMAT_MINOR 0        /* minor versions only add record types or trailing fields */
-#define AVC_LOG_MAGIC 0x52435641u     /* "AVCR" */
+#define AVC_LOG_MAGIC 0x32435641u     /* "AVC2" */
+#define AVC_LOG_MAGIC_V1 0x52435641u  /* "AVCR": format 1, without nonces (refused, named) */
 #define AVC_LOG_MAX_RECORD 4096       /* payload bytes */
 #define AVC_LOG_MAX_BLOCK_SAMPLES 64
 #define AVC_LOG_SECTOR 512
@@ -49,6 +52,7 @@ typedef struct {
     uint16_t type;                    /* AVC_LOG_* */
     uint16_t length;                  /* payload bytes, <= AVC_LOG_MAX_RECORD */
     uint32_t seq;                     /* record number in the file, from 0 */
+    uint32_t nonce;                   /* the same in every record of one file */
 } avc_log_record_header_t;
 
 typedef struct {
@@ -119,7 +123,7 @@ typedef struct {
     uint32_t type;
     uint32_t length;
     uint32_t seq;
-    uint32_t reserved;
+    uint32_t nonce;
 } avc_log_scan_t;
 /* cffi:end */
 

@@ -17,7 +17,7 @@
 #include "avc/config.h"
 
 /* cffi:begin */
-#define AVC_PROTOCOL_VERSION 1
+#define AVC_PROTOCOL_VERSION 2
 #define AVC_LINK_MAX_PAYLOAD 2048
 #define AVC_LINK_HEADER_SIZE 10
 #define AVC_LINK_CRC_SIZE 4
@@ -100,6 +100,12 @@
 /* avc_msg_ident_status_t.apply_result besides 1 (taken) and -AVC_ERR_* (refused) */
 #define AVC_IDENT_APPLY_NO_CONTROLLER -100
 
+/* LOG_START flags */
+#define AVC_LOG_START_OVERWRITE 1u    /* replace a file of the same name (otherwise refused) */
+
+/* gears: 0 = not known (neutral, or the bench does not say) */
+#define AVC_MAX_GEARS 10
+
 /* log states */
 #define AVC_LOG_IDLE 0
 #define AVC_LOG_RECORDING 1
@@ -153,11 +159,16 @@ typedef struct {
     uint32_t flags;                      /* SET: AVC_SET_CONFIG_*; GET: 1 if the controller is configured */
 } avc_msg_config_t;
 
-/* Answer to a rejected SET_CONFIG (or a range error): what the core said. */
+/* Answer to a refused request (a rejected configuration, a field out of range, a state
+ * that does not allow it): the field in full, why, and the allowed range when it has one. */
 typedef struct {
-    int32_t code;                        /* AVC_ERR_* (config) or 0 for a board-field range error */
-    int32_t index;
-    char field[48];
+    int32_t code;                        /* AVC_ERR_* from the core, or 0 */
+    int32_t index;                       /* element of the field, or -1 */
+    uint32_t has_range;                  /* 1: the field must lie in [lo, hi] */
+    float lo;
+    float hi;
+    char field[48];                      /* e.g. "controller.level_average_s", "board.fs_hz" */
+    char reason[76];                     /* what is wrong, when the code does not say it all */
 } avc_msg_config_error_t;
 
 /* TABLE_WRITE payload and TABLE_READ answer: a header, then count points of
@@ -243,8 +254,10 @@ typedef struct {
     uint32_t rx_unknown_commands;
     uint32_t rx_seq_gaps;                /* requests missing between good frames */
     uint32_t tx_frames;
-    uint32_t tx_dropped_frames;          /* frames not sent: transmit buffer full */
+    uint32_t tx_dropped_frames;          /* stream or event frames not sent: transmit buffer short of room */
     uint32_t tx_bytes;
+    uint32_t rx_retransmissions;         /* requests received again: answered from the cache, not run again */
+    uint32_t tx_deferred_answers;        /* answers that waited for room (sent later, never dropped) */
 } avc_link_counters_t;
 
 typedef struct {
@@ -273,12 +286,15 @@ typedef struct {
     float bias_v[AVC_MAX_SENSORS];       /* tracked conditioning bias per sensor */
     float level_v2[AVC_MAX_SENSORS];     /* mean square per sensor, bias removed, 0.1 s average
                                             (measured whether or not a controller runs) */
-    uint32_t reserved;
+    uint32_t bus_timeouts;               /* SPI transfers that did not complete in time (AVC_FAULT_BUS) */
+    uint32_t log_syncs;                  /* times the open log was committed to the card */
 } avc_msg_status_t;
 
 typedef struct {
     char name[AVC_NAME_SIZE];            /* plain file name, NUL-terminated */
     uint32_t preallocate_bytes;          /* 0: default */
+    uint32_t flags;                      /* AVC_LOG_START_* */
+    uint32_t nonce;                      /* the host's random part of the file's record nonce */
 } avc_msg_log_start_t;
 
 typedef struct {

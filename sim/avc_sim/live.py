@@ -68,7 +68,9 @@ class LivePrimary:
         idx = (self._noise_at + np.arange(n)) % self._noise.shape[0]
         y = self._noise[idx].astype(np.float64)
         self._noise_at = int((self._noise_at + n) % self._noise.shape[0])
-        if rpm > 0 and gear > 0:
+        # A gear the gearbox does not have meshes nothing (the board refuses gears beyond
+        # AVC_MAX_GEARS; a model may have fewer).
+        if rpm > 0 and 0 < gear <= len(self.plant.model.gears.pinion_teeth):  # type: ignore[attr-defined]
             t = np.arange(n) / fs
             for k, (f, volts) in enumerate(self._orders(gear, rpm)):
                 start = self._phase.get((gear, k), 0.0)

@@ -61,7 +61,10 @@ typedef struct {
 typedef struct {
     uint64_t samples;
     uint32_t adc_frames;
-    uint32_t adc_protocol_errors;
+    uint32_t adc_protocol_errors;   /* malformed words and timing violations seen by the ADC model */
+    uint32_t dac_protocol_errors;   /* the same for the DAC model (LDAC timing included) */
+    uint32_t timing_violations;     /* data-sheet timing parameters violated, both chips */
+    uint32_t bus_timeouts;          /* transfers that did not complete in time */
     uint32_t adc_id_errors;
     uint32_t dac_words;
     uint32_t dac_latches;

@@ -1,6 +1,7 @@
 // Closed-loop kernel: plant, sensor chain, virtual chips and the firmware sample loop.
 #include <math.h>
 #include <string.h>
+#include <sys/random.h>
 
 #include <new>
 
@@ -40,7 +41,7 @@ namespace {
 constexpr int32_t kRpmUpdateSamples = 20;  // the controller takes a new rpm at 1 kHz (20 kHz loop)
 
 void fail(avc_error_t* err, int32_t code, const char* field) {
-    if (err != nullptr) *err = avc_error_t{code, -1, field};
+    if (err != nullptr) *err = avc::make_error(code, field);
 }
 
 // Secondary part: advance the modes with the actuator inputs, then the outputs through
@@ -136,7 +137,7 @@ bool sample_once(avc_sim* s, const float* primary_row, const float* drive_row, b
         if (v > p.adc_vref_v) v = p.adc_vref_v;
         s->board.adc_chip.set_input(p.adc_channel[j], v);
     }
-    s->board.loop.on_sample(static_cast<uint32_t>(t));
+    s->board.sample(static_cast<uint64_t>(t));
     if (drive_row != nullptr) {
         uint16_t codes[2] = {0, 0};
         for (int32_t a = 0; a < s->na; ++a) {
@@ -241,7 +242,7 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
         const uint16_t code = static_cast<uint16_t>(plant->operating_v / plant->amp_gain / plant->dac_vref_v * 4096.0f + 0.5f);
         s->board.dac.write(code, code);
     }
-    if (err != nullptr) *err = avc_error_t{AVC_OK, -1, nullptr};
+    if (err != nullptr) *err = avc::make_error(AVC_OK, nullptr);
     return AVC_OK;
 }
 
@@ -288,6 +289,9 @@ void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out) {
     *out = sim->counters;
     out->adc_frames = sim->board.adc_chip.frames();
     out->adc_protocol_errors = sim->board.adc_chip.protocol_errors();
+    out->dac_protocol_errors = sim->board.dac_chip.protocol_errors();
+    out->timing_violations = sim->board.adc_chip.timing().total() + sim->board.dac_chip.timing().total();
+    out->bus_timeouts = sim->board.loop.status().bus_timeouts;
     out->adc_id_errors = sim->board.adc.id_errors();
     out->dac_words = sim->board.dac_chip.words();
     out->dac_latches = sim->board.dac_chip.latches();
@@ -315,6 +319,11 @@ public:
         return hz == plant_fs_hz;
     }
     uint32_t uptime_ms() override { return static_cast<uint32_t>(static_cast<double>(samples) * 1000.0 / fs_hz); }
+    uint32_t random32() override {
+        uint32_t x = 0;
+        if (getrandom(&x, sizeof(x), 0) != static_cast<ssize_t>(sizeof(x))) x = static_cast<uint32_t>(samples);
+        return x;
+    }
     float fs_hz = 20000.0f;
     float plant_fs_hz = 20000.0f;
     bool running = true;

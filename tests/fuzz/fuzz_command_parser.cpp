@@ -71,6 +71,7 @@ public:
         return true;
     }
     bool preallocate(int32_t h, uint32_t) override { return valid(h); }
+    bool sync(int32_t h) override { return valid(h); }
     bool close(int32_t h) override { return valid(h); }
     bool remove(const char* name) override {
         const int slot = find(name);
@@ -116,6 +117,7 @@ public:
     void stop_sampling() override {}
     bool start_sampling(float) override { return true; }
     uint32_t uptime_ms() override { return 0; }
+    uint32_t random32() override { return 0x12345678u; }
 };
 
 struct Rig {
@@ -142,7 +144,7 @@ struct Rig {
         device.init(parts, buffers, avc::DeviceIdentity{"fuzz", "fuzz", "fuzz", 0}, cfg);
     }
     void run(int samples) {
-        for (int i = 0; i < samples; ++i) board.loop.on_sample(tick++);
+        for (int i = 0; i < samples; ++i) board.sample(tick++);
         device.poll();
     }
 };

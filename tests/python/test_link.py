@@ -53,7 +53,9 @@ def test_firmware_frames_decode_with_the_cobs_package_and_back() -> None:
     out = ffi.new("uint8_t[]", C["AVC_LINK_MAX_ENCODED"])
     for size in (0, 1, 253, 254, 255, 1000, C["AVC_LINK_MAX_PAYLOAD"]):
         payload = rng.integers(0, 3, size, dtype=np.uint8).tobytes()  # many zeros
-        header = ffi.new("avc_frame_header_t *", {"version": 1, "kind": 3, "seq": 7, "command": 128})
+        header = ffi.new(
+            "avc_frame_header_t *", {"version": C["AVC_PROTOCOL_VERSION"], "kind": 3, "seq": 7, "command": 128}
+        )
         n = lib.avc_encode_frame(header, ffi.from_buffer("uint8_t[]", payload), size, out)
         wire = bytes(ffi.buffer(out, n))
         assert wire[-1] == 0 and 0 not in wire[:-1]
@@ -131,12 +133,14 @@ def test_malformed_and_unknown_frames_are_counted_answered_and_not_acted_on(vboa
                     pass
             return frames
 
-        def status() -> object:
-            frames = exchange(proto.encode(C["AVC_KIND_REQUEST"], 9000, C["AVC_CMD_STATUS"]))
-            answer = [f for f in frames if f.kind == C["AVC_KIND_RESPONSE"] and f.ack == 9000]
+        def status(seq: int) -> object:
+            # A new sequence number each time: a repeated one is a retransmission, answered
+            # from the board's cache with the status as it was.
+            frames = exchange(proto.encode(C["AVC_KIND_REQUEST"], seq, C["AVC_CMD_STATUS"]))
+            answer = [f for f in frames if f.kind == C["AVC_KIND_RESPONSE"] and f.ack == seq]
             return proto.unpack("avc_msg_status_t", answer[0].payload)
 
-        before = status()
+        before = status(9000)
         frames = exchange(b"\x11\x22\x33\x00")  # not a frame
         errors = [f for f in frames if f.command == C["AVC_CMD_EVENT_FRAME_ERROR"]]
         assert errors and errors[0].status in (C["AVC_LINK_ERR_COBS"], C["AVC_LINK_ERR_LENGTH"], C["AVC_LINK_ERR_CRC"])
@@ -147,7 +151,7 @@ def test_malformed_and_unknown_frames_are_counted_answered_and_not_acted_on(vboa
         bad = bytearray(proto.encode(C["AVC_KIND_REQUEST"], 9003, C["AVC_CMD_CONTROL"], b"\x01\x00\x00\x00"))
         bad[3] ^= 0x40  # damaged: the controller must not start
         exchange(bytes(bad))
-        after = status()
+        after = status(9004)
         assert after.link.rx_unknown_commands == before.link.rx_unknown_commands + 1
         assert after.link.rx_length_errors == before.link.rx_length_errors + 1
         damaged = lambda s: s.link.rx_crc_errors + s.link.rx_cobs_errors + s.link.rx_length_errors  # noqa: E731
@@ -306,8 +310,24 @@ def test_identify_apply_gives_the_controller_the_measured_path(vboard) -> None:
         board.set_rpm(0.0, gear=0)
         board.write_table(C["AVC_TABLE_SECONDARY"], grid, _plant().secondary(grid) * np.exp(1j * np.radians(150)))
         board.set_config(load(cfg_file, board.get_config()))
-    result = avc("identify", "--port", vboard.port, "--points", "2", "--linear", "--f-start", "2300", "--f-stop",
-                 "3450", "--amplitude", "30", "--apply", "--out", str(cfg_file.with_suffix(".npz")), "--json")
+    result = avc(
+        "identify",
+        "--port",
+        vboard.port,
+        "--points",
+        "2",
+        "--linear",
+        "--f-start",
+        "2300",
+        "--f-stop",
+        "3450",
+        "--amplitude",
+        "30",
+        "--apply",
+        "--out",
+        str(cfg_file.with_suffix(".npz")),
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     with Board(vboard.port) as board:
         assert board.ident_status().apply_result == 1

@@ -18,7 +18,8 @@ from avc.native import constants
 from avc.virtual_board import VirtualBoardOptions, serving
 
 C = constants()
-MAGIC = 0x52435641
+MAGIC = 0x32435641  # "AVC2"
+HEAD = 16  # magic, type, length, seq, nonce
 
 
 @pytest.fixture(scope="module")
@@ -35,16 +36,16 @@ def clean_log(tmp_path_factory) -> Path:
 
 
 def records(data: bytes) -> list[dict]:
-    """Independent walk of an undamaged file: header 12 bytes, payload, CRC."""
+    """Independent walk of an undamaged file: header 16 bytes, payload, CRC."""
     out, at = [], 0
     while at < len(data):
-        magic, rtype, length, seq = struct.unpack_from("<IHHI", data, at)
+        magic, rtype, length, seq, nonce = struct.unpack_from("<IHHII", data, at)
         assert magic == MAGIC
-        end = at + 12 + length + 4
-        assert zlib.crc32(data[at : at + 12 + length]) == struct.unpack_from("<I", data, at + 12 + length)[0]
-        rec = {"offset": at, "end": end, "type": rtype, "seq": seq}
+        end = at + HEAD + length + 4
+        assert zlib.crc32(data[at : at + HEAD + length]) == struct.unpack_from("<I", data, at + HEAD + length)[0]
+        rec = {"offset": at, "end": end, "type": rtype, "seq": seq, "nonce": nonce, "length": length}
         if rtype == C["AVC_LOG_DATA"]:
-            rec["first_sample"], rec["block"], rec["n"] = struct.unpack_from("<QIH", data, at + 12)
+            rec["first_sample"], rec["block"], rec["n"] = struct.unpack_from("<QIH", data, at + HEAD)
         out.append(rec)
         at = end
     return out
@@ -78,10 +79,12 @@ def test_a_cut_at_every_byte_of_the_last_records_keeps_every_complete_block(clea
         expect = [r["block"] for r in recs if r["type"] == C["AVC_LOG_DATA"] and r["end"] <= cut]
         assert [b.block for b in log.blocks] == expect, cut
         partial = [r for r in recs if r["offset"] < cut < r["end"]]
-        # A cut record is damage, except for zero bytes at its very end, which cannot be
-        # told from a preallocated file's unwritten tail.
+        # A record cut short at the end is the power cut's loss (stale tail), not damage
+        # inside the file; zero bytes at its very end cannot be told from a preallocated
+        # file's unwritten tail.
         kept = len(data[partial[0]["offset"] : cut].rstrip(b"\x00")) if partial else 0
-        assert log.damaged_ranges == ([(partial[0]["offset"], kept)] if kept else [])
+        assert not log.damaged_ranges
+        assert log.stale_tail == kept
         assert log.unwritten_tail == (cut - partial[0]["offset"] - kept if partial else 0)
 
 
@@ -129,8 +132,8 @@ def test_unknown_record_types_are_skipped_and_a_newer_major_version_refused(clea
     log = read_log(target)
     assert log.unknown_records == 1 and not log.lost_records and not log.damaged_ranges
     header = recs[0]
-    target.write_bytes(_rewrite(data, header, lambda body: struct.pack_into("<H", body, 12, 2)))
-    with pytest.raises(LogFormatError, match="format 2.x.*1.x only"):
+    target.write_bytes(_rewrite(data, header, lambda body: struct.pack_into("<H", body, HEAD, 3)))
+    with pytest.raises(LogFormatError, match="format 3.x.*2.x only"):
         read_log(target)
 
 
@@ -166,10 +169,146 @@ def test_power_cut_leaves_a_readable_file_with_its_unwritten_tail(tmp_path: Path
     assert path.stat().st_size == 4 << 20
     log = read_log(path)
     assert log.end is None and log.unwritten_tail > 0
-    assert log.unwritten_tail % 512 == 0 or log.damaged_ranges  # whole sectors were written
-    assert len(log.damaged_ranges) <= 1 and not log.lost_blocks
+    assert log.unwritten_tail % 512 == 0 or log.stale_tail  # whole sectors were written
+    assert not log.damaged_ranges and not log.lost_blocks
     samples = log.samples()
     assert np.all(np.diff(samples) == 1)
     # Lost: at most what followed the last whole sector (a sector and the open block),
     # plus what ran between the status request and the kill.
     assert samples[-1] > samples_then - 20000 * 0.2
+
+
+@pytest.fixture(scope="module")
+def two_logs(tmp_path_factory) -> tuple[Path, Path]:
+    """An earlier, longer log A and a later log B, each with its own random nonce."""
+    folder = tmp_path_factory.mktemp("reused")
+    with serving(VirtualBoardOptions(log_dir=folder)) as board, Board(board.port) as link:
+        link.log_start("a.avclog")
+        time.sleep(1.5)
+        link.log_stop()
+        link.log_start("b.avclog")
+        time.sleep(0.5)
+        link.log_stop()
+    return folder / "a.avclog", folder / "b.avclog"
+
+
+def test_an_earlier_files_records_in_reused_clusters_are_never_read_as_this_ones(two_logs, tmp_path: Path) -> None:
+    """FAT32 preallocation does not zero the clusters: after a power cut, B's file holds
+    B's written sectors and then A's old data at the same offsets. Every A record there
+    has a valid CRC; none may be read as B's."""
+    a, b = (p.read_bytes() for p in two_logs)
+    cut = (len(b) // 2) // 512 * 512  # B's power cut: half its sectors reached the card
+    card = b[:cut] + a[cut:]
+    target = tmp_path / "b_after_cut.avclog"
+    target.write_bytes(card)
+    b_recs, a_recs = records(b), records(a)
+    assert b_recs[0]["nonce"] != a_recs[0]["nonce"]
+    log = read_log(target)
+    whole_b = [r for r in b_recs if r["end"] <= cut and r["type"] == C["AVC_LOG_DATA"]]
+    assert [blk.block for blk in log.blocks] == [r["block"] for r in whole_b]
+    foreign = [r for r in a_recs if r["offset"] >= cut]
+    assert log.foreign_records == len(foreign) > 100
+    assert not log.lost_records and not log.damaged_ranges and log.nonce == b_recs[0]["nonce"]
+    # After B's last whole record: the record the cut split, then A's old data, all of it
+    # the stale tail (A was closed cleanly: no zeros).
+    own_end = max(r["end"] for r in b_recs if r["end"] <= cut)
+    assert log.unwritten_tail == 0 and log.stale_tail == len(card) - own_end
+
+
+def test_a_duplicated_region_is_reported_and_read_once(clean_log: Path, tmp_path: Path) -> None:
+    data = clean_log.read_bytes()
+    recs = records(data)
+    at = 8192
+    dup = data[: at + 4096] + data[at : at + 4096] + data[at + 4096 :]
+    target = tmp_path / "dup.avclog"
+    target.write_bytes(dup)
+    log = read_log(target)
+    whole = [r for r in recs if r["offset"] >= at and r["end"] <= at + 4096]
+    assert sorted(log.duplicate_records) == [r["seq"] for r in whole]
+    assert len(whole) >= 7
+    assert [b.block for b in log.blocks] == [r["block"] for r in recs if r["type"] == C["AVC_LOG_DATA"]]
+    assert not log.intact
+    from avc.cli import main
+
+    assert main(["logs", "check", str(target)]) == 1
+
+
+def test_clusters_out_of_order_lose_only_the_records_they_cut(clean_log: Path, tmp_path: Path) -> None:
+    """Two 4 KB regions swapped: the records that straddle the three region boundaries
+    are damaged; everything else is read, and lost records are exactly those."""
+    data = clean_log.read_bytes()
+    recs = records(data)
+    a0, b0 = 4096, 16384
+    swapped = data[:a0] + data[b0 : b0 + 4096] + data[a0 + 4096 : b0] + data[a0 : a0 + 4096] + data[b0 + 4096 :]
+    target = tmp_path / "swapped.avclog"
+    target.write_bytes(swapped)
+    log = read_log(target)
+    edges = (a0, a0 + 4096, b0, b0 + 4096)
+    straddling = sorted(r["seq"] for r in recs if any(r["offset"] < e < r["end"] for e in edges))
+    assert log.lost_records == straddling
+    assert len(log.lost_records) <= 4
+    assert log.out_of_order
+
+
+def _forge(data: bytes, rtype: int, payload: bytes, seq: int, nonce: int) -> bytes:
+    body = struct.pack("<IHHII", MAGIC, rtype, len(payload), seq, nonce) + payload
+    return body + struct.pack("<I", zlib.crc32(body))
+
+
+def test_crafted_records_with_valid_crcs_are_bounded(clean_log: Path, tmp_path: Path) -> None:
+    data = clean_log.read_bytes()
+    recs = records(data)
+    nonce = recs[0]["nonce"]
+    end = recs[-1]
+    assert end["type"] == C["AVC_LOG_END"]
+    # An END record claiming 2^32 - 1 blocks, and a DROPOUT with no payload at all.
+    forged_end = _forge(data, C["AVC_LOG_END"], struct.pack("<QII", 1, 0xFFFFFFFF, 0), end["seq"], nonce)
+    forged_dropout = _forge(data, C["AVC_LOG_DROPOUT"], b"", end["seq"] + 1, nonce)
+    target = tmp_path / "forged.avclog"
+    target.write_bytes(data[: end["offset"]] + forged_end + forged_dropout)
+    log = read_log(target)
+    assert len(log.lost_blocks) == 0
+    assert any("END record claims 4294967295 blocks" in n for n in log.notes)
+    assert any("DROPOUT" in n or "avc_log_dropout_t" in n for n in log.notes)
+    assert not log.dropouts
+
+
+def test_a_data_record_with_trailing_fields_of_a_newer_minor_version_is_read(clean_log: Path, tmp_path: Path) -> None:
+    data = clean_log.read_bytes()
+    recs = records(data)
+    block = next(r for r in recs if r["type"] == C["AVC_LOG_DATA"])
+    payload = data[block["offset"] + HEAD : block["end"] - 4] + b"\x01\x02\x03\x04\x05\x06\x07\x08"
+    grown = _forge(data, C["AVC_LOG_DATA"], payload, block["seq"], block["nonce"])
+    target = tmp_path / "newer.avclog"
+    target.write_bytes(data[: block["offset"]] + grown + data[block["end"] :])
+    log, original = read_log(target), read_log(clean_log)
+    assert [b.block for b in log.blocks] == [b.block for b in original.blocks]
+    np.testing.assert_array_equal(log.blocks[0].adc, original.blocks[0].adc)
+    assert not log.notes and not log.lost_records
+
+
+def test_a_format_1_file_is_refused_by_name(tmp_path: Path) -> None:
+    body = struct.pack("<IHHI", 0x52435641, 1, 4, 0) + b"\x01\x00\x00\x00"
+    target = tmp_path / "old.avclog"
+    target.write_bytes(body + struct.pack("<I", zlib.crc32(body)))
+    with pytest.raises(LogFormatError, match="format 1.x"):
+        read_log(target)
+
+
+def test_the_log_is_synced_to_the_card_every_few_blocks_and_names_are_not_overwritten(tmp_path: Path) -> None:
+    with serving(VirtualBoardOptions(log_dir=tmp_path)) as board, Board(board.port) as link:
+        link.log_start("s.avclog")
+        time.sleep(1.0)
+        st = link.status()
+        # log_sync_blocks 100 x log_block_samples 20 at 20 kHz: a sync every 0.1 s.
+        assert 5 <= st.log_syncs <= 11
+        link.log_stop()
+        from avc.link import BoardError
+
+        with pytest.raises(BoardError, match="exists"):
+            link.log_start("s.avclog")
+        before = (tmp_path / "s.avclog").stat().st_size
+        link.log_start("s.avclog", overwrite=True)
+        time.sleep(0.1)
+        link.log_stop()
+        assert (tmp_path / "s.avclog").stat().st_size < before

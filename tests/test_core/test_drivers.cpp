@@ -7,6 +7,7 @@
 
 #include "avc/app/sample_loop.hpp"
 #include "avc/native/virtual_board.hpp"
+#include "board_timing.hpp"
 #include "test_plant.hpp"
 
 #ifndef AVC_LONG_TEST_SAMPLES
@@ -18,21 +19,26 @@ namespace {
 using avc::native::Ad7928Model;
 using avc::native::Mcp4922Model;
 
-// Records every frame on its way to a peer.
-class RecordingBus final : public avc::hal::SpiBus {
+// Records every word on its way to a peer (the bus and its timing stay the real ones).
+class RecordingPeer final : public avc::native::SpiPeer {
 public:
-    explicit RecordingBus(avc::native::SpiPeer* peer) : peer_(peer) {}
-    void transfer16(uint8_t, const uint16_t* out, uint16_t* in, uint32_t frames) override {
-        for (uint32_t i = 0; i < frames; ++i) {
-            sent.push_back(out[i]);
-            const uint16_t v = peer_ ? peer_->frame(out[i]) : 0xFFFFu;
-            if (in) in[i] = v;
-        }
+    explicit RecordingPeer(avc::native::SpiPeer* peer) : peer_(peer) {}
+    uint16_t frame(uint16_t mosi, const avc::native::SpiFrame& f) override {
+        sent.push_back(mosi);
+        return peer_ != nullptr ? peer_->frame(mosi, f) : 0xFFFFu;
     }
     std::vector<uint16_t> sent;
 
 private:
     avc::native::SpiPeer* peer_;
+};
+
+// A bus with the board's timing for a chip, and the time it runs in.
+struct TimedBus {
+    explicit TimedBus(const avc::board::LpspiTiming& t) : bus(time, t.frame, avc::board::kLpspiInputSetupNs * 1000u) {}
+    avc::native::VirtualTime time;
+    avc::native::VirtualSpiBus bus;
+    avc::native::ManualClock clock{time};
 };
 
 uint16_t expected_code(float volts) {
@@ -43,14 +49,16 @@ uint16_t expected_code(float volts) {
 
 TEST(Ad7928, PowerUpSendsTwoDummiesThenTheControlWord) {
     Ad7928Model chip;
-    RecordingBus bus(&chip);
+    RecordingPeer peer(&chip);
+    TimedBus wires(avc::board::adc_bus_timing());
+    wires.bus.attach(0, &peer);
     avc::Ad7928 adc;
-    adc.init(bus, 0, 8, avc::Ad7928Addressing::kExplicit);
-    ASSERT_EQ(bus.sent.size(), 3u);
-    EXPECT_EQ(bus.sent[0], 0xFFFF);
-    EXPECT_EQ(bus.sent[1], 0xFFFF);
+    ASSERT_TRUE(adc.init(wires.bus, 0, 8, avc::Ad7928Addressing::kExplicit));
+    ASSERT_EQ(peer.sent.size(), 3u);
+    EXPECT_EQ(peer.sent[0], 0xFFFF);
+    EXPECT_EQ(peer.sent[1], 0xFFFF);
     // WRITE | ADD = 0 | PM = 11 | RANGE | CODING, from the datasheet bit positions.
-    EXPECT_EQ(bus.sent[2], (1u << 15) | (3u << 8) | (1u << 5) | (1u << 4));
+    EXPECT_EQ(peer.sent[2], (1u << 15) | (3u << 8) | (1u << 5) | (1u << 4));
     EXPECT_TRUE(chip.ready());
     EXPECT_EQ(chip.protocol_errors(), 0u);
 }
@@ -60,9 +68,10 @@ class Pipeline : public ::testing::TestWithParam<std::tuple<int, avc::Ad7928Addr
 TEST_P(Pipeline, EveryChannelGetsItsOwnConversion) {
     const int channels = std::get<0>(GetParam());
     Ad7928Model chip;
-    RecordingBus bus(&chip);
+    TimedBus wires(avc::board::adc_bus_timing());
+    wires.bus.attach(0, &chip);
     avc::Ad7928 adc;
-    adc.init(bus, 0, static_cast<uint8_t>(channels), std::get<1>(GetParam()));
+    adc.init(wires.bus, 0, static_cast<uint8_t>(channels), std::get<1>(GetParam()));
     for (int k = 0; k < 50; ++k) {
         float v[8];
         for (int ch = 0; ch < 8; ++ch) {
@@ -87,10 +96,10 @@ INSTANTIATE_TEST_SUITE_P(Modes, Pipeline,
 TEST(Ad7928, WrongChannelIdIsCountedAndFlagged) {
     Ad7928Model chip;
     chip.set_fault(Ad7928Model::Fault::kWrongChannelId);
-    avc::native::VirtualSpiBus bus;
-    bus.attach(0, &chip);
+    TimedBus wires(avc::board::adc_bus_timing());
+    wires.bus.attach(0, &chip);
     avc::Ad7928 adc;
-    adc.init(bus, 0, 8, avc::Ad7928Addressing::kExplicit);
+    adc.init(wires.bus, 0, 8, avc::Ad7928Addressing::kExplicit);
     uint16_t codes[8];
     for (int k = 0; k < 10; ++k) EXPECT_EQ(adc.read(codes), 0xFFu);
     EXPECT_EQ(adc.id_errors(), 80u);
@@ -100,10 +109,10 @@ TEST(Ad7928, SilentAndStuckHighChipsAreFlagged) {
     for (auto fault : {Ad7928Model::Fault::kSilent, Ad7928Model::Fault::kStuckHigh}) {
         Ad7928Model chip;
         chip.set_fault(fault);
-        avc::native::VirtualSpiBus bus;
-        bus.attach(0, &chip);
+        TimedBus wires(avc::board::adc_bus_timing());
+        wires.bus.attach(0, &chip);
         avc::Ad7928 adc;
-        adc.init(bus, 0, 8, avc::Ad7928Addressing::kExplicit);
+        adc.init(wires.bus, 0, 8, avc::Ad7928Addressing::kExplicit);
         uint16_t codes[8];
         const uint32_t bad = adc.read(codes);
         // All zeros looks like channel 0 at code 0 (a rail: the controller's stuck-sensor
@@ -111,24 +120,26 @@ TEST(Ad7928, SilentAndStuckHighChipsAreFlagged) {
         EXPECT_EQ(bad, fault == Ad7928Model::Fault::kSilent ? 0xFEu : 0xFFu);
     }
     // No chip at all on the bus: MISO pulled high, every frame flagged.
-    avc::native::VirtualSpiBus empty;
+    TimedBus empty(avc::board::adc_bus_timing());
     avc::Ad7928 adc;
-    adc.init(empty, 0, 4, avc::Ad7928Addressing::kExplicit);
+    adc.init(empty.bus, 0, 4, avc::Ad7928Addressing::kExplicit);
     uint16_t codes[8];
     EXPECT_EQ(adc.read(codes), 0x0Fu);
 }
 
 TEST(Mcp4922, WordsCarryTheDatasheetBitsAndLdacLatchesBoth) {
     Mcp4922Model chip;
-    RecordingBus bus(&chip);
-    avc::native::LdacWire ldac(chip);
+    RecordingPeer peer(&chip);
+    TimedBus wires(avc::board::dac_bus_timing());
+    wires.bus.attach(1, &peer);
+    avc::native::LdacWire ldac(wires.time, chip);
     avc::Mcp4922 dac;
-    dac.init(bus, 1, ldac, false);
-    bus.sent.clear();
+    dac.init(wires.bus, 1, ldac, wires.clock, false);
+    peer.sent.clear();
     dac.write(1000, 3000);
-    ASSERT_EQ(bus.sent.size(), 2u);
-    EXPECT_EQ(bus.sent[0], (1u << 13) | (1u << 12) | 1000u);               // A, unbuffered, 1x, active
-    EXPECT_EQ(bus.sent[1], (1u << 15) | (1u << 13) | (1u << 12) | 3000u);  // B
+    ASSERT_EQ(peer.sent.size(), 2u);
+    EXPECT_EQ(peer.sent[0], (1u << 13) | (1u << 12) | 1000u);               // A, unbuffered, 1x, active
+    EXPECT_EQ(peer.sent[1], (1u << 15) | (1u << 13) | (1u << 12) | 3000u);  // B
     EXPECT_EQ(chip.code(0), 1000);
     EXPECT_EQ(chip.code(1), 3000);
     EXPECT_NEAR(chip.output_v(1), 3000.0 / 4096.0 * 3.3, 1e-6);
@@ -136,24 +147,28 @@ TEST(Mcp4922, WordsCarryTheDatasheetBitsAndLdacLatchesBoth) {
     EXPECT_FALSE(chip.active(0));
     EXPECT_FALSE(chip.active(1));
     EXPECT_EQ(chip.output_v(0), 0.0f);
+    EXPECT_EQ(chip.protocol_errors(), 0u);
 }
 
 TEST(Mcp4922, OutputsChangeOnlyAtTheLdacEdge) {
     Mcp4922Model chip;
-    avc::native::VirtualSpiBus bus;
-    bus.attach(1, &chip);
-    avc::native::LdacWire ldac(chip);
+    TimedBus wires(avc::board::dac_bus_timing());
+    wires.bus.attach(1, &chip);
+    avc::native::LdacWire ldac(wires.time, chip);
     avc::Mcp4922 dac;
-    dac.init(bus, 1, ldac, true);
+    dac.init(wires.bus, 1, ldac, wires.clock, true);
     dac.write(100, 200);
     // A word on the bus without an LDAC edge leaves the outputs as they were.
     const uint16_t word = avc::Mcp4922::command(0, 4000, true, true);
-    bus.transfer16(1, &word, nullptr, 1);
+    wires.bus.transfer16(1, &word, nullptr, 1);
     EXPECT_EQ(chip.code(0), 100);
+    wires.clock.delay_ns(40);
     ldac.write(false);
+    wires.clock.delay_ns(100);
     ldac.write(true);
     EXPECT_EQ(chip.code(0), 4000);
     EXPECT_EQ(chip.code(1), 200);
+    EXPECT_EQ(chip.protocol_errors(), 0u);
 }
 
 // The whole per-sample path with virtual chips.
@@ -188,7 +203,7 @@ TEST(SampleLoop, NoSampleIsLostOrMisattributed) {
     for (uint32_t tick = 0; tick < n; ++tick) {
         // The chip converts channel j of this sample in frame j: inputs for this tick.
         for (int ch = 0; ch < 8; ++ch) rig->adc_chip.set_input(ch, code_volts(pattern(tick, ch)));
-        rig->loop.on_sample(tick);
+        rig->sample(tick);
         if ((tick & 63u) == 63u || tick + 1 == n) {
             while (rig->queue.pop(r)) {
                 if (r.tick != next_expected) ++mismatches;
@@ -204,32 +219,40 @@ TEST(SampleLoop, NoSampleIsLostOrMisattributed) {
     EXPECT_EQ(rig->loop.status().flagged_samples, 0u);
     EXPECT_EQ(rig->adc.id_errors(), 0u);
     EXPECT_EQ(rig->adc_chip.protocol_errors(), 0u);
+    EXPECT_EQ(rig->dac_chip.protocol_errors(), 0u);
     EXPECT_EQ(rig->loop.status().samples, n);
 }
 
 TEST(SampleLoop, MissedAndLateInterruptsAreCounted) {
     auto rig = std::make_unique<Rig>(1);
-    rig->loop.on_sample(0);
-    rig->loop.on_sample(1);
-    rig->loop.on_sample(5);  // three periods without an interrupt
+    rig->sample(0);
+    rig->sample(1);
+    rig->sample(5);  // three periods without an interrupt
     EXPECT_EQ(rig->loop.status().missed_ticks, 3u);
+    EXPECT_EQ(rig->loop.status().late_samples, 0u);
+    // The path's own time is its bus traffic (virtual time at 600 MHz): 8 ADC frames,
+    // 2 DAC frames and the LDAC pulse, well inside a 50 us period.
+    const uint32_t bus_cycles = rig->loop.status().last_cycles;
+    const double frame_adc = static_cast<double>(avc::hal::frame_period_ps(rig->adc_bus.timing()));
+    EXPECT_GT(bus_cycles, 8 * frame_adc * 600e6 / 1e12);
+    EXPECT_LT(bus_cycles, 30000u);
     // 600 MHz / 20 kHz = 30000 cycles per period; a path that takes longer is late.
     rig->clock.set_step(40000);
-    rig->loop.on_sample(6);
+    rig->sample(6);
     EXPECT_EQ(rig->loop.status().late_samples, 1u);
-    EXPECT_EQ(rig->loop.status().last_cycles, 40000u);
+    EXPECT_EQ(rig->loop.status().last_cycles, 40000u + bus_cycles);
 }
 
 TEST(SampleLoop, ABadFrameIsFlaggedAndNeverUsed) {
     auto rig = std::make_unique<Rig>(1);
     for (uint32_t k = 0; k < 100; ++k) {
         rig->adc_chip.set_input(0, 1.65f);
-        rig->loop.on_sample(k);
+        rig->sample(k);
     }
     rig->adc_chip.set_fault(Ad7928Model::Fault::kWrongChannelId);
     rig->adc_chip.set_input(0, 2.4f);  // a large excursion that must not reach the bias tracker
     const float bias_before = rig->loop.bias_v(0);
-    rig->loop.on_sample(100);
+    rig->sample(100);
     EXPECT_EQ(rig->loop.status().flagged_samples, 1u);
     EXPECT_EQ(rig->loop.bias_v(0), bias_before);
     avc::SampleRecord r{};
@@ -244,7 +267,7 @@ TEST(SampleLoop, BiasIsTrackedAndRemoved) {
     // Conditioning output sits at 1.60 V, not the nominal 1.65 V, with a 2500 Hz tone.
     for (uint32_t k = 0; k < 200000; ++k) {
         rig->adc_chip.set_input(0, static_cast<float>(1.60 + 0.2 * std::sin(2 * 3.14159265358979 * 2500.0 * k / fs)));
-        rig->loop.on_sample(k);
+        rig->sample(k);
         avc::SampleRecord r;
         while (rig->queue.pop(r)) {
         }
@@ -257,12 +280,12 @@ TEST(SampleLoop, ControllerFaultShutsTheDacDown) {
     auto rig = std::make_unique<Rig>(1);
     for (uint32_t k = 0; k < 2000; ++k) {
         rig->adc_chip.set_input(0, 1.65f + 0.05f * static_cast<float>(std::sin(0.785 * k)));
-        rig->loop.on_sample(k);
+        rig->sample(k);
     }
     EXPECT_TRUE(rig->dac_chip.active(0));
     // Sensor stuck at the low rail (code 0): dropped, no sensor left, fade, then shutdown.
     rig->adc_chip.set_input(0, 0.0f);
-    for (uint32_t k = 2000; k < 2000 + 2000; ++k) rig->loop.on_sample(k);
+    for (uint32_t k = 2000; k < 2000 + 2000; ++k) rig->sample(k);
     avc_status_t st;
     rig->controller.status(&st);
     EXPECT_TRUE(st.faults & AVC_FAULT_SENSOR_FAILED);

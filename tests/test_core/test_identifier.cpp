@@ -49,7 +49,7 @@ void run(avc::Identifier& id, Plant&& plant) {
 TEST(Identifier, GainWithDelayGivesItsExactResponse) {
     static avc::PathTable table;
     avc::Identifier id;
-    const char* field = nullptr;
+    avc::DeviceError field;
     ASSERT_EQ(id.start(request(12, 200.0f, 5000.0f), 1, kFs, table, &field), AVC_LINK_OK);
     const float gain = 0.013f;
     const int delay = 3;  // samples of transport delay, plus the one of the loop
@@ -73,7 +73,7 @@ TEST(Identifier, GainWithDelayGivesItsExactResponse) {
 TEST(Identifier, FirstOrderRecursionMatchesItsTransferFunction) {
     static avc::PathTable table;
     avc::Identifier id;
-    const char* field = nullptr;
+    avc::DeviceError field;
     ASSERT_EQ(id.start(request(20, 100.0f, 8000.0f), 1, kFs, table, &field), AVC_LINK_OK);
     const double a = 0.9, b = 0.02;
     double y = 0.0;
@@ -94,28 +94,44 @@ TEST(Identifier, FirstOrderRecursionMatchesItsTransferFunction) {
 TEST(Identifier, RejectsRequestsItCannotRunAndNamesTheField) {
     static avc::PathTable table;
     avc::Identifier id;
-    const char* field = nullptr;
+    avc::DeviceError field;
     avc_msg_ident_t r = request(10, 100.0f, 9500.0f);  // above 0.45 fs
     EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);
-    EXPECT_STREQ(field, "f_start_hz/f_stop_hz");
+    EXPECT_STREQ(field.field, "f_stop_hz");
+    EXPECT_TRUE(field.has_range);
+    EXPECT_FLOAT_EQ(field.hi, 0.45f * kFs);
     r = request(10, 1e-30f, 5000.0f);  // found by the fuzzer: one period would last forever
     EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);
-    EXPECT_STREQ(field, "f_start_hz/f_stop_hz");
+    EXPECT_STREQ(field.field, "f_start_hz");
     r = request(10, 100.0f, 5000.0f);
     r.amplitude_v = 70.0f;  // V_DC - 70 V is below the amplifier's 0 V
     EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);
-    EXPECT_STREQ(field, "amplitude_v");
+    EXPECT_STREQ(field.field, "amplitude_v");
+    EXPECT_FLOAT_EQ(field.hi, 60.0f);  // V_DC 60 V: 60 V of room below it
     r = request(10, 100.0f, 5000.0f);
     r.actuator = 1;  // only one actuator
     EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);
-    EXPECT_STREQ(field, "actuator");
+    EXPECT_STREQ(field.field, "actuator");
+    // Flags that are not flags: refused, not taken as "true".
+    r = request(10, 100.0f, 5000.0f);
+    r.log_spacing = 7;
+    EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);
+    EXPECT_STREQ(field.field, "log_spacing");
+    r = request(10, 100.0f, 5000.0f);
+    r.apply = 9;
+    EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);
+    EXPECT_STREQ(field.field, "apply");
+    r = request(10, 100.0f, 5000.0f);
+    r.amp_gain = 3e38f;
+    EXPECT_EQ(id.start(r, 1, kFs, table, &field), AVC_LINK_ERR_RANGE);
+    EXPECT_STREQ(field.field, "amp_gain");
     EXPECT_EQ(id.state(), AVC_IDENT_IDLE);
 }
 
 TEST(Identifier, AbortReturnsTheOutputToVdc) {
     static avc::PathTable table;
     avc::Identifier id;
-    const char* field = nullptr;
+    avc::DeviceError field;
     ASSERT_EQ(id.start(request(10, 100.0f, 5000.0f), 1, kFs, table, &field), AVC_LINK_OK);
     float e[AVC_MAX_SENSORS] = {};
     uint16_t codes[2];

@@ -224,6 +224,7 @@ public:
         return true;
     }
     bool preallocate(int32_t, uint32_t) override { return true; }
+    bool sync(int32_t) override { return true; }
     bool close(int32_t) override { return true; }
     bool remove(const char* name) override { return files.erase(name) > 0; }
     bool entry(uint32_t, char*, uint32_t, uint32_t*) override { return false; }
@@ -246,7 +247,7 @@ WrittenLog write_log(int records, MemoryStore& store, uint32_t seed = 3) {
     static uint8_t buffer[1u << 14];
     avc::LogWriter w;
     w.init(store, buffer, sizeof(buffer));
-    EXPECT_TRUE(w.open("x.avclog", 0));
+    EXPECT_TRUE(w.open("x.avclog", 0, 0xC0FFEEu));
     std::mt19937 rng(seed);
     WrittenLog out;
     uint64_t offset = 0;
@@ -285,7 +286,7 @@ TEST(LogWriter, WritesWholeSectorsOnlyWhileTheStoreIsFree) {
     static uint8_t buffer[1u << 13];
     avc::LogWriter w;
     w.init(store, buffer, sizeof(buffer));
-    ASSERT_TRUE(w.open("s.avclog", 0));
+    ASSERT_TRUE(w.open("s.avclog", 0, 0xC0FFEEu));
     Bytes payload(100, 0x5A);
     const avc::LogPart part{payload.data(), 100};
     store.is_busy = true;
@@ -294,7 +295,7 @@ TEST(LogWriter, WritesWholeSectorsOnlyWhileTheStoreIsFree) {
         ++accepted;
         EXPECT_EQ(w.service(100), 0u);  // busy: nothing written, nothing lost
     }
-    EXPECT_EQ(accepted, static_cast<int>(sizeof(buffer) / 116));  // the buffer full, then refusals
+    EXPECT_EQ(accepted, static_cast<int>(sizeof(buffer) / 120));  // the buffer full, then refusals
     EXPECT_TRUE(store.writes.empty());
     store.is_busy = false;
     EXPECT_GT(w.service(100), 0u);

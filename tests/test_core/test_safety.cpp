@@ -125,7 +125,7 @@ TEST(Config, BadConfigurationsAreRejectedAndTheRunningOneStays) {
         PathTable table = b.table;
         bad.mutate(cfg, table);
         avc_table_t bad_view = table.view();
-        avc_error_t err{AVC_OK, -1, nullptr};
+        avc_error_t err = avc::make_error(AVC_OK, nullptr);
         EXPECT_EQ(c->configure(cfg, &bad_view, nullptr, &err), bad.code) << bad.name;
         EXPECT_EQ(err.code, bad.code) << bad.name;
         ASSERT_NE(err.field, nullptr) << bad.name;

@@ -7,26 +7,42 @@
 namespace avc {
 
 uint8_t Identifier::start(const avc_msg_ident_t& r, int n_sensors, float fs_hz, PathTable& table,
-                          const char** field) {
-    auto bad = [field](const char* name) {
-        *field = name;
+                          DeviceError* error) {
+    auto bad = [error](const DeviceError& e) {
+        *error = e;
+        error->section = "ident";
         return static_cast<uint8_t>(AVC_LINK_ERR_RANGE);
     };
-    if (state() == AVC_IDENT_RUNNING) return AVC_LINK_ERR_STATE;
-    if (r.n_actuators < 1 || r.n_actuators > AVC_MAX_ACTUATORS) return bad("n_actuators");
-    const int n_actuators = r.n_actuators;
-    if (r.actuator >= n_actuators) return bad("actuator");
-    if (r.n_points < 2 || r.n_points > AVC_MAX_TABLE_POINTS) return bad("n_points");
-    // From 1 Hz: a whole period must fit a measurement of bounded length.
-    if (!(r.f_start_hz >= 1.0f) || !(r.f_stop_hz > r.f_start_hz) || !(r.f_stop_hz < 0.45f * fs_hz)) {
-        return bad("f_start_hz/f_stop_hz");
+    if (state() == AVC_IDENT_RUNNING) {
+        *error = field_error("state", "an identification is running");
+        return AVC_LINK_ERR_STATE;
     }
-    if (!(r.amplitude_v > 0.0f) || !(r.amplitude_v < 1000.0f)) return bad("amplitude_v");
-    if (!(r.settle_s >= 0.0f) || !(r.settle_s < 60.0f)) return bad("settle_s");
-    if (!(r.measure_s > 0.0f) || !(r.measure_s < 60.0f)) return bad("measure_s");
-    if (!(r.amp_gain > 0.0f) || !(r.dac_vref > 0.0f) || !(r.v_dc >= 0.0f)) return bad("amp_gain/dac_vref/v_dc");
+    if (r.n_actuators < 1 || r.n_actuators > AVC_MAX_ACTUATORS) {
+        return bad(range_error("n_actuators", 1.0f, static_cast<float>(AVC_MAX_ACTUATORS)));
+    }
+    const int n_actuators = r.n_actuators;
+    if (r.actuator >= n_actuators) return bad(range_error("actuator", 0.0f, static_cast<float>(n_actuators - 1)));
+    if (r.n_points < 2 || r.n_points > AVC_MAX_TABLE_POINTS) {
+        return bad(range_error("n_points", 2.0f, static_cast<float>(AVC_MAX_TABLE_POINTS)));
+    }
+    if (r.log_spacing > 1) return bad(range_error("log_spacing", 0.0f, 1.0f, "0 linear, 1 logarithmic"));
+    if (r.apply > 1) return bad(range_error("apply", 0.0f, 1.0f, "0 keep the table staged, 1 hand it over"));
+    // From 1 Hz: a whole period must fit a measurement of bounded length.
+    const float f_max = 0.45f * fs_hz;
+    if (!(r.f_start_hz >= 1.0f && r.f_start_hz < f_max)) return bad(range_error("f_start_hz", 1.0f, f_max, "Hz"));
+    if (!(r.f_stop_hz > r.f_start_hz && r.f_stop_hz < f_max)) {
+        return bad(range_error("f_stop_hz", r.f_start_hz, f_max, "Hz, above f_start_hz and below 0.45 fs"));
+    }
+    if (!(r.settle_s >= 0.0f && r.settle_s <= 60.0f)) return bad(range_error("settle_s", 0.0f, 60.0f, "s"));
+    if (!(r.measure_s > 0.0f && r.measure_s <= 60.0f)) return bad(range_error("measure_s", 0.0f, 60.0f, "s"));
+    if (!(r.amp_gain >= 0.1f && r.amp_gain <= 1000.0f)) return bad(range_error("amp_gain", 0.1f, 1000.0f, "V/V"));
+    if (!(r.dac_vref >= 0.5f && r.dac_vref <= 5.5f)) return bad(range_error("dac_vref", 0.5f, 5.5f, "V"));
     const float full_scale = r.amp_gain * r.dac_vref;
-    if (r.v_dc - r.amplitude_v < 0.0f || r.v_dc + r.amplitude_v > full_scale) return bad("amplitude_v");
+    if (!(r.v_dc >= 0.0f && r.v_dc <= full_scale)) return bad(range_error("v_dc", 0.0f, full_scale, "V"));
+    const float headroom = r.v_dc < full_scale - r.v_dc ? r.v_dc : full_scale - r.v_dc;
+    if (!(r.amplitude_v > 0.0f && r.amplitude_v <= headroom)) {
+        return bad(range_error("amplitude_v", 0.0f, headroom, "V: the drive must stay inside the amplifier's range"));
+    }
     req_ = r;
     ns_ = n_sensors;
     fs_ = fs_hz;

@@ -6,7 +6,7 @@
 
 namespace avc {
 
-static_assert(sizeof(avc_log_record_header_t) == 12, "record header layout");
+static_assert(sizeof(avc_log_record_header_t) == 16, "record header layout");
 static_assert(sizeof(avc_log_data_t) == 32, "data block header layout");
 
 void LogWriter::init(hal::FileStore& store, uint8_t* buffer, uint32_t capacity) {
@@ -17,14 +17,19 @@ void LogWriter::init(hal::FileStore& store, uint8_t* buffer, uint32_t capacity) 
     handle_ = -1;
 }
 
-bool LogWriter::open(const char* name, uint32_t preallocate_bytes) {
+bool LogWriter::open(const char* name, uint32_t preallocate_bytes, uint32_t nonce) {
     if (store_ == nullptr || handle_ >= 0) return false;
     handle_ = store_->open(name, true);
     if (handle_ < 0) return false;
+    write_errors_ = 0;
     if (preallocate_bytes > 0 && !store_->preallocate(handle_, preallocate_bytes)) ++write_errors_;
     head_ = tail_ = 0;
     seq_ = 0;
+    nonce_ = nonce;
     written_ = 0;
+    synced_ = 0;
+    syncs_ = 0;
+    sync_requested_ = false;
     return true;
 }
 
@@ -48,7 +53,7 @@ bool LogWriter::append(uint16_t type, const LogPart* parts, int count) {
     if (length > AVC_LOG_MAX_RECORD) return false;
     const uint32_t total = sizeof(avc_log_record_header_t) + length + 4u;
     if (total > free_space()) return false;
-    avc_log_record_header_t h{AVC_LOG_MAGIC, type, static_cast<uint16_t>(length), seq_};
+    avc_log_record_header_t h{AVC_LOG_MAGIC, type, static_cast<uint16_t>(length), seq_, nonce_};
     uint32_t crc = crc32(reinterpret_cast<const uint8_t*>(&h), sizeof(h));
     put(&h, sizeof(h));
     for (int i = 0; i < count; ++i) {
@@ -76,6 +81,15 @@ uint32_t LogWriter::service(uint32_t max_sectors) {
         tail_ += AVC_LOG_SECTOR;
         written_ += AVC_LOG_SECTOR;
         ++sectors;
+    }
+    if (handle_ >= 0 && sync_requested_ && written_ > synced_ && !store_->busy()) {
+        if (store_->sync(handle_)) {
+            ++syncs_;
+            synced_ = written_;
+        } else {
+            ++write_errors_;
+        }
+        sync_requested_ = false;
     }
     return sectors;
 }
@@ -123,12 +137,12 @@ bool log_scan(const uint8_t* data, uint64_t size, uint64_t offset, avc_log_scan_
         out->type = h.type;
         out->length = h.length;
         out->seq = h.seq;
-        out->reserved = 0;
+        out->nonce = h.nonce;
         return true;
     }
     out->offset = size;
     out->skipped = size > start ? size - start : 0;
-    out->type = out->length = out->seq = out->reserved = 0;
+    out->type = out->length = out->seq = out->nonce = 0;
     return false;
 }
 

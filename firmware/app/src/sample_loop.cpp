@@ -21,17 +21,38 @@ void SampleLoop::init(const SampleLoopConfig& cfg, Ad7928& adc, Mcp4922& dac, Co
     output_shut_ = true;
 }
 
+void SampleLoop::fail_bus() {
+    ++status_.bus_timeouts;
+    controller_->raise_fault(AVC_FAULT_BUS);
+    if (!output_shut_) {
+        // May fail too if it is the DAC's bus that stalled; the amplifier input then keeps
+        // its last latched code, and the controller no longer drives it.
+        dac_->shutdown();
+        output_shut_ = true;
+        ++status_.dac_shutdowns;
+    }
+}
+
 void SampleLoop::on_sample(uint32_t tick) {
+    // Odd while this sample runs: the main loop's read_consistent() copies again.
+    const uint32_t sequence = sequence_.load(std::memory_order_relaxed);
+    sequence_.store(sequence + 1u, std::memory_order_relaxed);
+    std::atomic_thread_fence(std::memory_order_release);
     const uint32_t start = clock_->cycles();
     if (started_ && tick != last_tick_ + 1u) status_.missed_ticks += tick - last_tick_ - 1u;
     started_ = true;
     last_tick_ = tick;
+    status_.last_tick = tick;
 
     SampleRecord record{};
     record.tick = tick;
     const uint32_t bad = adc_->read(record.adc);
     record.bad_channels = static_cast<uint8_t>(bad);
     if (bad != 0) ++status_.flagged_samples;
+    if (bad & Ad7928::kBusFailed) {
+        fail_bus();
+        if (identifier_ != nullptr) identifier_->abort();  // its correlation would take zeros
+    }
 
     // Sensor volts for every mapped sensor, configured controller or not (the
     // identification needs them before any configuration exists).
@@ -65,8 +86,11 @@ void SampleLoop::on_sample(uint32_t tick) {
         held_generation_.store(hold_generation_.load(std::memory_order_acquire), std::memory_order_release);
         codes[0] = hold_codes_[0];
         codes[1] = hold_codes_[1];
-        dac_->write(codes[0], codes[1]);
-        output_shut_ = false;
+        if (dac_->write(codes[0], codes[1])) {
+            output_shut_ = false;
+        } else {
+            fail_bus();
+        }
     } else {
         // Plain loads first: the read-modify-write runs only when the main loop posted.
         if (action_.load(std::memory_order_acquire) != kNoAction) {
@@ -79,8 +103,11 @@ void SampleLoop::on_sample(uint32_t tick) {
             controller_->set_rpm(rpm_.load(std::memory_order_relaxed));
         }
         if (identifier_ != nullptr && identifier_->step(e, codes)) {
-            dac_->write(codes[0], codes[1]);
-            output_shut_ = false;
+            if (dac_->write(codes[0], codes[1])) {
+                output_shut_ = false;
+            } else {
+                fail_bus();
+            }
         } else if (use_controller) {
             controller_->step(e, nullptr, codes);
             const int32_t state = controller_->state();
@@ -92,9 +119,10 @@ void SampleLoop::on_sample(uint32_t tick) {
                     output_shut_ = true;
                     ++status_.dac_shutdowns;
                 }
-            } else {
-                dac_->write(codes[0], cc.n_actuators > 1 ? codes[1] : 0u);
+            } else if (dac_->write(codes[0], cc.n_actuators > 1 ? codes[1] : 0u)) {
                 output_shut_ = false;
+            } else {
+                fail_bus();
             }
         }
     }
@@ -108,6 +136,8 @@ void SampleLoop::on_sample(uint32_t tick) {
     status_.total_cycles += cycles;
     if (cycles > status_.max_cycles) status_.max_cycles = cycles;
     if (cycles > budget_cycles_) ++status_.late_samples;
+    std::atomic_thread_fence(std::memory_order_release);
+    sequence_.store(sequence + 2u, std::memory_order_release);
 }
 
 void SampleLoop::post_rpm(float rpm) {

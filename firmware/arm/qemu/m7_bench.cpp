@@ -46,11 +46,12 @@ public:
             }
         }
     }
-    void transfer16(uint8_t, const uint16_t*, uint16_t* in, uint32_t frames) override {
+    bool transfer16(uint8_t, const uint16_t*, uint16_t* in, uint32_t frames) override {
         const uint16_t* src = frames_[position_];
         position_ = (position_ + 1) & (kBufferSamples - 1);
-        if (in == nullptr) return;
+        if (in == nullptr) return true;
         for (uint32_t i = 0; i < frames; ++i) in[i] = src[i];
+        return true;
     }
 
 private:
@@ -61,8 +62,9 @@ private:
 // Takes DAC words like the data register of a write-only SPI bus.
 class SinkDacBus final : public avc::hal::SpiBus {
 public:
-    void transfer16(uint8_t, const uint16_t* out, uint16_t*, uint32_t frames) override {
+    bool transfer16(uint8_t, const uint16_t* out, uint16_t*, uint32_t frames) override {
         for (uint32_t i = 0; i < frames; ++i) last_ = out[i];
+        return true;
     }
     volatile uint16_t last_ = 0;
 };
@@ -77,6 +79,14 @@ class SysTickClock final : public avc::hal::Clock {
 public:
     uint32_t cycles() override { return 0u - systick(); }  // SysTick counts down
     uint32_t cycles_per_second() const override { return 25000000u; }
+    // Spins on SysTick like the board's DWT delay (under -icount that costs about one
+    // instruction per nanosecond waited, close to the board's cycles of polling).
+    void delay_ns(uint32_t ns) override {
+        const uint32_t ticks = (ns * 25u + 999u) / 1000u;
+        const uint32_t start = cycles();
+        while (cycles() - start < ticks) {
+        }
+    }
 };
 
 struct Case {
@@ -231,7 +241,7 @@ int main() {
         // The full interrupt path: ADC frames in, controller, DAC words and LDAC, ring.
         configure(c);
         g_adc.init(g_adc_bus, 0, 8, avc::Ad7928Addressing::kExplicit);
-        g_dac.init(g_dac_bus, 0, g_ldac, false);
+        g_dac.init(g_dac_bus, 0, g_ldac, g_clock, false);
         avc::SampleLoopConfig lc;
         lc.fs_hz = kFs;
         g_loop.init(lc, g_adc, g_dac, g_controller, g_clock, g_queue);

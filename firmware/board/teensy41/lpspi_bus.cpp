@@ -3,33 +3,82 @@
 namespace avc {
 namespace board {
 
-void LpspiBus::init(uintptr_t base, uint8_t mode, uint32_t prescale_bits) {
+void LpspiBus::init(uintptr_t base, const LpspiTiming& timing, hal::Clock& clock) {
     regs_ = reinterpret_cast<LpspiRegisters*>(base);
-    tcr_base_ = (mode & 2u ? kTcrCpol : 0u) | (mode & 1u ? kTcrCpha : 0u) | prescale_bits;
+    clock_ = &clock;
+    const uint8_t mode = timing.frame.mode;
+    tcr_base_ = (mode & 2u ? kTcrCpol : 0u) | (mode & 1u ? kTcrCpha : 0u) | tcr_prescale(timing.prescale);
+    // CCR may only change while the module is disabled.
+    regs_->CR = 0;
+    regs_->CFGR1 = kCfgr1Master | kCfgr1Sample;
+    regs_->CCR = lpspi_ccr(timing);
+    regs_->CR = kCrMen | kCrRtf | kCrRrf;
+    const uint64_t cycles_per_us = clock.cycles_per_second() / 1000000u;
+    budget_per_frame_ = static_cast<uint32_t>(2u * hal::frame_period_ps(timing.frame) * cycles_per_us / 1000000u);
+    budget_fixed_ = static_cast<uint32_t>(2u * cycles_per_us);
     frames_ = 0;
+    timeouts_ = 0;
 }
 
-void LpspiBus::transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) {
+bool LpspiBus::wait_until_done(uint32_t start, uint32_t budget) {
+    // Called after the last RX word: MBF clears once the module is idle again, i.e. the
+    // last frame's SCK-to-PCS delay has passed and PCS has negated.
+    while (regs_->SR & kSrMbf) {
+        if (clock_->cycles() - start > budget) return false;
+    }
+    return true;
+}
+
+bool LpspiBus::transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) {
+    const uint32_t start = clock_->cycles();
+    const uint32_t budget = budget_fixed_ + frames * budget_per_frame_;
     // One command for the burst: 16-bit frames, chip select pulsed per frame.
     regs_->TCR = tcr_base_ | tcr_pcs(chip_select) | tcr_framesz(16);
     uint32_t sent = 0;
     uint32_t received = 0;
-    while (received < frames) {
+    bool ok = true;
+    while (ok && received < frames) {
         while (sent < frames && sent - received < kInFlight) regs_->TDR = out[sent++];
         while (regs_->RSR & kRsrRxEmpty) {
+            if (clock_->cycles() - start > budget) {
+                ok = false;
+                break;
+            }
         }
+        if (!ok) break;
         const uint16_t word = static_cast<uint16_t>(regs_->RDR);
         if (in != nullptr) in[received] = word;
         ++received;
     }
+    if (ok) ok = wait_until_done(start, budget);
+    if (!ok) {
+        // Stalled: drop whatever is queued either way so the next transfer starts clean.
+        regs_->CR = kCrMen | kCrRtf | kCrRrf;
+        ++timeouts_;
+        return false;
+    }
     frames_ += frames;
+    return true;
 }
 
-void DwtClock::init() {
+void DwtClock::init(uint32_t cpu_hz) {
+    hz_ = cpu_hz;
     volatile uint32_t* const demcr = reinterpret_cast<volatile uint32_t*>(0xE000EDFCu);
     volatile uint32_t* const dwt_ctrl = reinterpret_cast<volatile uint32_t*>(0xE0001000u);
     *demcr |= 1u << 24;   // TRCENA
     *dwt_ctrl |= 1u;      // CYCCNTENA
+}
+
+void DwtClock::delay_ns(uint32_t ns) {
+    // Rounded up: at least ns pass. A data synchronisation barrier first, so a GPIO write
+    // just before is on the pin before the wait starts counting.
+    const uint32_t wait = static_cast<uint32_t>((static_cast<uint64_t>(ns) * hz_ + 999999999ull) / 1000000000ull);
+#if defined(__arm__)
+    __asm__ volatile("dsb" ::: "memory");
+#endif
+    const uint32_t start = cycles();
+    while (cycles() - start < wait) {
+    }
 }
 
 }  // namespace board

@@ -1,7 +1,9 @@
-// Register-level LPSPI master for 16-bit frames (i.MX RT1062 reference manual, LPSPI
-// chapter). Teensyduino's SPI library does the pin muxing, clock gating and the CCR
-// dividers once (SPI.begin / beginTransaction); the per-sample path only writes TCR and
-// TDR and reads RDR, with the hardware chip select toggling once per frame (CONT = 0).
+// Register-level LPSPI master for 16-bit frames (i.MX RT1060 reference manual, LPSPI
+// chapter). Teensyduino's SPI library does the pin muxing and clock gating (SPI.begin);
+// init() then programs CFGR1 and CCR from the chip's timing (board_timing.hpp), and the
+// per-sample path only writes TCR and TDR and reads RDR and SR, with the hardware chip
+// select pulsed once per frame (CONT = 0). Every wait has a bound in DWT cycles: a bus
+// that stalls costs one failed transfer (counted, FIFOs flushed), never a hung interrupt.
 // Needs no Teensyduino header, so CI compiles it with Debian's arm-none-eabi.
 #pragma once
 
@@ -9,6 +11,7 @@
 #include <stdint.h>
 
 #include "avc/hal/hal.hpp"
+#include "lpspi_timing.hpp"
 
 namespace avc {
 namespace board {
@@ -37,6 +40,9 @@ struct LpspiRegisters {
     volatile uint32_t RSR;
     volatile uint32_t RDR;
 };
+static_assert(offsetof(LpspiRegisters, CR) == 0x10, "LPSPI CR offset");
+static_assert(offsetof(LpspiRegisters, SR) == 0x14, "LPSPI SR offset");
+static_assert(offsetof(LpspiRegisters, CFGR1) == 0x24, "LPSPI CFGR1 offset");
 static_assert(offsetof(LpspiRegisters, CCR) == 0x40, "LPSPI CCR offset");
 static_assert(offsetof(LpspiRegisters, TCR) == 0x60, "LPSPI TCR offset");
 static_assert(offsetof(LpspiRegisters, RSR) == 0x70, "LPSPI RSR offset");
@@ -45,33 +51,52 @@ static_assert(offsetof(LpspiRegisters, RDR) == 0x74, "LPSPI RDR offset");
 constexpr uintptr_t kLpspi3Base = 0x4039C000u;  // Teensyduino SPI1
 constexpr uintptr_t kLpspi4Base = 0x403A0000u;  // Teensyduino SPI
 
+// Bits as in imxrt.h (LPSPI_CR_*, LPSPI_SR_*, LPSPI_CFGR1_*, LPSPI_TCR_*, LPSPI_RSR_*).
+constexpr uint32_t kCrMen = 1u << 0;
+constexpr uint32_t kCrRtf = 1u << 8;
+constexpr uint32_t kCrRrf = 1u << 9;
+constexpr uint32_t kSrMbf = 1u << 24;
+constexpr uint32_t kCfgr1Master = 1u << 0;
+constexpr uint32_t kCfgr1Sample = 1u << 1;
 constexpr uint32_t kTcrCpol = 1u << 31;
 constexpr uint32_t kTcrCpha = 1u << 30;
+constexpr uint32_t tcr_prescale(uint32_t p) { return (p & 7u) << 27; }
 constexpr uint32_t tcr_pcs(uint32_t n) { return (n & 3u) << 24; }
 constexpr uint32_t tcr_framesz(uint32_t bits) { return (bits - 1u) & 0xFFFu; }
 constexpr uint32_t kRsrRxEmpty = 1u << 1;
 
 class LpspiBus final : public hal::SpiBus {
 public:
-    // mode: SPI mode 0..3. prescale_bits: TCR PRESCALE as set up by beginTransaction.
-    void init(uintptr_t base, uint8_t mode, uint32_t prescale_bits);
-    void transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) override;
+    // Programs CFGR1 (master, delayed-edge sampling) and CCR from timing (the module is
+    // disabled while CCR changes, as the reference manual requires); clock bounds waits.
+    void init(uintptr_t base, const LpspiTiming& timing, hal::Clock& clock);
+    bool transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) override;
     uint32_t frames() const { return frames_; }
+    uint32_t timeouts() const { return timeouts_; }
 
 private:
+    bool wait_until_done(uint32_t start, uint32_t budget);
     // Frames kept in flight: below the 16-word FIFOs, leaving room for the TCR command.
     static constexpr uint32_t kInFlight = 8;
     LpspiRegisters* regs_ = nullptr;
+    hal::Clock* clock_ = nullptr;
     uint32_t tcr_base_ = 0;
+    uint32_t budget_per_frame_ = 0;  // cycles: twice a frame's period
+    uint32_t budget_fixed_ = 0;      // cycles: 2 us for FIFO latency and an interrupt above us
     uint32_t frames_ = 0;
+    uint32_t timeouts_ = 0;
 };
 
-// The Cortex-M7 DWT cycle counter (600 MHz on the Teensy 4.1).
+// The Cortex-M7 DWT cycle counter; cpu_hz is F_CPU_ACTUAL (the board's real clock).
 class DwtClock final : public hal::Clock {
 public:
-    void init();
+    void init(uint32_t cpu_hz);
     uint32_t cycles() override { return *reinterpret_cast<volatile uint32_t*>(0xE0001004u); }
-    uint32_t cycles_per_second() const override { return 600000000u; }
+    uint32_t cycles_per_second() const override { return hz_; }
+    void delay_ns(uint32_t ns) override;
+
+private:
+    uint32_t hz_ = 600000000u;
 };
 
 }  // namespace board

@@ -2,21 +2,25 @@
 
 #include <Arduino.h>
 
+#include "board_config.h"
+
 namespace avc {
 namespace board {
 
 PitSampleTimer* PitSampleTimer::active_ = nullptr;
 
 bool PitSampleTimer::start(uint32_t rate_hz, hal::SampleHandler handler, void* context) {
-    if (rate_hz == 0 || handler == nullptr) return false;
+    const PitSchedule schedule = pit_schedule(kPitClockHz, F_CPU_ACTUAL, rate_hz);
+    if (!schedule.ok || handler == nullptr) return false;
     handler_ = handler;
     context_ = context;
-    period_cycles_ = F_CPU_ACTUAL / rate_hz;
-    tick_ = 0;
-    next_due_ = clock_->cycles() + period_cycles_;
     active_ = this;
     timer_.priority(priority_);
-    return timer_.begin(trampoline, 1.0e6f / static_cast<float>(rate_hz));
+    ticks_.start(schedule, clock_->cycles());
+    // IntervalTimer programs LDVAL = 24 x us - 0.5, truncated: this period gives exactly
+    // counts - 1 (the fraction .5 sits far from float rounding at these magnitudes).
+    const float period_us = static_cast<float>(schedule.counts) / static_cast<float>(kPitClockHz / 1000000u);
+    return timer_.begin(trampoline, period_us);
 }
 
 void PitSampleTimer::stop() {
@@ -28,15 +32,7 @@ void PitSampleTimer::trampoline() {
     if (active_ != nullptr) active_->fire();
 }
 
-void PitSampleTimer::fire() {
-    // The PIT does not queue missed periods; the elapsed cycles do not lie.
-    const int32_t late = static_cast<int32_t>(clock_->cycles() - next_due_);
-    uint32_t periods = 1;
-    if (late > static_cast<int32_t>(period_cycles_ / 2)) periods += static_cast<uint32_t>(late) / period_cycles_;
-    tick_ += periods;
-    next_due_ += periods * period_cycles_;
-    handler_(context_, tick_);
-}
+void PitSampleTimer::fire() { handler_(context_, ticks_.on_interrupt(clock_->cycles())); }
 
 uint32_t UsbSerialLink::write(const uint8_t* data, uint32_t size) {
     const int room = Serial.availableForWrite();
@@ -91,6 +87,11 @@ bool SdFileStore::preallocate(int32_t handle, uint32_t bytes) {
     if (f == nullptr || !f->preAllocate(bytes)) return false;
     preallocated_[handle] = true;
     return true;
+}
+
+bool SdFileStore::sync(int32_t handle) {
+    FsFile* f = file(handle);
+    return f != nullptr && f->sync();
 }
 
 bool SdFileStore::close(int32_t handle) {

@@ -9,6 +9,7 @@
 
 #include "avc/hal/hal.hpp"
 #include "lpspi_bus.hpp"
+#include "pit_timing.hpp"
 
 namespace avc {
 namespace board {
@@ -16,6 +17,7 @@ namespace board {
 class PitSampleTimer final : public hal::SampleTimer {
 public:
     PitSampleTimer(DwtClock& clock, uint8_t priority) : clock_(&clock), priority_(priority) {}
+    // False for a rate the 24 MHz PIT cannot make exactly (pit_timing.hpp).
     bool start(uint32_t rate_hz, hal::SampleHandler handler, void* context) override;
     void stop() override;
 
@@ -28,9 +30,7 @@ private:
     uint8_t priority_;
     hal::SampleHandler handler_ = nullptr;
     void* context_ = nullptr;
-    uint32_t period_cycles_ = 0;
-    uint32_t next_due_ = 0;
-    uint32_t tick_ = 0;
+    TickCounter ticks_;
 };
 
 // Never blocks: writes what the USB buffer takes now and reports how much that was.
@@ -50,6 +50,9 @@ public:
     bool seek(int32_t handle, uint32_t offset) override;
     // Contiguous clusters reserved up front (SdFat preAllocate); close() truncates.
     bool preallocate(int32_t handle, uint32_t bytes) override;
+    // SdFat sync(): the directory entry gets the length written so far (exFAT's valid
+    // length, FAT32's size), so a power cut keeps everything up to here.
+    bool sync(int32_t handle) override;
     bool close(int32_t handle) override;
     bool remove(const char* name) override;
     bool entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) override;

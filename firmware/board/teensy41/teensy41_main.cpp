@@ -9,14 +9,18 @@
 #include "avc/app/device.hpp"
 #include "avc/app/sample_loop.hpp"
 #include "board_config.h"
+#include "board_timing.hpp"
 #include "lpspi_bus.hpp"
 #include "teensy41_hal.hpp"
 
 #ifndef AVC_BUILD_ID
-#define AVC_BUILD_ID "unknown"
+#define AVC_BUILD_ID ""
 #endif
 
 namespace {
+
+// PlatformIO passes AVC_BUILD_ID from the environment; unset, it arrives empty.
+const char* build_id() { return AVC_BUILD_ID[0] != '\0' ? AVC_BUILD_ID : "unknown"; }
 
 template <uint8_t Pin>
 class FastPin final : public avc::hal::DigitalOut {
@@ -29,9 +33,14 @@ public:
     TeensyBoardControl(avc::board::PitSampleTimer& timer, avc::SampleLoop& loop) : timer_(timer), loop_(loop) {}
     void stop_sampling() override { timer_.stop(); }
     bool start_sampling(float fs_hz) override {
-        return timer_.start(static_cast<uint32_t>(fs_hz + 0.5f), avc::SampleLoop::handler, &loop_);
+        const uint32_t rate = static_cast<uint32_t>(fs_hz + 0.5f);
+        if (static_cast<float>(rate) != fs_hz) return false;  // the PIT makes whole-hertz rates only
+        return timer_.start(rate, avc::SampleLoop::handler, &loop_);
     }
     uint32_t uptime_ms() override { return millis(); }
+    // Cycle counter and microseconds at a moment set by the host's request: jitter of the
+    // USB timing at nanosecond resolution, mixed (the log nonce needs uniqueness, not secrecy).
+    uint32_t random32() override { return ARM_DWT_CYCCNT ^ (micros() << 11) ^ (millis() << 23); }
 
 private:
     avc::board::PitSampleTimer& timer_;
@@ -61,27 +70,49 @@ DMAMEM avc::ScalarTable staged_transmissibility;
 DMAMEM uint8_t log_buffer[1u << 17] __attribute__((aligned(32)));
 uint8_t tx_buffer[1u << 15];
 
-uint32_t prescale_bits(IMXRT_LPSPI_t& port) { return port.TCR & LPSPI_TCR_PRESCALE(7); }
+// A wiring error in board_config.h: say so on USB serial for ever, drive nothing.
+[[noreturn]] void halt(const char* what) {
+    for (;;) {
+        Serial.print("avc board: ");
+        Serial.println(what);
+        delay(1000);
+    }
+}
+
+// The pins of board_config.h on one LPSPI; the chip select's PCS index (setCS returns
+// index + 1, 0 when the pin is not a chip select of this LPSPI).
+uint8_t route_pins(SPIClass& spi, uint8_t sck, uint8_t miso, uint8_t mosi, uint8_t cs, const char* bus) {
+    if (!spi.pinIsSCK(sck) || !spi.pinIsMISO(miso) || !spi.pinIsMOSI(mosi)) halt(bus);
+    spi.setSCK(sck);
+    spi.setMISO(miso);
+    spi.setMOSI(mosi);
+    spi.begin();
+    const uint8_t pcs = spi.setCS(cs);
+    if (pcs == 0) halt(bus);
+    return static_cast<uint8_t>(pcs - 1u);
+}
 
 }  // namespace
 
 void setup() {
     Serial.begin(115200);  // USB CDC: the rate is ignored, the link runs at 480 Mbit/s
     using namespace avc::board;
-    // Teensyduino sets up pins, clock gates and dividers; the fast path is register level.
-    SPI.begin();
-    SPI.beginTransaction(SPISettings(kAdcSpiHz, MSBFIRST, SPI_MODE2));
-    SPI.setCS(kAdcCsPin);
-    SPI1.begin();
-    SPI1.beginTransaction(SPISettings(kDacSpiHz, MSBFIRST, SPI_MODE0));
-    SPI1.setCS(kDacCsPin);
+    cycle_clock.init(F_CPU_ACTUAL);
+    // Teensyduino routes the pins and gates the clocks; the bus settings are our own,
+    // from the chips' data-sheet needs (board_timing.hpp), and so is the fast path.
+    const uint8_t adc_pcs = route_pins(SPI, kAdcSckPin, kAdcMisoPin, kAdcMosiPin, kAdcCsPin,
+                                       "board_config.h: the AD7928 pins are not LPSPI4 (SPI) pins");
+    const uint8_t dac_pcs = route_pins(SPI1, kDacSckPin, kDacMisoPin, kDacMosiPin, kDacCsPin,
+                                       "board_config.h: the MCP4922 pins are not LPSPI3 (SPI1) pins");
+    const LpspiTiming adc_timing = adc_bus_timing();
+    const LpspiTiming dac_timing = dac_bus_timing();
+    if (!adc_timing.ok || !dac_timing.ok) halt("no LPSPI setting meets the chips' timing at this clock");
     pinMode(kDacLdacPin, OUTPUT);
     digitalWriteFast(kDacLdacPin, HIGH);
-    cycle_clock.init();
-    adc_bus.init(kLpspi4Base, kAdcSpiMode, prescale_bits(IMXRT_LPSPI4_S));
-    dac_bus.init(kLpspi3Base, kDacSpiMode, prescale_bits(IMXRT_LPSPI3_S));
-    adc.init(adc_bus, 0, kAdcChannels, avc::Ad7928Addressing::kExplicit);
-    dac.init(dac_bus, 0, ldac, kDacBuffered);
+    adc_bus.init(kLpspi4Base, adc_timing, cycle_clock);
+    dac_bus.init(kLpspi3Base, dac_timing, cycle_clock);
+    adc.init(adc_bus, adc_pcs, kAdcChannels, avc::Ad7928Addressing::kExplicit);
+    dac.init(dac_bus, dac_pcs, ldac, cycle_clock, kDacBuffered);
     sd_store.begin();  // without a card the log commands answer AVC_LINK_ERR_FILE
     // Unconfigured until the host uploads a configuration and a secondary path: the
     // loop acquires and streams, the DAC stays shut down.
@@ -94,7 +125,7 @@ void setup() {
                                  &board_control};
     const avc::DeviceBuffers buffers{&staged_secondary, &staged_transmissibility, log_buffer, sizeof(log_buffer),
                                      tx_buffer, sizeof(tx_buffer)};
-    device.init(parts, buffers, avc::DeviceIdentity{"avc-firmware", AVC_BUILD_ID, "teensy41", 0}, board);
+    device.init(parts, buffers, avc::DeviceIdentity{"avc-firmware", build_id(), "teensy41", 0}, board);
     board_control.start_sampling(board.fs_hz);
 }
 

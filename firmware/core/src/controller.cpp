@@ -55,7 +55,7 @@ int32_t Controller::configure(const avc_config_t& cfg, const avc_table_t* second
 
 int32_t Controller::set_secondary_path(const avc_table_t& secondary_path, avc_error_t* err) {
     if (!configured_) {
-        if (err != nullptr) *err = avc_error_t{AVC_ERR_NULL, -1, "configuration"};
+        if (err != nullptr) *err = avc::make_error(AVC_ERR_NULL, "configuration");
         return AVC_ERR_NULL;
     }
     int32_t code = validate_table(&secondary_path, cfg_.n_sensors, cfg_.n_actuators, kSecondaryPath, err);
@@ -158,11 +158,11 @@ void Controller::set_rpm(float rpm) {
 
 int32_t Controller::set_fixed_frequencies(const float* hz, int32_t count, avc_error_t* err) {
     if (!configured_ || hz == nullptr) {
-        if (err != nullptr) *err = avc_error_t{AVC_ERR_NULL, -1, "fixed_hz"};
+        if (err != nullptr) *err = avc::make_error(AVC_ERR_NULL, "fixed_hz");
         return AVC_ERR_NULL;
     }
     if (count != cfg_.n_harmonics) {
-        if (err != nullptr) *err = avc_error_t{AVC_ERR_SIZE, -1, "fixed_hz"};
+        if (err != nullptr) *err = avc::make_error(AVC_ERR_SIZE, "fixed_hz");
         return AVC_ERR_SIZE;
     }
     // Validate a copy so that a rejected set leaves the running frequencies alone.
@@ -200,6 +200,14 @@ void Controller::enable() {
 void Controller::disable() {
     if (!configured_) return;
     state_ = AVC_STATE_IDLE;
+    output_gain_ = 0.0f;
+    reset_coefficients();
+}
+
+void Controller::raise_fault(uint32_t fault) {
+    if (!configured_) return;
+    faults_ |= fault;
+    if (state_ != AVC_STATE_IDLE) state_ = AVC_STATE_FAULTED;
     output_gain_ = 0.0f;
     reset_coefficients();
 }

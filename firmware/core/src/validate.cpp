@@ -10,12 +10,14 @@ namespace {
 struct Reporter {
     avc_error_t* err;
     int32_t fail(int32_t code, const char* field, int32_t index = -1) const {
-        if (err != nullptr) {
-            err->code = code;
-            err->field = field;
-            err->index = index;
-        }
+        if (err != nullptr) *err = avc_error_t{code, index, field, 0, 0.0f, 0.0f};
         return code;
+    }
+    // A value outside its physical range: the range goes with the error, so the host can
+    // say what was expected.
+    int32_t out_of_range(const char* field, float lo, float hi, int32_t index = -1) const {
+        if (err != nullptr) *err = avc_error_t{AVC_ERR_RANGE, index, field, 1, lo, hi};
+        return AVC_ERR_RANGE;
     }
 };
 
@@ -25,15 +27,28 @@ bool finite(float x) { return isfinite(x) != 0; }
 int32_t check_range(const Reporter& r, float x, float lo, float hi, const char* field,
                     int32_t index = -1) {
     if (!finite(x)) return r.fail(AVC_ERR_NOT_FINITE, field, index);
-    if (x < lo || x > hi) return r.fail(AVC_ERR_RANGE, field, index);
+    if (x < lo || x > hi) return r.out_of_range(field, lo, hi, index);
     return AVC_OK;
 }
 
-int32_t check_positive(const Reporter& r, float x, const char* field, int32_t index = -1) {
-    if (!finite(x)) return r.fail(AVC_ERR_NOT_FINITE, field, index);
-    if (!(x > 0.0f)) return r.fail(AVC_ERR_RANGE, field, index);
-    return AVC_OK;
-}
+// Physical ranges of the settings (units in the names). Wide enough for any bench this
+// board can drive, narrow enough that a typo (3e38, a unit slip of 1000) is refused
+// instead of being converted to something undefined.
+constexpr float kMaxRpm = 30000.0f;          // gearbox input speed
+constexpr float kMaxTeeth = 1000.0f;
+constexpr float kMaxOrder = 100.0f;
+constexpr float kMaxSeconds = 3600.0f;       // any time constant or duration
+constexpr float kMaxGuardSeconds = 60.0f;
+constexpr float kMaxAmpGain = 1000.0f;       // power amplifier V/V
+constexpr float kMinAmpGain = 0.1f;
+constexpr float kMinDacVref = 0.5f;          // MCP4922 VREF: up to VDD = 5.5 V
+constexpr float kMaxDacVref = 5.5f;
+constexpr float kMaxActuatorVolts = 1000.0f;
+constexpr float kMaxSensorVolts = 100.0f;    // rails, bias removed (any conditioning output)
+constexpr float kMaxMu = 1.0e6f;
+constexpr float kMaxLeakage = 1.0e6f;
+constexpr float kMaxWeight = 1.0e6f;
+constexpr float kMaxMarginDb = 60.0f;
 
 struct TableNames {
     const char* table;
@@ -79,7 +94,7 @@ int32_t check_sensor(const Reporter& r, int32_t s, int32_t n_sensors, const char
 
 int32_t check_sizes(const Reporter& r, const avc_config_t& c) {
     int32_t code = AVC_OK;
-    if ((code = check_range(r, c.fs_hz, 1000.0f, 400000.0f, "fs_hz"))) return code;
+    if ((code = check_range(r, c.fs_hz, 1000.0f, 200000.0f, "fs_hz"))) return code;
     if (c.n_sensors < 1 || c.n_sensors > AVC_MAX_SENSORS) return r.fail(AVC_ERR_SIZE, "n_sensors");
     if (c.n_actuators < 1 || c.n_actuators > AVC_MAX_ACTUATORS) {
         return r.fail(AVC_ERR_SIZE, "n_actuators");
@@ -174,20 +189,22 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
     const Reporter r{err};
     int32_t code = AVC_OK;
     if ((code = check_sizes(r, c))) return code;
+    const float fs = c.fs_hz;
+    const float sample_s = 1.0f / fs;
     const float table_lo = path_range.lo;
     const float table_hi = path_range.hi;
 
     if (c.reference_mode == AVC_REF_RPM) {
-        if ((code = check_positive(r, c.teeth, "teeth"))) return code;
+        if ((code = check_range(r, c.teeth, 1.0f, kMaxTeeth, "teeth"))) return code;
         for (int n = 0; n < c.n_harmonics; ++n) {
-            if ((code = check_positive(r, c.orders[n], "orders", n))) return code;
+            if ((code = check_range(r, c.orders[n], 0.01f, kMaxOrder, "orders", n))) return code;
         }
-        if ((code = check_range(r, c.initial_rpm, 0.0f, 1.0e6f, "initial_rpm"))) return code;
+        if ((code = check_range(r, c.initial_rpm, 0.0f, kMaxRpm, "initial_rpm"))) return code;
     } else if (c.reference_mode == AVC_REF_FIXED) {
         for (int n = 0; n < c.n_harmonics; ++n) {
             const float f = c.fixed_hz[n];
-            if ((code = check_positive(r, f, "fixed_hz", n))) return code;
-            if (f >= 0.45f * c.fs_hz || f < table_lo || f > table_hi) {
+            if (!finite(f)) return r.fail(AVC_ERR_NOT_FINITE, "fixed_hz", n);
+            if (f <= 0.0f || f >= 0.45f * fs || f < table_lo || f > table_hi) {
                 return r.fail(AVC_ERR_FREQUENCY, "fixed_hz", n);
             }
         }
@@ -199,10 +216,15 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
     if (!finite(c.tau_s)) return r.fail(AVC_ERR_NOT_FINITE, "tau_s");
     if (!finite(c.leakage)) return r.fail(AVC_ERR_NOT_FINITE, "leakage");
     if (c.mu < 0.0f) return r.fail(AVC_ERR_STEP_SIZE, "mu");
+    if (c.mu > kMaxMu) return r.out_of_range("mu", 0.0f, kMaxMu);
     if (c.tau_s < 0.0f) return r.fail(AVC_ERR_STEP_SIZE, "tau_s");
     if (c.tau_s == 0.0f && c.mu == 0.0f) return r.fail(AVC_ERR_STEP_SIZE, "tau_s");
-    if (c.tau_s > 0.0f && c.tau_s * c.fs_hz < 2.0f) return r.fail(AVC_ERR_STEP_SIZE, "tau_s");
+    // tau_s = 0 selects the raw mu; otherwise at least two samples, at most an hour.
+    if (c.tau_s > 0.0f && (c.tau_s * fs < 2.0f || c.tau_s > kMaxSeconds)) {
+        return r.out_of_range("tau_s", 2.0f * sample_s, kMaxSeconds);
+    }
     if (c.leakage < 0.0f) return r.fail(AVC_ERR_STEP_SIZE, "leakage");
+    if (c.leakage > kMaxLeakage) return r.out_of_range("leakage", 0.0f, kMaxLeakage);
     if (c.tau_s == 0.0f && c.mu * c.leakage >= 1.0f) return r.fail(AVC_ERR_STEP_SIZE, "leakage");
 
     if (c.weight_mode < AVC_WEIGHTS_EQUAL || c.weight_mode > AVC_WEIGHTS_GIVEN) {
@@ -211,10 +233,10 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
     if (c.weight_mode == AVC_WEIGHTS_GIVEN) {
         bool any = false;
         for (int s = 0; s < c.n_sensors; ++s) {
-            if ((code = check_range(r, c.weights[s], 0.0f, 1.0e30f, "weights", s))) return code;
+            if ((code = check_range(r, c.weights[s], 0.0f, kMaxWeight, "weights", s))) return code;
             any = any || c.weights[s] > 0.0f;
         }
-        if (!any) return r.fail(AVC_ERR_RANGE, "weights");
+        if (!any) return r.out_of_range("weights", 0.0f, kMaxWeight);
     }
 
     switch (c.algorithm) {
@@ -232,10 +254,10 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
                 if (seen & (1u << s)) return r.fail(AVC_ERR_INDEX, "switch_order", q);
                 seen |= 1u << s;
             }
-            if (!finite(c.switch_period_s)) return r.fail(AVC_ERR_NOT_FINITE, "switch_period_s");
             // The study's lower limit: never switch at every sample.
-            if (c.switch_period_s * c.fs_hz < 2.0f - 1e-3f) {
-                return r.fail(AVC_ERR_RANGE, "switch_period_s");
+            if ((code = check_range(r, c.switch_period_s, 2.0f * sample_s * (1.0f - 1e-3f), kMaxGuardSeconds,
+                                    "switch_period_s"))) {
+                return code;
             }
             break;
         }
@@ -259,7 +281,7 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
                         if (!(mask & (1u << s))) continue;
                         const float sign = c.mix_signs[g][s];
                         if (sign != 1.0f && sign != -1.0f) {
-                            return r.fail(AVC_ERR_RANGE, "mix_signs", g * AVC_MAX_SENSORS + s);
+                            return r.out_of_range("mix_signs", -1.0f, 1.0f, g * AVC_MAX_SENSORS + s);
                         }
                     }
                 }
@@ -276,7 +298,9 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
             if (c.projected_virtual == c.projected_measured) {
                 return r.fail(AVC_ERR_INDEX, "projected_virtual");
             }
-            if ((code = check_positive(r, c.projected_average_s, "projected_average_s"))) return code;
+            if ((code = check_range(r, c.projected_average_s, sample_s, kMaxGuardSeconds, "projected_average_s"))) {
+                return code;
+            }
             if (c.reference_mode == AVC_REF_FIXED) {
                 for (int n = 0; n < c.n_harmonics; ++n) {
                     const float f = c.fixed_hz[n];
@@ -290,30 +314,31 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
             break;
     }
 
-    if ((code = check_positive(r, c.amp_gain, "amp_gain"))) return code;
-    if ((code = check_positive(r, c.dac_vref, "dac_vref"))) return code;
+    if ((code = check_range(r, c.amp_gain, kMinAmpGain, kMaxAmpGain, "amp_gain"))) return code;
+    if ((code = check_range(r, c.dac_vref, kMinDacVref, kMaxDacVref, "dac_vref"))) return code;
     const float dac_top = c.amp_gain * c.dac_vref;
     if ((code = check_range(r, c.v_min, 0.0f, dac_top, "v_min"))) return code;
-    if ((code = check_range(r, c.v_max, c.v_min, 1.0e6f, "v_max"))) return code;
-    if (!(c.v_max > c.v_min)) return r.fail(AVC_ERR_RANGE, "v_max");
+    if ((code = check_range(r, c.v_max, c.v_min, kMaxActuatorVolts, "v_max"))) return code;
+    if (!(c.v_max > c.v_min)) return r.out_of_range("v_max", c.v_min, kMaxActuatorVolts);
     if ((code = check_range(r, c.v_dc, c.v_min, c.v_max < dac_top ? c.v_max : dac_top, "v_dc"))) {
         return code;
     }
 
-    if ((code = check_range(r, c.sensor_rail_low_v, -1.0e3f, 0.0f, "sensor_rail_low_v"))) return code;
-    if ((code = check_range(r, c.sensor_rail_high_v, 0.0f, 1.0e3f, "sensor_rail_high_v"))) return code;
-    if (!(c.sensor_rail_high_v > c.sensor_rail_low_v)) return r.fail(AVC_ERR_RANGE, "sensor_rail_high_v");
-    if ((code = check_positive(r, c.sensor_lsb_v, "sensor_lsb_v"))) return code;
-    if ((code = check_positive(r, c.stuck_time_s, "stuck_time_s"))) return code;
+    if ((code = check_range(r, c.sensor_rail_low_v, -kMaxSensorVolts, 0.0f, "sensor_rail_low_v"))) return code;
+    if ((code = check_range(r, c.sensor_rail_high_v, 0.0f, kMaxSensorVolts, "sensor_rail_high_v"))) return code;
+    if (!(c.sensor_rail_high_v > c.sensor_rail_low_v)) {
+        return r.out_of_range("sensor_rail_high_v", c.sensor_rail_low_v, kMaxSensorVolts);
+    }
+    if ((code = check_range(r, c.sensor_lsb_v, 1.0e-6f, 0.1f, "sensor_lsb_v"))) return code;
+    if ((code = check_range(r, c.stuck_time_s, sample_s, kMaxGuardSeconds, "stuck_time_s"))) return code;
 
     if (c.guard_mode < AVC_GUARD_OBJECTIVE_SUM || c.guard_mode > AVC_GUARD_ANY_SENSOR) {
         return r.fail(AVC_ERR_UNKNOWN_MODE, "guard_mode");
     }
-    if ((code = check_positive(r, c.guard_margin_db, "guard_margin_db"))) return code;
-    if ((code = check_positive(r, c.guard_time_s, "guard_time_s"))) return code;
-    if ((code = check_positive(r, c.fade_time_s, "fade_time_s"))) return code;
-    if ((code = check_positive(r, c.level_average_s, "level_average_s"))) return code;
-    if (c.level_average_s * c.fs_hz < 1.0f) return r.fail(AVC_ERR_RANGE, "level_average_s");
+    if ((code = check_range(r, c.guard_margin_db, 0.1f, kMaxMarginDb, "guard_margin_db"))) return code;
+    if ((code = check_range(r, c.guard_time_s, sample_s, kMaxGuardSeconds, "guard_time_s"))) return code;
+    if ((code = check_range(r, c.fade_time_s, sample_s, kMaxGuardSeconds, "fade_time_s"))) return code;
+    if ((code = check_range(r, c.level_average_s, sample_s, kMaxGuardSeconds, "level_average_s"))) return code;
     if ((code = check_range(r, c.guard_retake_fraction, 0.0f, 1.0f, "guard_retake_fraction"))) return code;
     return r.fail(AVC_OK, nullptr);
 }

@@ -2,26 +2,32 @@
 
 namespace avc {
 
-void Ad7928::init(hal::SpiBus& bus, uint8_t chip_select, uint8_t channels, Ad7928Addressing mode) {
+bool Ad7928::init(hal::SpiBus& bus, uint8_t chip_select, uint8_t channels, Ad7928Addressing mode) {
     bus_ = &bus;
     chip_select_ = chip_select;
     channels_ = channels < 1 ? 1 : (channels > kMaxChannels ? kMaxChannels : channels);
     mode_ = mode;
     id_errors_ = 0;
+    bus_timeouts_ = 0;
     const uint16_t dummy[2] = {0xFFFFu, 0xFFFFu};
-    bus_->transfer16(chip_select_, dummy, nullptr, 2);
+    bool ok = bus_->transfer16(chip_select_, dummy, nullptr, 2);
     // Explicit: address channel 0 first. Sequencer: ADD = last channel of 0..n-1.
     const bool sequencer = mode_ == Ad7928Addressing::kSequencer;
     const uint16_t control = control_word(sequencer ? static_cast<uint8_t>(channels_ - 1) : 0, sequencer);
-    bus_->transfer16(chip_select_, &control, nullptr, 1);
+    ok = bus_->transfer16(chip_select_, &control, nullptr, 1) && ok;
     for (int j = 0; j < channels_; ++j) {
         out_[j] = sequencer ? 0u : control_word(static_cast<uint8_t>((j + 1) % channels_), false);
     }
     frames_ = 3;
+    return ok;
 }
 
 uint32_t Ad7928::read(uint16_t* codes) {
-    bus_->transfer16(chip_select_, out_, in_, channels_);
+    if (!bus_->transfer16(chip_select_, out_, in_, channels_)) {
+        ++bus_timeouts_;
+        for (int j = 0; j < channels_; ++j) codes[j] = 0;
+        return kBusFailed | ((1u << channels_) - 1u);
+    }
     frames_ += channels_;
     uint32_t bad = 0;
     for (int j = 0; j < channels_; ++j) {

@@ -92,6 +92,12 @@ bool DirectoryFileStore::preallocate(int32_t handle, uint32_t bytes) {
     return true;
 }
 
+bool DirectoryFileStore::sync(int32_t handle) {
+    if (handle < 0 || handle >= kMaxOpen || fds_[handle] < 0) return false;
+    ++syncs_;
+    return fsync(fds_[handle]) == 0;
+}
+
 bool DirectoryFileStore::close(int32_t handle) {
     if (handle < 0 || handle >= kMaxOpen || fds_[handle] < 0) return false;
     bool trimmed = true;

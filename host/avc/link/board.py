@@ -9,6 +9,7 @@ Damaged frames from the board are counted by reason and cost that frame only.
 from __future__ import annotations
 
 import collections
+import os
 import random
 import threading
 import time
@@ -168,16 +169,9 @@ class Board:
                 self.counters.timeouts += 1
                 raise LinkTimeout(proto.command_name(command), "timeout", f"no answer after {self.retries + 1} tries")
         if frame.status != C["AVC_LINK_OK"]:
-            detail = ""
-            if len(frame.payload) == ffi.sizeof("avc_msg_config_error_t"):
-                e = proto.unpack("avc_msg_config_error_t", frame.payload)
-                where = proto.text(e.field)
-                detail = where + (f"[{e.index}]" if e.index >= 0 else "")
-                if e.code:
-                    from avc.native import lib
-
-                    detail += f": {ffi.string(lib.avc_error_name(e.code)).decode()}"
-            raise BoardError(proto.command_name(command), proto.status_name(frame.status), detail)
+            raise BoardError(
+                proto.command_name(command), proto.status_name(frame.status), proto.error_detail(frame.payload)
+            )
         return frame
 
     # ------------------------------------------------------------ commands
@@ -272,9 +266,17 @@ class Board:
     def reset_counters(self) -> None:
         self.request(C["AVC_CMD_RESET_COUNTERS"])
 
-    def log_start(self, name: str, preallocate_bytes: int = 0) -> None:
+    def log_start(self, name: str, preallocate_bytes: int = 0, overwrite: bool = False) -> None:
+        """Start an SD log; a file of that name is refused unless overwrite."""
         self.request(
-            C["AVC_CMD_LOG_START"], proto.pack("avc_msg_log_start_t", name=name, preallocate_bytes=preallocate_bytes)
+            C["AVC_CMD_LOG_START"],
+            proto.pack(
+                "avc_msg_log_start_t",
+                name=name,
+                preallocate_bytes=preallocate_bytes,
+                flags=C["AVC_LOG_START_OVERWRITE"] if overwrite else 0,
+                nonce=int.from_bytes(os.urandom(4), "little"),
+            ),
         )
 
     def log_stop(self) -> None:

@@ -72,6 +72,20 @@ def unpack(ctype: str, data: bytes, offset: int = 0) -> Any:
     return obj
 
 
+def error_detail(payload: bytes) -> str:
+    """The board's reason for refusing a request (avc_msg_config_error_t), as one phrase:
+    the field in full, what is wrong, and the allowed range when the field has one."""
+    if len(payload) != ffi.sizeof("avc_msg_config_error_t"):
+        return ""
+    e = unpack("avc_msg_config_error_t", payload)
+    where = text(e.field) + (f"[{e.index}]" if e.index >= 0 else "")
+    reason = text(e.reason)
+    detail = where + (f": {reason}" if reason else "")
+    if e.has_range:
+        detail += f" (allowed {e.lo:.6g} .. {e.hi:.6g})"
+    return detail
+
+
 def text(field: Any) -> str:
     """A char-array field as str."""
     return bytes(ffi.string(field)).decode(errors="replace")

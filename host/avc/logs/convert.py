@@ -48,6 +48,20 @@ def per_sample_block_values(log: LogFile) -> dict[str, np.ndarray]:
     }
 
 
+def block_coefficients(log: LogFile) -> tuple[np.ndarray, np.ndarray]:
+    """Per block (n_blocks, actuators, harmonics, 2) and each block's own (actuators,
+    harmonics): a configuration change mid-log changes the shape, so smaller blocks are
+    padded with NaN instead of the whole set being dropped."""
+    shapes = np.array([b.coefficients.shape[:2] for b in log.blocks], dtype=np.int32).reshape(-1, 2)
+    na = int(shapes[:, 0].max()) if shapes.size else 0
+    nh = int(shapes[:, 1].max()) if shapes.size else 0
+    out = np.full((len(log.blocks), na, nh, 2), np.nan, dtype=np.float32)
+    for i, b in enumerate(log.blocks):
+        a, h = b.coefficients.shape[:2]
+        out[i, :a, :h] = b.coefficients
+    return out, shapes
+
+
 def to_npz(log: LogFile, path: str | Path) -> Path:
     adc_vpc, dac_vpc = _scales(log)
     samples = log.samples()
@@ -55,8 +69,7 @@ def to_npz(log: LogFile, path: str | Path) -> Path:
     dac = log.dac_codes()
     fs = log.fs_hz
     extra = per_sample_block_values(log)
-    coef_shapes = {b.coefficients.shape for b in log.blocks}
-    coefficients = np.stack([b.coefficients for b in log.blocks]) if len(coef_shapes) == 1 else np.zeros((0, 0, 0, 2))
+    coefficients, coefficient_shape = block_coefficients(log)
     sensor_volts = None
     if log.header is not None:
         board = log.header["board"]
@@ -75,6 +88,7 @@ def to_npz(log: LogFile, path: str | Path) -> Path:
         bad_channels=np.concatenate([b.bad for b in log.blocks]) if log.blocks else np.zeros(0, np.uint8),
         block_first_sample=np.array([b.first_sample for b in log.blocks], dtype=np.int64),
         coefficients=coefficients,
+        coefficient_shape=coefficient_shape,
         units=json.dumps(
             {
                 "adc_volts": "V at the ADC pin",

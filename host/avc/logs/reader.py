@@ -1,10 +1,15 @@
-"""Reads a board log: every intact record, and exactly what was lost.
+"""Reads a board log: every intact record of this file, and exactly what was lost.
 
 Records are found with the firmware's own scanner (avc_log_scan in the native library,
-fuzzed in CI): a magic word, a sane length and a matching CRC. Whatever lies between
-intact records is damage; gaps in the record sequence say how many records it held,
-and gaps in the data-block numbers say which sample ranges are gone. A zero-filled tail
-is the unwritten part of a preallocated file (power cut), not damage.
+fuzzed in CI): a magic word, a sane length and a matching CRC. Each record carries the
+file's nonce; records with another nonce are an earlier file's, left in clusters the
+card reused (a preallocated FAT32 file is not zeroed), and are set aside as foreign.
+Of this file's records, a repeated sequence number is a duplicate (a region written
+twice) and a sequence number below its predecessor's marks out-of-order data; the
+numbers missing from 0 to the highest seen are the records lost. Whatever lies between
+intact records is damage; a zero-filled tail is the unwritten part of a preallocated
+file (power cut), not damage. Every length or count read from the file is checked
+against what the file can hold before it is used.
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ from avc.native import constants, ffi, lib
 C = constants()
 _HEADER = ffi.sizeof("avc_log_record_header_t")
 _DATA = ffi.sizeof("avc_log_data_t")
+_MIN_RECORD = _HEADER + 4
+_V1_MAGIC = C["AVC_LOG_MAGIC_V1"].to_bytes(4, "little")
 
 
 class LogFormatError(ValueError):
@@ -57,11 +64,31 @@ class LogFile:
     damaged_ranges: list[tuple[int, int]]  # (offset, bytes) passed over
     unwritten_tail: int  # zero bytes at the end (preallocated, never written)
     unknown_records: int
+    nonce: int | None = None  # this file's record nonce
+    foreign_records: int = 0  # intact records of another file (reused clusters)
+    foreign_ranges: list[tuple[int, int]] = field(default_factory=list)  # (offset, bytes)
+    # Bytes after this file's last intact record that are neither zeros nor its own: a
+    # record cut short by a power cut, or an earlier file's data in reused clusters.
+    stale_tail: int = 0
+    duplicate_records: list[int] = field(default_factory=list)  # sequence numbers seen twice
+    out_of_order: list[tuple[int, int]] = field(default_factory=list)  # (offset, seq) where seq went back
     notes: list[str] = field(default_factory=list)
 
     @property
     def fs_hz(self) -> float:
         return float(self.header["board"]["fs_hz"]) if self.header else float("nan")
+
+    @property
+    def intact(self) -> bool:
+        """Nothing of this file was lost, repeated, reordered or damaged."""
+        return not (
+            self.lost_records
+            or self.lost_blocks
+            or self.damaged_ranges
+            or self.duplicate_records
+            or self.out_of_order
+            or self.notes
+        )
 
     def samples(self) -> np.ndarray:
         if not self.blocks:
@@ -79,6 +106,7 @@ class LogFile:
             "path": str(self.path),
             "header": self.header is not None,
             "clean_end": self.end is not None,
+            "nonce": self.nonce,
             "blocks": len(self.blocks),
             "samples": int(sum(b.n_samples for b in self.blocks)),
             "events": len(self.events),
@@ -87,33 +115,48 @@ class LogFile:
             "lost_blocks": self.lost_blocks,
             "lost_sample_ranges": self.lost_sample_ranges,
             "damaged_ranges": self.damaged_ranges,
+            "duplicate_records": self.duplicate_records,
+            "out_of_order": self.out_of_order,
+            "foreign_records": self.foreign_records,
+            "foreign_ranges": self.foreign_ranges,
+            "stale_tail": self.stale_tail,
             "unwritten_tail": self.unwritten_tail,
             "unknown_records": self.unknown_records,
             "notes": self.notes,
         }
 
 
-def _struct(ctype: str, data: bytes, offset: int) -> Any:
-    obj = ffi.new(f"{ctype} *")
+def _struct(ctype: str, payload: bytes) -> Any:
+    """A struct from the start of a payload; ValueError if the payload is shorter (a
+    newer minor version may append fields: longer is fine)."""
     size = ffi.sizeof(ctype)
-    ffi.memmove(obj, data[offset : offset + size], size)
+    if len(payload) < size:
+        raise ValueError(f"{len(payload)} bytes, shorter than {ctype} ({size} bytes)")
+    obj = ffi.new(f"{ctype} *")
+    ffi.memmove(obj, payload[:size], size)
     return obj
 
 
 def _data_block(payload: bytes) -> DataBlock:
-    h = _struct("avc_log_data_t", payload, 0)
-    n, n_adc, n_dac = h.n_samples, h.n_adc, h.n_dac
+    h = _struct("avc_log_data_t", payload)
+    n, n_adc, n_dac = int(h.n_samples), int(h.n_adc), int(h.n_dac)
+    na, nh = int(h.n_actuators), int(h.n_harmonics)
+    if not (1 <= n_adc <= 8 and 1 <= n_dac <= C["AVC_MAX_ACTUATORS"]):
+        raise ValueError(f"data block with {n_adc} ADC and {n_dac} DAC channels")
+    if na > C["AVC_MAX_ACTUATORS"] or nh > C["AVC_MAX_HARMONICS"]:
+        raise ValueError(f"data block with {na} x {nh} coefficients")
+    sizes = (2 * n * n_adc, 2 * n * n_dac, (n + 3) & ~3, 8 * na * nh)
+    if _DATA + sum(sizes) > len(payload):
+        raise ValueError(f"data block of {n} samples needs {_DATA + sum(sizes)} bytes, the record has {len(payload)}")
     at = _DATA
     adc = np.frombuffer(payload, np.uint16, n * n_adc, at).reshape(n, n_adc)
-    at += 2 * n * n_adc
+    at += sizes[0]
     dac = np.frombuffer(payload, np.uint16, n * n_dac, at).reshape(n, n_dac)
-    at += 2 * n * n_dac
+    at += sizes[1]
     bad = np.frombuffer(payload, np.uint8, n, at)
-    at += (n + 3) & ~3
-    na, nh = h.n_actuators, h.n_harmonics
+    at += sizes[2]
     coef = np.frombuffer(payload, np.float32, na * nh * 2, at).reshape(na, nh, 2)
-    if at + coef.nbytes != len(payload):
-        raise ValueError("data block length disagrees with its header")
+    # Bytes after the coefficients: fields of a newer minor version, skipped.
     return DataBlock(
         int(h.block),
         int(h.first_sample),
@@ -129,14 +172,23 @@ def _data_block(payload: bytes) -> DataBlock:
     )
 
 
-def read_log(path: str | Path) -> LogFile:
-    path = Path(path)
-    data = path.read_bytes()
+@dataclass
+class _Record:
+    offset: int
+    type: int
+    length: int
+    seq: int
+    nonce: int
+
+
+def _scan(data: bytes) -> tuple[list[_Record], list[tuple[int, int]], int]:
+    """Every intact record, the byte ranges between them, and the zero tail."""
     buf = ffi.from_buffer("uint8_t[]", data)
     out = ffi.new("avc_log_scan_t *")
-    log = LogFile(path, None, [], [], [], [], None, [], [], [], [], 0, 0)
+    records: list[_Record] = []
+    gaps: list[tuple[int, int]] = []
+    tail = 0
     offset = 0
-    expected_seq = 0
     while True:
         found = lib.avc_log_scan(buf, len(data), offset, out)
         if out.skipped:
@@ -146,62 +198,126 @@ def read_log(path: str | Path) -> LogFile:
                 # The end: zeros are the never-written part of a preallocated file; what
                 # precedes them is a record cut short (power lost mid-sector) or damage.
                 kept = len(gap.rstrip(b"\x00"))
-                log.unwritten_tail = len(gap) - kept
+                tail = len(gap) - kept
                 if kept:
-                    log.damaged_ranges.append((start, kept))
+                    gaps.append((start, kept))
             else:
-                log.damaged_ranges.append((start, len(gap)))
+                gaps.append((start, len(gap)))
         if not found:
-            break
-        seq, rtype, length = int(out.seq), int(out.type), int(out.length)
-        payload = data[int(out.offset) + _HEADER : int(out.offset) + _HEADER + length]
-        offset = int(out.offset) + _HEADER + length + 4
-        if seq > expected_seq:
-            log.lost_records.extend(range(expected_seq, seq))
-        expected_seq = max(expected_seq, seq + 1)
-        if rtype == C["AVC_LOG_FILE_HEADER"]:
-            h = _struct("avc_log_file_header_t", payload, 0) if length >= 4 else None
-            if h is None or h.format_major != C["AVC_LOG_FORMAT_MAJOR"]:
-                major = h.format_major if h is not None else "?"
-                raise LogFormatError(
-                    f"{path}: log format {major}.x; this reader reads {C['AVC_LOG_FORMAT_MAJOR']}.x only"
-                )
-            if length < ffi.sizeof("avc_log_file_header_t"):
-                raise LogFormatError(f"{path}: file header is {length} bytes, shorter than format 1.0's")
-            log.header = to_dict(h)
-        elif rtype == C["AVC_LOG_DATA"]:
-            try:
-                log.blocks.append(_data_block(payload))
-            except ValueError as exc:
-                log.notes.append(f"record {seq}: {exc}")
-        elif rtype == C["AVC_LOG_EVENT"]:
-            e = to_dict(_struct("avc_log_event_t", payload, 0))
-            e["data"] = payload[ffi.sizeof("avc_log_event_t") :]
-            log.events.append(e)
-        elif rtype == C["AVC_LOG_DROPOUT"]:
-            log.dropouts.append(to_dict(_struct("avc_log_dropout_t", payload, 0)))
-        elif rtype == C["AVC_LOG_SYNC"]:
-            log.syncs.append(to_dict(_struct("avc_log_sync_t", payload, 0)))
-        elif rtype == C["AVC_LOG_END"]:
-            log.end = to_dict(_struct("avc_log_end_t", payload, 0))
+            return records, gaps, tail
+        records.append(_Record(int(out.offset), int(out.type), int(out.length), int(out.seq), int(out.nonce)))
+        offset = int(out.offset) + _HEADER + int(out.length) + 4
+
+
+def read_log(path: str | Path) -> LogFile:
+    path = Path(path)
+    data = path.read_bytes()
+    records, gaps, tail = _scan(data)
+    log = LogFile(path, None, [], [], [], [], None, [], [], [], [], tail, 0)
+    if not records:
+        if _V1_MAGIC in data[:4096]:
+            raise LogFormatError(f"{path}: log format 1.x; this reader reads {C['AVC_LOG_FORMAT_MAJOR']}.x only")
+        if data.strip(b"\x00"):
+            log.damaged_ranges = gaps
+            log.notes.append("no intact record: not a board log, or damaged throughout")
+        return log
+    # This file's nonce: its file header's, else the first intact record's (the file's own
+    # data starts at offset 0; foreign records only follow its end, in reused clusters).
+    header_rec = next((r for r in records if r.type == C["AVC_LOG_FILE_HEADER"] and r.seq == 0), None)
+    log.nonce = header_rec.nonce if header_rec is not None else records[0].nonce
+    if header_rec is None:
+        log.notes.append("file header missing or damaged: the record nonce is taken from the first intact record")
+    own: list[_Record] = []
+    for r in records:
+        if r.nonce == log.nonce:
+            own.append(r)
         else:
-            log.unknown_records += 1  # a newer minor version's record: skipped
+            log.foreign_records += 1
+            log.foreign_ranges.append((r.offset, _HEADER + r.length + 4))
+    # Damage is what lies between this file's records. After its last record come only
+    # the power cut's leftovers: a record cut short, an earlier file's clusters, zeros.
+    own_end = max(r.offset + _HEADER + r.length + 4 for r in own)
+    log.damaged_ranges = [g for g in gaps if g[0] < own_end]
+    log.stale_tail = len(data) - own_end - tail
+
+    seen: set[int] = set()
+    previous = -1
+    for r in own:
+        if r.seq in seen:
+            log.duplicate_records.append(r.seq)
+            continue
+        if r.seq < previous:
+            log.out_of_order.append((r.offset, r.seq))
+        previous = r.seq
+        seen.add(r.seq)
+        _take(log, data, r, path)
+    # Records missing: every number below the highest seen that never came. A number
+    # beyond what the file could hold would be a forged or damaged record: bounded.
+    highest = max(seen)
+    most = len(data) // _MIN_RECORD
+    if highest > most:
+        log.notes.append(f"record numbers up to {highest}, more than the file's {most} possible records: not trusted")
+        highest = max(s for s in seen if s <= most) if any(s <= most for s in seen) else 0
+    log.lost_records = sorted(set(range(highest + 1)) - seen)
     if log.header is None:
         log.notes.append("file header missing or damaged: data blocks read without the configuration")
-    _find_lost_blocks(log)
+    _find_lost_blocks(log, len(data))
     return log
 
 
-def _find_lost_blocks(log: LogFile) -> None:
-    blocks = sorted(log.blocks, key=lambda b: b.block)
+def _take(log: LogFile, data: bytes, r: _Record, path: Path) -> None:
+    payload = data[r.offset + _HEADER : r.offset + _HEADER + r.length]
+    try:
+        if r.type == C["AVC_LOG_FILE_HEADER"]:
+            major = int.from_bytes(payload[:2], "little") if len(payload) >= 2 else -1
+            if major != C["AVC_LOG_FORMAT_MAJOR"]:
+                raise LogFormatError(
+                    f"{path}: log format {major}.x; this reader reads {C['AVC_LOG_FORMAT_MAJOR']}.x only"
+                )
+            log.header = to_dict(_struct("avc_log_file_header_t", payload))
+        elif r.type == C["AVC_LOG_DATA"]:
+            log.blocks.append(_data_block(payload))
+        elif r.type == C["AVC_LOG_EVENT"]:
+            e = to_dict(_struct("avc_log_event_t", payload))
+            e["data"] = payload[ffi.sizeof("avc_log_event_t") :]
+            log.events.append(e)
+        elif r.type == C["AVC_LOG_DROPOUT"]:
+            d = to_dict(_struct("avc_log_dropout_t", payload))
+            if d["count"] > 10**9:
+                raise ValueError(f"dropout of {d['count']} samples is not plausible")
+            log.dropouts.append(d)
+        elif r.type == C["AVC_LOG_SYNC"]:
+            log.syncs.append(to_dict(_struct("avc_log_sync_t", payload)))
+        elif r.type == C["AVC_LOG_END"]:
+            log.end = to_dict(_struct("avc_log_end_t", payload))
+        else:
+            log.unknown_records += 1  # a newer minor version's record: skipped
+    except ValueError as exc:
+        if isinstance(exc, LogFormatError):
+            raise
+        log.notes.append(f"record {r.seq} at byte {r.offset}: {exc}; skipped")
+
+
+def _find_lost_blocks(log: LogFile, file_size: int) -> None:
+    # Order by block number; a block number seen twice (duplicate data) is kept once.
+    unique: dict[int, DataBlock] = {}
+    for b in log.blocks:
+        unique.setdefault(b.block, b)
+    blocks = [unique[k] for k in sorted(unique)]
     log.blocks = blocks
     for before, after in zip(blocks, blocks[1:], strict=False):
         if after.block > before.block + 1:
             log.lost_blocks.extend(range(before.block + 1, after.block))
             first = before.first_sample + before.n_samples
             log.lost_sample_ranges.append((first, after.first_sample - first))
-    # Blocks lost after the last intact one: known from the END record, if it survived.
-    if log.end is not None and blocks and log.end["blocks"] > blocks[-1].block + 1:
-        log.lost_blocks.extend(range(blocks[-1].block + 1, log.end["blocks"]))
+    # Blocks lost after the last intact one: known from the END record, if it survived and
+    # claims no more blocks than the file could hold.
+    if log.end is not None and blocks:
+        claimed = int(log.end["blocks"])
+        most = file_size // (_MIN_RECORD + _DATA)
+        if claimed > most:
+            log.notes.append(f"END record claims {claimed} blocks, more than the file could hold ({most}): ignored")
+        elif claimed > blocks[-1].block + 1:
+            log.lost_blocks.extend(range(blocks[-1].block + 1, claimed))
     if blocks and blocks[0].block > 0:
         log.lost_blocks[:0] = list(range(0, blocks[0].block))

@@ -39,6 +39,11 @@ int32_t validate_settings(const avc_config_t& cfg, FrequencyRange secondary_path
 
 const char* error_name(int32_t code);
 
+// An error without a range (a missing table, a bad index, an unknown mode).
+inline avc_error_t make_error(int32_t code, const char* field, int32_t index = -1) {
+    return avc_error_t{code, index, field, 0, 0.0f, 0.0f};
+}
+
 class Controller {
 public:
     // Leaves the controller unconfigured: step() then outputs V_DC's code of nothing
@@ -60,6 +65,9 @@ public:
     void enable();
     void disable();
     void clear_faults();
+    // A fault found outside the core (a stalled bus): latched, and the output goes to
+    // zero at once (no fade: the signal chain itself cannot be trusted).
+    void raise_fault(uint32_t fault);
 
     // One sample: e[n_sensors] sensor volts (bias removed) in; u[n_actuators] actuator
     // volts around v_dc and dac[n_actuators] codes out (either may be null).

@@ -1,17 +1,25 @@
-// The board's main-loop application: the protocol handler (shared/avc/protocol.h), the
-// live stream and the SD logger, all fed from the sample ring. Runs only in the main
-// loop, never in the sample interrupt; it changes the controller only through the
-// sample loop's mailbox and hold hand-over, so control never waits for the host, the
-// card or this code. Every request gets exactly one response; every damaged frame is
-// counted and answered with a frame-error event; nothing damaged is acted on.
+// The board's main-loop application: the commands of the protocol (shared/avc/protocol.h)
+// over the link server, the live stream and the SD log, all fed from the sample ring.
+// Runs only in the main loop, never in the sample interrupt; it changes the controller
+// only through the sample loop's mailbox and hold hand-over, so control never waits for
+// the host, the card or this code. One job per part:
+//   LinkServer    frames, answers (exactly one per request, cached for retransmissions)
+//   StreamSender  the live stream
+//   LogSession    the SD log
+//   StagedTables  tables arriving in chunks
+//   Device        what each command does, the configuration hand-over, the status
 #pragma once
 
 #include <stdint.h>
 
-#include "avc/app/frame_codec.hpp"
+#include "avc/app/board_settings.hpp"
+#include "avc/app/device_error.hpp"
 #include "avc/app/identifier.hpp"
-#include "avc/app/log_writer.hpp"
+#include "avc/app/link_server.hpp"
+#include "avc/app/log_session.hpp"
 #include "avc/app/sample_loop.hpp"
+#include "avc/app/staged_tables.hpp"
+#include "avc/app/stream_sender.hpp"
 #include "avc/controller.hpp"
 #include "avc/hal/hal.hpp"
 #include "avc/log_format.h"
@@ -20,16 +28,19 @@
 namespace avc {
 
 #define AVC_FIRMWARE_VERSION_MAJOR 0
-#define AVC_FIRMWARE_VERSION_MINOR 6
+#define AVC_FIRMWARE_VERSION_MINOR 7
 #define AVC_FIRMWARE_VERSION_PATCH 0
 
 // What only the board layer can do.
 class BoardControl {
 public:
-    // Stop the sample timer (no interrupt after this returns) / start it at fs_hz.
+    // Stop the sample timer (no interrupt after this returns) / start it at fs_hz
+    // (false: the timer cannot make this rate exactly).
     virtual void stop_sampling() = 0;
     virtual bool start_sampling(float fs_hz) = 0;
     virtual uint32_t uptime_ms() = 0;
+    // Bits that differ between calls and boards (for the log nonce: unique, not secret).
+    virtual uint32_t random32() = 0;
 
 protected:
     ~BoardControl() = default;
@@ -64,12 +75,7 @@ struct DeviceParts {
     BoardControl* board;
 };
 
-avc_board_config_t default_board_config();
-// Checks a board configuration; on error names the field.
-bool validate_board_config(const avc_board_config_t& b, const char** field);
-SampleLoopConfig sample_loop_config(const avc_board_config_t& b);
-
-class Device {
+class Device final : public RequestHandler {
 public:
     // The sample loop must already be initialised from sample_loop_config(board).
     void init(const DeviceParts& parts, const DeviceBuffers& buffers, const DeviceIdentity& identity,
@@ -80,7 +86,7 @@ public:
     // Close the log cleanly (power-down warning, end of a virtual run).
     void shutdown();
 
-    const avc_link_counters_t& link_counters() const { return link_; }
+    const avc_link_counters_t& link_counters() const { return link_.counters(); }
     const avc_board_config_t& board_config() const { return board_; }
     float rpm() const { return rpm_; }
     uint8_t gear() const { return gear_; }
@@ -88,68 +94,53 @@ public:
     bool logging() const { return log_.is_open(); }
     void status(avc_msg_status_t* out) const;
 
+    void on_request(const Frame& f) override;
+
 private:
     enum class Pending : uint8_t { kNone, kConfigure, kSetPath };
 
-    void receive();
-    void handle(const Frame& f);
-    void respond(const Frame& request, uint8_t status, const void* payload, uint32_t size);
-    void respond_error(const Frame& request, uint8_t status, int32_t code, int32_t index, const char* field);
-    bool send(uint8_t kind, uint8_t command, uint8_t status, uint16_t ack, const void* payload, uint32_t size,
-              uint32_t reserve);
-    void flush();
+    bool expect(const Frame& f, uint32_t size);
+    void error(const Frame& f, uint8_t status, const DeviceError& e) { link_.answer_error(LinkServer::id_of(f), status, e); }
+    void ok(const Frame& f, const void* payload = nullptr, uint32_t size = 0) {
+        link_.answer(LinkServer::id_of(f), AVC_LINK_OK, payload, size);
+    }
 
+    void cmd_identify(const Frame& f);
+    void cmd_get_config(const Frame& f);
     void cmd_set_config(const Frame& f);
-    bool apply_board(const avc_board_config_t& board);
     void cmd_table_write(const Frame& f);
     void cmd_table_read(const Frame& f);
+    void cmd_set_rpm(const Frame& f);
+    void cmd_control(const Frame& f);
     void cmd_stream(const Frame& f);
     void cmd_ident_start(const Frame& f);
     void cmd_log_start(const Frame& f);
+    void cmd_log_stop(const Frame& f);
     void cmd_log_read(const Frame& f);
     void cmd_log_list(const Frame& f);
     void cmd_log_delete(const Frame& f);
 
+    bool apply_board(const avc_board_config_t& board);
     void apply_pending();
     uint16_t idle_code() const;
     static uint16_t idle_code_of(const avc_config_t& c);
-    bool flush_dropout();
-    void note_dropout(uint64_t first, uint32_t count, uint32_t reason);
     void drain_ring();
     void on_record(const SampleRecord& r, uint64_t sample);
-    void log_block_flush();
-    void log_dropout(uint64_t first, uint32_t count, uint32_t reason);
-    void log_event(uint16_t code, uint32_t value, const void* data, uint32_t size);
-    bool log_open(const char* name, uint32_t preallocate);
-    void log_close();
-    void stream_flush();
     void watch_events();
+    avc_msg_ident_status_t ident_status() const;
 
     DeviceParts p_{};
-    DeviceBuffers buf_{};
     DeviceIdentity id_{};
     avc_board_config_t board_{};
-    FrameDecoder decoder_;
-    LogWriter log_;
-    avc_link_counters_t link_{};
-    uint16_t tx_seq_ = 0;
-    uint16_t rx_last_seq_ = 0;
-    bool rx_seen_ = false;
-    uint32_t bad_frames_ = 0;
-    uint32_t tx_head_ = 0;
-    uint32_t tx_tail_ = 0;
-    // The last response, resent as it was when its request arrives again (the host
-    // retries when a response was lost): a retried request is never executed twice.
-    uint8_t last_response_[AVC_LINK_MAX_ENCODED];
-    uint32_t last_response_size_ = 0;
-    uint32_t last_request_crc_ = 0;
-    bool queue_bytes(const uint8_t* data, uint32_t size, uint32_t reserve);
+    LinkServer link_;
+    StreamSender stream_;
+    LogSession log_;
+    StagedTables tables_;
 
     // pending controller change, applied once the sample loop holds
     Pending pending_ = Pending::kNone;
-    avc_frame_header_t pending_request_{};
+    RequestId pending_request_{};
     avc_msg_config_t pending_config_{};
-    bool pending_apply_path_ = false;
 
     float rpm_ = 0.0f;
     uint8_t gear_ = 0;
@@ -157,41 +148,14 @@ private:
     uint8_t last_ident_state_ = AVC_IDENT_IDLE;
     bool ident_apply_ = false;
     int16_t ident_apply_result_ = 0;
-    avc_msg_ident_status_t ident_status() const;
+    uint32_t logs_opened_ = 0;
 
     // sample indexing: the ring's 32-bit ticks extended to 64 bits
     bool have_tick_ = false;
     uint32_t next_tick_ = 0;
     uint64_t next_sample_ = 0;
-
-    // log block being assembled
-    uint32_t block_fill_ = 0;
-    uint64_t block_first_ = 0;
-    uint32_t blocks_ = 0;
-    uint32_t log_dropped_ = 0;
-    uint64_t dropout_first_ = 0;
-    uint32_t dropout_count_ = 0;
-    uint32_t dropout_reason_ = 0;
-    uint64_t logged_samples_ = 0;
-    uint32_t log_failures_ = 0;
-    uint8_t log_state_ = AVC_LOG_IDLE;
-    char log_name_[AVC_NAME_SIZE] = {};
-    uint16_t block_adc_[AVC_LOG_MAX_BLOCK_SAMPLES * 8];
-    uint16_t block_dac_[AVC_LOG_MAX_BLOCK_SAMPLES * AVC_MAX_ACTUATORS];
-    uint8_t block_bad_[AVC_LOG_MAX_BLOCK_SAMPLES + 4];
-    uint8_t last_state_ = 0;
     float level_v2_[AVC_MAX_SENSORS] = {};
     float level_alpha_ = 0.0f;
-
-    // stream frame being assembled
-    uint32_t stream_mask_ = 0;
-    uint16_t stream_decimation_ = 1;
-    uint16_t stream_capacity_ = 0;  // samples per frame
-    uint8_t stream_channels_ = 0;
-    uint16_t stream_fill_ = 0;
-    uint32_t stream_first_tick_ = 0;
-    uint32_t stream_dropped_ = 0;
-    uint16_t stream_values_[(AVC_LINK_MAX_PAYLOAD - sizeof(avc_msg_stream_data_t)) / 2];
 
     // read handle kept between LOG_READ requests of one file
     int32_t read_handle_ = -1;

@@ -14,6 +14,7 @@
 
 #include <atomic>
 
+#include "avc/app/device_error.hpp"
 #include "avc/protocol.h"
 
 namespace avc {
@@ -36,9 +37,9 @@ class Identifier {
 public:
     // Validates the request; on success the result goes to table (column actuator;
     // other columns are kept when the frequency grid is unchanged, else zeroed).
-    // Returns AVC_LINK_OK or AVC_LINK_ERR_RANGE (field names the culprit).
+    // Returns AVC_LINK_OK, or AVC_LINK_ERR_RANGE / _STATE with error saying why.
     uint8_t start(const avc_msg_ident_t& request, int n_sensors, float fs_hz, PathTable& table,
-                  const char** field);
+                  DeviceError* error);
     void abort() { abort_.store(true, std::memory_order_release); }
 
     // Sample interrupt: e[n_sensors] in volts. Writes both DAC codes and returns true

@@ -2,6 +2,13 @@
 // AD7928, convert and remove the tracked bias, run the controller, write both MCP4922
 // channels and latch them, hand the sample to the ring. Late and missed interrupts are
 // counted, never hidden; the cycles each sample took are measured with the clock.
+// A bus transfer that does not complete in time (a stalled LPSPI) shuts the output down
+// at once with a latched fault; acquisition goes on trying.
+//
+// The main loop reads the interrupt's state (status counters, the controller's status
+// and coefficients) only through read_consistent(): a sequence count that is odd while a
+// sample is being processed makes the reader copy again, so a 64-bit counter or a set of
+// fields is never seen half-updated.
 #pragma once
 
 #include <stdint.h>
@@ -36,6 +43,8 @@ struct SampleLoopStatus {
     uint64_t total_cycles;
     uint32_t flagged_samples;  // samples with at least one channel-ID mismatch
     uint32_t dac_shutdowns;
+    uint32_t bus_timeouts;     // ADC or DAC transfers that did not complete in time
+    uint32_t last_tick;
 };
 
 class SampleLoop {
@@ -66,6 +75,28 @@ public:
     // While an identification runs, it drives the DAC instead of the controller.
     void attach_identifier(Identifier* identifier) { identifier_ = identifier; }
 
+    // Main loop: copy() runs until it saw one consistent state of the interrupt's data
+    // (status, controller, bias). copy must only read.
+    template <typename Copy>
+    void read_consistent(Copy&& copy) const {
+        for (int attempt = 0; attempt < kReadAttempts; ++attempt) {
+            // Odd only while a sample is being processed: the board's main loop never sees
+            // that (the interrupt runs to its end first); a native harness that runs the
+            // sample path on another thread waits here for it.
+            uint32_t before = sequence_.load(std::memory_order_acquire);
+            while (before & 1u) before = sequence_.load(std::memory_order_acquire);
+            copy();
+            std::atomic_thread_fence(std::memory_order_acquire);
+            if (sequence_.load(std::memory_order_relaxed) == before) return;
+        }
+        copy();  // interrupts hit every copy (a load near 100 %): take the last one as it is
+    }
+    SampleLoopStatus status_snapshot() const {
+        SampleLoopStatus out{};
+        read_consistent([&] { out = status_; });
+        return out;
+    }
+    // Interrupt side, or when the timer is stopped.
     const SampleLoopStatus& status() const { return status_; }
     uint32_t budget_cycles() const { return budget_cycles_; }
     Mcp4922* dac_driver() const { return dac_; }
@@ -79,7 +110,10 @@ private:
     Controller* controller_ = nullptr;
     hal::Clock* clock_ = nullptr;
     SampleQueue* queue_ = nullptr;
+    static constexpr int kReadAttempts = 64;
+    void fail_bus();
     SampleLoopStatus status_{};
+    std::atomic<uint32_t> sequence_{0};
     float bias_[AVC_MAX_SENSORS] = {};
     float bias_alpha_ = 0.0f;
     float volts_per_code_ = 0.0f;

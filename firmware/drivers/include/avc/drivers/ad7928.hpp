@@ -11,6 +11,7 @@
 #include <stdint.h>
 
 #include "avc/hal/hal.hpp"
+#include "avc/hal/spi_timing.hpp"
 
 namespace avc {
 
@@ -29,20 +30,49 @@ public:
     static constexpr uint16_t kRangeRefin = 1u << 5;
     static constexpr uint16_t kStraightBinary = 1u << 4;
 
+    // What the chip needs from the bus (AD7908/AD7918/AD7928 data sheet, timing
+    // specifications at AVDD = 3 V, the binding column for a 3.3 V supply):
+    //  fSCLK <= 20 MHz; t5, t6 (SCLK low, high) >= 0.4 tSCLK, i.e. 20 ns at 20 MHz;
+    //  t3 <= 35 ns: CS falling until DOUT (the leading zero) leaves three-state;
+    //  t4 <= 40 ns: data access time after an SCLK falling edge (SPI mode 2: the master
+    //     samples one SCLK period after the edge that shifted the bit out);
+    //  t2 >= 10 ns: CS to SCLK setup, and t9 >= 10 ns: DIN setup (the first DIN bit is
+    //     presented at CS fall);
+    //  t11 >= 20 ns: 16th SCLK falling edge to CS high;
+    //  tQUIET >= 50 ns: between the end of one read and the next CS fall;
+    //  throughput <= 1 MSPS: one conversion per microsecond.
+    static constexpr hal::SpiTimingNeeds kBusNeeds{
+        2,     // mode: SCLK idles high, DOUT changes and DIN is read on falling edges
+        50,    // 1 / 20 MHz
+        20,    // 0.4 x 50 ns
+        35,    // t3
+        40,    // t4
+        10,    // t2, t9
+        20,    // t11
+        50,    // tQUIET
+        50,    // tQUIET (the last edge comes before CS rises, so CS high bounds it)
+        1000,  // 1 MSPS
+    };
+
     static uint16_t control_word(uint8_t address, bool sequencer) {
         return static_cast<uint16_t>(kWrite | (sequencer ? kSeq : 0u) | ((address & 7u) << 10) |
                                      kNormalPower | kRangeRefin | kStraightBinary);
     }
 
     // Power-up: two dummy conversions with DIN high, then the control register
-    // (normal power, 0..REFIN, straight binary) addressing channel 0 first.
-    void init(hal::SpiBus& bus, uint8_t chip_select, uint8_t channels, Ad7928Addressing mode);
+    // (normal power, 0..REFIN, straight binary) addressing channel 0 first. False: the
+    // bus failed (the part is not brought up).
+    bool init(hal::SpiBus& bus, uint8_t chip_select, uint8_t channels, Ad7928Addressing mode);
 
     // One sample of every channel: codes[channel]; returns the mask of channels whose
     // result frame carried the wrong channel ID or a set leading bit (data not to be used).
     uint32_t read(uint16_t* codes);
+    // Mask returned by read() when the bus itself failed (a stalled transfer): every
+    // channel flagged, plus this bit.
+    static constexpr uint32_t kBusFailed = 1u << 31;
 
     uint32_t id_errors() const { return id_errors_; }
+    uint32_t bus_timeouts() const { return bus_timeouts_; }
     uint32_t frames() const { return frames_; }
     uint8_t channels() const { return channels_; }
 
@@ -54,6 +84,7 @@ private:
     uint16_t out_[kMaxChannels] = {};
     uint16_t in_[kMaxChannels] = {};
     uint32_t id_errors_ = 0;
+    uint32_t bus_timeouts_ = 0;
     uint32_t frames_ = 0;
 };
 

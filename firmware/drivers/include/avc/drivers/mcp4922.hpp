@@ -1,11 +1,13 @@
-// MCP4922 driver: 2-channel 12-bit write-only DAC (SYSTEM.md). Command word: b15 A/B
-// (1 = B), b14 BUF, b13 GA (1 = 1x), b12 SHDN (1 = active), b11..0 data. Both channels
-// are written, then LDAC is pulsed low to latch them at the same instant.
+// MCP4922 driver: 2-channel 12-bit write-only DAC (MCP4902/4912/4922 data sheet).
+// Command word: b15 A/B (1 = B), b14 BUF, b13 GA (1 = 1x), b12 SHDN (1 = active),
+// b11..0 data. Both channels are written, then LDAC is pulsed low to latch them at the
+// same instant, with the data sheet's LDAC timing measured from the bus's CS rise.
 #pragma once
 
 #include <stdint.h>
 
 #include "avc/hal/hal.hpp"
+#include "avc/hal/spi_timing.hpp"
 
 namespace avc {
 
@@ -16,25 +18,52 @@ public:
     static constexpr uint16_t kGain1x = 1u << 13;
     static constexpr uint16_t kActive = 1u << 12;
 
+    // LDAC timing (data sheet, SPI timing table, VDD 2.7-5.5 V):
+    //  tLS >= 40 ns: CS rise to LDAC fall; tLD >= 100 ns: LDAC low pulse width.
+    static constexpr uint32_t kLdacSetupNs = 40;
+    static constexpr uint32_t kLdacPulseNs = 100;
+
+    // What the chip needs from the bus (same table): SCK <= 20 MHz, tHI, tLO >= 15 ns;
+    // SPI mode 0,0 (SCK idles low, SDI latched on rising edges), so tCSSR (40 ns, only
+    // when CS falls with SCK high) does not apply; tSU >= 15 ns: the first bit is set at CS
+    // fall; tCHS >= 15 ns: last SCK rise to CS rise; tCSH >= 15 ns: CS high;
+    // tIDLE >= 40 ns: SCK idle before CS falls. Write-only: no MISO timing.
+    static constexpr hal::SpiTimingNeeds kBusNeeds{
+        0,    // mode 0,0
+        50,   // 1 / 20 MHz
+        15,   // tHI, tLO
+        0,    // write-only
+        0,    // write-only
+        15,   // tSU for the first bit
+        15,   // tCHS (mode 0: the rising edges are the leading ones)
+        15,   // tCSH
+        40,   // tIDLE
+        0,    // no conversion throughput limit
+    };
+
     static uint16_t command(int channel, uint16_t code, bool buffered, bool active) {
         return static_cast<uint16_t>((channel ? kChannelB : 0u) | (buffered ? kBuffered : 0u) | kGain1x |
                                      (active ? kActive : 0u) | (code & 0x0FFFu));
     }
 
-    void init(hal::SpiBus& bus, uint8_t chip_select, hal::DigitalOut& ldac, bool buffered);
-    // Both channels, then one LDAC pulse.
-    void write(uint16_t code_a, uint16_t code_b);
+    // clock times the LDAC pulse. False: the bus failed.
+    bool init(hal::SpiBus& bus, uint8_t chip_select, hal::DigitalOut& ldac, hal::Clock& clock, bool buffered);
+    // Both channels, then one LDAC pulse. False: the bus failed and nothing was latched.
+    bool write(uint16_t code_a, uint16_t code_b);
     // Shutdown words for both channels (outputs go high-impedance), latched.
-    void shutdown();
+    bool shutdown();
     uint32_t words() const { return words_; }
+    uint32_t bus_timeouts() const { return bus_timeouts_; }
 
 private:
-    void latch();
+    bool send_and_latch(const uint16_t* words);
     hal::SpiBus* bus_ = nullptr;
     hal::DigitalOut* ldac_ = nullptr;
+    hal::Clock* clock_ = nullptr;
     uint8_t chip_select_ = 0;
     bool buffered_ = false;
     uint32_t words_ = 0;
+    uint32_t bus_timeouts_ = 0;
 };
 
 }  // namespace avc

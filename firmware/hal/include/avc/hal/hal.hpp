@@ -12,9 +12,13 @@ namespace hal {
 // A bus of 16-bit SPI frames, MSB first. Each frame is one chip-select assertion
 // (CS low, 16 clocks, CS high): the AD7928 converts once per frame and the MCP4922
 // takes one command word per frame. in may be null for write-only devices.
+// transfer16 returns once the last frame's chip select has risen, so a caller may time
+// what follows (the MCP4922's LDAC) from that edge. It never waits without bound: false
+// means a frame did not complete within its time budget (a stalled bus); the bus is then
+// reset and in[] holds no data.
 class SpiBus {
 public:
-    virtual void transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) = 0;
+    virtual bool transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) = 0;
 
 protected:
     ~SpiBus() = default;
@@ -28,11 +32,15 @@ protected:
     ~DigitalOut() = default;
 };
 
-// A free-running cycle counter (the board's DWT CYCCNT at 600 MHz).
+// A free-running cycle counter (the board's DWT CYCCNT at F_CPU_ACTUAL) and the short
+// busy-waits that chip timing needs (tens to hundreds of nanoseconds; never longer).
 class Clock {
 public:
     virtual uint32_t cycles() = 0;
     virtual uint32_t cycles_per_second() const = 0;
+    // At least ns nanoseconds pass before this returns (the native clock advances its
+    // virtual time instead of spinning).
+    virtual void delay_ns(uint32_t ns) = 0;
 
 protected:
     ~Clock() = default;
@@ -72,6 +80,10 @@ public:
     // Reserve contiguous space for a file being written, so that later writes never wait
     // for cluster allocation; close() gives back what was not written.
     virtual bool preallocate(int32_t handle, uint32_t bytes) = 0;
+    // Commit what was written so far to the medium, with the file's length: after a
+    // power cut the file holds at least this much (exFAT records the valid length only
+    // here and at close).
+    virtual bool sync(int32_t handle) = 0;
     virtual bool close(int32_t handle) = 0;
     virtual bool remove(const char* name) = 0;
     // The index-th file (0-based, any stable order): its name and size; false past the end.

@@ -34,16 +34,19 @@ public:
     int32_t read(int32_t handle, uint8_t* data, uint32_t capacity) override;
     bool seek(int32_t handle, uint32_t offset) override;
     bool preallocate(int32_t handle, uint32_t bytes) override;
+    bool sync(int32_t handle) override;
     bool close(int32_t handle) override;
     bool remove(const char* name) override;
     bool entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) override;
     bool busy() override { return false; }
+    uint32_t syncs() const { return syncs_; }
 
 private:
     bool path_of(const char* name, char* out) const;
     char root_[kMaxPath] = {};
     int fds_[kMaxOpen] = {-1, -1, -1, -1, -1, -1, -1, -1};
     bool preallocated_[kMaxOpen] = {};
+    uint32_t syncs_ = 0;
 };
 
 }  // namespace native

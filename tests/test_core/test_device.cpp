@@ -1,0 +1,355 @@
+// The device application over an in-memory link: every request answered exactly once
+// (a transmit buffer full of events, pipelined requests and retransmissions), physical
+// ranges with the field named in full, tables usable only when whole, and a bad count
+// or index named as itself. Expectations come from the protocol's rules (shared/README.md),
+// not from earlier output.
+#include <gtest/gtest.h>
+#include <string.h>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "avc/app/device.hpp"
+#include "avc/app/frame_codec.hpp"
+#include "avc/native/virtual_board.hpp"
+
+namespace {
+
+using Bytes = std::vector<uint8_t>;
+
+// The host's end of the link: bytes queued for the board, everything the board wrote.
+class MemoryLink final : public avc::hal::ByteLink {
+public:
+    uint32_t write(const uint8_t* data, uint32_t size) override {
+        if (!accepting) return 0;
+        out.insert(out.end(), data, data + size);
+        return size;
+    }
+    uint32_t read(uint8_t* data, uint32_t capacity) override {
+        const uint32_t n = static_cast<uint32_t>(std::min<size_t>(capacity, in.size() - at));
+        if (n == 0) return 0;
+        memcpy(data, in.data() + at, n);
+        at += n;
+        return n;
+    }
+    void send(const Bytes& b) { in.insert(in.end(), b.begin(), b.end()); }
+    Bytes in;
+    size_t at = 0;
+    Bytes out;
+    bool accepting = true;
+};
+
+class NullStore final : public avc::hal::FileStore {
+public:
+    int32_t open(const char*, bool) override { return -1; }
+    int32_t write(int32_t, const uint8_t*, uint32_t) override { return -1; }
+    int32_t read(int32_t, uint8_t*, uint32_t) override { return -1; }
+    bool seek(int32_t, uint32_t) override { return false; }
+    bool preallocate(int32_t, uint32_t) override { return false; }
+    bool sync(int32_t) override { return false; }
+    bool close(int32_t) override { return false; }
+    bool remove(const char*) override { return false; }
+    bool entry(uint32_t, char*, uint32_t, uint32_t*) override { return false; }
+    bool busy() override { return false; }
+};
+
+class TestBoard final : public avc::BoardControl {
+public:
+    void stop_sampling() override {}
+    bool start_sampling(float) override { return true; }
+    uint32_t uptime_ms() override { return 0; }
+    uint32_t random32() override { return 7u; }
+};
+
+struct Rig {
+    avc::native::VirtualBoard board;
+    avc::Identifier identifier;
+    avc::Device device;
+    MemoryLink link;
+    NullStore store;
+    TestBoard control;
+    avc::PathTable secondary;
+    avc::ScalarTable transmissibility;
+    uint8_t log_buffer[1u << 14];
+    uint8_t tx_buffer[1u << 14];
+    uint32_t tick = 0;
+    uint16_t seq = 100;
+
+    Rig() {
+        board.wire();
+        const avc_board_config_t cfg = avc::default_board_config();
+        board.start(avc::sample_loop_config(cfg));
+        const avc::DeviceParts parts{&board.loop, &board.controller, &board.queue, &identifier,
+                                     &board.adc,  &link,             &store,       &control};
+        const avc::DeviceBuffers buffers{&secondary, &transmissibility, log_buffer, sizeof(log_buffer),
+                                         tx_buffer,  sizeof(tx_buffer)};
+        device.init(parts, buffers, avc::DeviceIdentity{"test", "test", "test", 0}, cfg);
+    }
+    // Samples and main-loop passes, as the board interleaves them.
+    void run(int passes) {
+        for (int i = 0; i < passes; ++i) {
+            for (int k = 0; k < 20; ++k) board.sample(tick++);
+            device.poll();
+        }
+    }
+    Bytes request(uint16_t s, uint8_t command, const void* payload, size_t size) const {
+        avc_frame_header_t h{AVC_PROTOCOL_VERSION, AVC_KIND_REQUEST, s, 0, command, 0, 0};
+        Bytes out(AVC_LINK_MAX_ENCODED);
+        out.resize(avc::encode_frame(h, static_cast<const uint8_t*>(payload), size, out.data()));
+        return out;
+    }
+    uint16_t send(uint8_t command, const void* payload = nullptr, size_t size = 0) {
+        link.send(request(++seq, command, payload, size));
+        return seq;
+    }
+};
+
+struct Answer {
+    avc_frame_header_t header;
+    Bytes payload;
+};
+
+// Every frame the board wrote, by kind.
+std::vector<Answer> frames(const Bytes& out, uint8_t kind) {
+    avc::FrameDecoder d;
+    std::vector<Answer> got;
+    for (uint8_t b : out) {
+        if (d.push(b) == avc::FrameResult::kFrame && d.frame().header.kind == kind) {
+            got.push_back({d.frame().header, Bytes(d.frame().payload, d.frame().payload + d.frame().header.length)});
+        }
+    }
+    return got;
+}
+
+std::vector<Answer> answers_to(const Rig& rig, uint16_t seq) {
+    std::vector<Answer> out;
+    for (const Answer& a : frames(rig.link.out, AVC_KIND_RESPONSE)) {
+        if (a.header.ack == seq) out.push_back(a);
+    }
+    return out;
+}
+
+avc_msg_config_error_t error_of(const Answer& a) {
+    avc_msg_config_error_t e{};
+    EXPECT_EQ(a.payload.size(), sizeof(e));
+    memcpy(&e, a.payload.data(), std::min(sizeof(e), a.payload.size()));
+    return e;
+}
+
+// A 1 x 1 secondary path of two points, staged.
+void stage_path(Rig& rig, uint8_t rows = 1) {
+    uint8_t payload[AVC_LINK_MAX_PAYLOAD];
+    const avc_msg_table_chunk_t c{AVC_TABLE_SECONDARY, rows, 1, 0, 2, 0, 2, 0};
+    memcpy(payload, &c, sizeof(c));
+    float* v = reinterpret_cast<float*>(payload + sizeof(c));
+    const float freqs[2] = {100.0f, 8000.0f};
+    for (int k = 0; k < 2; ++k) {
+        *v++ = freqs[k];
+        for (int r = 0; r < rows; ++r) {
+            *v++ = 0.1f;
+            *v++ = 0.0f;
+        }
+    }
+    const uint16_t s = rig.send(AVC_CMD_TABLE_WRITE, payload, sizeof(c) + 2u * (1u + 2u * rows) * 4u);
+    rig.run(2);
+    ASSERT_EQ(answers_to(rig, s).size(), 1u);
+    ASSERT_EQ(answers_to(rig, s)[0].header.status, AVC_LINK_OK);
+}
+
+avc_msg_config_t good_config(uint8_t n_sensors = 1) {
+    avc_msg_config_t m{};
+    m.board = avc::default_board_config();
+    m.controller = avc::default_config();
+    m.controller.n_sensors = n_sensors;
+    return m;
+}
+
+TEST(Device, AnAnswerSurvivesATransmitBufferFullOfEvents) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    // The host is not reading, and sends garbage: every bad frame makes an event, far more
+    // than the 16 KB transmit buffer holds. Then a request.
+    rig->link.accepting = false;
+    for (int i = 0; i < 4000; ++i) rig->link.send(Bytes{0x11, 0x00});
+    const avc_msg_rpm_t m{2500.0f, 3, {0, 0, 0}};
+    const uint16_t s = rig->send(AVC_CMD_SET_RPM, &m, sizeof(m));
+    rig->run(10);
+    rig->link.accepting = true;
+    rig->run(20);
+    const auto got = answers_to(*rig, s);
+    ASSERT_EQ(got.size(), 1u);
+    EXPECT_EQ(got[0].header.status, AVC_LINK_OK);
+    EXPECT_EQ(rig->device.rpm(), 2500.0f);
+    EXPECT_GT(rig->device.link_counters().tx_dropped_frames, 0u);  // events were dropped, answers not
+    // Its retransmission is answered again, with the same answer, and not done twice.
+    rig->link.send(rig->request(s, AVC_CMD_SET_RPM, &m, sizeof(m)));
+    rig->run(4);
+    const auto again = answers_to(*rig, s);
+    ASSERT_EQ(again.size(), 2u);
+    EXPECT_EQ(again[1].header.seq, again[0].header.seq);  // the same bytes, the same frame number
+    EXPECT_EQ(rig->device.link_counters().rx_retransmissions, 1u);
+}
+
+TEST(Device, ARetransmissionAfterPipelinedRequestsGetsItsOwnAnswer) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    stage_path(*rig);
+    const avc_msg_config_t cfg = good_config();
+    // SET_CONFIG is answered once the sample loop holds; STATUS at once. Both in one pass.
+    const uint16_t set = rig->send(AVC_CMD_SET_CONFIG, &cfg, sizeof(cfg));
+    const uint16_t status = rig->send(AVC_CMD_STATUS);
+    rig->run(4);
+    ASSERT_EQ(answers_to(*rig, set).size(), 1u);
+    ASSERT_EQ(answers_to(*rig, status).size(), 1u);
+    EXPECT_EQ(answers_to(*rig, set)[0].header.status, AVC_LINK_OK);
+    // The host lost STATUS's answer and sends it again: it must get a STATUS answer.
+    rig->link.send(rig->request(status, AVC_CMD_STATUS, nullptr, 0));
+    rig->run(2);
+    const auto got = answers_to(*rig, status);
+    ASSERT_EQ(got.size(), 2u);
+    EXPECT_EQ(got[1].header.command, AVC_CMD_STATUS);
+    EXPECT_EQ(got[1].payload.size(), sizeof(avc_msg_status_t));
+    // And the SET_CONFIG retransmitted now is not applied again.
+    rig->link.send(rig->request(set, AVC_CMD_SET_CONFIG, &cfg, sizeof(cfg)));
+    rig->run(2);
+    ASSERT_EQ(answers_to(*rig, set).size(), 2u);
+    EXPECT_EQ(answers_to(*rig, set)[1].header.command, AVC_CMD_SET_CONFIG);
+}
+
+TEST(Device, GearAndRpmHaveTheirRanges) {
+    auto rig = std::make_unique<Rig>();
+    for (uint8_t gear : {11, 200, 255}) {
+        const avc_msg_rpm_t m{1000.0f, gear, {0, 0, 0}};
+        const uint16_t s = rig->send(AVC_CMD_SET_RPM, &m, sizeof(m));
+        rig->run(2);
+        const auto got = answers_to(*rig, s);
+        ASSERT_EQ(got.size(), 1u);
+        EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_RANGE);
+        const avc_msg_config_error_t e = error_of(got[0]);
+        EXPECT_STREQ(e.field, "gear");
+        EXPECT_EQ(e.has_range, 1u);
+        EXPECT_EQ(e.hi, static_cast<float>(AVC_MAX_GEARS));
+    }
+    const avc_msg_rpm_t fast{1.0e6f, 3, {0, 0, 0}};
+    const uint16_t s = rig->send(AVC_CMD_SET_RPM, &fast, sizeof(fast));
+    rig->run(2);
+    EXPECT_STREQ(error_of(answers_to(*rig, s)[0]).field, "rpm");
+    EXPECT_EQ(rig->device.rpm(), 0.0f);
+}
+
+TEST(Device, AbsurdSettingsAreRefusedWithTheFieldInFullAndItsRange) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    stage_path(*rig);
+    struct Case {
+        const char* field;
+        void (*edit)(avc_msg_config_t&);
+    };
+    const Case cases[] = {
+        // 3e38 s would pass a finiteness check and overflow the sample count to zero.
+        {"controller.level_average_s", [](avc_msg_config_t& m) { m.controller.level_average_s = 3e38f; }},
+        // would park the DAC at code 0 instead of V_DC
+        {"controller.amp_gain", [](avc_msg_config_t& m) { m.controller.amp_gain = 3e38f; }},
+        {"controller.guard_retake_fraction", [](avc_msg_config_t& m) { m.controller.guard_retake_fraction = 2.0f; }},
+        {"controller.stuck_time_s", [](avc_msg_config_t& m) { m.controller.stuck_time_s = 1e9f; }},
+        {"board.bias_time_s", [](avc_msg_config_t& m) { m.board.bias_time_s = 1e9f; }},
+        {"board.log_sync_blocks", [](avc_msg_config_t& m) { m.board.log_sync_blocks = 0xFFFFFFFFu; }},
+        {"board.fs_hz", [](avc_msg_config_t& m) { m.board.fs_hz = m.controller.fs_hz = 190000.0f; }},
+    };
+    for (const Case& c : cases) {
+        avc_msg_config_t m = good_config();
+        c.edit(m);
+        const uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+        rig->run(3);
+        const auto got = answers_to(*rig, s);
+        ASSERT_EQ(got.size(), 1u) << c.field;
+        EXPECT_NE(got[0].header.status, AVC_LINK_OK) << c.field;
+        const avc_msg_config_error_t e = error_of(got[0]);
+        EXPECT_STREQ(e.field, c.field);
+        EXPECT_EQ(e.has_range, 1u) << c.field;
+        EXPECT_LT(e.lo, e.hi) << c.field;
+    }
+    EXPECT_FALSE(rig->board.controller.configured());  // nothing was applied
+}
+
+TEST(Device, ABadCountOrIndexIsNamedAsItselfNotAsATableMismatch) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    stage_path(*rig, 7);  // a 7 x 1 table
+    struct Case {
+        const char* field;
+        int32_t n_sensors, n_actuators, siso;
+    };
+    const Case cases[] = {{"controller.n_sensors", 9, 1, 0},
+                          {"controller.n_actuators", 7, 3, 0},
+                          {"controller.siso_sensor", 7, 1, 12}};
+    for (const Case& c : cases) {
+        avc_msg_config_t m = good_config(7);
+        m.controller.n_sensors = c.n_sensors;
+        m.controller.n_actuators = c.n_actuators;
+        m.controller.siso_sensor = c.siso;
+        const uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+        rig->run(2);
+        const auto got = answers_to(*rig, s);
+        ASSERT_EQ(got.size(), 1u);
+        EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_CONFIG) << c.field;
+        EXPECT_STREQ(error_of(got[0]).field, c.field);
+    }
+}
+
+TEST(Device, ErrorFieldNamesArriveWhole) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    avc_msg_config_t m = good_config();
+    m.flags = AVC_SET_CONFIG_BOARD_ONLY;
+    m.board.sensor_channel[1] = m.board.sensor_channel[0];
+    const uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    const avc_msg_config_error_t e = error_of(answers_to(*rig, s)[0]);
+    EXPECT_STREQ(e.field, "board.sensor_channel");
+    EXPECT_EQ(e.index, 1);
+    EXPECT_STREQ(e.reason, "two sensors on one channel");
+}
+
+TEST(Device, ATableWithAMissingChunkIsNeverUsed) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    // 40 points in three chunks (15, 15, 10): the middle one never arrives.
+    auto chunk = [&](uint16_t first, uint16_t count) {
+        uint8_t payload[AVC_LINK_MAX_PAYLOAD];
+        const avc_msg_table_chunk_t c{AVC_TABLE_SECONDARY, 1, 1, 0, 40, first, count, 0};
+        memcpy(payload, &c, sizeof(c));
+        float* v = reinterpret_cast<float*>(payload + sizeof(c));
+        for (uint16_t k = 0; k < count; ++k) {
+            *v++ = 100.0f + 100.0f * static_cast<float>(first + k);
+            *v++ = 0.1f;
+            *v++ = 0.0f;
+        }
+        const uint16_t s = rig->send(AVC_CMD_TABLE_WRITE, payload, sizeof(c) + count * 12u);
+        rig->run(2);
+        return answers_to(*rig, s)[0].header.status;
+    };
+    ASSERT_EQ(chunk(0, 15), AVC_LINK_OK);
+    ASSERT_EQ(chunk(30, 10), AVC_LINK_OK);  // the last chunk: formerly this made the table "complete"
+    const avc_msg_table_read_t r{AVC_TABLE_SECONDARY, {0, 0, 0}, 0, 15};
+    uint16_t s = rig->send(AVC_CMD_TABLE_READ, &r, sizeof(r));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_NOT_FOUND);
+    const avc_msg_config_t cfg = good_config();
+    s = rig->send(AVC_CMD_SET_CONFIG, &cfg, sizeof(cfg));
+    rig->run(3);
+    const auto got = answers_to(*rig, s);
+    ASSERT_EQ(got.size(), 1u);
+    EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_STATE);
+    EXPECT_STREQ(error_of(got[0]).field, "secondary_path");
+    EXPECT_FALSE(rig->board.controller.configured());
+    // The missing chunk arrives: now the table is whole and the configuration goes in.
+    ASSERT_EQ(chunk(15, 15), AVC_LINK_OK);
+    s = rig->send(AVC_CMD_SET_CONFIG, &cfg, sizeof(cfg));
+    rig->run(3);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    EXPECT_TRUE(rig->board.controller.configured());
+}
+
+}  // namespace
