@@ -94,6 +94,8 @@ typedef struct {
     uint32_t cs_to_first_edge_ps;
     uint32_t last_edge_to_cs_ps;
     uint32_t min_cs_high_ps;
+    uint32_t ldac_setup_ns;        /* MCP4922 bus: the driver's wait from CS rise to LDAC fall */
+    uint32_t ldac_pulse_ns;        /* and its LDAC low time */
 } avc_bus_timing_t;
 void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out);
 /* cffi:end */

@@ -137,4 +137,6 @@ extern "C" void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out) {
     out->cs_to_first_edge_ps = t.frame.cs_to_first_edge_ps;
     out->last_edge_to_cs_ps = t.frame.last_edge_to_cs_ps;
     out->min_cs_high_ps = t.frame.min_cs_high_ps;
+    out->ldac_setup_ns = bus == 0 ? 0u : avc::Mcp4922::kLdacSetupNs;
+    out->ldac_pulse_ns = bus == 0 ? 0u : avc::Mcp4922::kLdacPulseNs;
 }

@@ -32,6 +32,8 @@ class Edges:
 
 
 def board_timing(bus: int) -> tuple[dict[str, Any], Edges]:
+    """The board's settings of a bus (0 ADC, 1 DAC) and their edges; the DAC's settings
+    also carry the driver's LDAC waits."""
     t = ffi.new("avc_bus_timing_t *")
     lib.avc_board_bus_timing(bus, t)
     settings = {
@@ -45,6 +47,8 @@ def board_timing(bus: int) -> tuple[dict[str, Any], Edges]:
         "functional_clock_hz": int(t.functional_clock_hz),
         "input_setup_ns": int(t.input_setup_ns),
         "margin_ns": int(t.margin_ns),
+        "ldac_setup_ns": int(t.ldac_setup_ns),
+        "ldac_pulse_ns": int(t.ldac_pulse_ns),
     }
     edges = Edges(
         int(t.mode),
@@ -92,7 +96,7 @@ def ad7928_parameters(e: Edges, setup_ns: float) -> list[dict[str, Any]]:
     ]
 
 
-def mcp4922_parameters(e: Edges) -> list[dict[str, Any]]:
+def mcp4922_parameters(e: Edges, ldac_setup_ns: float, ldac_pulse_ns: float) -> list[dict[str, Any]]:
     """MCP4902/4912/4922 data sheet, SPI timing, VDD 2.7-5.5 V, SPI mode 0,0."""
     high, low = e.first_half, e.period - e.first_half  # mode 0: the leading edge rises
     return [
@@ -104,8 +108,8 @@ def mcp4922_parameters(e: Edges) -> list[dict[str, Any]]:
         _row("tCHS", "last SCK rise to CS rise", e.first_half + e.tail, 15.0, "min"),
         _row("tCSH", "CS high", e.cs_high, 15.0, "min"),
         _row("tIDLE", "SCK idle before CS falls", e.tail + e.cs_high, 40.0, "min"),
-        _row("tLS", "CS rise to LDAC fall (driver delay)", 40.0, 40.0, "min"),
-        _row("tLD", "LDAC low (driver delay)", 100.0, 100.0, "min"),
+        _row("tLS", "CS rise to LDAC fall (the driver's wait)", ldac_setup_ns, 40.0, "min"),
+        _row("tLD", "LDAC low (the driver's wait)", ldac_pulse_ns, 100.0, "min"),
     ]
 
 
@@ -130,11 +134,11 @@ def run() -> dict[str, Any]:
                 "settings": dac_settings,
                 "sck_hz": 1e9 / dac.period,
                 "frame_ns": dac.frame,
-                "parameters": mcp4922_parameters(dac),
+                "parameters": mcp4922_parameters(dac, dac_settings["ldac_setup_ns"], dac_settings["ldac_pulse_ns"]),
             },
         ],
         "adc_bus_ns_per_sample_8ch": eight,
-        "dac_bus_ns_per_sample": 2 * dac.frame + 40.0 + 100.0,
+        "dac_bus_ns_per_sample": 2 * dac.frame + dac_settings["ldac_setup_ns"] + dac_settings["ldac_pulse_ns"],
         "max_rate_8ch_hz": 1e9 / eight,
         "ad7928_limit_8ch_hz": 125000.0,
     }

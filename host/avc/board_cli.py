@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .cli_types import integer, number
+
 
 def _board(args: argparse.Namespace) -> Any:
     from .link import Board, find_boards
@@ -17,7 +19,9 @@ def _board(args: argparse.Namespace) -> Any:
     if port is None:
         boards = find_boards()
         if not boards:
-            raise SystemExit("avc: error: no Teensy board found; give --port (a virtual board prints its port)")
+            from .inputs import InputError
+
+            raise InputError("no Teensy board found; give --port (a virtual board prints its port)")
         port = boards[0].device
     return Board(port, timeout_s=args.timeout)
 
@@ -106,19 +110,34 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
     from .link import BoardError
     from .link.protocol import C
 
+    # The user's files first: a bad table is named before any board is touched.
+    secondary = (
+        board_config.load_table(args.secondary, _names(args.sensors), _names(args.actuators))
+        if args.secondary
+        else None
+    )
+    ratio = board_config.load_table(args.transmissibility) if args.transmissibility else None
     with _board(args) as board:
         msg = board_config.load(args.file, board.get_config())
+        for table in (args.secondary, args.transmissibility):
+            rate = board_config.table_rate(table) if table else None
+            if rate is not None and abs(rate - msg.board.fs_hz) > 1e-3:
+                from .inputs import InputError
+
+                raise InputError(
+                    f"{table}: measured at {rate:g} Hz, the board runs at {msg.board.fs_hz:g} Hz: the loop delay in "
+                    "its phase would be wrong (identify again at this rate)"
+                )
         try:
-            if args.secondary:
-                freqs, h = board_config.load_table(args.secondary, _names(args.sensors), _names(args.actuators))
-                board.write_table(C["AVC_TABLE_SECONDARY"], freqs, h)
-            if args.transmissibility:
-                freqs, t = board_config.load_table(args.transmissibility)
-                board.write_table(C["AVC_TABLE_TRANSMISSIBILITY"], freqs, t.reshape(-1, 1, 1))
-            board.set_config(msg, use_transmissibility=bool(args.transmissibility))
+            if secondary is not None:
+                board.write_table(C["AVC_TABLE_SECONDARY"], *secondary)
+            if ratio is not None:
+                board.write_table(C["AVC_TABLE_TRANSMISSIBILITY"], ratio[0], ratio[1].reshape(-1, 1, 1))
+            board.set_config(msg, use_transmissibility=ratio is not None)
         except BoardError as exc:
+            # A refused configuration is a refused input: status 2, like every other.
             print(f"avc: error: the board kept its running configuration: {exc}", file=sys.stderr)
-            return 1
+            return 2
     print("configuration applied")
     return 0
 
@@ -185,8 +204,8 @@ def _cmd_logs_pull(args: argparse.Namespace) -> int:
         sizes = dict(board.log_list())
         for name in args.names:
             if name not in sizes:
-                print(f"avc: error: no log {name!r} on the board", file=sys.stderr)
-                return 1
+                print(f"avc: error: no log {name!r} on the board (avc logs list shows them)", file=sys.stderr)
+                return 2
             with tqdm(total=sizes[name], unit="B", unit_scale=True, desc=name, disable=args.json) as bar:
                 data = board.log_read(name, progress=bar.update)
             (out_dir / name).write_bytes(data)
@@ -226,7 +245,9 @@ def _cmd_logs_check(args: argparse.Namespace) -> int:
 
     log = read_log(args.file)
     print(json.dumps(log.summary(), indent=2, default=str))
-    return 0 if log.intact else 1
+    # Whole: nothing lost, repeated or damaged, and closed cleanly (a power cut's file is
+    # readable but its end is missing).
+    return 0 if log.intact and log.end is not None else 1
 
 
 def _cmd_virtual_board(args: argparse.Namespace) -> int:
@@ -240,7 +261,9 @@ def _cmd_virtual_board(args: argparse.Namespace) -> int:
 
 def _port_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", help="serial port (default: the first Teensy found; a virtual board prints its own)")
-    p.add_argument("--timeout", type=float, default=1.0, help="seconds per try of a request (default 1)")
+    p.add_argument(
+        "--timeout", type=number(0.05, 60.0, "s"), default=1.0, help="seconds per try of a request (default 1)"
+    )
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
@@ -270,8 +293,8 @@ def register(sub: Any) -> None:
         description="Poll the board's status and show levels, faults and every error counter.",
     )
     _port_args(mon)
-    mon.add_argument("--interval", type=float, default=0.5, help="seconds between updates")
-    mon.add_argument("--count", type=int, help="stop after this many updates (default: until Ctrl-C)")
+    mon.add_argument("--interval", type=number(0.05, 3600.0, "s"), default=0.5, help="seconds between updates")
+    mon.add_argument("--count", type=integer(1, 10**9), help="stop after this many updates (default: until Ctrl-C)")
     mon.set_defaults(func=_cmd_monitor)
 
     rec = sub.add_parser(
@@ -281,9 +304,9 @@ def register(sub: Any) -> None:
         "any sample was lost.",
     )
     _port_args(rec)
-    rec.add_argument("--seconds", type=float, default=10.0)
+    rec.add_argument("--seconds", type=number(0.001, 86400.0, "s"), default=10.0, help="how long (default 10 s)")
     rec.add_argument("--channels", default="all", help="e.g. adc0-7,dac0-1 (default all)")
-    rec.add_argument("--decimation", type=int, default=1)
+    rec.add_argument("--decimation", type=integer(1, 1000), default=1, help="every n-th sample (default 1)")
     rec.add_argument("--out", default="recording.npz")
     rec.set_defaults(func=_cmd_record)
 
@@ -314,8 +337,8 @@ def register(sub: Any) -> None:
 
     rpm = sub.add_parser("rpm", help="tell the board the input speed and gear")
     _port_args(rpm)
-    rpm.add_argument("rpm", type=float)
-    rpm.add_argument("--gear", type=int, default=0)
+    rpm.add_argument("rpm", type=number(0.0, 30000.0, "1/min"), help="input shaft speed, 1/min")
+    rpm.add_argument("--gear", type=integer(0, 10), default=0, help="engaged gear, 0 for not known (default 0)")
     rpm.set_defaults(func=_cmd_rpm)
 
     ident = sub.add_parser(
@@ -325,15 +348,21 @@ def register(sub: Any) -> None:
         "the table is saved (npz) and plotted, and with --apply becomes the controller's.",
     )
     _port_args(ident)
-    ident.add_argument("--actuator", type=int, default=0)
-    ident.add_argument("--n-actuators", type=int, default=1)
-    ident.add_argument("--points", type=int, default=120)
-    ident.add_argument("--f-start", type=float, default=300.0)
-    ident.add_argument("--f-stop", type=float, default=6000.0)
+    ident.add_argument("--actuator", type=integer(0, 1), default=0)
+    ident.add_argument("--n-actuators", type=integer(1, 2), default=1)
+    ident.add_argument("--points", type=integer(2, 1024), default=120)
+    ident.add_argument("--f-start", type=number(1.0, 100000.0, "Hz"), default=300.0)
+    ident.add_argument("--f-stop", type=number(1.0, 100000.0, "Hz"), default=6000.0)
     ident.add_argument("--linear", action="store_true", help="linear instead of log spacing")
-    ident.add_argument("--amplitude", type=float, default=20.0, help="drive amplitude, amplifier volts")
-    ident.add_argument("--settle", type=float, default=0.1, help="seconds before each measurement (default 0.1)")
-    ident.add_argument("--measure", type=float, default=0.1, help="seconds of correlation per point (default 0.1)")
+    ident.add_argument(
+        "--amplitude", type=number(0.001, 500.0, "V"), default=20.0, help="drive amplitude, amplifier volts"
+    )
+    ident.add_argument(
+        "--settle", type=number(0.0, 60.0, "s"), default=0.1, help="seconds before each measurement (default 0.1)"
+    )
+    ident.add_argument(
+        "--measure", type=number(0.001, 60.0, "s"), default=0.1, help="seconds of correlation per point (default 0.1)"
+    )
     ident.add_argument("--apply", action="store_true", help="hand the result to the configured controller")
     ident.add_argument("--out", default="secondary_path.npz")
     ident.add_argument("--plot", help="plot file (default: next to --out)")
@@ -359,7 +388,13 @@ def register(sub: Any) -> None:
     conv.add_argument("--out")
     conv.add_argument("--json", action="store_true")
     conv.set_defaults(func=_cmd_logs_convert)
-    check = logs_sub.add_parser("check", help="report what a log holds and what was lost (exit 1 if damaged)")
+    check = logs_sub.add_parser(
+        "check",
+        help="report what a log holds and what was lost (exit 1 if damaged or not closed cleanly)",
+        description="Print what a log holds and exactly what it lost: damaged byte ranges, lost records and "
+        "blocks with their sample ranges, duplicates, out-of-order data, another file's records in reused "
+        "clusters, the unwritten tail of a power cut. Exit 0 only for a whole, cleanly closed log.",
+    )
     check.add_argument("file")
     check.set_defaults(func=_cmd_logs_check)
 
@@ -371,9 +406,14 @@ def register(sub: Any) -> None:
     )
     vb.add_argument("--log-dir", default="virtual-sd", help="directory that serves as the SD card")
     vb.add_argument("--plant", help="modal model JSON (default: the demo gearbox)")
-    vb.add_argument("--seconds", type=float, help="stop after this much simulated time")
+    vb.add_argument("--seconds", type=number(0.001, 1e7, "s"), help="stop after this much simulated time")
     vb.add_argument("--port-file", help="also write the port name to this file")
-    vb.add_argument("--serial", type=int, default=1, help="serial number it reports")
+    vb.add_argument("--serial", type=integer(0, 2**32 - 1), default=1, help="serial number it reports")
     vb.add_argument("--fast", action="store_true", help="do not pace to real time")
-    vb.add_argument("--fs", type=float, default=20000.0, help="sample rate (the plant is built for it; default 20000)")
+    vb.add_argument(
+        "--fs",
+        type=number(5000.0, 200000.0, "Hz"),
+        default=20000.0,
+        help="sample rate (the plant is built for it; default 20000)",
+    )
     vb.set_defaults(func=_cmd_virtual_board)

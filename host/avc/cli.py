@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
+
+from .cli_types import integer, number
 
 
 def _cmd_version(args: argparse.Namespace) -> int:
@@ -48,6 +51,14 @@ def _cmd_bench_m7(args: argparse.Namespace) -> int:
     return 0 if all(c["ok"] for c in report["configs"]) else 1
 
 
+def _cmd_bench_spi(args: argparse.Namespace) -> int:
+    from . import bench_spi
+
+    report = bench_spi.run()
+    print(json.dumps(report, indent=2) if args.json else bench_spi.format_table(report))
+    return 0 if all(p["ok"] for b in report["buses"] for p in b["parameters"]) else 1
+
+
 def _cmd_bench_sim(args: argparse.Namespace) -> int:
     from avc_sim import bench
 
@@ -58,8 +69,10 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
 
 def _cmd_bench_link(args: argparse.Namespace) -> int:
     from . import bench_link
+    from .inputs import csv_list
 
-    rates = [float(r) for r in args.rates.split(",")]
+    # 8 ADC channels: the AD7928's 1 MSPS allows at most 125 kHz.
+    rates = csv_list(args.rates, "--rates", float, 1000.0, 125000.0)
     report = bench_link.measure(rates, args.seconds, progress=not args.json)
     print(json.dumps(report, indent=2) if args.json else bench_link.format_report(report))
     return 0
@@ -121,10 +134,14 @@ def _cmd_plant_export(args: argparse.Namespace) -> int:
     from avc_sim.export import export_frf
     from avc_sim.model import load_model
 
+    from .inputs import gear_of
+
     model = load_model(args.plant)
-    data = export_frf(model, args.out, fs_hz=args.fs, gear=args.gear)
+    from .inputs import npz_path
+
+    data = export_frf(model, args.out, fs_hz=args.fs, gear=gear_of(model, args.gear))
     print(
-        f"wrote {args.out}: secondary {data['secondary'].shape} (freqs, points, candidates), "
+        f"wrote {npz_path(args.out)}: secondary {data['secondary'].shape} (freqs, points, candidates), "
         f"primary {data['primary'].shape}, {data['freqs_hz'][0]:.0f}-{data['freqs_hz'][-1]:.0f} Hz"
     )
     return 0
@@ -137,12 +154,18 @@ def _placement_frf(args: argparse.Namespace):  # noqa: ANN202
     frf = FrfSet.load(args.frf, points)
     if points is None:  # the mounting points by default, not the EOL reference
         frf = frf.with_points([p for p in frf.point_names if p != "EOL"])
-    if args.clutch_points:
-        clutch = set(args.clutch_points.split(","))
-        frf = _replace_housing(frf, "point_housing", frf.point_names, clutch)
-    if args.clutch_candidates:
-        clutch = set(args.clutch_candidates.split(","))
-        frf = _replace_housing(frf, "candidate_housing", frf.candidate_names, clutch)
+    from .inputs import InputError, csv_list
+
+    for option, given, names, field in (
+        ("--clutch-points", args.clutch_points, frf.point_names, "point_housing"),
+        ("--clutch-candidates", args.clutch_candidates, frf.candidate_names, "candidate_housing"),
+    ):
+        if given:
+            clutch = set(csv_list(given, option))
+            unknown = sorted(clutch - set(names))
+            if unknown:
+                raise InputError(f"{option}: {', '.join(unknown)} not in {args.frf} (there: {', '.join(names)})")
+            frf = _replace_housing(frf, field, names, clutch)
     return frf.band(*args.band)
 
 
@@ -157,7 +180,16 @@ def _frequency_weights(args: argparse.Namespace, freqs):  # noqa: ANN001, ANN202
         return None
     import numpy as np
 
-    table = np.loadtxt(args.weights, delimiter=",")
+    from .inputs import InputError
+
+    try:
+        table = np.loadtxt(args.weights, delimiter=",", ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{args.weights}: expected CSV rows of frequency_hz,weight ({exc})") from None
+    if table.shape[1] != 2 or table.shape[0] < 2 or not np.all(np.isfinite(table)) or np.any(np.diff(table[:, 0]) <= 0):
+        raise InputError(f"{args.weights}: expected at least two rows of frequency_hz,weight, frequencies increasing")
+    if np.any(table[:, 1] < 0):
+        raise InputError(f"{args.weights}: weights must not be negative")
     return np.interp(freqs, table[:, 0], table[:, 1])
 
 
@@ -219,28 +251,55 @@ def _cmd_place_pairs(args: argparse.Namespace) -> int:
 def _cmd_place_attenuation(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from .inputs import InputError, open_npz
     from .placement import report
     from .placement.attenuation import disagreements, singles_and_pairs
     from .placement.scores import single_scores
 
     frf = _placement_frf(args)
-    tones = [float(t) for t in args.tones.split(",")]
-    data = np.load(args.frf)
+    try:
+        tones = [float(t) for t in args.tones.split(",")]
+    except ValueError:
+        raise InputError(f"--tones {args.tones!r}: expected comma-separated frequencies in Hz") from None
+    if not tones or any(not np.isfinite(t) or not frf.freqs_hz[0] <= t <= frf.freqs_hz[-1] for t in tones):
+        raise InputError(
+            f"--tones {args.tones}: each tone must lie in the FRF band {frf.freqs_hz[0]:g}-{frf.freqs_hz[-1]:g} Hz"
+        )
     if args.recording:
+        from .design.frf import load_recording
         from .levels import tone_phasors
 
-        rec = np.load(args.recording)
-        names = [str(n) for n in rec["sensor_names"]]
-        fs = float(rec["fs_hz"])
-        stop = int(float(rec["control_on_s"]) * fs) if float(rec["control_on_s"]) > 0 else rec["sensor_volts"].shape[0]
-        volts = rec["sensor_volts"][:, [names.index(p) for p in frf.point_names]]
+        rec = load_recording(args.recording)
+        with open_npz(args.recording, "a simulator timeseries.npz") as z:
+            control_on = z.scalar("control_on_s", 0.0, 1e6, "s") if "control_on_s" in z else 0.0
+        missing = [p for p in frf.point_names if p not in rec.channels]
+        if missing:
+            raise InputError(
+                f"{args.recording}: no channel for {', '.join(missing)} (channels: {', '.join(rec.channels)})"
+            )
+        fs = rec.fs_hz
+        volts = np.stack([rec.get(p) for p in frf.point_names], axis=1)
+        stop = int(control_on * fs) if control_on > 0 else volts.shape[0]
+        if stop < int(0.1 * fs) or stop * min(tones) / fs < 20:
+            raise InputError(
+                f"{args.recording}: {stop / fs:.3g} s before control is too short to measure the disturbance "
+                "(at least 0.1 s and 20 periods of the lowest tone)"
+            )
         disturbance = np.array([tone_phasors(volts, f, fs, min(int(0.1 * fs), stop // 2), stop) for f in tones])
     else:
-        rows = [list(map(str, data["point_names"])).index(p) for p in frf.point_names]
-        prim = data["primary"][:, rows]
+        with open_npz(args.frf, "an FRF export with a primary path (avc plant export)") as z:
+            if "primary" not in z:
+                raise z.fail(None, "no 'primary' array: give --recording with the disturbance before control")
+            names = z.names("point_names")
+            freqs = z.array("freqs_hz", ndim=1)
+            prim_all = z.array("primary", ndim=2, complex_ok=True)
+            if prim_all.shape != (freqs.size, len(names)):
+                raise z.fail("primary", f"shape {prim_all.shape} does not match ({freqs.size}, {len(names)})")
+        rows = [names.index(p) for p in frf.point_names]
+        prim = prim_all[:, rows]
         disturbance = np.array(
             [
-                np.interp(f, data["freqs_hz"], prim[:, k].real) + 1j * np.interp(f, data["freqs_hz"], prim[:, k].imag)
+                np.interp(f, freqs, prim[:, k].real) + 1j * np.interp(f, freqs, prim[:, k].imag)
                 for f in tones
                 for k in range(len(rows))
             ]
@@ -306,12 +365,14 @@ def _add_placement_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--band",
         nargs=2,
-        type=float,
+        type=number(0.0, 1e6, "Hz"),
         default=(500.0, 5000.0),
         metavar=("LO", "HI"),
         help="frequency band in Hz (default 500 5000)",
     )
-    p.add_argument("--beta", type=float, default=0.8, help="modal controllability threshold beta_m (default 0.8)")
+    p.add_argument(
+        "--beta", type=number(0.01, 1.0), default=0.8, help="modal controllability threshold beta_m (default 0.8)"
+    )
     p.add_argument("--points", help="comma-separated mounting points (default: all but EOL)")
     p.add_argument("--clutch-points", help="points on the clutch case (default: from the file)")
     p.add_argument("--clutch-candidates", help="candidates on the clutch case (default: from the file)")
@@ -320,10 +381,13 @@ def _add_placement_options(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     parser = argparse.ArgumentParser(
         prog="avc",
         description="Active vibration control of gear whine: firmware core, simulator and bench tools.",
     )
+    parser.add_argument("--version", action="version", version=f"avc {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     version = sub.add_parser(
@@ -339,7 +403,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every FxLMS variant of the firmware core in closed loop on the study's 2500 Hz case "
         "and print levels before and after control next to the least-squares optimum.",
     )
-    demo.add_argument("--seconds", type=float, default=2.5, help="simulated time per case (default 2.5)")
+    demo.add_argument(
+        "--seconds", type=number(0.5, 600.0, "s"), default=2.5, help="simulated time per case (default 2.5)"
+    )
     demo.add_argument("--out", default="reports/demo", help="report folder (default reports/demo)")
     demo.add_argument("--json", action="store_true", help="print the results as JSON")
     demo.set_defaults(func=_cmd_demo)
@@ -356,7 +422,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Per configuration (SISO, SIMO 7x1, SIMO 7x4x2, switched, mixed, projected): the core's "
         "multiplication count per sample and the native time per step.",
     )
-    core.add_argument("--samples", type=int, default=200_000, help="samples per timed repeat (default 200000)")
+    core.add_argument(
+        "--samples", type=integer(1000, 10**8), default=200_000, help="samples per timed repeat (default 200000)"
+    )
     core.add_argument("--json", action="store_true", help="print the report as JSON")
     core.set_defaults(func=_cmd_bench_core)
     m7 = bench_sub.add_parser(
@@ -368,14 +436,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     m7.add_argument("--json", action="store_true", help="print the report as JSON")
     m7.set_defaults(func=_cmd_bench_m7)
+    spib = bench_sub.add_parser(
+        "spi",
+        help="the board's SPI timing per data-sheet parameter; highest 8-channel rate",
+        description="The LPSPI settings the board layer computes from the AD7928's and MCP4922's data-sheet "
+        "needs, each timing parameter they produce beside the data sheet's limit (derived here independently "
+        "of the firmware's chip models), and the highest 8-channel sample rate the ADC bus allows. Exit 1 if a "
+        "parameter is violated.",
+    )
+    spib.add_argument("--json", action="store_true", help="print the report as JSON")
+    spib.set_defaults(func=_cmd_bench_spi)
     simb = bench_sub.add_parser(
         "sim",
         help="closed-loop simulator speed against real time",
         description="Run the default closed loop (demonstration gearbox, 8 sensors, 1 actuator, 4 harmonics, "
         "20 kHz, firmware in the loop) and print how many times faster than real time it runs.",
     )
-    simb.add_argument("--seconds", type=float, default=10.0, help="simulated time per repeat (default 10)")
-    simb.add_argument("--repeats", type=int, default=3, help="repeats, best reported (default 3)")
+    simb.add_argument(
+        "--seconds", type=number(0.1, 3600.0, "s"), default=10.0, help="simulated time per repeat (default 10)"
+    )
+    simb.add_argument("--repeats", type=integer(1, 100), default=3, help="repeats, best reported (default 3)")
     simb.add_argument("--json", action="store_true", help="print the report as JSON")
     simb.set_defaults(func=_cmd_bench_sim)
     placeb = bench_sub.add_parser(
@@ -384,9 +464,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Build a synthetic FE-size case (2000 candidates, 7 sensors, 25000 frequencies) in frequency "
         "chunks and time singles and all pairs in this process and on local Dask clusters.",
     )
-    placeb.add_argument("--candidates", type=int, default=2000)
-    placeb.add_argument("--freqs", type=int, default=25000)
-    placeb.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    placeb.add_argument("--candidates", type=integer(2, 100000), default=2000)
+    placeb.add_argument("--freqs", type=integer(2, 10**6), default=25000)
+    placeb.add_argument("--workers", type=integer(1, 256), nargs="+", default=[1, 2])
     placeb.add_argument("--json", action="store_true")
     placeb.set_defaults(func=_cmd_bench_place)
     linkb = bench_sub.add_parser(
@@ -395,8 +475,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Stream all channels from virtual boards at increasing rates through their ptys and count "
         "lost samples; print the real board's USB budget at 100 kHz (arithmetic).",
     )
-    linkb.add_argument("--rates", default="20000,50000,100000,150000,200000")
-    linkb.add_argument("--seconds", type=float, default=10.0)
+    linkb.add_argument("--rates", default="20000,50000,100000,125000", help="sample rates in Hz, up to 125000")
+    linkb.add_argument("--seconds", type=number(0.1, 3600.0, "s"), default=10.0)
     linkb.add_argument("--json", action="store_true")
     linkb.set_defaults(func=_cmd_bench_link)
 
@@ -412,8 +492,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     export.add_argument("out", help="output .npz")
     export.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
-    export.add_argument("--fs", type=float, default=20000.0, help="loop rate in Hz (default 20000)")
-    export.add_argument("--gear", type=int, default=3, help="gear of the primary path (default 3)")
+    export.add_argument(
+        "--fs", type=number(5000.0, 200000.0, "Hz"), default=20000.0, help="loop rate in Hz (default 20000)"
+    )
+    export.add_argument("--gear", type=integer(1, 10), default=3, help="gear of the primary path (default 3)")
     export.set_defaults(func=_cmd_plant_export)
     show = plant_sub.add_parser(
         "show",
@@ -446,8 +528,8 @@ def build_parser() -> argparse.ArgumentParser:
         "candidate per housing half, and the study's decision.",
     )
     _add_placement_options(pairs)
-    pairs.add_argument("--size", type=int, default=2, help="set size (2: the study's pairs; 3: triples)")
-    pairs.add_argument("--workers", type=int, default=0, help="local Dask worker processes (default: none)")
+    pairs.add_argument("--size", type=integer(2, 4), default=2, help="set size (2: the study's pairs; 3: triples)")
+    pairs.add_argument("--workers", type=integer(0, 256), default=0, help="local Dask worker processes (default: none)")
     pairs.add_argument("--scheduler", help="address of a running Dask scheduler (a cluster)")
     pairs.set_defaults(func=_cmd_place_pairs)
     att = place_sub.add_parser(
@@ -459,10 +541,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_placement_options(att)
     att.add_argument("--tones", required=True, help="comma-separated tone frequencies in Hz")
     att.add_argument("--recording", help="timeseries.npz of a run: the disturbance before control")
-    att.add_argument("--force", type=float, default=3.0, help="mesh force in N for the file's primary path")
+    att.add_argument(
+        "--force", type=number(0.0, 1e5, "N"), default=3.0, help="mesh force in N for the file's primary path"
+    )
     att.add_argument(
         "--amplitude-limit",
-        type=float,
+        type=number(0.001, 1000.0, "V"),
         default=60.0,
         help="drive amplitude available around V_DC in volts (default 60: 60 V DC, 150 V limit)",
     )
@@ -474,8 +558,10 @@ def build_parser() -> argparse.ArgumentParser:
         "the placement decisions with those from the exact FRFs.",
     )
     check.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
-    check.add_argument("--seconds", type=float, default=6.0, help="noise run per candidate (default 6 s)")
-    check.add_argument("--beta", type=float, default=0.8)
+    check.add_argument(
+        "--seconds", type=number(0.5, 3600.0, "s"), default=6.0, help="noise run per candidate (default 6 s)"
+    )
+    check.add_argument("--beta", type=number(0.01, 1.0), default=0.8)
     check.add_argument("--json", action="store_true")
     check.set_defaults(func=_cmd_place_check)
 
@@ -516,6 +602,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from .board_config import BoardConfigError
     from .controller import ConfigError
+    from .inputs import InputError
     from .link import BoardError
     from .logs import LogFormatError
     from .native import NativeBuildError
@@ -531,11 +618,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         BoardError,
         BoardConfigError,
         LogFormatError,
+        InputError,
         ValueError,
         OSError,
     ) as exc:
         print(f"avc: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("avc: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, not a traceback
+        if os.environ.get("AVC_TRACEBACK"):
+            raise
+        print(
+            f"avc: internal error: {type(exc).__name__}: {exc} (a defect of avc, not of your input: please report it; "
+            "AVC_TRACEBACK=1 shows where)",
+            file=sys.stderr,
+        )
+        return 3
 
 
 if __name__ == "__main__":

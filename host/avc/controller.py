@@ -192,7 +192,10 @@ class ControllerConfig:
                 continue
             if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
                 raise ConfigError(_code("RANGE"), name, None, f"expected a number, got {value!r}")
-            setattr(c, c_name, value)
+            try:
+                setattr(c, c_name, value)
+            except OverflowError:
+                raise ConfigError(_code("RANGE"), name, None, f"{value!r} does not fit the setting") from None
         if self.mu is not None and self.tau_s is None:
             c.tau_s = 0.0  # a raw mu replaces the default convergence time
         if isinstance(self.weights, str):
@@ -264,6 +267,8 @@ def _algorithm(value: Algorithm | str) -> int:
 def _as_int(value: Any, name: str, index: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise ConfigError(_code("RANGE"), name, index, f"expected an integer, got {value!r}")
+    if not -(2**31) <= int(value) < 2**31:
+        raise ConfigError(_code("RANGE"), name, index, f"{value!r} does not fit the setting")
     return int(value)
 
 

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .cli_types import integer, number
+
 
 def _dump(data: Any) -> str:
     def default(o: Any) -> Any:
@@ -37,10 +39,8 @@ def _cmd_frf(args: argparse.Namespace) -> int:
     from .design import frf
 
     if args.stepped:
-        est, fs = frf.from_stepped_sine(args.stepped)
+        est, fs, h = frf.from_stepped_sine(args.stepped)
         outputs = [f"sensor{s}" for s in range(est.h.shape[1])]
-        with np.load(args.stepped) as z:
-            h = np.asarray(z["H"])
         path = frf.write_npz(
             args.out,
             est,
@@ -60,7 +60,10 @@ def _cmd_frf(args: argparse.Namespace) -> int:
         if not outputs:
             raise ValueError(f"no output channels; give --outputs from: {', '.join(rec.channels)}")
         ys = np.stack([rec.get(o) for o in outputs], axis=1)
-        est = frf.estimate(rec.get(x_name), ys, rec.fs_hz, args.segments, args.estimator)
+        x = rec.get(x_name)
+        if not np.any(x):
+            raise ValueError(f"{args.recording}: channel {x_name} is zero throughout: no input to estimate from")
+        est = frf.estimate(x, ys, rec.fs_hz, args.segments, args.estimator)
         extra = {"reference": args.reference, "transmissibility": est.h} if args.reference else {}
         path = frf.write_npz(
             args.out, est, rec.fs_hz, outputs, [x_name], housing=frf.model_housing(outputs + [x_name]), extra=extra
@@ -89,15 +92,16 @@ def _cmd_frf(args: argparse.Namespace) -> int:
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from avc_sim.calibration import write_campaign
+    from avc_sim.model import load_model
 
+    from .inputs import csv_list, gear_of, points_of
+
+    model = load_model(args.plant)
+    points = points_of(model, csv_list(args.points, "--points"), "--points", ("sensor", "reference"))
+    gears = [gear_of(model, g, "--gears") for g in csv_list(args.gears, "--gears", int, 1, 10)]
+    torques = csv_list(args.torques, "--torques", float, 1.0, 5000.0)
     files = write_campaign(
-        Path(args.out),
-        args.plant,
-        tuple(args.points.split(",")),
-        tuple(int(g) for g in args.gears.split(",")),
-        tuple(float(t) for t in args.torques.split(",")),
-        args.seconds,
-        progress=not args.json,
+        Path(args.out), args.plant, tuple(points), tuple(gears), tuple(torques), args.seconds, progress=not args.json
     )
     print(_dump([str(f) for f in files]) if args.json else f"wrote {len(files)} runs to {args.out}")
     return 0
@@ -107,7 +111,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .design import calibration as cal_mod
 
     points = args.points.split(",")
-    cal = cal_mod.calibrate(args.runs, points, tuple(args.band), args.segments)
+    cal = cal_mod.calibrate(
+        args.runs, points, tuple(args.band), args.segments, sensitivity_v_per_ms2=args.accel_sensitivity
+    )
     cal.save(args.out)
     plot = args.plot or str(Path(args.out).with_suffix(".png"))
     cal_mod.plot(cal, args.runs, points, plot, args.segments)
@@ -131,12 +137,12 @@ def _cmd_apply(args: argparse.Namespace) -> int:
 
     cal = cal_mod.Calibration.load(args.calibration)
     rec = load_recording(args.recording)
-    names = (
-        args.channels.split(",") if args.channels else rec.sensors()
-    )
+    names = args.channels.split(",") if args.channels else rec.sensors()
     volts = np.stack([rec.get(n) for n in names], axis=1)
     acc = cal_mod.apply(cal, volts, rec.fs_hz)
-    out = args.out or str(Path(args.recording).with_suffix(".accel.npz"))
+    from .inputs import npz_path
+
+    out = str(npz_path(args.out or Path(args.recording).with_suffix(".accel.npz")))
     rms = np.sqrt(np.mean(acc**2, axis=0))
     np.savez_compressed(
         out,
@@ -159,14 +165,29 @@ def _cmd_model_measure(args: argparse.Namespace) -> int:
     from avc_sim.model import load_model
 
     from .design.model_update import measure, save_measurement
+    from .inputs import InputError, csv_list, points_of
 
     model = load_model(args.plant)
+    if not args.band[0] < args.band[1]:
+        raise InputError(f"--band {args.band[0]:g} {args.band[1]:g}: the lower edge must be below the upper one")
     freqs = np.arange(args.band[0], args.band[1], args.resolution)
-    outputs = args.outputs.split(",") if args.outputs else [p for p in model.sensors if p != "EOL"]
+    if freqs.size < 2:
+        raise InputError(f"--band with --resolution {args.resolution:g} Hz holds fewer than two frequencies")
+    if freqs.size > 2_000_000:
+        raise InputError(f"--band with --resolution {args.resolution:g} Hz is {freqs.size} frequencies: too many")
+    outputs = (
+        points_of(model, csv_list(args.outputs, "--outputs"), "--outputs")
+        if args.outputs
+        else [p for p in model.need("sensor", "a simulated test") if p != "EOL"]
+    )
+    points_of(model, csv_list(args.inputs, "--inputs"), "--inputs")
     meas = measure(model, freqs, outputs, args.inputs.split(","), args.reference, args.noise, args.seed)
     save_measurement(args.out, meas)
+    from .inputs import npz_path
+
     print(
-        f"wrote {args.out}: {meas.kind}, {len(outputs)} outputs x {len(meas.inputs)} inputs, {freqs.size} frequencies"
+        f"wrote {npz_path(args.out)}: {meas.kind}, {len(outputs)} outputs x {len(meas.inputs)} inputs, "
+        f"{freqs.size} frequencies"
     )
     return 0
 
@@ -223,10 +244,24 @@ def _cmd_force(args: argparse.Namespace) -> int:
     from avc_sim.model import load_model
 
     from .design import force
+    from .inputs import InputError, csv_list, gear_of, points_of
 
     model = load_model(args.plant)
-    points = args.points.split(",") if args.points else [p for p in model.sensors if p != "EOL"]
-    cands = args.candidates.split(",") if args.candidates else model.candidates
+    gear_of(model, args.gear)
+    if not args.rpm[0] < args.rpm[1]:
+        raise InputError(f"--rpm {args.rpm[0]:g} {args.rpm[1]:g}: the lower speed must be below the upper one")
+    if not args.band[0] < args.band[1]:
+        raise InputError(f"--band {args.band[0]:g} {args.band[1]:g}: the lower edge must be below the upper one")
+    points = (
+        points_of(model, csv_list(args.points, "--points"), "--points", ("sensor", "reference"))
+        if args.points
+        else [p for p in model.sensors if p != "EOL"]
+    )
+    cands = (
+        points_of(model, csv_list(args.candidates, "--candidates"), "--candidates", ("candidate",))
+        if args.candidates
+        else model.candidates
+    )
     op = force.OperatingRange(args.gear, args.torque, args.rpm[0], args.rpm[1], args.rpm_step)
     result = force.requirement(model, op, points, cands, args.amplitude, tuple(args.band))
     force.plot(result, args.plot)
@@ -270,7 +305,7 @@ def register(sub: Any) -> None:
     frf.add_argument("--input", help="input channel (an actuator command or a reference sensor)")
     frf.add_argument("--reference", help="reference channel: transmissibilities instead of FRFs")
     frf.add_argument("--outputs", help="comma-separated output channels (default: every sensor)")
-    frf.add_argument("--segments", type=int, default=16, help="Welch segments, 50 %% overlap (default 16)")
+    frf.add_argument("--segments", type=integer(2, 4096), default=16, help="Welch segments, 50 %% overlap (default 16)")
     frf.add_argument("--estimator", choices=["h1", "h2"], default="h1")
     frf.add_argument("--stepped", help="an `avc identify` npz to convert")
     frf.add_argument("--out", default="frf.npz")
@@ -286,7 +321,7 @@ def register(sub: Any) -> None:
     camp.add_argument("--points", default="MPB1,MPF2")
     camp.add_argument("--gears", default="1,2,3")
     camp.add_argument("--torques", default="50,100,150,200")
-    camp.add_argument("--seconds", type=float, default=20.0, help="per run-up, 1000 to 5000 rpm")
+    camp.add_argument("--seconds", type=number(0.5, 3600.0, "s"), default=20.0, help="per run-up, 1000 to 5000 rpm")
     camp.add_argument("--json", action="store_true")
     camp.set_defaults(func=_cmd_campaign)
     mfc = csub.add_parser(
@@ -297,8 +332,13 @@ def register(sub: Any) -> None:
     )
     mfc.add_argument("runs", nargs="+", help="recordings with MFC channels and acc:POINT accelerometer channels")
     mfc.add_argument("--points", default="MPB1,MPF2")
-    mfc.add_argument("--band", type=float, nargs=2, default=(300.0, 5000.0), metavar=("LO", "HI"))
-    mfc.add_argument("--segments", type=int, default=32)
+    mfc.add_argument("--band", type=number(0.0, 1e6, "Hz"), nargs=2, default=(300.0, 5000.0), metavar=("LO", "HI"))
+    mfc.add_argument("--segments", type=integer(2, 4096), default=32)
+    mfc.add_argument(
+        "--accel-sensitivity",
+        type=number(1e-9, 1e6, "V/(m/s^2)"),
+        help="the reference accelerometer's sensitivity, V per m/s^2 (default: from the runs)",
+    )
     mfc.add_argument("--out", default="calibration.json")
     mfc.add_argument("--plot")
     mfc.add_argument("--json", action="store_true")
@@ -318,10 +358,10 @@ def register(sub: Any) -> None:
     meas.add_argument("--inputs", default="P1,P9,P10", help="force points (or excitation points with --reference)")
     meas.add_argument("--outputs")
     meas.add_argument("--reference", help="reference point: transmissibilities")
-    meas.add_argument("--band", type=float, nargs=2, default=(300.0, 8000.0), metavar=("LO", "HI"))
-    meas.add_argument("--resolution", type=float, default=0.25, help="Hz")
-    meas.add_argument("--noise", type=float, default=0.01, help="relative complex noise")
-    meas.add_argument("--seed", type=int, default=1)
+    meas.add_argument("--band", type=number(0.0, 1e6, "Hz"), nargs=2, default=(300.0, 8000.0), metavar=("LO", "HI"))
+    meas.add_argument("--resolution", type=number(0.001, 1000.0, "Hz"), default=0.25, help="Hz")
+    meas.add_argument("--noise", type=number(0.0, 10.0), default=0.01, help="relative complex noise")
+    meas.add_argument("--seed", type=integer(0, 2**31 - 1), default=1)
     meas.add_argument("--out", default="measurement.npz")
     meas.set_defaults(func=_cmd_model_measure)
     upd = msub.add_parser(
@@ -333,7 +373,7 @@ def register(sub: Any) -> None:
     upd.add_argument("measurement", help="`avc model measure` npz, or an `avc frf --reference` npz")
     upd.add_argument("--plant", help="the model to update (default: the demo gearbox)")
     upd.add_argument("--excitation", help="transmissibility: uncorrelated force points (default: the bearings)")
-    upd.add_argument("--min-sensitivity", type=float, default=0.5)
+    upd.add_argument("--min-sensitivity", type=number(0.0, 1e6), default=0.5)
     upd.add_argument("--out", default="updated_plant.json")
     upd.add_argument("--plot")
     upd.add_argument("--json", action="store_true")
@@ -347,14 +387,18 @@ def register(sub: Any) -> None:
         "and candidates, against the coupled actuator's force at its voltage limit.",
     )
     fr.add_argument("--plant")
-    fr.add_argument("--gear", type=int, default=3)
-    fr.add_argument("--torque", type=float, default=100.0)
-    fr.add_argument("--rpm", type=float, nargs=2, default=(1000.0, 5000.0), metavar=("LO", "HI"))
-    fr.add_argument("--rpm-step", type=float, default=25.0)
+    fr.add_argument("--gear", type=integer(1, 10), default=3)
+    fr.add_argument("--torque", type=number(1.0, 5000.0, "N m"), default=100.0)
+    fr.add_argument(
+        "--rpm", type=number(0.0, 30000.0, "1/min"), nargs=2, default=(1000.0, 5000.0), metavar=("LO", "HI")
+    )
+    fr.add_argument("--rpm-step", type=number(0.01, 10000.0, "1/min"), default=25.0)
     fr.add_argument("--points")
     fr.add_argument("--candidates")
-    fr.add_argument("--amplitude", type=float, default=60.0, help="actuator voltage amplitude (V_DC 60 V)")
-    fr.add_argument("--band", type=float, nargs=2, default=(500.0, 5000.0), metavar=("LO", "HI"))
+    fr.add_argument(
+        "--amplitude", type=number(0.001, 1000.0, "V"), default=60.0, help="actuator voltage amplitude (V_DC 60 V)"
+    )
+    fr.add_argument("--band", type=number(0.0, 1e6, "Hz"), nargs=2, default=(500.0, 5000.0), metavar=("LO", "HI"))
     fr.add_argument("--plot", default="force_requirement.png")
     fr.add_argument("--json", action="store_true")
     fr.set_defaults(func=_cmd_force)

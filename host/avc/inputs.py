@@ -8,6 +8,7 @@ number of dimensions, finite.
 
 from __future__ import annotations
 
+import math
 import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -73,7 +74,7 @@ class NpzInput:
             raise self.fail(key, f"{value:g} {unit} is outside {lo:g} .. {hi:g} {unit}".replace("  ", " "))
         return value
 
-    def names(self, key: str, count: int | None = None) -> list[str]:
+    def names(self, key: str, count: int | None = None, unique: bool = True) -> list[str]:
         """A 1-d array of names (text)."""
         a = self._get(key)
         if a.dtype.kind not in ("U", "S") or a.ndim != 1:
@@ -81,7 +82,7 @@ class NpzInput:
         out = [str(x) for x in a]
         if count is not None and len(out) != count:
             raise self.fail(key, f"{len(out)} names for {count} entries")
-        if len(set(out)) != len(out):
+        if unique and len(set(out)) != len(out):
             raise self.fail(key, "names repeat")
         return out
 
@@ -109,3 +110,78 @@ def open_npz(path: str | Path, what: str) -> Iterator[NpzInput]:
         raise InputError(f"{path}: holds a single array, not an npz archive ({what})")
     with data:
         yield NpzInput(path, data, what)
+
+
+def read_json(path: str | Path, what: str) -> Any:
+    """A JSON file, or an InputError naming it."""
+    import json
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file ({what})")
+    try:
+        return json.loads(path.read_text())
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder, not {what}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot be read as text ({what}): {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not JSON ({what}): {exc}") from None
+    except RecursionError:
+        raise InputError(f"{path}: nested too deeply ({what})") from None
+
+
+def json_number(obj: Any, key: str, where: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """obj[key] as a finite number in [lo, hi]."""
+    if not isinstance(obj, dict) or key not in obj:
+        raise InputError(f"{where}: missing key {key!r}")
+    value = obj[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"{where}: {key!r} must be a finite number, got {value!r}")
+    if not lo <= value <= hi:
+        raise InputError(f"{where}: {key!r} = {value:g} is outside {lo:g} .. {hi:g}")
+    return float(value)
+
+
+def csv_list(text: str, option: str, kind: type = str, lo: float | None = None, hi: float | None = None) -> list[Any]:
+    """A comma-separated option value as a list of kind, each in [lo, hi]."""
+    items = [t.strip() for t in text.split(",")]
+    if not text.strip() or any(not t for t in items):
+        raise InputError(f"{option} {text!r}: expected a comma-separated list without empty items")
+    out: list[Any] = []
+    for t in items:
+        try:
+            value = kind(t)
+        except ValueError:
+            raise InputError(f"{option} {text!r}: {t!r} is not a {kind.__name__}") from None
+        if kind is not str and (
+            not math.isfinite(value) or (lo is not None and value < lo) or (hi is not None and value > hi)
+        ):
+            raise InputError(f"{option} {text!r}: {t} is outside {lo:g} .. {hi:g}")
+        out.append(value)
+    if len(set(out)) != len(out):
+        raise InputError(f"{option} {text!r}: items repeat")
+    return out
+
+
+def gear_of(model: Any, gear: int, option: str = "--gear") -> int:
+    """A gear the model has (1-based)."""
+    n = len(model.gears.pinion_teeth)
+    if not 1 <= gear <= n:
+        raise InputError(f"{option} {gear}: the model {model.name!r} has gears 1 .. {n}")
+    return gear
+
+
+def points_of(model: Any, names: list[str], option: str, kinds: tuple[str, ...] | None = None) -> list[str]:
+    """Names of the model's points (of the given kinds)."""
+    allowed = [p.name for p in model.points if kinds is None or p.kind in kinds]
+    bad = [n for n in names if n not in allowed]
+    if bad:
+        raise InputError(f"{option}: {', '.join(bad)} not in the model (allowed: {', '.join(allowed)})")
+    return names
+
+
+def npz_path(path: str | Path) -> Path:
+    """Where numpy writes an npz named path: it adds .npz unless the name ends so."""
+    text = str(path)
+    return Path(text if text.endswith(".npz") else text + ".npz")

@@ -36,6 +36,7 @@ from avc_sim.model import ModalModel, ModelError, load_model
 from avc_sim.runner import MOUNTING_POINTS, Scenario
 
 from .controller import ConfigError, Controller, ControllerConfig
+from .schema import ListOf, Num, OneOf, Spec, Table, Text, check
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -44,48 +45,69 @@ else:  # pragma: no cover - Python 3.10
 
 EXAMPLES = Path(__file__).parent / "scenarios"
 
-NUMBER = (int, float)
-SCHEMA: dict[str, dict[str, Any]] = {
-    "plant": {"file": str, "fs_hz": NUMBER},
-    "run": {"duration_s": NUMBER, "control_on_s": NUMBER},
-    "sensors": {"names": list},
-    "actuators": {"positions": list},
+# Every key with its kind and physical range (avc.schema): a value outside is refused with
+# the file, the section, the key and what was expected, before anything runs.
+SECONDS = Num(0.0, 600.0, "s")
+NAME = Text()
+NAMES = ListOf(NAME, 1, 8)
+FORCE = Num(0.0, 10000.0, "N")
+SCHEMA: dict[str, dict[str, Spec]] = {
+    "plant": {"file": Text(), "fs_hz": Num(5000.0, 200000.0, "Hz")},
+    "run": {"duration_s": Num(1e-3, 600.0, "s"), "control_on_s": SECONDS},
+    "sensors": {"names": NAMES},
+    "actuators": {"positions": ListOf(NAME, 1, 2)},
     "excitation": {
-        "tones_hz": list,
-        "tone_force_n": (int, float, list),
-        "gear": int,
-        "torque_nm": NUMBER,
-        "rpm": NUMBER,
-        "rpm_profile": (str, list),
-        "harmonics": list,
-        "final_drive_harmonics": list,
-        "broadband_n_rms": NUMBER,
-        "seed": int,
+        "tones_hz": ListOf(Num(0.1, 100000.0, "Hz"), 1, 16),
+        "tone_force_n": OneOf((FORCE, ListOf(FORCE, 1, 16))),
+        "gear": Num(1, 10, integer=True),
+        "torque_nm": Num(0.0, 5000.0, "N m"),
+        "rpm": Num(0.0, 30000.0, "1/min"),
+        "rpm_profile": OneOf((Text(("runup",)), ListOf(ListOf(Num(0.0, 1e6), 2, 2), 2))),
+        "harmonics": ListOf(Num(1, 50, integer=True), 1, 16),
+        "final_drive_harmonics": ListOf(Num(1, 50, integer=True), 0, 16),
+        "broadband_n_rms": Num(0.0, 1000.0, "N"),
+        "seed": Num(0, 2**31 - 1, integer=True),
     },
     "controller": {
-        "algorithm": str,
-        "weights": (str, list),
-        "harmonics_hz": list,
-        "orders": list,
-        "tau_s": NUMBER,
-        "mu": NUMBER,
-        "leakage": NUMBER,
-        "siso_sensor": str,
-        "switch_order": list,
-        "switch_period_s": NUMBER,
-        "mix_groups": list,
-        "projected_measured": str,
-        "projected_virtual": str,
-        "guard_margin_db": NUMBER,
-        "guard_time_s": NUMBER,
-        "fade_time_s": NUMBER,
-        "v_dc": NUMBER,
-        "v_min": NUMBER,
-        "v_max": NUMBER,
+        "algorithm": Text(("siso", "simo", "mimo", "switched", "mixed", "projected")),
+        "weights": OneOf((Text(("equal", "path")), ListOf(Num(0.0, 1e6), 1, 8))),
+        "harmonics_hz": ListOf(Num(1.0, 100000.0, "Hz"), 1, 8),
+        "orders": ListOf(Num(0.01, 100.0), 1, 8),
+        "tau_s": Num(1e-5, 3600.0, "s"),
+        "mu": Num(0.0, 1e6),
+        "leakage": Num(0.0, 1e6),
+        "siso_sensor": NAME,
+        "switch_order": NAMES,
+        "switch_period_s": Num(1e-5, 60.0, "s"),
+        "mix_groups": ListOf(NAMES, 1, 4),
+        "projected_measured": NAME,
+        "projected_virtual": NAME,
+        "guard_margin_db": Num(0.1, 60.0, "dB"),
+        "guard_time_s": Num(1e-5, 60.0, "s"),
+        "fade_time_s": Num(1e-5, 60.0, "s"),
+        "v_dc": Num(0.0, 1000.0, "V"),
+        "v_min": Num(0.0, 1000.0, "V"),
+        "v_max": Num(0.0, 1000.0, "V"),
     },
-    "faults": {"sensors": list, "actuators_dead": list, "path_phase_error_deg": NUMBER, "path_gain_error": NUMBER},
+    "faults": {
+        "sensors": ListOf(
+            Table(
+                {"name": NAME, "kind": Text(("stuck-low", "stuck-high", "disconnected")), "at_s": SECONDS},
+                ("name", "kind"),
+            ),
+            0,
+            8,
+        ),
+        "actuators_dead": ListOf(Table({"name": NAME, "at_s": SECONDS}, ("name",)), 0, 2),
+        "path_phase_error_deg": Num(-360.0, 360.0, "deg"),
+        "path_gain_error": Num(0.0, 100.0),
+    },
     # Open-loop band-limited noise on the actuators instead of a controller (FRF runs).
-    "drive": {"noise_v_rms": NUMBER, "band_hz": list, "seed": int},
+    "drive": {
+        "noise_v_rms": Num(1e-3, 40.0, "V"),
+        "band_hz": ListOf(Num(0.0, 100000.0, "Hz"), 2, 2),
+        "seed": Num(0, 2**31 - 1, integer=True),
+    },
 }
 SENSOR_FAULT_KINDS = ("stuck-low", "stuck-high", "disconnected")
 CORE_FIELD = {"fixed_hz": "harmonics_hz", "initial_rpm": "orders"}
@@ -118,12 +140,6 @@ class LoadedScenario:
         return (float(body.get("noise_v_rms", 8.0)) * x / x.std(axis=0)).astype(np.float32)
 
 
-def _type_name(kind: Any) -> str:
-    kinds = kind if isinstance(kind, tuple) else (kind,)
-    names = {int: "integer", float: "number", str: "string", list: "list"}
-    return " or ".join(dict.fromkeys(names.get(k, k.__name__) for k in kinds))
-
-
 def resolve(path_or_name: str) -> Path:
     """A file path, or the name of a shipped example (see `avc sim examples`)."""
     path = Path(path_or_name)
@@ -142,8 +158,12 @@ def load(path_or_name: str) -> LoadedScenario:
     path = resolve(path_or_name)
     try:
         raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path}: cannot be read as text ({exc})") from None
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc or 'nested too deeply'})") from None
+    if not raw:
+        raise ScenarioError(f"{path}: sets nothing; a scenario needs at least [excitation] (see avc sim examples)")
     where = str(path)
 
     def fail(section: str, key: str | None, problem: str) -> ScenarioError:
@@ -159,9 +179,9 @@ def load(path_or_name: str) -> LoadedScenario:
             allowed = SCHEMA[section]
             if key not in allowed:
                 raise fail(section, key, f"unknown key; allowed in [{section}]: {', '.join(allowed)}")
-            kind = allowed[key]
-            if isinstance(value, bool) or not isinstance(value, kind):
-                raise fail(section, key, f"expected {_type_name(kind)}, got {type(value).__name__} {value!r}")
+            problem = check(value, allowed[key])
+            if problem is not None:
+                raise fail(section, key, problem)
 
     def get(section: str, key: str, default: Any = None) -> Any:
         return raw.get(section, {}).get(key, default)
@@ -212,12 +232,18 @@ def load(path_or_name: str) -> LoadedScenario:
         kind = item.get("kind")
         if kind not in SENSOR_FAULT_KINDS:
             raise fail("faults", f"sensors[{i}].kind", f"{kind!r} is not one of {', '.join(SENSOR_FAULT_KINDS)}")
-        sensor_faults[name] = (kind, float(item.get("at_s", 0.0)))
+        at = float(item.get("at_s", 0.0))
+        if at >= duration:
+            raise fail("faults", f"sensors[{i}].at_s", f"{at:g} s is after the run's end ({duration:g} s)")
+        sensor_faults[name] = (kind, at)
     dead: dict[str, float] = {}
     for i, item in enumerate(faults.get("actuators_dead", [])):
         if not isinstance(item, dict) or item.get("name") not in actuators:
             raise fail("faults", f"actuators_dead[{i}]", f"needs name = one of {', '.join(actuators)}")
-        dead[item["name"]] = float(item.get("at_s", 0.0))
+        at = float(item.get("at_s", 0.0))
+        if at >= duration:
+            raise fail("faults", f"actuators_dead[{i}].at_s", f"{at:g} s is after the run's end ({duration:g} s)")
+        dead[item["name"]] = at
     scenario = Scenario(
         model=model,
         fs_hz=fs,
@@ -261,6 +287,8 @@ def _excitation(body: dict[str, Any], model: ModalModel, fs: float, fail: Any) -
         tones = Tones(tuple(freqs), tuple(forces), gear)
     mesh = None
     rpm = RpmProfile.steady(0.0)
+    if "rpm" in body and "rpm_profile" in body:
+        raise fail("excitation", "rpm_profile", "give rpm (steady) or rpm_profile, not both")
     if "rpm" in body or "rpm_profile" in body:
         profile = body.get("rpm_profile")
         if profile is None:
@@ -274,8 +302,8 @@ def _excitation(body: dict[str, Any], model: ModalModel, fs: float, fail: Any) -
             rpm = RpmProfile(tuple(times), tuple(float(p[1]) for p in profile))
         else:
             raise fail("excitation", "rpm_profile", 'use "runup" or a list of [time_s, rpm] pairs')
-        if np.any(np.asarray(rpm.rpm) < 0):
-            raise fail("excitation", "rpm", "rpm must not be negative")
+        if np.any(np.asarray(rpm.rpm) < 0) or np.any(np.asarray(rpm.rpm) > 30000):
+            raise fail("excitation", "rpm_profile", "rpm must lie in 0 .. 30000 1/min")
         mesh = GearMesh(
             gear=gear,
             torque_nm=float(body.get("torque_nm", 100.0)),
@@ -354,9 +382,24 @@ def _controller(
 
 
 def _check_controller(scenario: Scenario, fail: Any) -> None:
-    """Let the core judge the whole controller configuration before anything runs."""
+    """Let the core judge the whole controller configuration before anything runs, after
+    the checks only the whole scenario allows (the speed a controller follows)."""
     cfg = scenario.controller
     assert cfg is not None
+    if cfg.orders is not None:
+        t = np.linspace(0.0, scenario.duration_s, 2001)
+        rpm = scenario.excitation.rpm.at(t)
+        if not np.any(rpm > 0):
+            raise fail("controller", "orders", "the gearbox is at rest all the run: there is no mesh tone to follow")
+        top = max(cfg.orders) * float(cfg.teeth or 0) * float(rpm.max()) / 60.0
+        low = min(cfg.orders) * float(cfg.teeth or 0) * float(rpm[rpm > 0].min()) / 60.0
+        if low >= 0.45 * scenario.fs_hz:
+            raise fail(
+                "controller",
+                "orders",
+                f"every order lies above 0.45 fs ({0.45 * scenario.fs_hz:g} Hz) all the run "
+                f"({low:.0f}-{top:.0f} Hz): nothing would be controlled",
+            )
     freqs = np.array([100.0, 0.45 * scenario.fs_hz])
     table = np.full((2, len(scenario.sensors), len(scenario.actuators)), 0.1 + 0j)
     ratio = (freqs, np.ones(2, dtype=complex)) if str(cfg.algorithm) == "projected" else None

@@ -165,6 +165,8 @@ def primary_displacement(
         rev = exc.rpm.revolutions(t)
         for order in mesh_orders(model, mesh, exc.seed):
             f = order.frequency_hz(rpm)
+            if float(f.min()) >= 0.5 * fs_hz:
+                continue  # above Nyquist all the run: the sampled system never sees it
             # The response on a fine grid over the frequencies this order sweeps.
             lo, hi = float(f.min()), float(min(f.max(), 0.5 * fs_hz))
             grid = np.arange(lo, hi + 2 * grid_step_hz, grid_step_hz)

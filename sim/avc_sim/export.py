@@ -53,8 +53,10 @@ def export_frf(
 ) -> dict[str, np.ndarray]:
     chain = chain or SensorChain()
     freqs = np.linspace(100.0, 0.45 * fs_hz, 2048) if freqs_hz is None else np.asarray(freqs_hz, dtype=float)
+    model.need("sensor", "an FRF export")
+    model.need("bearing", "the primary path of an FRF export")
     points = sensor_points(model)
-    candidates = model.candidates
+    candidates = model.need("candidate", "an FRF export")
     secondary = np.empty((freqs.size, len(points), len(candidates)), dtype=complex)
     for c, name in enumerate(candidates):
         plant = build_plant(model, fs_hz, tuple(points), (name,), chain)

@@ -72,6 +72,7 @@ class ModalModel:
     gears: Gears
     description: str = ""
     generator: dict[str, Any] = field(default_factory=dict)
+    source: str = ""  # the file it was read from
 
     @property
     def point_names(self) -> list[str]:
@@ -92,11 +93,21 @@ class ModalModel:
     def bearings(self) -> list[str]:
         return self.names("bearing")
 
+    def need(self, kind: str, task: str) -> list[str]:
+        """The names of points of a kind, or a ModelError saying the task needs some."""
+        names = self.names(kind)
+        if not names:
+            where = f"{self.source}: " if self.source else ""
+            raise ModelError(f"{where}model {self.name!r} has no {kind} points, which {task} needs")
+        return names
+
     def index(self, name: str) -> int:
         try:
             return self.point_names.index(name)
         except ValueError:
-            raise KeyError(f"no point {name!r} in model {self.name!r}; points: {', '.join(self.point_names)}") from None
+            raise ModelError(
+                f"no point {name!r} in model {self.name!r}; points: {', '.join(self.point_names)}"
+            ) from None
 
     def indices(self, names: list[str]) -> list[int]:
         return [self.index(n) for n in names]
@@ -142,6 +153,12 @@ class ModalModel:
         Path(path).write_text(json.dumps(self.to_json(), indent=1))
 
 
+def _teeth(value: Any, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 1000:
+        raise ModelError(f"{where}: tooth counts must be whole numbers in 1 .. 1000, got {value!r}")
+    return value
+
+
 def _require(data: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str) -> Any:
     if key not in data:
         raise ModelError(f"{where}: missing key {key!r}")
@@ -158,8 +175,29 @@ def load_model(path: str | Path | None = None) -> ModalModel:
         data = json.loads(path.read_text())
     except FileNotFoundError:
         raise ModelError(f"{path}: no such model file") from None
+    except IsADirectoryError:
+        raise ModelError(f"{path}: is a folder, not a model file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelError(f"{path}: cannot be read as text ({exc})") from None
     except json.JSONDecodeError as exc:
         raise ModelError(f"{path}: not JSON ({exc})") from None
+    except RecursionError:
+        raise ModelError(f"{path}: nested too deeply to be a model file") from None
+    if not isinstance(data, dict):
+        raise ModelError(
+            f"{path}: expected a JSON object with format, points, modes and gears, found a {type(data).__name__}"
+        )
+    try:
+        return _parse(data, path)
+    except ModelError:
+        raise
+    except (TypeError, ValueError, AttributeError, KeyError, IndexError, OverflowError) as exc:
+        # A field of the wrong kind somewhere inside (a string where numbers belong, a
+        # ragged list): say so with the file, not with a traceback.
+        raise ModelError(f"{path}: malformed model file ({type(exc).__name__}: {exc})") from None
+
+
+def _parse(data: dict[str, Any], path: Path) -> ModalModel:
     where = str(path)
     if data.get("format") != FORMAT:
         raise ModelError(f"{where}: 'format' must be {FORMAT!r}")
@@ -175,8 +213,8 @@ def load_model(path: str | Path | None = None) -> ModalModel:
         if housing not in HOUSINGS:
             raise ModelError(f"{at}: housing {housing!r} is not one of {HOUSINGS}")
         xyz = _require(p, "xyz_m", list, at)
-        if len(xyz) != 3:
-            raise ModelError(f"{at}: xyz_m needs 3 numbers")
+        if len(xyz) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in xyz):
+            raise ModelError(f"{at}: xyz_m needs 3 numbers (metres)")
         points.append(Point(_require(p, "name", str, at), kind, housing, (float(xyz[0]), float(xyz[1]), float(xyz[2]))))
     names = [p.name for p in points]
     if len(set(names)) != len(names):
@@ -195,10 +233,14 @@ def load_model(path: str | Path | None = None) -> ModalModel:
         raise ModelError(f"{where}: modes.damping must lie in (0, 1)")
     if not np.all(np.isfinite(shapes)):
         raise ModelError(f"{where}: modes.shapes must be finite")
+    if not np.any(shapes):
+        raise ModelError(f"{where}: modes.shapes are all zero: no mode reaches any point")
     g = _require(data, "gears", dict, where)
     at = f"{where}: gears"
-    pinion = tuple(int(v) for v in _require(g, "pinion_teeth", list, at))
-    wheel = tuple(int(v) for v in _require(g, "wheel_teeth", list, at))
+    pinion = tuple(_teeth(v, f"{at}: pinion_teeth") for v in _require(g, "pinion_teeth", list, at))
+    wheel = tuple(_teeth(v, f"{at}: wheel_teeth") for v in _require(g, "wheel_teeth", list, at))
+    if not 1 <= len(pinion) <= 10:
+        raise ModelError(f"{at}: 1 to 10 gears, found {len(pinion)}")
     load = np.asarray(_require(g, "bearing_load", list, at), dtype=float)
     n_bearings = sum(1 for p in points if p.kind == "bearing")
     if len(pinion) != len(wheel) or load.shape != (len(pinion), n_bearings):
@@ -206,8 +248,8 @@ def load_model(path: str | Path | None = None) -> ModalModel:
     gears = Gears(
         pinion,
         wheel,
-        int(_require(g, "final_pinion_teeth", int, at)),
-        int(_require(g, "final_wheel_teeth", int, at)),
+        _teeth(_require(g, "final_pinion_teeth", int, at), f"{at}: final_pinion_teeth"),
+        _teeth(_require(g, "final_wheel_teeth", int, at), f"{at}: final_wheel_teeth"),
         load,
     )
     return ModalModel(
@@ -219,4 +261,5 @@ def load_model(path: str | Path | None = None) -> ModalModel:
         gears,
         str(data.get("description", "")),
         dict(data.get("generator", {})),
+        str(path),
     )

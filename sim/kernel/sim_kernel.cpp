@@ -363,6 +363,11 @@ int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const av
     for (int k = 0; k < plant->n_sensors; ++k) board.sensor_channel[k] = static_cast<uint8_t>(plant->adc_channel[k]);
     board.adc_vref_v = plant->adc_vref_v;
     board.bias_v = plant->bias_v;
+    avc::DeviceError board_error;
+    if (!avc::validate_board_config(board, &board_error)) {
+        // The same limits the board applies (the AD7928's 1 MSPS over all channels, ...).
+        return fail(err, AVC_ERR_RANGE, board_error.field), AVC_ERR_RANGE;
+    }
     v->sim.board.loop.init(avc::sample_loop_config(board), v->sim.board.adc, v->sim.board.dac, v->sim.board.controller,
                            v->sim.board.clock, v->sim.board.queue);
     v->control.fs_hz = board.fs_hz;

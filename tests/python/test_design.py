@@ -151,7 +151,7 @@ def test_frf_of_a_simulated_noise_run_matches_the_plant(tmp_path: Path) -> None:
     assert frfset.candidate_names == ("P10",) and h.shape == (freqs.size, 7, 1)
     exact = build_plant(load_model(None), 20000.0, MOUNTING_POINTS, ("P10",)).secondary(freqs)
     with np.load(out) as z:
-        coh = z["coherence"]
+        coh = z["coherence"][z["freqs_hz"] > 0]  # the table leaves out 0 Hz
     band = (coh > 0.95) & (freqs[:, None, None] > 300) & (freqs[:, None, None] < 8000)
     err = np.abs(20 * np.log10(np.abs(h[band] / exact[band])))
     assert np.median(err) < 0.3

@@ -312,3 +312,63 @@ def test_the_log_is_synced_to_the_card_every_few_blocks_and_names_are_not_overwr
         time.sleep(0.1)
         link.log_stop()
         assert (tmp_path / "s.avclog").stat().st_size < before
+
+
+def test_coefficients_survive_a_configuration_change_mid_log(tmp_path: Path) -> None:
+    """One harmonic, then two: the converted log keeps both sets, each in its own shape."""
+    from avc.board_config import load
+    from avc.logs.convert import to_npz
+    from avc_sim.model import load_model
+    from avc_sim.runner import MOUNTING_POINTS, build_plant
+
+    plant = build_plant(load_model(None), 20000.0, MOUNTING_POINTS, ("P10",))
+    grid = np.linspace(500.0, 5000.0, 200)
+    with serving(VirtualBoardOptions(log_dir=tmp_path)) as board, Board(board.port) as link:
+        link.write_table(C["AVC_TABLE_SECONDARY"], grid, plant.secondary(grid))
+        for harmonics in ("[2500.0]", "[2300.0, 3450.0]"):
+            cfg = tmp_path / "c.toml"
+            cfg.write_text(
+                f'[board]\nn_sensors = 7\n[controller]\nn_sensors = 7\nalgorithm = "siso"\nsiso_sensor = 3\n'
+                f"fixed_hz = {harmonics}\n"
+            )
+            link.set_config(load(cfg, link.get_config()))
+            if harmonics == "[2500.0]":
+                link.control("start")
+                link.log_start("shapes.avclog")
+            time.sleep(0.4)
+        link.log_stop()
+    log = read_log(tmp_path / "shapes.avclog")
+    out = to_npz(log, tmp_path / "shapes.npz")
+    with np.load(out) as z:
+        shapes = {tuple(s) for s in z["coefficient_shape"]}
+        coefficients = z["coefficients"]
+    assert shapes == {(1, 1), (1, 2)}
+    assert coefficients.shape[1:] == (1, 2, 2)
+    # The one-harmonic blocks keep their harmonic; the second slot is NaN, not zero.
+    one = np.array([b.coefficients.shape[:2] == (1, 1) for b in log.blocks])
+    assert np.all(np.isnan(coefficients[one][:, :, 1])) and np.all(np.isfinite(coefficients[one][:, :, 0]))
+    assert np.all(np.isfinite(coefficients[~one]))
+
+
+def test_a_gear_the_virtual_gearbox_does_not_have_is_refused_or_silent_never_fatal(tmp_path: Path) -> None:
+    from avc.link import BoardError
+
+    with serving(VirtualBoardOptions(log_dir=tmp_path)) as board, Board(board.port) as link:
+        for gear in (8, 9, 10):  # within the protocol's 0..10, beyond the demo gearbox's 7
+            link.set_rpm(2000.0, gear)
+            time.sleep(0.1)
+        with pytest.raises(BoardError, match="gear.*allowed 0 .. 10"):
+            link.set_rpm(2000.0, 11)
+        before = link.status().samples
+        time.sleep(0.2)
+        assert link.status().samples > before  # still running
+
+
+def test_logs_check_passes_only_a_whole_cleanly_closed_log(clean_log: Path, tmp_path: Path) -> None:
+    from avc.cli import main
+
+    assert main(["logs", "check", str(clean_log)]) == 0
+    data = clean_log.read_bytes()
+    cut = tmp_path / "cut.avclog"
+    cut.write_bytes(data[: len(data) - 100])  # the END record and a block cut away: a power cut
+    assert main(["logs", "check", str(cut)]) == 1

@@ -170,6 +170,8 @@ def test_simulated_sine_response_matches_the_exported_frf(model) -> None:
         assert np.max(np.abs(np.degrees(np.angle(h / expected[i])))) < 3.0, f
         c = result.counters
         assert c["adc_protocol_errors"] == 0 and c["adc_id_errors"] == 0 and c["flagged_samples"] == 0
+        # Every frame on both buses and every LDAC pulse met its chip's data-sheet timing.
+        assert c["timing_violations"] == 0 and c["dac_protocol_errors"] == 0 and c["bus_timeouts"] == 0
         assert c["adc_frames"] == 8 * n + 3 and c["dac_latches"] >= n
 
 

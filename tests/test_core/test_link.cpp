@@ -224,7 +224,10 @@ public:
         return true;
     }
     bool preallocate(int32_t, uint32_t) override { return true; }
-    bool sync(int32_t) override { return true; }
+    bool sync(int32_t) override {
+        syncs_at.push_back(files[current].size());
+        return true;
+    }
     bool close(int32_t) override { return true; }
     bool remove(const char* name) override { return files.erase(name) > 0; }
     bool entry(uint32_t, char*, uint32_t, uint32_t*) override { return false; }
@@ -234,6 +237,7 @@ public:
     std::string current;
     size_t position = 0;
     std::vector<uint32_t> writes;
+    std::vector<size_t> syncs_at;  // file length at each sync
     bool is_busy = false;
 };
 
@@ -304,6 +308,34 @@ TEST(LogWriter, WritesWholeSectorsOnlyWhileTheStoreIsFree) {
     const std::vector<uint32_t> seqs = scan_all(store.files["s.avclog"]);
     ASSERT_EQ(seqs.size(), static_cast<size_t>(accepted));
     for (int i = 0; i < accepted; ++i) EXPECT_EQ(seqs[i], static_cast<uint32_t>(i));
+}
+
+TEST(LogWriter, SyncsWhatReachedTheCardOnlyWhileTheStoreIsFree) {
+    MemoryStore store;
+    static uint8_t buffer[1u << 13];
+    avc::LogWriter w;
+    w.init(store, buffer, sizeof(buffer));
+    ASSERT_TRUE(w.open("y.avclog", 0, 1u));
+    Bytes payload(1000, 0x33);
+    const avc::LogPart part{payload.data(), 1000};
+    ASSERT_TRUE(w.append(AVC_LOG_DATA, &part, 1));
+    w.request_sync();
+    store.is_busy = true;
+    w.service(8);
+    EXPECT_TRUE(store.syncs_at.empty());  // busy: neither sectors nor the sync
+    store.is_busy = false;
+    w.service(8);
+    ASSERT_EQ(store.syncs_at.size(), 1u);
+    EXPECT_EQ(store.syncs_at[0], 512u);  // the one whole sector that was written
+    EXPECT_EQ(w.syncs(), 1u);
+    // Nothing new on the card: a second request waits for the next sector.
+    w.request_sync();
+    w.service(8);
+    EXPECT_EQ(store.syncs_at.size(), 1u);
+    ASSERT_TRUE(w.append(AVC_LOG_DATA, &part, 1));
+    w.service(8);
+    EXPECT_EQ(store.syncs_at.size(), 2u);
+    EXPECT_EQ(store.syncs_at[1], 1536u);  // 2 x 1020 bytes buffered: three whole sectors written
 }
 
 TEST(LogScan, TruncationAtEveryByteOfTheLastRecordsKeepsAllCompleteOnes) {

@@ -232,8 +232,7 @@ void Device::cmd_set_config(const Frame& f) {
             // The timer cannot run at that rate: back to the settings that worked.
             apply_board(previous);
             return error(f, AVC_LINK_ERR_RANGE,
-                         in_section(field_error("fs_hz", "the sample timer cannot make this rate exactly "
-                                                         "(the board's PIT needs 24 MHz / fs_hz whole)"),
+                         in_section(field_error("fs_hz", "the sample timer cannot make this rate (PIT: 24 MHz / fs_hz whole)"),
                                     "board"));
         }
     }

@@ -66,8 +66,31 @@ class Calibration:
 
     @staticmethod
     def load(path: str | Path) -> Calibration:
-        d = json.loads(Path(path).read_text())
-        return Calibration(d["params"], d["w0_rad_s"], tuple(d["band_hz"]), d["sensitivity_v_per_ms2"], d["fit_error"])
+        from avc.inputs import InputError, json_number, read_json
+
+        d = read_json(path, "a calibration from avc calibrate mfc")
+        where = str(path)
+        if not isinstance(d, dict) or not isinstance(d.get("params"), dict):
+            raise InputError(f"{where}: expected a calibration object with params (avc calibrate mfc output)")
+        params = {k: json_number(d["params"], k, f"{where}: params") for k in PARAMS}
+        if params["Gs"] == 0:
+            raise InputError(f"{where}: params: Gs = 0 maps every MFC signal to zero acceleration")
+        if params["Qa"] == 0:
+            raise InputError(
+                f"{where}: params: Qa = 0 puts a pole of s^2 + Pa s + Qa at 0 Hz: the calibration is degenerate"
+            )
+        band = d.get("band_hz")
+        if not (isinstance(band, list) and len(band) == 2):
+            raise InputError(f"{where}: 'band_hz' must be [lo, hi] in Hz")
+        lo = json_number({"lo": band[0]}, "lo", f"{where}: band_hz", 0.0, 1e6)
+        hi = json_number({"hi": band[1]}, "hi", f"{where}: band_hz", lo, 1e6)
+        return Calibration(
+            params,
+            json_number(d, "w0_rad_s", where, 1e-3, 1e9),
+            (lo, hi),
+            json_number(d, "sensitivity_v_per_ms2", where, 1e-12, 1e6),
+            list(d.get("fit_error", [])),
+        )
 
 
 def params_vector(p: dict[str, float]) -> np.ndarray:
@@ -132,6 +155,17 @@ def calibrate(
     sensitivity_v_per_ms2: float | None = None,
 ) -> Calibration:
     """One calibration from every run and point (the same MFC type and mounting)."""
+    if sensitivity_v_per_ms2 is None:
+        from avc.inputs import open_npz
+
+        with open_npz(runs[0], "a calibration run") as z:
+            if "accel_sensitivity_v_per_ms2" not in z:
+                raise z.fail(
+                    None,
+                    "no accel_sensitivity_v_per_ms2: the reference accelerometer's sensitivity is not recorded; "
+                    "give it with --accel-sensitivity",
+                )
+            sensitivity_v_per_ms2 = z.scalar("accel_sensitivity_v_per_ms2", 1e-9, 1e6, "V/(m/s^2)")
     fs_all, hs, ws, tags = [], [], [], []
     for path in runs:
         for point in points:
@@ -143,7 +177,10 @@ def calibrate(
             hs.append(h[keep])
             ws.append(np.sqrt(coh[keep] / (1 - np.minimum(coh[keep], 0.999))))
             tags.append((str(path), point))
-    theta, _ = fit(np.concatenate(fs_all), np.concatenate(hs), np.concatenate(ws), w0)
+    try:
+        theta, _ = fit(np.concatenate(fs_all), np.concatenate(hs), np.concatenate(ws), w0)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ValueError(f"the calibration fit failed on {', '.join(map(str, runs))}: {exc}") from None
     errors = []
     for (path, point), f, h in zip(tags, fs_all, hs, strict=True):
         ratio = model_response(theta, f, w0) / h
@@ -156,11 +193,6 @@ def calibrate(
                 "frequencies": int(f.size),
             }
         )
-    if sensitivity_v_per_ms2 is None:
-        with np.load(runs[0]) as z:
-            sensitivity_v_per_ms2 = (
-                float(z["accel_sensitivity_v_per_ms2"]) if "accel_sensitivity_v_per_ms2" in z else 1.0
-            )
     return Calibration(dict(zip(PARAMS, map(float, theta), strict=True)), w0, band_hz, sensitivity_v_per_ms2, errors)
 
 

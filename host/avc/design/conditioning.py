@@ -44,6 +44,37 @@ class ConditioningSpec:
     gain_r2_ohm: float = 10e3  # Rg2 of the gain stage; Rg1 follows from the gain
     series: str = "E12"
 
+    def __post_init__(self) -> None:
+        # Physical ranges: a zero or negative part value has no circuit.
+        for name, (lo, hi, unit) in RANGES.items():
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"{name.replace('_', '-')} = {value!r}: expected {lo:g} .. {hi:g} {unit}")
+        if not self.adc_min_v < self.bias_v < self.adc_max_v:
+            raise ValueError(
+                f"bias-v = {self.bias_v:g} V: must lie inside the ADC range {self.adc_min_v:g} .. {self.adc_max_v:g} V"
+            )
+        if self.series not in eseries.SERIES:
+            raise ValueError(f"series = {self.series!r}: use one of {', '.join(eseries.SERIES)}")
+
+
+RANGES: dict[str, tuple[float, float, str]] = {
+    "length_m": (1e-4, 1.0, "m"),
+    "width_m": (1e-4, 1.0, "m"),
+    "d31_c_per_n": (1e-13, 1e-8, "C/N"),
+    "youngs_pa": (1e6, 1e12, "Pa"),
+    "capacitance_f": (1e-12, 1e-5, "F"),
+    "strain_range": (1e-9, 1e-2, "strain"),
+    "adc_min_v": (-10.0, 10.0, "V"),
+    "adc_max_v": (-10.0, 10.0, "V"),
+    "bias_v": (-10.0, 10.0, "V"),
+    "input_corner_hz": (1.0, 1e7, "Hz"),
+    "low_cutoff_hz": (0.01, 1e5, "Hz"),
+    "antialias_hz": (1.0, 1e7, "Hz"),
+    "antialias_c_f": (1e-12, 1e-3, "F"),
+    "gain_r2_ohm": (1.0, 1e8, "Ohm"),
+}
+
 
 # Table 4.2 and the values the study's text states (thesis 4.4).
 STUDY_PARTS = {"Rp": 1e3, "Rf": 20e6, "Cf": 500e-12, "R1": 270.0, "Rg1": 10e3, "Rg2": 30e3, "R2": 3e3, "C1": 4.7e-9}

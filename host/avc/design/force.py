@@ -59,6 +59,9 @@ def requirement(
     amplitude_v: float = 60.0,
     band_hz: tuple[float, float] = (500.0, 5000.0),
 ) -> dict[str, Any]:
+    model.need("bearing", "the force requirement (the mesh forces act there)")
+    if not points or not candidates:
+        raise ValueError("the force requirement needs mounting points and actuator candidates")
     prim = primary_acceleration(model, op, points)
     f = prim["freqs_hz"].ravel()
     a = prim["accel"].reshape(f.size, len(points))

@@ -50,46 +50,69 @@ class Recording:
 def load_recording(path: str | Path) -> Recording:
     """Channels of a simulator run (timeseries.npz), a board log converted with
     `avc logs convert`, an `avc record` file or a calibration-campaign run."""
+    from avc.inputs import open_npz
+
     path = Path(path)
-    with np.load(path, allow_pickle=False) as z:
-        keys = set(z.files)
-        fs = float(z["fs_hz"])
+    with open_npz(path, "a recording: a simulator timeseries.npz, an avc record file or a converted log") as z:
+        keys = z.keys
+        fs = z.scalar("fs_hz", 1.0, 1e7, "Hz")
         ch: dict[str, np.ndarray] = {}
         units: dict[str, str] = {}
+
+        def columns(key: str, names: list[str]) -> np.ndarray:
+            a = z.array(key, ndim=2)
+            if a.shape[1] != len(names):
+                raise z.fail(key, f"{a.shape[1]} columns for {len(names)} names")
+            return a
+
         if "sensor_names" in keys and "sensor_volts" in keys:  # simulator run
-            for i, name in enumerate(z["sensor_names"]):
-                ch[str(name)] = z["sensor_volts"][:, i].astype(float)
-                units[str(name)] = "V (ADC, bias removed)"
-            for i, name in enumerate(z["actuator_names"]):
-                ch[str(name)] = z["actuator_volts"][:, i].astype(float)
-                units[str(name)] = "V (amplifier, around V_DC)"
+            sensors = z.names("sensor_names")
+            volts = columns("sensor_volts", sensors)
+            for i, name in enumerate(sensors):
+                ch[name] = volts[:, i].astype(float)
+                units[name] = "V (ADC, bias removed)"
+            if "actuator_names" in keys:
+                actuators = z.names("actuator_names")
+                drive = columns("actuator_volts", actuators)
+                for i, name in enumerate(actuators):
+                    ch[name] = drive[:, i].astype(float)
+                    units[name] = "V (amplifier, around V_DC)"
             if "accel_volts" in keys:
-                for i, name in enumerate(z["sensor_names"]):
-                    ch[f"acc:{name}"] = z["accel_volts"][:, i].astype(float)
+                accel = columns("accel_volts", sensors)
+                for i, name in enumerate(sensors):
+                    ch[f"acc:{name}"] = accel[:, i].astype(float)
                     units[f"acc:{name}"] = "V (accelerometer)"
         elif "adc_volts" in keys and "metadata" in keys:  # board log
-            meta = json.loads(str(z["metadata"]))
-            for c in range(z["adc_volts"].shape[1]):
-                ch[f"adc{c}"] = z["adc_volts"][:, c].astype(float)
+            try:
+                meta = json.loads(z.text("metadata"))
+            except json.JSONDecodeError as exc:
+                raise z.fail("metadata", f"not JSON ({exc})") from None
+            adc = z.array("adc_volts", ndim=2)
+            dac = z.array("dac_volts", ndim=2)
+            for c in range(adc.shape[1]):
+                ch[f"adc{c}"] = adc[:, c].astype(float)
                 units[f"adc{c}"] = "V at the ADC pin"
-            header = meta.get("header")
+            header = meta.get("header") if isinstance(meta, dict) else None
             if header:
                 board, ctrl = header["board"], header["controller"]
                 for s, c in enumerate(board["sensor_channel"][: board["n_sensors"]]):
                     ch[f"sensor{s}"] = ch[f"adc{c}"] - board["bias_v"]
                     units[f"sensor{s}"] = "V (ADC, nominal bias removed)"
-                for a in range(z["dac_volts"].shape[1]):
-                    ch[f"actuator{a}"] = z["dac_volts"][:, a] * ctrl["amp_gain"] - ctrl["v_dc"]
+                for a in range(dac.shape[1]):
+                    ch[f"actuator{a}"] = dac[:, a] * ctrl["amp_gain"] - ctrl["v_dc"]
                     units[f"actuator{a}"] = "V (amplifier, around V_DC)"
-            for a in range(z["dac_volts"].shape[1]):
-                ch[f"dac{a}"] = z["dac_volts"][:, a].astype(float)
+            for a in range(dac.shape[1]):
+                ch[f"dac{a}"] = dac[:, a].astype(float)
                 units[f"dac{a}"] = "V at the DAC output"
         elif "channel_names" in keys and "volts" in keys:  # avc record
-            for i, name in enumerate(z["channel_names"]):
-                ch[str(name)] = z["volts"][:, i].astype(float)
-                units[str(name)] = str(z["units"][i]) if "units" in keys else "V"
+            names = z.names("channel_names")
+            volts = columns("volts", names)
+            unit_names = z.names("units", len(names), unique=False) if "units" in keys else ["V"] * len(names)
+            for i, name in enumerate(names):
+                ch[name] = volts[:, i].astype(float)
+                units[name] = unit_names[i]
         else:
-            raise ValueError(f"{path}: not a recording this tool knows (keys: {', '.join(sorted(keys))})")
+            raise z.fail(None, f"not a recording this tool knows (keys: {', '.join(sorted(keys))})")
     return Recording(fs, ch, units, str(path))
 
 
@@ -164,15 +187,24 @@ def write_npz(
         timing=TIMING,
         **(extra or {}),
     )
-    return Path(path)
+    from avc.inputs import npz_path
+
+    return npz_path(path)
 
 
-def from_stepped_sine(path: str | Path) -> tuple[FrfEstimate, float]:
-    """An `avc identify` table as an estimate (coherence unknown: NaN)."""
-    with np.load(path) as z:
-        freqs, h, fs = np.asarray(z["freqs_hz"], float), np.asarray(z["H"]), float(z["fs_hz"])
+def from_stepped_sine(path: str | Path) -> tuple[FrfEstimate, float, np.ndarray]:
+    """An `avc identify` table as an estimate of its first actuator's column (coherence
+    unknown: NaN), the sample rate, and the whole table (F, sensors, actuators)."""
+    from avc.inputs import open_npz
+
+    with open_npz(path, "an avc identify table") as z:
+        freqs = z.array("freqs_hz", ndim=1).astype(float)
+        h = z.array("H", ndim=3, complex_ok=True)
+        fs = z.scalar("fs_hz", 1.0, 1e7, "Hz")
+        if h.shape[0] != freqs.size:
+            raise z.fail("H", f"{h.shape[0]} rows for {freqs.size} frequencies")
     est = FrfEstimate(freqs, h[:, :, 0], np.full(h.shape[:2], np.nan), "stepped-sine", 0, 0)
-    return est, fs
+    return est, fs, h
 
 
 def model_housing(names: list[str]) -> dict[str, str]:

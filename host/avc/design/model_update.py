@@ -234,14 +234,35 @@ def save_measurement(path: str, meas: Measurement) -> None:
 
 def load_measurement(path: str, excitation: list[str] | None = None) -> Measurement:
     """A receptance file (`avc model measure`) or a transmissibility FRF from `avc frf --reference`."""
-    with np.load(path, allow_pickle=False) as z:
-        freqs = np.asarray(z["freqs_hz"], float)
-        outputs = [str(p) for p in z["point_names"]]
-        reference = str(z["reference"]) if "reference" in z.files and str(z["reference"]) else None
+    from avc.inputs import open_npz
+
+    with open_npz(path, "a measurement: avc model measure output or avc frf --reference output") as z:
+        freqs = z.array("freqs_hz", ndim=1).astype(float)
+        if freqs.size < 2 or np.any(np.diff(freqs) <= 0) or freqs[0] < 0:
+            raise z.fail("freqs_hz", "expected at least two strictly increasing frequencies")
+        outputs = z.names("point_names")
+        kind = z.text("kind") if "kind" in z else None
+        if kind not in (None, "receptance", "transmissibility"):
+            raise z.fail("kind", f"{kind!r}: expected 'receptance' or 'transmissibility'")
+        reference = z.text("reference") if "reference" in z and z.text("reference") else None
+        if kind == "transmissibility" and not reference:
+            raise z.fail("reference", "a transmissibility needs its reference point")
         if reference:
-            data = np.asarray(z["transmissibility"] if "transmissibility" in z.files else z["H"])
+            key = "transmissibility" if "transmissibility" in z else "H"
+            data = z.array(key, complex_ok=True)
+            if data.size != freqs.size * len(outputs):
+                raise z.fail(key, f"{data.shape} does not hold {freqs.size} frequencies x {len(outputs)} outputs")
             data = data.reshape(freqs.size, len(outputs))
+            if not np.any(data):
+                raise z.fail(key, "every value is zero: no response to fit")
             inputs = excitation or []
             return Measurement("transmissibility", freqs, data, outputs, inputs, reference)
-        inputs = [str(c) for c in z["candidate_names"]]
-        return Measurement("receptance", freqs, np.asarray(z["H"]), outputs, inputs)
+        inputs = z.names("candidate_names")
+        h = z.array("H", ndim=3, complex_ok=True)
+        if h.shape != (freqs.size, len(outputs), len(inputs)):
+            raise z.fail("H", f"shape {h.shape} does not match ({freqs.size}, {len(outputs)}, {len(inputs)})")
+        if not np.iscomplexobj(h) or not np.any(h.imag):
+            raise z.fail("H", "receptances are complex (magnitude and phase); this holds real numbers only")
+        if not np.any(h):
+            raise z.fail("H", "every value is zero: no response to fit")
+        return Measurement("receptance", freqs, h, outputs, inputs)

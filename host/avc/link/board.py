@@ -63,7 +63,10 @@ class Board:
         self.retries = retries
         self.counters = HostLinkCounters()
         self.events: collections.deque[Frame] = collections.deque(maxlen=1000)
-        self._serial = serial.Serial(port, baudrate=115200, timeout=0.02)
+        try:
+            self._serial = serial.Serial(port, baudrate=115200, timeout=0.02)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise BoardError("open", "no port", f"cannot open {port}: {exc}") from None
         self._seq = random.randrange(1 << 16)  # a new session never matches the board's cached one
         self._lock = threading.Lock()
         self._responses: dict[int, Frame] = {}

@@ -101,7 +101,9 @@ def to_npz(log: LogFile, path: str | Path) -> Path:
         metadata=json.dumps(_metadata(log), default=str),
         **extra,  # type: ignore[arg-type]
     )
-    return Path(path)
+    from avc.inputs import npz_path
+
+    return npz_path(path)
 
 
 def to_csv(log: LogFile, path: str | Path) -> Path:

@@ -218,9 +218,10 @@ def read_log(path: str | Path) -> LogFile:
         if _V1_MAGIC in data[:4096]:
             raise LogFormatError(f"{path}: log format 1.x; this reader reads {C['AVC_LOG_FORMAT_MAJOR']}.x only")
         if data.strip(b"\x00"):
-            log.damaged_ranges = gaps
-            log.notes.append("no intact record: not a board log, or damaged throughout")
-        return log
+            raise LogFormatError(
+                f"{path}: no intact record of a board log in {len(data)} bytes (not a log, or damaged throughout)"
+            )
+        raise LogFormatError(f"{path}: no record: {'empty' if not data else 'only zeros (nothing was written)'}")
     # This file's nonce: its file header's, else the first intact record's (the file's own
     # data starts at offset 0; foreign records only follow its end, in reused clusters).
     header_rec = next((r for r in records if r.type == C["AVC_LOG_FILE_HEADER"] and r.seq == 0), None)

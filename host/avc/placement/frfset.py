@@ -19,24 +19,36 @@ class FrfSet:
 
     @staticmethod
     def load(path: str | Path, points: list[str] | None = None) -> FrfSet:
-        data = np.load(path)
-        for key in ("freqs_hz", "point_names", "candidate_names", "secondary"):
-            if key not in data:
-                raise ValueError(f"{path}: missing key {key!r} (the simulator's export layout)")
-        names = [str(p) for p in data["point_names"]]
-        housing = [str(h) for h in data["point_housing"]] if "point_housing" in data else ["transverse"] * len(names)
-        cand = [str(c) for c in data["candidate_names"]]
-        cand_h = (
-            [str(h) for h in data["candidate_housing"]] if "candidate_housing" in data else ["transverse"] * len(cand)
-        )
-        frf = FrfSet(
-            np.asarray(data["freqs_hz"], float),
-            tuple(names),
-            tuple(housing),
-            tuple(cand),
-            tuple(cand_h),
-            np.asarray(data["secondary"]),
-        )
+        from avc.inputs import open_npz
+
+        with open_npz(path, "secondary-path FRFs in the export layout (avc plant export, avc frf)") as z:
+            freqs = z.array("freqs_hz", ndim=1)
+            sec = z.array("secondary", ndim=3, complex_ok=True)
+            names = z.names("point_names")
+            cand = z.names("candidate_names")
+            housing = z.names("point_housing", unique=False) if "point_housing" in z else ["transverse"] * len(names)
+            cand_h = (
+                z.names("candidate_housing", unique=False) if "candidate_housing" in z else ["transverse"] * len(cand)
+            )
+            if sec.shape != (freqs.size, len(names), len(cand)):
+                raise z.fail(
+                    "secondary",
+                    f"shape {sec.shape} does not match (freqs_hz, point_names, candidate_names) = "
+                    f"({freqs.size}, {len(names)}, {len(cand)})",
+                )
+            if len(housing) != len(names) or len(cand_h) != len(cand):
+                raise z.fail("point_housing", "one housing per point and per candidate")
+            for key, values in (("point_housing", housing), ("candidate_housing", cand_h)):
+                odd = sorted({h for h in values if h not in ("clutch", "transverse")})
+                if odd:
+                    raise z.fail(key, f"housings must be 'clutch' or 'transverse', found {', '.join(odd)}")
+            if not names or not cand:
+                raise z.fail("candidate_names" if names else "point_names", "no entries")
+            if not np.any(sec):
+                raise z.fail("secondary", "every path is zero")
+            if freqs.size < 2 or np.any(np.diff(freqs) <= 0) or freqs[0] < 0:
+                raise z.fail("freqs_hz", "expected at least two strictly increasing frequencies from 0 Hz up")
+        frf = FrfSet(freqs.astype(float), tuple(names), tuple(housing), tuple(cand), tuple(cand_h), sec)
         return frf.with_points(points) if points is not None else frf
 
     def with_points(self, points: list[str]) -> FrfSet:
@@ -52,9 +64,14 @@ class FrfSet:
         )
 
     def band(self, lo_hz: float, hi_hz: float) -> FrfSet:
+        if not lo_hz < hi_hz:
+            raise ValueError(f"band {lo_hz:g}-{hi_hz:g} Hz: the lower edge must be below the upper one")
         keep = (self.freqs_hz >= lo_hz) & (self.freqs_hz <= hi_hz)
-        if not keep.any():
-            raise ValueError(f"no frequencies in {lo_hz}-{hi_hz} Hz")
+        if keep.sum() < 2:
+            raise ValueError(
+                f"band {lo_hz:g}-{hi_hz:g} Hz holds {int(keep.sum())} of the file's frequencies "
+                f"({self.freqs_hz[0]:g}-{self.freqs_hz[-1]:g} Hz): at least two are needed"
+            )
         return replace(self, freqs_hz=self.freqs_hz[keep], secondary=self.secondary[keep])
 
     def at(self, freqs_hz: np.ndarray) -> np.ndarray:

@@ -18,10 +18,10 @@ public:
     static constexpr uint16_t kGain1x = 1u << 13;
     static constexpr uint16_t kActive = 1u << 12;
 
-    // LDAC timing (data sheet, SPI timing table, VDD 2.7-5.5 V):
-    //  tLS >= 40 ns: CS rise to LDAC fall; tLD >= 100 ns: LDAC low pulse width.
-    static constexpr uint32_t kLdacSetupNs = 40;
-    static constexpr uint32_t kLdacPulseNs = 100;
+    // LDAC timing (data sheet, SPI timing table, VDD 2.7-5.5 V), waited with margin:
+    //  tLS >= 40 ns: CS rise to LDAC fall (45 ns); tLD >= 100 ns: LDAC low pulse (110 ns).
+    static constexpr uint32_t kLdacSetupNs = 45;
+    static constexpr uint32_t kLdacPulseNs = 110;
 
     // What the chip needs from the bus (same table): SCK <= 20 MHz, tHI, tLO >= 15 ns;
     // SPI mode 0,0 (SCK idles low, SDI latched on rising edges), so tCSSR (40 ns, only
