@@ -96,6 +96,8 @@ typedef struct {
     uint32_t min_cs_high_ps;
     uint32_t ldac_setup_ns;        /* MCP4922 bus: the driver's wait from CS rise to LDAC fall */
     uint32_t ldac_pulse_ns;        /* and its LDAC low time */
+    uint32_t sample_path_cpu_ns;   /* the sample path's own time beside the buses (no controller) */
+    float highest_rate_8ch_hz;     /* the board refuses faster rates (8 channels) */
 } avc_bus_timing_t;
 void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out);
 /* cffi:end */

@@ -139,4 +139,6 @@ extern "C" void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out) {
     out->min_cs_high_ps = t.frame.min_cs_high_ps;
     out->ldac_setup_ns = bus == 0 ? 0u : avc::Mcp4922::kLdacSetupNs;
     out->ldac_pulse_ns = bus == 0 ? 0u : avc::Mcp4922::kLdacPulseNs;
+    out->sample_path_cpu_ns = avc::board::kSamplePathCpuNs;
+    out->highest_rate_8ch_hz = static_cast<float>(avc::board::highest_sample_rate_hz(8));
 }

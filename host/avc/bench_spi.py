@@ -1,5 +1,5 @@
 """`avc bench spi`: the board's SPI bus timing per data-sheet parameter, beside the
-data sheet's limit, and the highest 8-channel sample rate the ADC bus allows.
+data sheet's limit, and the highest 8-channel sample rate the buses allow.
 
 The settings come from the firmware's board layer (through the C ABI). The parameters
 are derived here again from the edge times, independently of the chip models' C++
@@ -49,6 +49,8 @@ def board_timing(bus: int) -> tuple[dict[str, Any], Edges]:
         "margin_ns": int(t.margin_ns),
         "ldac_setup_ns": int(t.ldac_setup_ns),
         "ldac_pulse_ns": int(t.ldac_pulse_ns),
+        "sample_path_cpu_ns": int(t.sample_path_cpu_ns),
+        "highest_rate_8ch_hz": float(t.highest_rate_8ch_hz),
     }
     edges = Edges(
         int(t.mode),
@@ -118,6 +120,8 @@ def run() -> dict[str, Any]:
     dac_settings, dac = board_timing(1)
     setup = float(adc_settings["input_setup_ns"])
     eight = 8 * adc.frame
+    dac_time = 2 * dac.frame + dac_settings["ldac_setup_ns"] + dac_settings["ldac_pulse_ns"]
+    cpu = float(dac_settings["sample_path_cpu_ns"])
     return {
         "buses": [
             {
@@ -138,10 +142,19 @@ def run() -> dict[str, Any]:
             },
         ],
         "adc_bus_ns_per_sample_8ch": eight,
-        "dac_bus_ns_per_sample": 2 * dac.frame + dac_settings["ldac_setup_ns"] + dac_settings["ldac_pulse_ns"],
-        "max_rate_8ch_hz": 1e9 / eight,
+        "dac_bus_ns_per_sample": dac_time,
+        "bus_only_rate_8ch_hz": 1e9 / (eight + dac_time),
+        "sample_path_cpu_ns": cpu,
+        "max_rate_8ch_hz": 1e9 / (eight + dac_time + cpu),
+        "board_refuses_above_hz": dac_settings["highest_rate_8ch_hz"],
+        "highest_pit_rate_8ch_hz": highest_pit_rate(1e9 / (eight + dac_time + cpu)),
         "ad7928_limit_8ch_hz": 125000.0,
     }
+
+
+def highest_pit_rate(limit_hz: float, pit_hz: int = 24_000_000) -> int:
+    """The fastest whole-hertz rate at most limit_hz that the PIT's clock divides exactly."""
+    return max(r for r in range(1000, int(limit_hz) + 1) if pit_hz % r == 0)
 
 
 def format_table(report: dict[str, Any]) -> str:
@@ -162,9 +175,12 @@ def format_table(report: dict[str, Any]) -> str:
             )
         lines.append(f"  frame (CS fall to CS fall): {bus['frame_ns']:.1f} ns")
     lines.append(
-        f"8 ADC channels: {report['adc_bus_ns_per_sample_8ch'] / 1000:.2f} us of bus per sample, highest rate "
-        f"{report['max_rate_8ch_hz'] / 1000:.1f} kHz (the AD7928's 1 MSPS allows "
-        f"{report['ad7928_limit_8ch_hz'] / 1000:.0f} kHz); DAC: {report['dac_bus_ns_per_sample'] / 1000:.2f} us "
-        f"per sample with the LDAC pulse"
+        f"per sample: 8 ADC frames {report['adc_bus_ns_per_sample_8ch'] / 1000:.2f} us + DAC words and LDAC "
+        f"{report['dac_bus_ns_per_sample'] / 1000:.2f} us = {1e6 / report['bus_only_rate_8ch_hz']:.2f} us of bus "
+        f"(alone {report['bus_only_rate_8ch_hz'] / 1000:.1f} kHz), + {report['sample_path_cpu_ns'] / 1000:.1f} us "
+        f"sample path: highest rate {report['max_rate_8ch_hz'] / 1000:.2f} kHz before any controller "
+        f"(the board refuses above {report['board_refuses_above_hz'] / 1000:.2f} kHz; the fastest whole rate the "
+        f"24 MHz PIT makes below it is {report['highest_pit_rate_8ch_hz'] / 1000:.0f} kHz; the AD7928's 1 MSPS "
+        f"alone would allow {report['ad7928_limit_8ch_hz'] / 1000:.0f} kHz)"
     )
     return "\n".join(lines)

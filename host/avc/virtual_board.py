@@ -124,9 +124,11 @@ def run_cli(options: VirtualBoardOptions, duration_s: float | None, port_file: P
     signal.signal(signal.SIGTERM, _stop)
     board.serve(duration_s)
     st = board.kernel.status()
+    chips = board.kernel.counters()
     print(
         f"stopped after {board.samples} samples; ring dropped {st.ring_dropped}, stream dropped {st.stream_dropped}, "
-        f"late steps {board.late_steps}",
+        f"late steps {board.late_steps}; chip protocol errors {chips.adc_protocol_errors + chips.dac_protocol_errors}, "
+        f"timing violations {chips.timing_violations}",
         file=sys.stderr,
     )
     board.close()

@@ -122,6 +122,12 @@ class VirtualBoardKernel:
     def shutdown(self) -> None:
         sim_lib.avc_vboard_shutdown(self._ptr)
 
+    def counters(self) -> Any:
+        """The chips' protocol errors and data-sheet timing violations so far."""
+        c = ffi.new("avc_sim_counters_t *")
+        sim_lib.avc_vboard_counters(self._ptr, c)
+        return c
+
 
 class KernelSession:
     """One closed-loop (or open-loop drive) simulation in native memory."""

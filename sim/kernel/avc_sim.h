@@ -109,6 +109,8 @@ float avc_vboard_rpm(const avc_vboard_t* vb);
 int32_t avc_vboard_gear(const avc_vboard_t* vb);
 void avc_vboard_status(const avc_vboard_t* vb, avc_msg_status_t* out);
 void avc_vboard_shutdown(avc_vboard_t* vb);
+/* The chips' view: protocol errors and data-sheet timing violations so far. */
+void avc_vboard_counters(const avc_vboard_t* vb, avc_sim_counters_t* out);
 /* cffi:end */
 
 #ifdef __cplusplus

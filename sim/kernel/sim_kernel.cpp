@@ -379,7 +379,9 @@ int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const av
                                  &v->sim.board.adc, &v->link, &v->store, &v->control};
     const avc::DeviceBuffers buffers{&v->secondary, &v->transmissibility, v->log_buffer, sizeof(v->log_buffer),
                                      v->tx_buffer, sizeof(v->tx_buffer)};
-    v->device.init(parts, buffers, avc::DeviceIdentity{"avc-firmware", v->build, "virtual-teensy41", serial}, board);
+    if (!v->device.init(parts, buffers, avc::DeviceIdentity{"avc-firmware", v->build, "virtual-teensy41", serial}, board)) {
+        return fail(err, AVC_ERR_SIZE, "tx_buffer"), AVC_ERR_SIZE;
+    }
     return AVC_OK;
 }
 
@@ -402,5 +404,6 @@ float avc_vboard_rpm(const avc_vboard_t* vb) { return vb->device.rpm(); }
 int32_t avc_vboard_gear(const avc_vboard_t* vb) { return vb->device.gear(); }
 void avc_vboard_status(const avc_vboard_t* vb, avc_msg_status_t* out) { vb->device.status(out); }
 void avc_vboard_shutdown(avc_vboard_t* vb) { vb->device.shutdown(); }
+void avc_vboard_counters(const avc_vboard_t* vb, avc_sim_counters_t* out) { avc_sim_counters(&vb->sim, out); }
 
 }  // extern "C"

@@ -73,6 +73,7 @@ public:
     bool preallocate(int32_t h, uint32_t) override { return valid(h); }
     bool sync(int32_t h) override { return valid(h); }
     bool close(int32_t h) override { return valid(h); }
+    bool exists(const char* name) override { return find(name) >= 0; }
     bool remove(const char* name) override {
         const int slot = find(name);
         if (slot < 0) return false;
@@ -141,7 +142,7 @@ struct Rig {
                                      &board.adc,  &link,             &store,       &control};
         const avc::DeviceBuffers buffers{&secondary, &transmissibility, log_buffer, sizeof(log_buffer),
                                          tx_buffer,  sizeof(tx_buffer)};
-        device.init(parts, buffers, avc::DeviceIdentity{"fuzz", "fuzz", "fuzz", 0}, cfg);
+        if (!device.init(parts, buffers, avc::DeviceIdentity{"fuzz", "fuzz", "fuzz", 0}, cfg)) __builtin_trap();
     }
     void run(int samples) {
         for (int i = 0; i < samples; ++i) board.sample(tick++);

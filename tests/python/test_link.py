@@ -35,7 +35,9 @@ def avc(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 def vboard(tmp_path_factory):
     board = VirtualBoardProcess(tmp_path_factory.mktemp("sd") / "card")
     yield board
-    board.stop()
+    err = board.stop()
+    # Whatever the tests sent, the chips saw every data-sheet timing kept.
+    assert "chip protocol errors 0, timing violations 0" in err, err
 
 
 # ---------------------------------------------------------------- framing, both sides

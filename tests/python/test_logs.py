@@ -215,6 +215,26 @@ def test_an_earlier_files_records_in_reused_clusters_are_never_read_as_this_ones
     assert log.unwritten_tail == 0 and log.stale_tail == len(card) - own_end
 
 
+def test_with_its_header_damaged_a_file_is_not_mistaken_for_an_earlier_one(two_logs, tmp_path: Path) -> None:
+    """B's file header is damaged, and an earlier log A's first 4 KB (A's intact header
+    among them) sit in the middle of B's file: the nonce is still B's, A's records are
+    foreign, and every B block outside the spliced range is read."""
+    a, b = (p.read_bytes() for p in two_logs)
+    card = bytearray(b)
+    card[40] ^= 0x10  # inside B's file header
+    at = (len(b) // 2) // 512 * 512
+    card[at : at + 4096] = a[:4096]
+    target = tmp_path / "b_spliced.avclog"
+    target.write_bytes(bytes(card))
+    b_recs, a_recs = records(b), records(a)
+    log = read_log(target)
+    assert log.nonce == b_recs[0]["nonce"] != a_recs[0]["nonce"]
+    assert log.header is None
+    untouched = [r for r in b_recs if r["type"] == C["AVC_LOG_DATA"] and (r["end"] <= at or r["offset"] >= at + 4096)]
+    assert [blk.block for blk in log.blocks] == [r["block"] for r in untouched]
+    assert log.foreign_records == len([r for r in a_recs if r["end"] <= 4096])
+
+
 def test_a_duplicated_region_is_reported_and_read_once(clean_log: Path, tmp_path: Path) -> None:
     data = clean_log.read_bytes()
     recs = records(data)
@@ -300,8 +320,10 @@ def test_the_log_is_synced_to_the_card_every_few_blocks_and_names_are_not_overwr
         link.log_start("s.avclog")
         time.sleep(1.0)
         st = link.status()
-        # log_sync_blocks 100 x log_block_samples 20 at 20 kHz: a sync every 0.1 s.
-        assert 5 <= st.log_syncs <= 11
+        # A sync every log_sync_blocks 100 x log_block_samples 20 samples logged (0.1 s at
+        # 20 kHz); the status's own record count says how many blocks there were.
+        blocks = st.log_records - 1  # the file header
+        assert st.log_syncs >= 5 and abs(st.log_syncs - blocks // 101) <= 1
         link.log_stop()
         from avc.link import BoardError
 

@@ -90,8 +90,15 @@ REACHED = ["g++", "arm-none-eabi-g++", "arm-none-eabi-size", "qemu-system-arm"]
 
 
 def clang_runtime_files() -> list[str]:
+    # Named by the machine's architecture (x86_64, aarch64, ...), as clang names them.
+    triple = subprocess.run(["clang++", "-print-target-triple"], capture_output=True, text=True).stdout.strip()
+    arch = triple.split("-")[0] or "x86_64"
     files = []
-    for name in ("libclang_rt.fuzzer-x86_64.a", "libclang_rt.asan-x86_64.a", "libclang_rt.ubsan_standalone-x86_64.a"):
+    for name in (
+        f"libclang_rt.fuzzer-{arch}.a",
+        f"libclang_rt.asan-{arch}.a",
+        f"libclang_rt.ubsan_standalone-{arch}.a",
+    ):
         out = subprocess.run(["clang++", f"-print-file-name={name}"], capture_output=True, text=True).stdout.strip()
         files.append(out)
     return files

@@ -4,11 +4,10 @@
 // period arithmetic; and the consistent status read across the interrupt boundary.
 #include <gtest/gtest.h>
 
-#include <atomic>
-#include <chrono>
 #include <memory>
-#include <thread>
 
+#include "avc/app/board_settings.hpp"
+#include "avc/app/identifier.hpp"
 #include "avc/native/virtual_board.hpp"
 #include "board_timing.hpp"
 #include "lpspi_bus.hpp"
@@ -122,7 +121,7 @@ TEST(BusTiming, LdacTimingIsCheckedFromTheChipSelectRise) {
     chip.ldac(true, time.now_ps() + 20000);
     EXPECT_EQ(chip.timing().count[Mcp4922Model::kTLs], 1u);
     EXPECT_EQ(chip.timing().count[Mcp4922Model::kTLd], 1u);
-    // The driver's latch: 40 ns after CS rose, 100 ns low.
+    // Exactly at the limits (40 ns after CS rose, 100 ns low): met.
     ASSERT_TRUE(bus.transfer16(0, &word, nullptr, 1));
     chip.ldac(false, time.now_ps() + 40000);
     chip.ldac(true, time.now_ps() + 140000);
@@ -130,13 +129,88 @@ TEST(BusTiming, LdacTimingIsCheckedFromTheChipSelectRise) {
     EXPECT_EQ(chip.timing().count[Mcp4922Model::kTLd], 1u);
 }
 
-TEST(BusTiming, HighestEightChannelRateFollowsFromTheFramePeriod) {
-    // 8 conversions per sample back to back: the bus alone allows 1 / (8 x 1016.7 ns).
-    const double frame_s = static_cast<double>(avc::hal::frame_period_ps(avc::board::adc_bus_timing().frame)) * 1e-12;
-    const double max_rate = 1.0 / (8.0 * frame_s);
-    EXPECT_NEAR(max_rate, 122951.0, 1.0);
-    EXPECT_GE(max_rate, 100000.0);  // the acquisition target
-    EXPECT_LE(max_rate, 125000.0);  // never above the AD7928's 1 MSPS
+// A clock whose waits take no time: the driver's latch as it was before the waits.
+class NoWaitClock final : public avc::hal::Clock {
+public:
+    uint32_t cycles() override { return 0; }
+    uint32_t cycles_per_second() const override { return 600000000u; }
+    void delay_ns(uint32_t) override {}
+};
+
+TEST(BusTiming, TheDriversLatchKeepsTlsAndTld) {
+    // The driver itself, on the board's DAC bus timing, with its waits: no violation.
+    {
+        avc::native::VirtualTime time;
+        Mcp4922Model chip;
+        avc::native::VirtualSpiBus bus(time, avc::board::dac_bus_timing().frame, 10000);
+        bus.attach(0, &chip);
+        avc::native::LdacWire ldac(time, chip);
+        avc::native::ManualClock clock(time);
+        avc::Mcp4922 dac;
+        ASSERT_TRUE(dac.init(bus, 0, ldac, clock, false));
+        for (int k = 0; k < 10; ++k) ASSERT_TRUE(dac.write(static_cast<uint16_t>(100 * k), 2048));
+        EXPECT_EQ(chip.timing().count[Mcp4922Model::kTLs], 0u);
+        EXPECT_EQ(chip.timing().count[Mcp4922Model::kTLd], 0u);
+        EXPECT_EQ(chip.latches(), 11u);  // the shutdown at init and ten writes
+    }
+    // The same driver with waits that take no time: every latch violates both.
+    {
+        avc::native::VirtualTime time;
+        Mcp4922Model chip;
+        avc::native::VirtualSpiBus bus(time, avc::board::dac_bus_timing().frame, 10000);
+        bus.attach(0, &chip);
+        avc::native::LdacWire ldac(time, chip);
+        NoWaitClock clock;
+        avc::Mcp4922 dac;
+        dac.init(bus, 0, ldac, clock, false);
+        for (int k = 0; k < 10; ++k) dac.write(static_cast<uint16_t>(100 * k), 2048);
+        EXPECT_EQ(chip.timing().count[Mcp4922Model::kTLs], 11u);
+        EXPECT_EQ(chip.timing().count[Mcp4922Model::kTLd], 11u);
+    }
+}
+
+TEST(BusTiming, TheHighestRateCountsEveryFrameOfASample) {
+    // One sample: 8 AD7928 frames (244 cycles each at 240 MHz), 2 MCP4922 words (233
+    // cycles each) and the LDAC setup and pulse (45 + 110 ns): 10.23 us on the buses, then
+    // 1.5 us of sample path: at most 1 / 11.73 us = 85.25 kHz, whatever the controller.
+    const double bus_ns = (8.0 * 244.0 + 2.0 * 233.0) * 1e9 / 240e6 + 155.0;
+    EXPECT_NEAR(static_cast<double>(avc::board::sample_bus_time_ps(8)) * 1e-3, bus_ns, 0.1);  // whole ps per edge
+    EXPECT_NEAR(avc::board::highest_sample_rate_hz(8), 1e9 / (bus_ns + 1500.0), 1.0);
+    EXPECT_LE(avc::board::highest_sample_rate_hz(8), 125000.0);  // below the AD7928's 1 MSPS
+
+    // The chips in virtual time agree: a configured board at 100 kHz overruns every
+    // period; at 80 kHz (24 MHz / 300) the buses leave room.
+    for (const float fs : {100000.0f, 80000.0f}) {
+        auto rig = std::make_unique<avc::native::VirtualBoard>();
+        rig->wire();
+        avc_config_t cfg = avc::default_config();
+        cfg.fs_hz = fs;
+        static float f[2] = {500.0f, 5000.0f};
+        static float re[2 * AVC_MAX_SENSORS * AVC_MAX_ACTUATORS] = {}, im[2 * AVC_MAX_SENSORS * AVC_MAX_ACTUATORS] = {};
+        for (float& x : re) x = 0.1f;
+        const avc_table_t t{2, f, re, im};
+        ASSERT_EQ(rig->controller.configure(cfg, &t, nullptr, nullptr), AVC_OK);
+        avc::SampleLoopConfig lc;
+        lc.fs_hz = fs;
+        rig->start(lc);
+        for (uint64_t k = 0; k < 200; ++k) rig->sample(k);
+        if (fs > 90000.0f) {
+            EXPECT_EQ(rig->loop.status().late_samples, 200u);
+        } else {
+            EXPECT_EQ(rig->loop.status().late_samples, 0u);
+        }
+        EXPECT_EQ(rig->protocol_errors(), 0u);
+    }
+
+    // And the board refuses a rate it cannot run, naming the field and its limit.
+    avc_board_config_t b = avc::default_board_config();
+    b.fs_hz = 100000.0f;
+    avc::DeviceError e;
+    EXPECT_FALSE(avc::validate_board_config(b, &e));
+    EXPECT_STREQ(e.field, "fs_hz");
+    EXPECT_NEAR(e.hi, 85251.0f, 1.0f);
+    b.fs_hz = 80000.0f;
+    EXPECT_TRUE(avc::validate_board_config(b, &e));
 }
 
 // A stalled LPSPI: RX never fills. The board's bus gives up within its budget.
@@ -155,13 +229,14 @@ TEST(LpspiBus, AStalledBusTimesOutInsteadOfHanging) {
     uint16_t in[8] = {};
     EXPECT_FALSE(bus.transfer16(0, out, in, 8));
     EXPECT_EQ(bus.timeouts(), 1u);
-    // The FIFOs were flushed for the next transfer.
-    EXPECT_EQ(regs.CR, avc::board::kCrMen | avc::board::kCrRtf | avc::board::kCrRrf);
-    // It gave up at its budget: 2 us (1200 cycles) + 8 frames x 2 x 1016.7 ns (8 x 1220
-    // cycles) = 10960 cycles, not earlier, and no later than a few polls after.
+    // The receive FIFO was flushed last, after the frame on the wire could end.
+    EXPECT_EQ(regs.CR, avc::board::kCrMen | avc::board::kCrRrf);
+    // It gave up at its budget: 2 us (1200 cycles) + 8 frames x 2 x 1016.67 ns (1219 whole
+    // cycles each) = 10952 cycles, not earlier, and no later than a few polls after (the
+    // last wait, the drain's start and this read each count one).
     const uint32_t spent = clock.cycles();
-    EXPECT_GE(spent, 10960u);
-    EXPECT_LE(spent, 10960u + 3u * 100u);
+    EXPECT_GE(spent, 10952u);
+    EXPECT_LE(spent, 10952u + 4u * 100u);
 }
 
 TEST(SampleLoop, AStalledAdcBusShutsTheOutputDownWithAFault) {
@@ -219,6 +294,86 @@ TEST(SampleLoop, AStalledDacBusFaultsTheController) {
     EXPECT_GE(rig->dac.bus_timeouts(), 1u);
 }
 
+TEST(SampleLoop, ABusFaultKeepsTheOutputShutInEveryStateUntilCleared) {
+    // Idle (configured, not enabled) and unconfigured: the DAC holds V_DC or nothing,
+    // and a stalled ADC bus must shut it down and keep it down, not re-open it each sample.
+    for (const bool configured : {true, false}) {
+        auto rig = std::make_unique<avc::native::VirtualBoard>();
+        rig->wire();
+        avc_config_t cfg = avc::default_config();
+        static float f[2] = {500.0f, 5000.0f};
+        static float re[2 * AVC_MAX_SENSORS * AVC_MAX_ACTUATORS] = {}, im[2 * AVC_MAX_SENSORS * AVC_MAX_ACTUATORS] = {};
+        for (float& x : re) x = 0.1f;
+        const avc_table_t t{2, f, re, im};
+        if (configured) {
+            ASSERT_EQ(rig->controller.configure(cfg, &t, nullptr, nullptr), AVC_OK);
+        }
+        rig->start(avc::SampleLoopConfig{});
+        for (uint32_t k = 0; k < 100; ++k) rig->sample(k);
+        EXPECT_EQ(rig->dac_chip.active(0), configured);  // V_DC while idle, shut when unconfigured
+        rig->adc_bus.set_stalled(true);
+        rig->sample(100);
+        rig->adc_bus.set_stalled(false);
+        const uint32_t words = rig->dac_chip.words();
+        for (uint32_t k = 101; k < 300; ++k) rig->sample(k);
+        EXPECT_FALSE(rig->dac_chip.active(0));
+        EXPECT_EQ(rig->dac_chip.words(), words);  // nothing written since the fault
+        EXPECT_TRUE(rig->loop.status().bus_fault);
+        avc_status_t st;
+        rig->controller.status(&st);
+        EXPECT_TRUE(st.faults & AVC_FAULT_BUS);
+        if (configured) {
+            // Enabling does not repair a bus: the controller faults at once.
+            rig->controller.enable();
+            rig->sample(300);
+            rig->controller.status(&st);
+            EXPECT_EQ(st.state, AVC_STATE_FAULTED);
+            EXPECT_FALSE(rig->dac_chip.active(0));
+        }
+        // Cleared: the idle output comes back.
+        ASSERT_TRUE(rig->loop.post_action(avc::SampleLoop::kClearFaults));
+        if (configured) rig->controller.disable();
+        for (uint32_t k = 301; k < 310; ++k) rig->sample(k);
+        EXPECT_FALSE(rig->loop.status().bus_fault);
+        EXPECT_EQ(rig->dac_chip.active(0), configured);
+    }
+}
+
+TEST(SampleLoop, ADacStallDuringAnIdentificationAbortsIt) {
+    auto rig = std::make_unique<avc::native::VirtualBoard>();
+    rig->wire();
+    rig->start(avc::SampleLoopConfig{});
+    avc::Identifier identifier;
+    static avc::PathTable table;
+    avc_msg_ident_t r{};
+    r.n_actuators = 1;
+    r.n_points = 4;
+    r.f_start_hz = 200.0f;
+    r.f_stop_hz = 2000.0f;
+    r.amplitude_v = 1.0f;
+    r.settle_s = 0.01f;
+    r.measure_s = 0.05f;
+    r.v_dc = 50.0f;
+    r.amp_gain = 40.0f;
+    r.dac_vref = 2.5f;
+    avc::DeviceError e;
+    ASSERT_EQ(identifier.start(r, 8, 20000.0f, table, &e), AVC_LINK_OK);
+    rig->loop.attach_identifier(&identifier);
+    for (uint32_t k = 0; k < 200; ++k) rig->sample(k);
+    ASSERT_EQ(identifier.state(), AVC_IDENT_RUNNING);
+    ASSERT_TRUE(rig->dac_chip.active(0));
+    rig->dac_bus.set_stalled(true);
+    rig->sample(200);
+    rig->dac_bus.set_stalled(false);
+    for (uint32_t k = 201; k < 300; ++k) rig->sample(k);
+    EXPECT_EQ(identifier.state(), AVC_IDENT_ABORTED);
+    EXPECT_TRUE(rig->loop.status().bus_fault);
+    avc_status_t st;
+    rig->controller.status(&st);
+    EXPECT_TRUE(st.faults & AVC_FAULT_BUS);  // latched although no controller is configured
+    EXPECT_FALSE(rig->dac_chip.active(0));
+}
+
 // The PIT: the rate must divide 24 MHz; the DWT period is the programmed count times
 // F_CPU / 24 MHz, kept exact, so interrupts that arrive exactly on time never look late.
 TEST(PitTiming, RatesThatDoNotDivideTheTimerClockAreRefused) {
@@ -266,7 +421,10 @@ TEST(PitTiming, AMissedInterruptShowsAsAJump) {
 
 // The main loop's status read while the interrupt runs: with the sample's sequence count
 // every copy is of one sample (samples == last tick + 1, and the controller agrees).
-TEST(SampleLoop, StatusReadsAreConsistentWhileTheInterruptRuns) {
+TEST(SampleLoop, AReadThatAnInterruptCutsIsTakenAgain) {
+    // On the board the interrupt runs to its end inside the main loop's copy. Here the
+    // copy itself runs a sample between its two halves, the first time only: the pair it
+    // took is torn (the sample counts disagree), and read_consistent must take it again.
     auto rig = std::make_unique<avc::native::VirtualBoard>();
     rig->wire();
     avc_config_t cfg = avc::default_config();
@@ -276,35 +434,26 @@ TEST(SampleLoop, StatusReadsAreConsistentWhileTheInterruptRuns) {
     const avc_table_t t{2, f, re, im};
     ASSERT_EQ(rig->controller.configure(cfg, &t, nullptr, nullptr), AVC_OK);
     rig->start(avc::SampleLoopConfig{});
-    std::atomic<bool> stop{false};
-    std::thread interrupt([&] {
-        avc::SampleRecord r;
-        for (uint32_t k = 0; !stop.load(std::memory_order_relaxed); ++k) {
-            rig->loop.on_sample(k);
-            while (rig->queue.pop(r)) {
-            }
-            // Idle time between interrupts, as on the board (the sample path is a fraction
-            // of the period); without it the reader could never find a quiet moment.
-            const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(2);
-            while (std::chrono::steady_clock::now() < until) {
-            }
-        }
-    });
-    uint32_t torn = 0;
-    uint32_t reads = 0;
-    for (; reads < 200000; ++reads) {
-        avc::SampleLoopStatus ls{};
-        avc_status_t cs{};
-        rig->loop.read_consistent([&] {
-            ls = rig->loop.status();
-            rig->controller.status(&cs);
-        });
-        if (ls.samples == 0) continue;
-        if (ls.samples != static_cast<uint64_t>(ls.last_tick) + 1u || cs.samples != ls.samples) ++torn;
-    }
-    stop.store(true);
-    interrupt.join();
-    EXPECT_EQ(torn, 0u) << "of " << reads << " reads";
+    for (uint64_t k = 0; k < 10; ++k) rig->sample(k);
+    int copies = 0;
+    uint64_t next = 10;
+    auto copy_cut_once = [&](avc::SampleLoopStatus* ls, avc_status_t* cs) {
+        ++copies;
+        *ls = rig->loop.status();
+        if (copies == 1) rig->sample(next++);  // the interrupt, between the two halves
+        rig->controller.status(cs);
+    };
+    // Without the sequence check the pair is torn: the test can see what it guards against.
+    avc::SampleLoopStatus ls{};
+    avc_status_t cs{};
+    copy_cut_once(&ls, &cs);
+    EXPECT_NE(cs.samples, ls.samples);
+    copies = 0;
+    rig->loop.read_consistent([&] { copy_cut_once(&ls, &cs); });
+    EXPECT_EQ(copies, 2);
+    EXPECT_EQ(cs.samples, ls.samples);
+    EXPECT_EQ(ls.samples, static_cast<uint64_t>(ls.last_tick) + 1u);
+    EXPECT_EQ(ls.samples, 12u);
 }
 
 }  // namespace

@@ -50,6 +50,7 @@ public:
     bool sync(int32_t) override { return false; }
     bool close(int32_t) override { return false; }
     bool remove(const char*) override { return false; }
+    bool exists(const char*) override { return false; }
     bool entry(uint32_t, char*, uint32_t, uint32_t*) override { return false; }
     bool busy() override { return false; }
 };
@@ -84,7 +85,12 @@ struct Rig {
                                      &board.adc,  &link,             &store,       &control};
         const avc::DeviceBuffers buffers{&secondary, &transmissibility, log_buffer, sizeof(log_buffer),
                                          tx_buffer,  sizeof(tx_buffer)};
-        device.init(parts, buffers, avc::DeviceIdentity{"test", "test", "test", 0}, cfg);
+        EXPECT_TRUE(device.init(parts, buffers, avc::DeviceIdentity{"test", "test", "test", 0}, cfg));
+    }
+    // Whatever a test did, the chips saw every data-sheet timing kept.
+    ~Rig() {
+        EXPECT_EQ(board.protocol_errors(), 0u);
+        EXPECT_EQ(board.adc_chip.timing().total() + board.dac_chip.timing().total(), 0u);
     }
     // Samples and main-loop passes, as the board interleaves them.
     void run(int passes) {
@@ -210,11 +216,21 @@ TEST(Device, ARetransmissionAfterPipelinedRequestsGetsItsOwnAnswer) {
     ASSERT_EQ(got.size(), 2u);
     EXPECT_EQ(got[1].header.command, AVC_CMD_STATUS);
     EXPECT_EQ(got[1].payload.size(), sizeof(avc_msg_status_t));
-    // And the SET_CONFIG retransmitted now is not applied again.
+    // And the SET_CONFIG retransmitted now is answered from the cache, not applied again:
+    // a configuration restarts the controller's sample count, which keeps growing here.
+    avc_status_t before{};
+    rig->board.controller.status(&before);
+    ASSERT_GT(before.samples, 0u);
     rig->link.send(rig->request(set, AVC_CMD_SET_CONFIG, &cfg, sizeof(cfg)));
     rig->run(2);
-    ASSERT_EQ(answers_to(*rig, set).size(), 2u);
-    EXPECT_EQ(answers_to(*rig, set)[1].header.command, AVC_CMD_SET_CONFIG);
+    const auto again = answers_to(*rig, set);
+    ASSERT_EQ(again.size(), 2u);
+    EXPECT_EQ(again[1].header.seq, again[0].header.seq);  // the cached bytes, the same frame number
+    EXPECT_EQ(again[1].header.command, AVC_CMD_SET_CONFIG);
+    EXPECT_EQ(rig->device.link_counters().rx_retransmissions, 2u);
+    avc_status_t after{};
+    rig->board.controller.status(&after);
+    EXPECT_EQ(after.samples, before.samples + 40u);
 }
 
 TEST(Device, GearAndRpmHaveTheirRanges) {

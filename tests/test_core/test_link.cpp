@@ -230,6 +230,7 @@ public:
     }
     bool close(int32_t) override { return true; }
     bool remove(const char* name) override { return files.erase(name) > 0; }
+    bool exists(const char* name) override { return files.count(name) > 0; }
     bool entry(uint32_t, char*, uint32_t, uint32_t*) override { return false; }
     bool busy() override { return is_busy; }
 

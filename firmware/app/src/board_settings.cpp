@@ -2,6 +2,8 @@
 
 #include <math.h>
 
+#include "board_timing.hpp"
+
 namespace avc {
 
 namespace {
@@ -36,6 +38,13 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
     if (b.fs_hz * static_cast<float>(b.adc_channels) > 1.0e6f) {
         return bad(range_error("fs_hz", 1000.0f, 1.0e6f / static_cast<float>(b.adc_channels),
                                "Hz: the AD7928 converts at most 1 MSPS over all channels"));
+    }
+    // The polling buses: the frames, the DAC words and the sample path's own time must
+    // fit in one period (the controller's time comes on top; late_samples shows it).
+    const float highest = static_cast<float>(board::highest_sample_rate_hz(b.adc_channels));
+    if (b.fs_hz > highest) {
+        return bad(range_error("fs_hz", 1000.0f, floorf(highest),
+                               "Hz: the ADC frames, DAC words and sample path take longer than one period"));
     }
     if (b.n_sensors < 1 || b.n_sensors > AVC_MAX_SENSORS) {
         return bad(range_error("n_sensors", 1.0f, static_cast<float>(AVC_MAX_SENSORS)));

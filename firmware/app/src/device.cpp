@@ -3,6 +3,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "avc/app/names.hpp"
+
 namespace avc {
 
 namespace {
@@ -16,13 +18,6 @@ static_assert(sizeof(avc_msg_status_t) % 8 == 0, "status layout");
 static_assert(sizeof(avc_msg_config_t) <= AVC_LINK_MAX_PAYLOAD, "config fits a frame");
 static_assert(sizeof(avc_msg_status_t) <= AVC_LINK_MAX_PAYLOAD, "status fits a frame");
 static_assert(sizeof(avc_msg_config_error_t) == 144, "error layout");
-
-// Bounded copy that always terminates (truncating, never overrunning).
-void copy_name(char* dst, const char* src, size_t size) {
-    size_t i = 0;
-    for (; src != nullptr && i + 1 < size && src[i] != '\0'; ++i) dst[i] = src[i];
-    for (; i < size; ++i) dst[i] = '\0';
-}
 
 // A request's name field: NUL-terminated inside the field, a plain non-empty name.
 bool valid_name(const char* name) {
@@ -61,12 +56,12 @@ uint32_t firmware_version() {
 
 }  // namespace
 
-void Device::init(const DeviceParts& parts, const DeviceBuffers& buffers, const DeviceIdentity& identity,
+bool Device::init(const DeviceParts& parts, const DeviceBuffers& buffers, const DeviceIdentity& identity,
                   const avc_board_config_t& board) {
     p_ = parts;
     id_ = identity;
     board_ = board;
-    link_.init(*p_.link, buffers.tx_buffer, buffers.tx_capacity);
+    const bool link_fits = link_.init(*p_.link, buffers.tx_buffer, buffers.tx_capacity);
     stream_.init(link_, *p_.queue);
     log_.init(*p_.store, buffers.log_buffer, buffers.log_capacity,
               LogIdentity{id_.firmware, id_.build, id_.board, firmware_version()}, *p_.loop, *p_.controller);
@@ -74,6 +69,7 @@ void Device::init(const DeviceParts& parts, const DeviceBuffers& buffers, const 
     tables_.init(*buffers.secondary, *buffers.transmissibility);
     p_.loop->attach_identifier(p_.identifier);
     level_alpha_ = 1.0f / (0.1f * board_.fs_hz);  // the loop was started by the board layer
+    return link_fits;
 }
 
 bool Device::expect(const Frame& f, uint32_t size) {
@@ -305,11 +301,11 @@ void Device::cmd_set_rpm(const Frame& f) {
         return error(f, AVC_LINK_ERR_RANGE, range_error("gear", 0.0f, AVC_MAX_GEARS, "0 for not known"));
     }
     if (m.gear != gear_) {
+        // The event closes the block taken at the old operating point first.
         uint32_t bits;
         memcpy(&bits, &m.rpm, sizeof(bits));
-        gear_ = m.gear;
-        log_.set_operating_point(m.rpm, gear_);
         log_.event(AVC_EVENT_RPM, bits, &m, sizeof(m), next_sample_);
+        gear_ = m.gear;
     }
     rpm_ = m.rpm;
     log_.set_operating_point(rpm_, gear_);
@@ -321,6 +317,9 @@ void Device::cmd_control(const Frame& f) {
     if (!expect(f, sizeof(avc_msg_control_t))) return;
     avc_msg_control_t m;
     memcpy(&m, f.payload, sizeof(m));
+    if (m.action > AVC_CONTROL_CLEAR_FAULTS) {
+        return error(f, AVC_LINK_ERR_RANGE, range_error("action", 0.0f, 2.0f, "0 stop, 1 start, 2 clear faults"));
+    }
     if (m.action == AVC_CONTROL_START) {
         if (!p_.controller->configured()) {
             return error(f, AVC_LINK_ERR_STATE, field_error("controller", "not configured: set a configuration first"));
@@ -328,17 +327,23 @@ void Device::cmd_control(const Frame& f) {
         if (p_.identifier->state() == AVC_IDENT_RUNNING) {
             return error(f, AVC_LINK_ERR_STATE, field_error("controller", "an identification is running"));
         }
-        p_.loop->post_action(SampleLoop::kEnable);
+    }
+    // The interrupt takes one action per sample: a second one in the same pass would
+    // overwrite the first after both were acknowledged.
+    const SampleLoop::Action action = m.action == AVC_CONTROL_START  ? SampleLoop::kEnable
+                                      : m.action == AVC_CONTROL_STOP ? SampleLoop::kDisable
+                                                                     : SampleLoop::kClearFaults;
+    if (!p_.loop->post_action(action)) {
+        return link_.answer_error(LinkServer::id_of(f), AVC_LINK_ERR_BUSY,
+                                  field_error("action", "the previous control action is still being applied; retry"));
+    }
+    if (m.action == AVC_CONTROL_START) {
         log_.event(AVC_EVENT_START, 0, nullptr, 0, next_sample_);
     } else if (m.action == AVC_CONTROL_STOP) {
         p_.identifier->abort();
-        p_.loop->post_action(SampleLoop::kDisable);
         log_.event(AVC_EVENT_STOP, 0, nullptr, 0, next_sample_);
-    } else if (m.action == AVC_CONTROL_CLEAR_FAULTS) {
-        p_.loop->post_action(SampleLoop::kClearFaults);
-        last_faults_ = 0;
     } else {
-        return error(f, AVC_LINK_ERR_RANGE, range_error("action", 0.0f, 2.0f, "0 stop, 1 start, 2 clear faults"));
+        last_faults_ = 0;
     }
     ok(f);
 }

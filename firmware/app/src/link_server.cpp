@@ -4,13 +4,16 @@
 
 namespace avc {
 
-void LinkServer::init(hal::ByteLink& link, uint8_t* tx_buffer, uint32_t tx_capacity) {
+bool LinkServer::init(hal::ByteLink& link, uint8_t* tx_buffer, uint32_t tx_capacity) {
     link_ = &link;
     tx_ = tx_buffer;
-    capacity_ = tx_capacity;
+    const bool fits = tx_buffer != nullptr && (tx_capacity & (tx_capacity - 1u)) == 0 &&
+                      tx_capacity >= kReserve + AVC_LINK_MAX_ENCODED;
+    capacity_ = fits ? tx_capacity : 0;  // 0: queue_bytes never finds room
     head_ = tail_ = 0;
     decoder_.reset();
     for (Answer& a : answers_) a.state = Slot::kEmpty;
+    return fits;
 }
 
 void LinkServer::reset_counters() {
@@ -76,7 +79,9 @@ void LinkServer::receive(RequestHandler& handler) {
                 ++counters_.rx_unknown_commands;
                 uint8_t encoded[AVC_LINK_MAX_ENCODED];
                 uint32_t size = 0;
-                send(AVC_KIND_RESPONSE, h.command, AVC_LINK_ERR_KIND, h.seq, nullptr, 0, 0, encoded, &size);
+                if (!send(AVC_KIND_RESPONSE, h.command, AVC_LINK_ERR_KIND, h.seq, nullptr, 0, 0, encoded, &size)) {
+                    ++counters_.tx_dropped_frames;
+                }
                 continue;
             }
             ++counters_.rx_frames;
@@ -103,7 +108,9 @@ void LinkServer::receive(RequestHandler& handler) {
                 // has more requests in flight than the board keeps answers for.
                 uint8_t encoded[AVC_LINK_MAX_ENCODED];
                 uint32_t size = 0;
-                send(AVC_KIND_RESPONSE, h.command, AVC_LINK_ERR_BUSY, h.seq, nullptr, 0, 0, encoded, &size);
+                if (!send(AVC_KIND_RESPONSE, h.command, AVC_LINK_ERR_BUSY, h.seq, nullptr, 0, 0, encoded, &size)) {
+                    ++counters_.tx_dropped_frames;
+                }
                 continue;
             }
             handler.on_request(f);

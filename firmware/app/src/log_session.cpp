@@ -2,17 +2,9 @@
 
 #include <string.h>
 
+#include "avc/app/names.hpp"
+
 namespace avc {
-
-namespace {
-
-void copy_name(char* dst, const char* src, size_t size) {
-    size_t i = 0;
-    for (; src != nullptr && i + 1 < size && src[i] != '\0'; ++i) dst[i] = src[i];
-    for (; i < size; ++i) dst[i] = '\0';
-}
-
-}  // namespace
 
 static_assert(sizeof(avc_log_file_header_t) + 16 <= AVC_LOG_MAX_RECORD, "file header fits a record");
 static_assert(sizeof(avc_msg_config_t) + sizeof(avc_log_event_t) <= AVC_LOG_MAX_RECORD, "config event fits");
@@ -30,11 +22,9 @@ void LogSession::init(hal::FileStore& store, uint8_t* buffer, uint32_t capacity,
 LogSession::OpenResult LogSession::open(const char* name, uint32_t preallocate, uint32_t nonce, bool overwrite,
                                         uint64_t next_sample) {
     if (writer_.is_open()) return OpenResult::kFailed;
-    const int32_t existing = store_->open(name, false);
-    if (existing >= 0) {
-        store_->close(existing);
-        if (!overwrite) return OpenResult::kExists;
-    }
+    // Asked of the file system, not by opening: with every handle in use an open fails
+    // even for an existing file, which must still never be overwritten unasked.
+    if (!overwrite && store_->exists(name)) return OpenResult::kExists;
     if (!writer_.open(name, preallocate, nonce)) {
         state_ = AVC_LOG_FAILED;
         return OpenResult::kFailed;

@@ -23,14 +23,38 @@ void SampleLoop::init(const SampleLoopConfig& cfg, Ad7928& adc, Mcp4922& dac, Co
 
 void SampleLoop::fail_bus() {
     ++status_.bus_timeouts;
+    latch_bus_fault();
+    shut_output();
+}
+
+void SampleLoop::latch_bus_fault() {
+    status_.bus_fault = true;
     controller_->raise_fault(AVC_FAULT_BUS);
-    if (!output_shut_) {
-        // May fail too if it is the DAC's bus that stalled; the amplifier input then keeps
-        // its last latched code, and the controller no longer drives it.
-        dac_->shutdown();
+    if (identifier_ != nullptr) identifier_->abort();  // its correlation would take zeros or a dead output
+}
+
+// Shutdown words to the DAC, once. If it is the DAC's own bus that failed, the amplifier
+// input keeps its last latched code; the next samples try again until the words get through.
+void SampleLoop::shut_output() {
+    if (output_shut_) return;
+    if (dac_->shutdown()) {
         output_shut_ = true;
         ++status_.dac_shutdowns;
+        return;
     }
+    ++status_.bus_timeouts;
+    latch_bus_fault();
+}
+
+// Every DAC write of the sample path: none while a bus fault is latched.
+bool SampleLoop::write_dac(uint16_t code0, uint16_t code1) {
+    if (status_.bus_fault) return false;
+    if (dac_->write(code0, code1)) {
+        output_shut_ = false;
+        return true;
+    }
+    fail_bus();
+    return false;
 }
 
 void SampleLoop::on_sample(uint32_t tick) {
@@ -49,10 +73,8 @@ void SampleLoop::on_sample(uint32_t tick) {
     const uint32_t bad = adc_->read(record.adc);
     record.bad_channels = static_cast<uint8_t>(bad);
     if (bad != 0) ++status_.flagged_samples;
-    if (bad & Ad7928::kBusFailed) {
-        fail_bus();
-        if (identifier_ != nullptr) identifier_->abort();  // its correlation would take zeros
-    }
+    if (bad & Ad7928::kBusFailed) fail_bus();
+    if (status_.bus_fault) shut_output();  // a shutdown the DAC's stalled bus did not take
 
     // Sensor volts for every mapped sensor, configured controller or not (the
     // identification needs them before any configuration exists).
@@ -86,43 +108,32 @@ void SampleLoop::on_sample(uint32_t tick) {
         held_generation_.store(hold_generation_.load(std::memory_order_acquire), std::memory_order_release);
         codes[0] = hold_codes_[0];
         codes[1] = hold_codes_[1];
-        if (dac_->write(codes[0], codes[1])) {
-            output_shut_ = false;
-        } else {
-            fail_bus();
-        }
+        write_dac(codes[0], codes[1]);
     } else {
         // Plain loads first: the read-modify-write runs only when the main loop posted.
         if (action_.load(std::memory_order_acquire) != kNoAction) {
             const uint8_t action = action_.exchange(kNoAction, std::memory_order_acq_rel);
             if (action == kEnable) controller_->enable();
             if (action == kDisable) controller_->disable();
-            if (action == kClearFaults) controller_->clear_faults();
+            if (action == kClearFaults) {
+                controller_->clear_faults();
+                status_.bus_fault = false;
+            }
         }
         if (rpm_posted_.load(std::memory_order_acquire) && rpm_posted_.exchange(false, std::memory_order_acq_rel)) {
             controller_->set_rpm(rpm_.load(std::memory_order_relaxed));
         }
         if (identifier_ != nullptr && identifier_->step(e, codes)) {
-            if (dac_->write(codes[0], codes[1])) {
-                output_shut_ = false;
-            } else {
-                fail_bus();
-            }
+            write_dac(codes[0], codes[1]);
         } else if (use_controller) {
             controller_->step(e, nullptr, codes);
             const int32_t state = controller_->state();
             record.controller_state = static_cast<uint8_t>(state);
             // Idle and arming hold V_DC (the core's output then); only a fault shuts down.
             if (state == AVC_STATE_FAULTED) {
-                if (!output_shut_) {
-                    dac_->shutdown();
-                    output_shut_ = true;
-                    ++status_.dac_shutdowns;
-                }
-            } else if (dac_->write(codes[0], cc.n_actuators > 1 ? codes[1] : 0u)) {
-                output_shut_ = false;
+                shut_output();
             } else {
-                fail_bus();
+                write_dac(codes[0], cc.n_actuators > 1 ? codes[1] : 0u);
             }
         }
     }
@@ -150,12 +161,6 @@ void SampleLoop::request_hold(uint16_t code0, uint16_t code1) {
     hold_codes_[1] = code1;
     hold_generation_.store(hold_generation_.load(std::memory_order_relaxed) + 1u, std::memory_order_release);
     hold_.store(true, std::memory_order_release);
-}
-
-void SampleLoop::stop() {
-    dac_->shutdown();
-    output_shut_ = true;
-    ++status_.dac_shutdowns;
 }
 
 }  // namespace avc

@@ -35,6 +35,7 @@ constexpr uint32_t kLpspiClockHz = 240000000u;
 constexpr uint32_t kLpspiInputSetupNs = 10;
 
 // Speed reference and vehicle bus.
+// Reserved for the speed inputs (tachometer, CAN1); nothing applies them yet.
 constexpr uint8_t kTachPin = 3;
 constexpr uint8_t kCanTxPin = 22;  // CAN1
 constexpr uint8_t kCanRxPin = 23;

@@ -19,5 +19,24 @@ inline LpspiTiming dac_bus_timing() {
     return choose_lpspi_timing(kLpspiClockHz, Mcp4922::kBusNeeds, kLpspiInputSetupNs);
 }
 
+// What one sample keeps the polling buses busy: adc_channels AD7928 frames, the two
+// MCP4922 words and the LDAC setup and pulse (the interrupt waits through all of it).
+inline uint64_t sample_bus_time_ps(uint32_t adc_channels) {
+    return adc_channels * hal::frame_period_ps(adc_bus_timing().frame) +
+           2u * hal::frame_period_ps(dac_bus_timing().frame) +
+           (Mcp4922::kLdacSetupNs + Mcp4922::kLdacPulseNs) * 1000u;
+}
+
+// CPU time of the sample path besides the controller: bias tracking of 8 sensors, the
+// mailbox, the ring push. The emulated M7 runs about 900 instructions for it (`avc bench
+// m7`: isr minus controller), 1.5 us at 600 MHz and one instruction per cycle.
+constexpr uint32_t kSamplePathCpuNs = 1500;
+
+// The highest sample rate the board can run at all, before any controller's own time:
+// above it every sample overruns its period.
+inline double highest_sample_rate_hz(uint32_t adc_channels) {
+    return 1.0e12 / static_cast<double>(sample_bus_time_ps(adc_channels) + kSamplePathCpuNs * 1000ull);
+}
+
 }  // namespace board
 }  // namespace avc

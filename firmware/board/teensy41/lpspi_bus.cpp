@@ -13,9 +13,10 @@ void LpspiBus::init(uintptr_t base, const LpspiTiming& timing, hal::Clock& clock
     regs_->CFGR1 = kCfgr1Master | kCfgr1Sample;
     regs_->CCR = lpspi_ccr(timing);
     regs_->CR = kCrMen | kCrRtf | kCrRrf;
+    // hal::transfer_budget_ps in cycles, split so the interrupt only multiplies.
     const uint64_t cycles_per_us = clock.cycles_per_second() / 1000000u;
     budget_per_frame_ = static_cast<uint32_t>(2u * hal::frame_period_ps(timing.frame) * cycles_per_us / 1000000u);
-    budget_fixed_ = static_cast<uint32_t>(2u * cycles_per_us);
+    budget_fixed_ = static_cast<uint32_t>(hal::kTransferSlackPs * cycles_per_us / 1000000u);
     frames_ = 0;
     timeouts_ = 0;
 }
@@ -52,8 +53,14 @@ bool LpspiBus::transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in
     }
     if (ok) ok = wait_until_done(start, budget);
     if (!ok) {
-        // Stalled: drop whatever is queued either way so the next transfer starts clean.
-        regs_->CR = kCrMen | kCrRtf | kCrRrf;
+        // Stalled, or only slow: start no further frame, let the one on the wire end (a
+        // bounded wait), then drop the words it and the earlier ones left, so the next
+        // transfer never reads this one's words as its own.
+        regs_->CR = kCrMen | kCrRtf;
+        const uint32_t drain_start = clock_->cycles();
+        while ((regs_->SR & kSrMbf) && clock_->cycles() - drain_start <= budget_fixed_ + budget_per_frame_) {
+        }
+        regs_->CR = kCrMen | kCrRrf;
         ++timeouts_;
         return false;
     }

@@ -58,8 +58,7 @@ LpspiTiming choose_lpspi_timing(uint32_t functional_clock_hz, const hal::SpiTimi
         if (lead < 1u) lead = 1u;
         // The 16th leading edge is half a period before the last edge.
         const uint32_t after_leading = cycles_at_least(with_margin(n.min_last_leading_to_cs_ns), hz);
-        uint32_t tail = after_leading > half ? after_leading - half : 1u;
-        if (tail < 1u) tail = 1u;
+        const uint32_t tail = after_leading > half ? after_leading - half : 1u;
         // CS high: the chip's minimum, and the SCK idle time before the next CS fall.
         const uint32_t idle = cycles_at_least(with_margin(n.min_idle_before_cs_ns), hz);
         uint32_t high = cycles_at_least(with_margin(n.min_cs_high_ns), hz);

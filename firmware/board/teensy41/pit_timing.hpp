@@ -47,23 +47,21 @@ public:
 
     uint32_t on_interrupt(uint32_t now_cycles) {
         const int32_t late = static_cast<int32_t>(now_cycles - next_due_);
+        // Whole periods past the due time are periods that had no interrupt.
         uint32_t periods = 1;
-        if (late > static_cast<int32_t>(s_.cycles / 2u)) periods += static_cast<uint32_t>(late) / s_.cycles;
+        if (late > 0) periods += static_cast<uint32_t>(late) / s_.cycles;
         tick_ += periods;
         advance(periods);
         return tick_;
     }
 
 private:
+    // In closed form: after a debugger halt thousands of periods pass in one interrupt.
     void advance(uint32_t periods) {
-        for (uint32_t k = 0; k < periods; ++k) {
-            next_due_ += s_.cycles;
-            frac_ += s_.cycles_rem;
-            if (frac_ >= s_.pit_hz) {
-                frac_ -= s_.pit_hz;
-                ++next_due_;
-            }
-        }
+        next_due_ += periods * s_.cycles;
+        const uint64_t frac = frac_ + static_cast<uint64_t>(periods) * s_.cycles_rem;
+        next_due_ += static_cast<uint32_t>(frac / s_.pit_hz);
+        frac_ = static_cast<uint32_t>(frac % s_.pit_hz);
     }
 
     PitSchedule s_{};

@@ -105,6 +105,8 @@ bool SdFileStore::close(int32_t handle) {
 
 bool SdFileStore::remove(const char* name) { return ready_ && sd_.remove(name); }
 
+bool SdFileStore::exists(const char* name) { return ready_ && sd_.exists(name); }
+
 bool SdFileStore::entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) {
     if (!ready_) return false;
     FsFile root;

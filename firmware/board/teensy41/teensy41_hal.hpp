@@ -55,6 +55,7 @@ public:
     bool sync(int32_t handle) override;
     bool close(int32_t handle) override;
     bool remove(const char* name) override;
+    bool exists(const char* name) override;
     bool entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) override;
     // The card is still programming (SdFat's busy check): the logger waits, not the loop.
     bool busy() override;

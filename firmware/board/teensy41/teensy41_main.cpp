@@ -80,16 +80,28 @@ uint8_t tx_buffer[1u << 15];
 }
 
 // The pins of board_config.h on one LPSPI; the chip select's PCS index (setCS returns
-// index + 1, 0 when the pin is not a chip select of this LPSPI).
+// the PCS bit mask, 1 << index, or 0 when the pin is not a chip select of this LPSPI).
 uint8_t route_pins(SPIClass& spi, uint8_t sck, uint8_t miso, uint8_t mosi, uint8_t cs, const char* bus) {
     if (!spi.pinIsSCK(sck) || !spi.pinIsMISO(miso) || !spi.pinIsMOSI(mosi)) halt(bus);
     spi.setSCK(sck);
     spi.setMISO(miso);
     spi.setMOSI(mosi);
     spi.begin();
-    const uint8_t pcs = spi.setCS(cs);
-    if (pcs == 0) halt(bus);
-    return static_cast<uint8_t>(pcs - 1u);
+    const uint8_t mask = spi.setCS(cs);
+    if (mask == 0) halt(bus);
+    return static_cast<uint8_t>(__builtin_ctz(mask));
+}
+
+// Every bus timing was computed for kLpspiClockHz: LPSPI_CLK_SEL 1 (PLL3 PFD0), PODF 2
+// (divide by 3), PFD0_FRAC 12 (480 MHz x 18 / 12 = 720 MHz). Another core version that
+// set another clock would scale every timing silently; refuse to run instead.
+void check_lpspi_clock() {
+    const uint32_t select = CCM_CBCMR & (CCM_CBCMR_LPSPI_CLK_SEL_MASK | CCM_CBCMR_LPSPI_PODF_MASK);
+    const uint32_t pfd0_frac = CCM_ANALOG_PFD_480 & 0x3Fu;
+    static_assert(avc::board::kLpspiClockHz == 480000000ull * 18u / 12u / 3u, "clock arithmetic");
+    if (select != (CCM_CBCMR_LPSPI_CLK_SEL(1) | CCM_CBCMR_LPSPI_PODF(2)) || pfd0_frac != 12u) {
+        halt("the LPSPI clock is not PLL3 PFD0 / 3 = 240 MHz (board_config.h kLpspiClockHz)");
+    }
 }
 
 }  // namespace
@@ -104,6 +116,7 @@ void setup() {
                                        "board_config.h: the AD7928 pins are not LPSPI4 (SPI) pins");
     const uint8_t dac_pcs = route_pins(SPI1, kDacSckPin, kDacMisoPin, kDacMosiPin, kDacCsPin,
                                        "board_config.h: the MCP4922 pins are not LPSPI3 (SPI1) pins");
+    check_lpspi_clock();
     const LpspiTiming adc_timing = adc_bus_timing();
     const LpspiTiming dac_timing = dac_bus_timing();
     if (!adc_timing.ok || !dac_timing.ok) halt("no LPSPI setting meets the chips' timing at this clock");
@@ -125,8 +138,10 @@ void setup() {
                                  &board_control};
     const avc::DeviceBuffers buffers{&staged_secondary, &staged_transmissibility, log_buffer, sizeof(log_buffer),
                                      tx_buffer, sizeof(tx_buffer)};
-    device.init(parts, buffers, avc::DeviceIdentity{"avc-firmware", build_id(), "teensy41", 0}, board);
-    board_control.start_sampling(board.fs_hz);
+    if (!device.init(parts, buffers, avc::DeviceIdentity{"avc-firmware", build_id(), "teensy41", 0}, board)) {
+        halt("the transmit ring is not a power of two of at least 8 KiB");
+    }
+    if (!board_control.start_sampling(board.fs_hz)) halt("the sample timer cannot run at kSampleRateHz");
 }
 
 void loop() { device.poll(); }

@@ -121,7 +121,7 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
     tracker_alpha_ = 1.0f - expf(-1.0f / (cfg_.projected_average_s * fs));
 
     configured_ = true;
-    faults_ = 0;
+    faults_ &= AVC_FAULT_BUS;  // a new configuration does not repair a bus
     failed_ = 0;
     saturated_ = 0;
     samples_ = 0;
@@ -184,7 +184,9 @@ void Controller::enable() {
     if (!configured_) return;
     if (state_ == AVC_STATE_RUNNING || state_ == AVC_STATE_ARMING) return;
     reset_coefficients();
-    faults_ &= AVC_FAULT_SENSOR_FAILED;  // a new run starts clean; failed sensors stay failed
+    // A new run starts clean; failed sensors stay failed, and a bus fault stays until it
+    // is cleared (the output is shut down until then).
+    faults_ &= AVC_FAULT_SENSOR_FAILED | AVC_FAULT_BUS;
     state_ = AVC_STATE_ARMING;
     arming_count_ = 0;
     for (int s = 0; s < AVC_MAX_SENSORS; ++s) arming_sum_[s] = 0.0f;
@@ -195,6 +197,7 @@ void Controller::enable() {
         faults_ |= AVC_FAULT_NO_ERROR_SENSOR;
         state_ = AVC_STATE_FAULTED;
     }
+    if (faults_ & AVC_FAULT_BUS) state_ = AVC_STATE_FAULTED;
 }
 
 void Controller::disable() {
@@ -205,8 +208,8 @@ void Controller::disable() {
 }
 
 void Controller::raise_fault(uint32_t fault) {
+    faults_ |= fault;  // latched in every state, configured or not, until cleared
     if (!configured_) return;
-    faults_ |= fault;
     if (state_ != AVC_STATE_IDLE) state_ = AVC_STATE_FAULTED;
     output_gain_ = 0.0f;
     reset_coefficients();

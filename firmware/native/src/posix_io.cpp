@@ -116,6 +116,12 @@ bool DirectoryFileStore::remove(const char* name) {
     return root_[0] != '\0' && path_of(name, path) && ::unlink(path) == 0;
 }
 
+bool DirectoryFileStore::exists(const char* name) {
+    char path[kMaxPath];
+    struct stat st;
+    return root_[0] != '\0' && path_of(name, path) && ::stat(path, &st) == 0 && S_ISREG(st.st_mode);
+}
+
 bool DirectoryFileStore::entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) {
     if (root_[0] == '\0' || name == nullptr || capacity == 0) return false;
     DIR* dir = ::opendir(root_);

@@ -222,10 +222,13 @@ def read_log(path: str | Path) -> LogFile:
                 f"{path}: no intact record of a board log in {len(data)} bytes (not a log, or damaged throughout)"
             )
         raise LogFormatError(f"{path}: no record: {'empty' if not data else 'only zeros (nothing was written)'}")
-    # This file's nonce: its file header's, else the first intact record's (the file's own
-    # data starts at offset 0; foreign records only follow its end, in reused clusters).
-    header_rec = next((r for r in records if r.type == C["AVC_LOG_FILE_HEADER"] and r.seq == 0), None)
-    log.nonce = header_rec.nonce if header_rec is not None else records[0].nonce
+    # This file's nonce: the first intact record's. The file's own data starts at offset 0;
+    # foreign records (an earlier file's, in reused clusters) only follow its end, so a
+    # file header further on is an earlier file's, never this one's.
+    first = records[0]
+    is_header = first.offset == 0 and first.type == C["AVC_LOG_FILE_HEADER"] and first.seq == 0
+    header_rec = first if is_header else None
+    log.nonce = first.nonce
     if header_rec is None:
         log.notes.append("file header missing or damaged: the record nonce is taken from the first intact record")
     own: list[_Record] = []

@@ -77,8 +77,9 @@ struct DeviceParts {
 
 class Device final : public RequestHandler {
 public:
-    // The sample loop must already be initialised from sample_loop_config(board).
-    void init(const DeviceParts& parts, const DeviceBuffers& buffers, const DeviceIdentity& identity,
+    // The sample loop must already be initialised from sample_loop_config(board). False
+    // when the buffers do not fit (the transmit ring: a power of two of at least 8 KiB).
+    bool init(const DeviceParts& parts, const DeviceBuffers& buffers, const DeviceIdentity& identity,
               const avc_board_config_t& board);
     // One main-loop pass: receive and answer, apply pending changes, drain the ring
     // into the log and the stream, write log sectors, send.

@@ -40,7 +40,9 @@ public:
     static constexpr uint32_t kReserve = 2u * AVC_LINK_MAX_ENCODED;  // stream and events never take this
     static constexpr uint32_t kMaxRxPerPoll = 4096;
 
-    void init(hal::ByteLink& link, uint8_t* tx_buffer, uint32_t tx_capacity);
+    // The ring's size must be a power of two holding the reserve and one more frame;
+    // false (and nothing ever sent) otherwise.
+    bool init(hal::ByteLink& link, uint8_t* tx_buffer, uint32_t tx_capacity);
     // Bytes that arrived: damaged frames counted and reported by event; retransmissions
     // answered from the cache; new requests handed to handler.
     void receive(RequestHandler& handler);

@@ -3,7 +3,8 @@
 // channels and latch them, hand the sample to the ring. Late and missed interrupts are
 // counted, never hidden; the cycles each sample took are measured with the clock.
 // A bus transfer that does not complete in time (a stalled LPSPI) shuts the output down
-// at once with a latched fault; acquisition goes on trying.
+// at once and keeps it shut, in every state (idle, identifying, controlling), until the
+// faults are cleared; acquisition goes on trying.
 //
 // The main loop reads the interrupt's state (status counters, the controller's status
 // and coefficients) only through read_consistent(): a sequence count that is odd while a
@@ -45,6 +46,7 @@ struct SampleLoopStatus {
     uint32_t dac_shutdowns;
     uint32_t bus_timeouts;     // ADC or DAC transfers that did not complete in time
     uint32_t last_tick;
+    bool bus_fault;            // a bus failed: the DAC stays shut down until faults are cleared
 };
 
 class SampleLoop {
@@ -55,9 +57,6 @@ public:
     void on_sample(uint32_t tick);
     // Static trampoline for hal::SampleTimer.
     static void handler(void* context, uint32_t tick) { static_cast<SampleLoop*>(context)->on_sample(tick); }
-    // Stop driving: DAC shutdown words.
-    void stop();
-
     // Main-loop side. The interrupt owns the controller while it runs; the main loop
     // changes it only through these, so no call ever races a step():
     //  - post_rpm / post_action: picked up at the start of the next sample;
@@ -66,7 +65,12 @@ public:
     //    the controller, then release_hold(). Acquisition never pauses.
     enum Action : uint8_t { kNoAction = 0, kEnable, kDisable, kClearFaults };
     void post_rpm(float rpm);
-    void post_action(Action a) { action_.store(a, std::memory_order_release); }
+    // One action at a time: false while the previous one waits for the interrupt.
+    bool post_action(Action a) {
+        uint8_t none = kNoAction;
+        return action_.compare_exchange_strong(none, a, std::memory_order_acq_rel);
+    }
+    bool action_pending() const { return action_.load(std::memory_order_acquire) != kNoAction; }
     void request_hold(uint16_t code0, uint16_t code1);
     bool held() const {
         return held_generation_.load(std::memory_order_acquire) == hold_generation_.load(std::memory_order_relaxed);
@@ -112,6 +116,9 @@ private:
     SampleQueue* queue_ = nullptr;
     static constexpr int kReadAttempts = 64;
     void fail_bus();
+    void latch_bus_fault();
+    void shut_output();
+    bool write_dac(uint16_t code0, uint16_t code1);
     SampleLoopStatus status_{};
     std::atomic<uint32_t> sequence_{0};
     float bias_[AVC_MAX_SENSORS] = {};

@@ -86,6 +86,8 @@ public:
     virtual bool sync(int32_t handle) = 0;
     virtual bool close(int32_t handle) = 0;
     virtual bool remove(const char* name) = 0;
+    // Whether a file of this name exists (whatever handles are in use).
+    virtual bool exists(const char* name) = 0;
     // The index-th file (0-based, any stable order): its name and size; false past the end.
     virtual bool entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) = 0;
     // True while the medium is still programming a previous write (SD busy): the logger

@@ -45,5 +45,12 @@ inline uint64_t frame_length_ps(const SpiFrameTiming& t) {
 // CS fall to the next CS fall of back-to-back frames.
 inline uint64_t frame_period_ps(const SpiFrameTiming& t) { return frame_length_ps(t) + t.min_cs_high_ps; }
 
+// How long a transfer may take before its bus is called stalled: twice its frames' time,
+// plus 2 us for what may delay the polling (a higher-priority interrupt, a slow FIFO).
+constexpr uint64_t kTransferSlackPs = 2000000;
+inline uint64_t transfer_budget_ps(const SpiFrameTiming& t, uint32_t frames) {
+    return kTransferSlackPs + 2u * frames * frame_period_ps(t);
+}
+
 }  // namespace hal
 }  // namespace avc

@@ -37,6 +37,7 @@ public:
     bool sync(int32_t handle) override;
     bool close(int32_t handle) override;
     bool remove(const char* name) override;
+    bool exists(const char* name) override;
     bool entry(uint32_t index, char* name, uint32_t capacity, uint32_t* size) override;
     bool busy() override { return false; }
     uint32_t syncs() const { return syncs_; }

@@ -135,7 +135,10 @@ private:
         if (10 * low < 4 * period || 10 * high < 4 * period) violate(kMarkSpace);
         if (lead < kT2Ps) violate(kT2);
         // The master takes the leading zero at the first falling edge and every later bit
-        // one period after the falling edge that clocked it out.
+        // one period after the falling edge that clocked it out. Its input setup time is
+        // the one figure these checks share with the board's settings (the i.MX's, which
+        // the board assumes: board_config.h kLpspiInputSetupNs); t3 and t4 are only as
+        // independent of the board as that assumption.
         if (lead < kT3Ps + f.master_setup_ps) violate(kT3);
         if (period < kT4Ps + f.master_setup_ps) violate(kT4);
         // DIN: the master changes it at rising edges (and at CS fall for the first bit).
@@ -361,13 +364,14 @@ public:
     void attach(uint8_t chip_select, SpiPeer* peer) { peers_[chip_select % kMaxChipSelects] = peer; }
     void set_timing(const hal::SpiFrameTiming& timing) { timing_ = timing; }
     const hal::SpiFrameTiming& timing() const { return timing_; }
-    // A stalled bus: frames never complete; transfer16 gives up after their duration.
+    // A stalled bus: frames never complete; transfer16 gives up after the time the board's
+    // bus waits (hal::transfer_budget_ps).
     void set_stalled(bool stalled) { stalled_ = stalled; }
 
     bool transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) override {
         const uint64_t length = hal::frame_length_ps(timing_);
         if (stalled_) {
-            time_->advance_ps(frames * hal::frame_period_ps(timing_));
+            time_->advance_ps(hal::transfer_budget_ps(timing_, frames));
             ++timeouts_;
             return false;
         }
