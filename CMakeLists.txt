@@ -58,7 +58,8 @@ if(AVC_BUILD_TESTS)
   file(GLOB AVC_NATIVE_TESTS CONFIGURE_DEPENDS tests/test_core/test_*.cpp)
   # The board's register-level LPSPI code runs natively against a register block in RAM
   # (its bounded waits are what the tests check; nothing there needs Teensyduino).
-  add_executable(core_tests ${AVC_NATIVE_TESTS} firmware/board/teensy41/lpspi_bus.cpp)
+  add_executable(core_tests ${AVC_NATIVE_TESTS} firmware/board/teensy41/lpspi_bus.cpp
+                 firmware/board/teensy41/gpt_capture.cpp firmware/board/teensy41/flexcan_bus.cpp)
   target_include_directories(core_tests PRIVATE tests/test_core)
   target_link_libraries(core_tests PRIVATE avc_control avc_native_io GTest::gtest GTest::gtest_main)
   target_compile_options(core_tests PRIVATE -Wall -Wextra -Werror)

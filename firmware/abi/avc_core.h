@@ -45,6 +45,8 @@ int32_t avc_configure(avc_controller_t* ctrl, const avc_config_t* cfg,
 int32_t avc_set_secondary_path(avc_controller_t* ctrl, const avc_table_t* secondary_path,
                                avc_error_t* err);
 void avc_set_rpm(avc_controller_t* ctrl, float rpm);
+/* rpm and the engaged gear (0: not known) for gear-mesh and final-drive harmonics. */
+void avc_set_operating_point(avc_controller_t* ctrl, float rpm, int32_t gear);
 int32_t avc_set_fixed_frequencies(avc_controller_t* ctrl, const float* hz, int32_t count,
                                   avc_error_t* err);
 
@@ -100,6 +102,18 @@ typedef struct {
     float highest_rate_8ch_hz;     /* the board refuses faster rates (8 channels) */
 } avc_bus_timing_t;
 void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out);
+
+/* A CAN signal out of a frame's data, decoded by the board's own code (avc_can_signal_t:
+ * the DBC description): AVC_OK and the physical value, or AVC_ERR_RANGE when the signal
+ * does not fit in dlc bytes. raw: the bits, sign-extended for a signed signal. */
+int32_t avc_can_signal_decode(const avc_can_signal_t* signal, const uint8_t* data, uint8_t dlc, int64_t* raw,
+                              float* value);
+/* The firmware's default board settings, and its check of a set (AVC_OK, or
+ * AVC_ERR_RANGE with the error the board would answer: field in full, reason, range). */
+void avc_default_board_config(avc_board_config_t* out);
+int32_t avc_board_config_check(const avc_board_config_t* board, avc_msg_config_error_t* out);
+/* The board's check of a signal layout: AVC_OK, or AVC_ERR_RANGE with the field. */
+int32_t avc_can_signal_check(const avc_can_signal_t* signal, avc_error_t* err);
 /* cffi:end */
 
 #ifdef __cplusplus

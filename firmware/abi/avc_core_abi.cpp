@@ -3,6 +3,8 @@
 
 #include <new>
 
+#include "avc/app/board_settings.hpp"
+#include "avc/app/can_signal.hpp"
 #include "avc/app/crc32.hpp"
 #include "avc/app/frame_codec.hpp"
 #include "avc/app/log_writer.hpp"
@@ -67,6 +69,9 @@ int32_t avc_set_secondary_path(avc_controller_t* ctrl, const avc_table_t* second
 }
 
 void avc_set_rpm(avc_controller_t* ctrl, float rpm) { impl(ctrl).set_rpm(rpm); }
+void avc_set_operating_point(avc_controller_t* ctrl, float rpm, int32_t gear) {
+    impl(ctrl).set_operating_point(rpm, gear);
+}
 
 int32_t avc_set_fixed_frequencies(avc_controller_t* ctrl, const float* hz, int32_t count,
                                   avc_error_t* err) {
@@ -141,4 +146,36 @@ extern "C" void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out) {
     out->ldac_pulse_ns = bus == 0 ? 0u : avc::Mcp4922::kLdacPulseNs;
     out->sample_path_cpu_ns = avc::board::kSamplePathCpuNs;
     out->highest_rate_8ch_hz = static_cast<float>(avc::board::highest_sample_rate_hz(8));
+}
+
+extern "C" int32_t avc_can_signal_decode(const avc_can_signal_t* signal, const uint8_t* data, uint8_t dlc,
+                                         int64_t* raw, float* value) {
+    int64_t bits = 0;
+    if (signal == nullptr || data == nullptr || !avc::can_signal_raw(*signal, data, dlc, &bits)) return AVC_ERR_RANGE;
+    if (raw != nullptr) *raw = bits;
+    if (value != nullptr) avc::can_signal_value(*signal, data, dlc, value);
+    return AVC_OK;
+}
+
+extern "C" int32_t avc_can_signal_check(const avc_can_signal_t* signal, avc_error_t* err) {
+    const char* field = "signal";
+    if (signal != nullptr && avc::can_signal_valid(*signal, &field)) {
+        if (err != nullptr) *err = avc::make_error(AVC_OK, nullptr);
+        return AVC_OK;
+    }
+    if (err != nullptr) *err = avc::make_error(AVC_ERR_RANGE, field);
+    return AVC_ERR_RANGE;
+}
+
+extern "C" void avc_default_board_config(avc_board_config_t* out) { *out = avc::default_board_config(); }
+
+extern "C" int32_t avc_board_config_check(const avc_board_config_t* board, avc_msg_config_error_t* out) {
+    avc::DeviceError e;
+    if (board != nullptr && avc::validate_board_config(*board, &e)) {
+        if (out != nullptr) *out = avc_msg_config_error_t{};
+        return AVC_OK;
+    }
+    if (board == nullptr) e = avc::field_error("board", "missing");
+    if (out != nullptr) avc::pack_error(e, out);
+    return AVC_ERR_RANGE;
 }

@@ -40,6 +40,7 @@ set_target_properties(m7_bench.elf PROPERTIES LINK_DEPENDS ${CMAKE_CURRENT_LIST_
 # The part of the Teensy 4.1 board layer that needs no Teensyduino header (register-level
 # LPSPI, DWT clock): compiled here with the board's flags so CI checks it. The Arduino glue
 # (teensy41_main.cpp) needs Teensyduino and is built by PlatformIO only.
-add_library(avc_board_teensy41 STATIC ${AVC_FIRMWARE_DIR}/board/teensy41/lpspi_bus.cpp)
+add_library(avc_board_teensy41 STATIC ${AVC_FIRMWARE_DIR}/board/teensy41/lpspi_bus.cpp
+            ${AVC_FIRMWARE_DIR}/board/teensy41/gpt_capture.cpp ${AVC_FIRMWARE_DIR}/board/teensy41/flexcan_bus.cpp)
 target_include_directories(avc_board_teensy41 PUBLIC ${AVC_FIRMWARE_INCLUDES} ${AVC_FIRMWARE_DIR}/board/teensy41)
 target_compile_options(avc_board_teensy41 PRIVATE ${AVC_FIRMWARE_FLAGS})

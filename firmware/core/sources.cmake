@@ -10,6 +10,8 @@ set(AVC_APP_SOURCES
     ${AVC_FIRMWARE_DIR}/drivers/src/ad7928.cpp
     ${AVC_FIRMWARE_DIR}/drivers/src/mcp4922.cpp
     ${AVC_FIRMWARE_DIR}/app/src/sample_loop.cpp
+    ${AVC_FIRMWARE_DIR}/app/src/can_signal.cpp
+    ${AVC_FIRMWARE_DIR}/app/src/speed_tracker.cpp
     ${AVC_FIRMWARE_DIR}/app/src/identifier.cpp
     ${AVC_FIRMWARE_DIR}/app/src/frame_codec.cpp
     ${AVC_FIRMWARE_DIR}/app/src/log_writer.cpp

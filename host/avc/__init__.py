@@ -10,6 +10,7 @@ from .controller import (
     ControllerConfig,
     ControllerStatus,
     Fault,
+    Gearbox,
     State,
     default_settings,
 )
@@ -23,6 +24,7 @@ __all__ = [
     "ControllerConfig",
     "ControllerStatus",
     "Fault",
+    "Gearbox",
     "State",
     "__version__",
     "default_settings",

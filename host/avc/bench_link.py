@@ -10,10 +10,11 @@ from pathlib import Path
 from typing import Any
 
 from .link import Board
+from .native import ffi
 from .record import record
 from .virtual_board import VirtualBoardProcess
 
-STREAM_HEADER = 20
+STREAM_HEADER = ffi.sizeof("avc_msg_stream_data_t")  # with the operating point and frequencies
 FRAME_OVERHEAD = 10 + 4 + 1  # header, CRC, delimiter
 PAYLOAD = 2048
 # USB 2.0 high speed: at most 13 bulk packets of 512 bytes per 125 us microframe.

@@ -80,6 +80,8 @@ def report(lines: list[dict[str, Any]]) -> dict[str, Any]:
                 "name": line["name"],
                 "controller_instructions_per_sample": round(controller, 1),
                 "isr_instructions_per_sample": round(isr, 1),
+                # the slowest single interrupt (a speed update refreshes a harmonic's gains)
+                "isr_max_instructions": round(line["isr_max_ticks"] * per_tick, 0),
                 "spi_peer_instructions_per_sample": round(line["peer_ticks"] * per_tick / n, 1),
                 "multiplications_per_sample": line["multiplications_per_sample"],
                 "budget_share": {str(fs): round(isr / (CPU_HZ / fs), 4) for fs in RATES_HZ},
@@ -97,16 +99,18 @@ def run() -> dict[str, Any]:
 
 
 def format_table(rep: dict[str, Any]) -> str:
-    head = f"{'config':<13}{'controller':>11}{'isr':>8}{'peer':>6}" + "".join(
+    head = f"{'config':<15}{'controller':>11}{'isr':>8}{'max':>7}{'peer':>6}" + "".join(
         f"{f'@{fs // 1000}k':>8}" for fs in RATES_HZ
     )
     lines = ["instructions per sample on the emulated Cortex-M7; share of a 600 MHz budget", head, "-" * len(head)]
     for c in rep["configs"]:
         shares = "".join(f"{100 * c['budget_share'][str(fs)]:>7.1f}%" for fs in RATES_HZ)
         lines.append(
-            f"{c['name']:<13}{c['controller_instructions_per_sample']:>11.0f}"
-            f"{c['isr_instructions_per_sample']:>8.0f}{c['spi_peer_instructions_per_sample']:>6.0f}{shares}"
+            f"{c['name']:<15}{c['controller_instructions_per_sample']:>11.0f}"
+            f"{c['isr_instructions_per_sample']:>8.0f}{c['isr_max_instructions']:>7.0f}"
+            f"{c['spi_peer_instructions_per_sample']:>6.0f}{shares}"
         )
     lines.append("controller: Controller::step alone; isr: SampleLoop::on_sample (8 ADC frames, controller,")
-    lines.append("DAC words + LDAC, ring push), including the replay peer's share shown as peer.")
+    lines.append("DAC words + LDAC, ring push), including the replay peer's share shown as peer; max: the slowest")
+    lines.append("single interrupt. -can: orders of the gear's mesh, the speed tracked from 100 Hz CAN frames.")
     return "\n".join(lines)

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from .cli_types import integer, number
+from .inputs import InputError
 
 
 def _board(args: argparse.Namespace) -> Any:
@@ -158,6 +159,12 @@ def _cmd_rpm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_gear(args: argparse.Namespace) -> int:
+    with _board(args) as board:
+        board.set_gear(args.gear)
+    return 0
+
+
 def _cmd_identify(args: argparse.Namespace) -> int:
     from . import identify
 
@@ -251,10 +258,44 @@ def _cmd_logs_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_virtual_board(args: argparse.Namespace) -> int:
+    from avc_sim.model import ModelError, load_model
+    from avc_sim.speed import BenchProfile, ProfileError, load_profile
+
     from .virtual_board import VirtualBoardOptions, run_cli
 
+    profile = None
+    if args.profile is not None:
+        if args.speed == "host":
+            raise InputError("--profile: the bench runs a profile only with --speed tach or can (host: avc rpm)")
+        try:
+            n_gears = len(load_model(args.plant).gears.pinion_teeth)
+        except ModelError as exc:
+            raise InputError(f"--plant: {exc}") from None
+        if args.profile == "runup":
+            profile = BenchProfile.runup()
+        elif args.profile.startswith("steady:"):
+            try:
+                rpm_text, gear_text = args.profile[7:].split(",")
+                rpm, gear = float(rpm_text), int(gear_text)
+            except ValueError:
+                raise InputError(f"--profile {args.profile}: expected steady:RPM,GEAR") from None
+            if not (0 <= rpm <= 30000 and 0 <= gear <= n_gears):
+                raise InputError(f"--profile {args.profile}: rpm 0..30000 and gear 0..{n_gears}")
+            profile = BenchProfile.steady(rpm, gear)
+        else:
+            try:
+                profile = load_profile(args.profile, n_gears)
+            except ProfileError as exc:
+                raise InputError(str(exc)) from None
     options = VirtualBoardOptions(
-        log_dir=Path(args.log_dir), model=args.plant, serial=args.serial, realtime=not args.fast, fs_hz=args.fs
+        log_dir=Path(args.log_dir),
+        model=args.plant,
+        serial=args.serial,
+        realtime=not args.fast,
+        fs_hz=args.fs,
+        speed=args.speed,
+        profile=profile,
+        tach_pulses_per_rev=args.tach_pulses,
     )
     return run_cli(options, args.seconds, Path(args.port_file) if args.port_file else None)
 
@@ -335,11 +376,28 @@ def register(sub: Any) -> None:
     ctl.add_argument("action", choices=["start", "stop", "clear"])
     ctl.set_defaults(func=_cmd_control)
 
-    rpm = sub.add_parser("rpm", help="tell the board the input speed and gear")
+    rpm = sub.add_parser(
+        "rpm",
+        help="tell the board the input speed (and gear), when the host is its speed source",
+        description="Send the input shaft speed, and with --gear the engaged gear, to a board whose speed "
+        "source is the host (board.speed.source = host). A board on a tachometer or CAN refuses the speed "
+        "and says so; give it the gear alone with `avc gear`.",
+    )
     _port_args(rpm)
     rpm.add_argument("rpm", type=number(0.0, 30000.0, "1/min"), help="input shaft speed, 1/min")
-    rpm.add_argument("--gear", type=integer(0, 10), default=0, help="engaged gear, 0 for not known (default 0)")
+    rpm.add_argument(
+        "--gear", type=integer(0, 10), help="engaged gear, 0 for not known (default: the gear stays as it is)"
+    )
     rpm.set_defaults(func=_cmd_rpm)
+    gear = sub.add_parser(
+        "gear",
+        help="tell the board the engaged gear (whatever gives the speed)",
+        description="Send only the engaged gear; the board refuses a gear its gearbox (board.gearbox) does not "
+        "have, and refuses any when the gear comes from a CAN signal.",
+    )
+    _port_args(gear)
+    gear.add_argument("gear", type=integer(0, 10), help="engaged gear, 0 for not known")
+    gear.set_defaults(func=_cmd_gear)
 
     ident = sub.add_parser(
         "identify",
@@ -415,5 +473,23 @@ def register(sub: Any) -> None:
         type=number(5000.0, 200000.0, "Hz"),
         default=20000.0,
         help="sample rate (the plant is built for it; default 20000)",
+    )
+    vb.add_argument(
+        "--speed",
+        choices=["host", "tach", "can"],
+        default="host",
+        help="the board's speed source: host (avc rpm drives the gearbox; default), or the simulated bench's "
+        "tachometer or CAN frames (the bench runs --profile)",
+    )
+    vb.add_argument(
+        "--profile",
+        help="with --speed tach or can: runup (3rd gear, 1000 to 5000 1/min in 90 s; default), "
+        "steady:RPM,GEAR, or a CSV of time_s, rpm, gear rows",
+    )
+    vb.add_argument(
+        "--tach-pulses",
+        type=number(1.0, 1000.0, "pulses per revolution"),
+        default=1.0,
+        help="the bench tachometer's pulses per input-shaft revolution (default 1)",
     )
     vb.set_defaults(func=_cmd_virtual_board)

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from avc_sim.excitation import gear_at
 from avc_sim.model import ModalModel, load_model
 from avc_sim.runner import Scenario, SimResult, build_plant, run
 
@@ -71,12 +72,15 @@ def evaluation_window(scenario: Scenario, length_s: float) -> tuple[int, int, fl
     return start, start + w, float(rpm[start : start + w].mean())
 
 
-def case_frequencies(scenario: Scenario, rpm: float | None = None) -> list[float]:
+def case_frequencies(scenario: Scenario, rpm: float | None = None, at_s: float | None = None) -> list[float]:
+    """The controller's harmonics at a speed (default: the run's last) and the gear then."""
     cfg = scenario.controller
     assert cfg is not None
     if cfg.orders is not None:
-        speed = rpm if rpm is not None else float(scenario.excitation.rpm.at(np.array([scenario.duration_s]))[0])
-        return [float(o) * float(cfg.teeth or 12) * speed / 60.0 for o in cfg.orders]
+        when = scenario.duration_s if at_s is None else at_s
+        speed = rpm if rpm is not None else float(scenario.excitation.rpm.at(np.array([when]))[0])
+        gear = int(gear_at(scenario.excitation, when)[0])
+        return cfg.frequencies_hz(speed, gear)
     return [float(f) for f in (cfg.fixed_hz or [])]
 
 
@@ -95,7 +99,7 @@ def evaluate(name: str, scenario: Scenario, result: SimResult, after_window_s: f
     if cfg.orders is not None:
         # The speed changes: compare with an open-loop twin over the same steady window.
         after_start, after_stop, rpm = evaluation_window(scenario, after_window_s)
-        freqs = case_frequencies(scenario, rpm)
+        freqs = case_frequencies(scenario, rpm, 0.5 * (after_start + after_stop) / fs)
         reference = run(replace(scenario, controller=None)).sensor_volts
         before_start, before_stop = after_start, after_stop
     else:

@@ -67,12 +67,20 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_speed(args: argparse.Namespace) -> int:
+    from avc_sim import bench_speed
+
+    report = bench_speed.measure(progress=not args.json)
+    print(json.dumps(report, indent=2) if args.json else bench_speed.format_report(report))
+    return 0
+
+
 def _cmd_bench_link(args: argparse.Namespace) -> int:
     from . import bench_link
     from .inputs import csv_list
 
     # 8 ADC channels: the AD7928's 1 MSPS allows at most 125 kHz.
-    rates = csv_list(args.rates, "--rates", float, 1000.0, 125000.0)
+    rates = csv_list(args.rates, "--rates", float, 1000.0, 85000.0)
     report = bench_link.measure(rates, args.seconds, progress=not args.json)
     print(json.dumps(report, indent=2) if args.json else bench_link.format_report(report))
     return 0
@@ -458,6 +466,17 @@ def build_parser() -> argparse.ArgumentParser:
     simb.add_argument("--repeats", type=integer(1, 100), default=3, help="repeats, best reported (default 3)")
     simb.add_argument("--json", action="store_true", help="print the report as JSON")
     simb.set_defaults(func=_cmd_bench_sim)
+    speedb = bench_sub.add_parser(
+        "speed",
+        help="attenuation through a run-up with the speed from CAN and from a tachometer, against the exact speed",
+        description="The study's run-up (3rd gear, 1000 to 5000 1/min in 90 s, mesh orders 1 and 2, firmware in "
+        "the loop) once per speed source: CAN frames (100 Hz, 0.25 1/min, 2 ms old) and a 1-pulse tachometer "
+        "(1 us jitter) through the board's own trackers, the exact speed as the reference; then a 0.5 s "
+        "silence (SPEED_LOST, restart) and a change to 4th gear. Prints each order's residual (controlled / "
+        "uncontrolled level) beside the exact-speed one.",
+    )
+    speedb.add_argument("--json", action="store_true", help="print the report as JSON")
+    speedb.set_defaults(func=_cmd_bench_speed)
     placeb = bench_sub.add_parser(
         "place",
         help="FE-size placement: singles, pairs, memory, 1 and 2 Dask workers",
@@ -475,7 +494,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Stream all channels from virtual boards at increasing rates through their ptys and count "
         "lost samples; print the real board's USB budget at 100 kHz (arithmetic).",
     )
-    linkb.add_argument("--rates", default="20000,50000,100000,125000", help="sample rates in Hz, up to 125000")
+    linkb.add_argument(
+        "--rates", default="20000,50000,80000", help="sample rates in Hz, up to the board's limit (85 kHz)"
+    )
     linkb.add_argument("--seconds", type=number(0.1, 3600.0, "s"), default=10.0)
     linkb.add_argument("--json", action="store_true")
     linkb.set_defaults(func=_cmd_bench_link)

@@ -20,6 +20,7 @@ from .native import constants, ffi, lib
 __all__ = [
     "Algorithm",
     "ConfigError",
+    "Gearbox",
     "Controller",
     "ControllerConfig",
     "ControllerStatus",
@@ -45,6 +46,7 @@ class Fault(enum.IntFlag):
     SENSOR_FAILED = 8
     NO_ERROR_SENSOR = 16
     BUS = 32
+    SPEED_LOST = 64
 
 
 class State(enum.IntEnum):
@@ -91,13 +93,59 @@ class ConfigError(ValueError):
         super().__init__(f"{where}: {reason}{limits} (core error {code})")
 
 
+@dataclass(frozen=True)
+class Gearbox:
+    """Tooth counts: gear g (1-based) meshes pinion_teeth[g-1] on the input shaft with
+    wheel_teeth[g-1]; the final drive meshes final_pinion_teeth with final_wheel_teeth."""
+
+    pinion_teeth: Sequence[float]
+    wheel_teeth: Sequence[float]
+    final_pinion_teeth: float
+    final_wheel_teeth: float
+
+    @property
+    def n_gears(self) -> int:
+        return len(self.pinion_teeth)
+
+    def mesh_hz(self, mesh: str, rpm: float, gear: int) -> float:
+        """Tooth-contact frequency of a mesh ("gear" or "final") in a gear at an input speed."""
+        if not 1 <= gear <= self.n_gears:
+            return 0.0
+        z = float(self.pinion_teeth[gear - 1])
+        if mesh == "final":
+            z = float(self.final_pinion_teeth) * z / float(self.wheel_teeth[gear - 1])
+        return rpm / 60.0 * z
+
+    def fill(self, g: Any) -> None:
+        """Into a C avc_gearbox_t."""
+        capacity = len(g.pinion_teeth)
+        if len(self.pinion_teeth) != len(self.wheel_teeth):
+            raise ConfigError(_code("SIZE"), "gearbox.wheel_teeth", None, "one wheel per pinion")
+        if len(self.pinion_teeth) > capacity:
+            raise ConfigError(_code("SIZE"), "gearbox.pinion_teeth", None, f"at most {capacity} gears")
+        g.n_gears = len(self.pinion_teeth)
+        _fill(g.pinion_teeth, self.pinion_teeth, "gearbox.pinion_teeth")
+        _fill(g.wheel_teeth, self.wheel_teeth, "gearbox.wheel_teeth")
+        for name in ("final_pinion_teeth", "final_wheel_teeth"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise ConfigError(_code("RANGE"), f"gearbox.{name}", None, f"expected a number, got {value!r}")
+            setattr(g, name, float(value))
+
+
+_MESHES = {"teeth": 0, "gear": 1, "final": 2}
+
+
 @dataclass
 class ControllerConfig:
-    """Controller settings (CONTROL.md). ``None`` means the core's default.
+    """Controller settings (docs/CONTROL.md). ``None`` means the core's default.
 
     Harmonics are either fixed frequencies (``fixed_hz``, for rigs) or rpm-synchronous
-    orders (``orders`` with ``teeth``: f_n = order_n * teeth * rpm / 60).
-    Sensor and actuator indices are 0-based.
+    orders: f_n = order_n x teeth x rpm / 60, where the teeth are ``teeth`` (mesh
+    "teeth"), the engaged gear's pinion (mesh "gear") or the final drive's effective
+    teeth (mesh "final") of ``gearbox``; ``mesh`` is one name for every order or one per
+    order (default "gear" with a gearbox and no teeth, else "teeth"). ``gear`` is the
+    gear engaged at start (0: not known). Sensor and actuator indices are 0-based.
     """
 
     n_sensors: int = 1
@@ -107,6 +155,9 @@ class ControllerConfig:
     fixed_hz: Sequence[float] | None = (2500.0,)
     orders: Sequence[float] | None = None
     teeth: float | None = None
+    mesh: str | Sequence[str] | None = None
+    gearbox: Gearbox | None = None
+    gear: int | None = None
     rpm: float | None = None
     tau_s: float | None = None
     mu: float | None = None
@@ -137,6 +188,29 @@ class ControllerConfig:
     level_average_s: float | None = None
     guard_retake_fraction: float | None = None
 
+    def _meshes(self) -> list[str]:
+        n = len(self.orders or ())
+        if self.mesh is None:
+            return ["gear" if self.gearbox is not None and self.teeth is None else "teeth"] * n
+        if isinstance(self.mesh, str):
+            return [self.mesh] * n
+        meshes = [str(m) for m in self.mesh]
+        if len(meshes) != n:
+            raise ConfigError(_code("SIZE"), "mesh", None, f"{len(meshes)} meshes for {n} orders")
+        return meshes
+
+    def frequencies_hz(self, rpm: float, gear: int) -> list[float]:
+        """The harmonics' frequencies at an operating point (as the core computes them)."""
+        if self.orders is None:
+            return [float(f) for f in (self.fixed_hz or [])]
+        out = []
+        for order, mesh in zip(self.orders, self._meshes(), strict=True):
+            if mesh == "teeth":
+                out.append(float(order) * float(self.teeth or 12.0) * rpm / 60.0)
+            else:
+                out.append(float(order) * (self.gearbox.mesh_hz(mesh, rpm, gear) if self.gearbox else 0.0))
+        return out
+
     @property
     def n_harmonics(self) -> int:
         harmonics = self.orders if self.orders is not None else self.fixed_hz
@@ -153,6 +227,11 @@ class ControllerConfig:
             c.reference_mode = 0
             _fill(c.orders, self.orders, "orders")
             c.n_harmonics = len(self.orders)
+            meshes = self._meshes()
+            for n, name in enumerate(meshes):
+                if name not in _MESHES:
+                    raise ConfigError(_code("UNKNOWN_MODE"), "mesh", n, f"use 'teeth', 'gear' or 'final', not {name!r}")
+                c.mesh[n] = _MESHES[name]
         elif self.fixed_hz is not None:
             c.reference_mode = 1
             _fill(c.fixed_hz, self.fixed_hz, "fixed_hz")
@@ -163,6 +242,7 @@ class ControllerConfig:
             "fs_hz": "fs_hz",
             "teeth": "teeth",
             "rpm": "initial_rpm",
+            "gear": "initial_gear",
             "tau_s": "tau_s",
             "mu": "mu",
             "leakage": "leakage",
@@ -198,6 +278,8 @@ class ControllerConfig:
                 raise ConfigError(_code("RANGE"), name, None, f"{value!r} does not fit the setting") from None
         if self.mu is not None and self.tau_s is None:
             c.tau_s = 0.0  # a raw mu replaces the default convergence time
+        if self.gearbox is not None:
+            self.gearbox.fill(c.gearbox)
         if isinstance(self.weights, str):
             if self.weights not in _WEIGHT_MODES:
                 raise ConfigError(
@@ -307,6 +389,8 @@ class ControllerStatus:
     saturated_actuators: list[int]
     active_switch_sensor: int | None
     samples: int
+    rpm: float
+    gear: int
     frequencies_hz: NDArray[np.float64]
     mu: NDArray[np.float64]
     sensor_level: NDArray[np.float64] = field(repr=False)
@@ -438,6 +522,10 @@ class Controller:
     def set_rpm(self, rpm: float) -> None:
         lib.avc_set_rpm(self._ptr, float(rpm))
 
+    def set_operating_point(self, rpm: float, gear: int) -> None:
+        """Speed and engaged gear (0: not known) for gear-mesh and final-drive harmonics."""
+        lib.avc_set_operating_point(self._ptr, float(rpm), int(gear))
+
     def set_frequencies(self, fixed_hz: Sequence[float]) -> None:
         hz = np.ascontiguousarray(fixed_hz, dtype=np.float32)
         err = ffi.new("avc_error_t *")
@@ -506,6 +594,8 @@ class Controller:
             saturated_actuators=_bits(s.saturated),
             active_switch_sensor=None if s.active_switch_sensor < 0 else int(s.active_switch_sensor),
             samples=int(s.samples),
+            rpm=float(s.rpm),
+            gear=int(s.gear),
             frequencies_hz=np.array(list(s.frequencies_hz)[: self._nh], dtype=np.float64),
             mu=np.array(list(s.mu)[: self._nh], dtype=np.float64),
             sensor_level=np.array(list(s.sensor_level)[: self._ns], dtype=np.float64),

@@ -1,5 +1,7 @@
 """`avc record`: stream chosen channels to an npz file, with a progress display, and
-say exactly how many samples were lost (none, on a healthy link)."""
+say exactly how many samples were lost (none, on a healthy link). The board's operating
+point (rpm, gear, controller state, tracked frequencies) comes with every stream frame and
+is kept beside the samples, at the tick of each frame's last sample."""
 
 from __future__ import annotations
 
@@ -59,6 +61,8 @@ def record(
     after = board.status()
     ticks, values = assembler.arrays()
     ticks, values = ticks[:wanted], values[:wanted]
+    points = assembler.operating_points()
+    keep = points.tick <= (ticks[-1] if ticks.size else -1)
     names = channel_names(channel_mask)
     path = Path(out) if out is not None else None
     if path is not None:
@@ -76,8 +80,22 @@ def record(
             volts=(values.astype(np.float32) + 0.5) * scale,
             channel_names=np.array(names),
             units=np.array(["V at the ADC pin" if n.startswith("adc") else "V at the DAC output" for n in names]),
+            point_units=json.dumps(
+                {
+                    "point_tick": "sample tick of the stream frame's last sample",
+                    "rpm": "1/min",
+                    "gear": "0 = not known",
+                    "frequencies_hz": "Hz, the controller's tracked harmonics",
+                }
+            ),
             lost_samples=assembler.lost_samples,
             gaps=np.array(assembler.gaps, dtype=np.int64).reshape(-1, 2),
+            point_tick=points.tick[keep],
+            point_time_s=points.tick[keep] / fs,
+            rpm=points.rpm[keep],
+            gear=points.gear[keep],
+            controller_state=points.state[keep],
+            frequencies_hz=points.frequencies_hz[keep],
             identity=json.dumps(identity),
             config=json.dumps(describe(config)),
         )

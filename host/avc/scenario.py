@@ -6,14 +6,21 @@ rejects come back the same way (the core is the single judge of controller setti
 Nothing runs until the whole file has been checked and the controller configured.
 
     [plant]       file = "model.json" (default: the demonstration gearbox), fs_hz = 20000
-    [run]         duration_s = 2.0, control_on_s = 0.3
+    [run]         duration_s = 2.0, control_on_s = 0.3, restart_s = [...] (clear faults, start again)
     [sensors]     names = ["MPF1", ...]           (default: the seven mounting points)
     [actuators]   positions = ["P10"]
     [excitation]  tones_hz = [...], tone_force_n = 3.0 | [...]   (rig tones)
                   gear = 3, torque_nm = 100, rpm = 3000 | rpm_profile = "runup" | [[t, rpm], ...]
-                  harmonics = [1, 2, 3], final_drive_harmonics = [1, 2], broadband_n_rms = 0.01, seed = 1
+                  harmonics = [1, 2, 3], final_drive_harmonics = [1, 2], broadband_n_rms = 0.01, seed = 1,
+                  gear_changes = [[t_s, gear], ...]
+    [speed]       the board's speed source and what the simulated bench sends it:
+                  source = "host" (the exact rpm) | "tach" | "can", timeout_s, max_rate_rpm_s, tracking_s,
+                  tach_pulses_per_rev, tach_glitch_fraction, tach_jitter_s, missing_teeth,
+                  can_bitrate, can_period_s, can_latency_s, can_loss, dbc, speed_signal, gear_signal,
+                  silences = [[start_s, stop_s], ...]
     [controller]  algorithm = "siso" | "simo" | "switched" | "mixed" | "projected"
-                  harmonics_hz = [...] (fixed) | orders = [...] (rpm-synchronous, the gear's pinion teeth)
+                  harmonics_hz = [...] (fixed) | orders = [...] (rpm-synchronous), mesh = "gear" (the
+                  engaged gear's mesh, default) | "final" (the final drive) | "teeth" | [... per order]
                   weights = "equal" | "path" | [...], tau_s, mu, leakage, siso_sensor = "MPB1",
                   switch_order = [...names], switch_period_s, mix_groups = [[...names]],
                   projected_measured = "MPB4", projected_virtual = "MPF1",
@@ -31,12 +38,15 @@ from typing import Any
 
 import numpy as np
 
-from avc_sim.excitation import Broadband, Excitation, GearMesh, RpmProfile, Tones
+from avc_sim.excitation import Broadband, Excitation, GearMesh, RpmProfile, Tones, gear_at
 from avc_sim.model import ModalModel, ModelError, load_model
-from avc_sim.runner import MOUNTING_POINTS, Scenario
+from avc_sim.runner import MOUNTING_POINTS, Scenario, model_gearbox
+from avc_sim.speed import CanBench, SpeedSignals, Tachometer, bench_dbc
 
 from .controller import ConfigError, Controller, ControllerConfig
+from .inputs import InputError
 from .schema import ListOf, Num, OneOf, Spec, Table, Text, check
+from .speed_source import SpeedSource, dbc_signal, load_dbc
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -53,7 +63,7 @@ NAMES = ListOf(NAME, 1, 8)
 FORCE = Num(0.0, 10000.0, "N")
 SCHEMA: dict[str, dict[str, Spec]] = {
     "plant": {"file": Text(), "fs_hz": Num(5000.0, 200000.0, "Hz")},
-    "run": {"duration_s": Num(1e-3, 600.0, "s"), "control_on_s": SECONDS},
+    "run": {"duration_s": Num(1e-3, 600.0, "s"), "control_on_s": SECONDS, "restart_s": ListOf(SECONDS, 1, 20)},
     "sensors": {"names": NAMES},
     "actuators": {"positions": ListOf(NAME, 1, 2)},
     "excitation": {
@@ -67,12 +77,32 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "final_drive_harmonics": ListOf(Num(1, 50, integer=True), 0, 16),
         "broadband_n_rms": Num(0.0, 1000.0, "N"),
         "seed": Num(0, 2**31 - 1, integer=True),
+        "gear_changes": ListOf(ListOf(Num(0.0, 600.0), 2, 2), 1, 20),
+    },
+    "speed": {
+        "source": Text(("host", "tach", "can")),
+        "timeout_s": Num(0.01, 10.0, "s"),
+        "max_rate_rpm_s": Num(1.0, 100000.0, "1/min per s"),
+        "tracking_s": Num(0.001, 1.0, "s"),
+        "tach_pulses_per_rev": Num(1.0, 1000.0),
+        "tach_glitch_fraction": Num(0.05, 0.9),
+        "tach_jitter_s": Num(0.0, 1e-3, "s"),
+        "missing_teeth": Num(0, 10, integer=True),
+        "can_bitrate": OneOf(tuple(Num(b, b, "bit/s", integer=True) for b in (125000, 250000, 500000, 1000000))),
+        "can_period_s": Num(0.001, 1.0, "s"),
+        "can_latency_s": Num(0.0, 0.5, "s"),
+        "can_loss": Num(0.0, 1.0),
+        "dbc": Text(),
+        "speed_signal": Text(),
+        "gear_signal": Text(),
+        "silences": ListOf(ListOf(SECONDS, 2, 2), 1, 20),
     },
     "controller": {
         "algorithm": Text(("siso", "simo", "mimo", "switched", "mixed", "projected")),
         "weights": OneOf((Text(("equal", "path")), ListOf(Num(0.0, 1e6), 1, 8))),
         "harmonics_hz": ListOf(Num(1.0, 100000.0, "Hz"), 1, 8),
         "orders": ListOf(Num(0.01, 100.0), 1, 8),
+        "mesh": OneOf((Text(("gear", "final", "teeth")), ListOf(Text(("gear", "final", "teeth")), 1, 8))),
         "tau_s": Num(1e-5, 3600.0, "s"),
         "mu": Num(0.0, 1e6),
         "leakage": Num(0.0, 1e6),
@@ -220,7 +250,14 @@ def load(path_or_name: str) -> LoadedScenario:
         raise fail("actuators", "positions", "1 or 2 actuators")
 
     excitation, teeth = _excitation(raw.get("excitation", {}), model, fs, fail)
-    controller = _controller(raw.get("controller"), sensors, len(actuators), teeth, excitation, fs, fail)
+    controller = _controller(
+        raw.get("controller"), sensors, len(actuators), teeth, excitation, fs, model_gearbox(model), fail
+    )
+    board_speed, bench = _speed(raw.get("speed"), path, excitation, controller, duration, fail)
+    restarts = tuple(float(t) for t in get("run", "restart_s", []))
+    for i, t in enumerate(restarts):
+        if not control_on < t < duration:
+            raise fail("run", f"restart_s[{i}]", f"{t:g} s: between control_on_s ({control_on:g}) and the end")
     faults = raw.get("faults", {})
     sensor_faults: dict[str, tuple[str, float]] = {}
     for i, item in enumerate(faults.get("sensors", [])):
@@ -257,6 +294,9 @@ def load(path_or_name: str) -> LoadedScenario:
         path_gain_error=float(faults.get("path_gain_error", 1.0)),
         sensor_faults=sensor_faults,
         actuator_dead_s=dead,
+        board_speed=board_speed,
+        bench_signals=bench,
+        restart_s=restarts,
     )
     if controller is not None:
         _check_controller(scenario, fail)
@@ -313,18 +353,37 @@ def _excitation(body: dict[str, Any], model: ModalModel, fs: float, fail: Any) -
     level = float(body.get("broadband_n_rms", 0.01))
     if level < 0:
         raise fail("excitation", "broadband_n_rms", "must not be negative")
+    changes: list[tuple[float, int]] = []
+    for i, (at, g) in enumerate(body.get("gear_changes", [])):
+        if g != int(g) or not 0 <= int(g) <= len(model.gears.pinion_teeth):
+            raise fail(
+                "excitation", f"gear_changes[{i}]", f"gear {g!r}: 0 (neutral) or 1..{len(model.gears.pinion_teeth)}"
+            )
+        if changes and at < changes[-1][0]:
+            raise fail("excitation", f"gear_changes[{i}]", "times must not decrease")
+        changes.append((float(at), int(g)))
+    if changes and mesh is None:
+        raise fail("excitation", "gear_changes", "gear changes need a turning gearbox (rpm or rpm_profile)")
     exc = Excitation(
         mesh=mesh,
         rpm=rpm,
         tones=tones,
         broadband=Broadband(level) if level > 0 else None,
         seed=int(body.get("seed", 1)),
+        gear_changes=tuple(changes),
     )
     return exc, model.gears.pinion_teeth[gear - 1]
 
 
 def _controller(
-    body: dict[str, Any] | None, sensors: list[str], n_actuators: int, teeth: int, exc: Excitation, fs: float, fail: Any
+    body: dict[str, Any] | None,
+    sensors: list[str],
+    n_actuators: int,
+    teeth: int,
+    exc: Excitation,
+    fs: float,
+    gearbox: Any,
+    fail: Any,
 ) -> ControllerConfig | None:
     if body is None:
         return None
@@ -348,12 +407,18 @@ def _controller(
     if harmonics is not None:
         settings["fixed_hz"] = tuple(float(f) for f in harmonics)
     elif orders is not None:
+        mesh = body.get("mesh", "gear")
         settings.update(
             orders=tuple(float(o) for o in orders),
             fixed_hz=None,
-            teeth=float(teeth),
+            mesh=mesh if isinstance(mesh, str) else tuple(mesh),
             rpm=float(exc.rpm.at(np.array([0.0]))[0]),
         )
+        if mesh == "teeth":
+            settings["teeth"] = float(teeth)  # the starting gear's pinion, whatever gear follows
+        else:
+            settings["gearbox"] = gearbox
+            settings["gear"] = int(gear_at(exc, 0.0)[0])
     for key in (
         "tau_s",
         "mu",
@@ -391,8 +456,11 @@ def _check_controller(scenario: Scenario, fail: Any) -> None:
         rpm = scenario.excitation.rpm.at(t)
         if not np.any(rpm > 0):
             raise fail("controller", "orders", "the gearbox is at rest all the run: there is no mesh tone to follow")
-        top = max(cfg.orders) * float(cfg.teeth or 0) * float(rpm.max()) / 60.0
-        low = min(cfg.orders) * float(cfg.teeth or 0) * float(rpm[rpm > 0].min()) / 60.0
+        gears = gear_at(scenario.excitation, t)
+        freqs_run = np.array([cfg.frequencies_hz(float(r), int(g)) for r, g in zip(rpm, gears, strict=True)])
+        turning = freqs_run[(rpm > 0)]
+        top = float(turning.max()) if turning.size else 0.0
+        low = float(turning[turning > 0].min()) if np.any(turning > 0) else float("inf")
         if low >= 0.45 * scenario.fs_hz:
             raise fail(
                 "controller",
@@ -407,3 +475,73 @@ def _check_controller(scenario: Scenario, fail: Any) -> None:
         Controller(cfg, (freqs, table), ratio, enabled=False)
     except ConfigError as exc:
         raise fail("controller", CORE_FIELD.get(exc.field, exc.field), str(exc).split(": ", 1)[-1]) from None
+
+
+def _speed(
+    body: dict[str, Any] | None,
+    path: Path,
+    exc: Excitation,
+    controller: ControllerConfig | None,
+    duration: float,
+    fail: Any,
+) -> tuple[SpeedSource | None, SpeedSignals]:
+    """The board's speed source and the simulated bench's signals from [speed]."""
+    if body is None:
+        return None, SpeedSignals()
+    source = body.get("source", "host")
+    if controller is None and source != "host":
+        raise fail("speed", "source", "a speed source needs a [controller] to follow it")
+    if controller is not None and controller.orders is None and source != "host":
+        raise fail("speed", "source", "the controller has fixed harmonics_hz: it follows no speed")
+    dbc = path.parent / body["dbc"] if "dbc" in body else bench_dbc()
+    speed_name = body.get("speed_signal", "BenchSpeed.InputShaftSpeed" if "dbc" not in body else None)
+    gear_name = body.get("gear_signal", "BenchSpeed.EngagedGear" if "dbc" not in body else None)
+    if speed_name is None:
+        raise fail("speed", "speed_signal", "with your own dbc, name the speed signal (Message.Signal)")
+    try:
+        db = load_dbc(dbc)
+        speed = dbc_signal(db, speed_name, str(dbc))
+        gear = dbc_signal(db, gear_name, str(dbc)) if gear_name else None
+    except InputError as exc:
+        raise fail("speed", "dbc" if "dbc" in body else "speed_signal", str(exc)) from None
+    message = speed.name.split(".")[0]
+    if gear is not None and gear.name.split(".")[0] != message:
+        raise fail("speed", "gear_signal", f"the simulated bench sends one message: put it in {message}")
+    silences = []
+    for i, (start, stop) in enumerate(body.get("silences", [])):
+        if not 0 <= start < stop <= duration:
+            raise fail("speed", f"silences[{i}]", f"[{start}, {stop}]: start before stop, inside the run")
+        silences.append((float(start), float(stop)))
+    bitrate = int(body.get("can_bitrate", 500000))
+    board = SpeedSource(
+        source=source,
+        timeout_s=float(body.get("timeout_s", 0.25)),
+        max_rate_rpm_s=float(body.get("max_rate_rpm_s", 5000.0)),
+        tracking_s=float(body.get("tracking_s", 0.02)),
+        tach_pulses_per_rev=float(body.get("tach_pulses_per_rev", 1.0)),
+        tach_glitch_fraction=float(body.get("tach_glitch_fraction", 0.5)),
+        can_bitrate=bitrate,
+        can_latency_s=float(body.get("can_latency_s", 0.002)),
+        can_speed=speed,
+        can_gear=gear,
+    )
+    signals = SpeedSignals(
+        tachometer=Tachometer(
+            pulses_per_rev=board.tach_pulses_per_rev,
+            jitter_s=float(body.get("tach_jitter_s", 1e-6)),
+            missing_teeth=int(body.get("missing_teeth", 0)),
+        ),
+        can=CanBench(
+            dbc=str(dbc),
+            message=message,
+            speed_signal=speed.name.split(".")[1],
+            gear_signal=gear.name.split(".")[1] if gear else None,
+            period_s=float(body.get("can_period_s", 0.01)),
+            latency_s=board.can_latency_s,
+            loss=float(body.get("can_loss", 0.0)),
+            bitrate=bitrate,
+            other_message=None if "dbc" in body else "BenchTorque",
+        ),
+        silences=tuple(silences),
+    )
+    return board, signals

@@ -1,7 +1,12 @@
 """The virtual board: the firmware's main-loop application and sample path (native
 library) with the simulated gearbox, behind a pseudo-terminal that the host opens like
-a Teensy's USB serial port. Samples advance in real time (paced by the wall clock);
-the rpm and gear the host sets drive the simulated mesh.
+a Teensy's USB serial port. Samples advance in real time (paced by the wall clock).
+
+Speed: with --speed host the rpm and gear the host sets drive the simulated mesh, as
+before a bench gives a speed signal. With --speed tach or can the simulated bench runs
+its own profile (a run-up by default) and sends tachometer edges and CAN frames (the
+bench DBC shipped with the simulator) to the board's capture and CAN inputs; the board
+starts with that source selected and the gearbox described, and tracks the speed itself.
 """
 
 from __future__ import annotations
@@ -18,12 +23,17 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from avc_sim.kernel import VirtualBoardKernel
+import numpy as np
+
+from avc_sim.excitation import gear_at
+from avc_sim.kernel import VirtualBoardKernel, default_board
 from avc_sim.live import LivePrimary
 from avc_sim.model import load_model
-from avc_sim.runner import MOUNTING_POINTS, build_plant
+from avc_sim.runner import MOUNTING_POINTS, build_plant, model_gearbox
+from avc_sim.speed import BenchProfile, SpeedSignals, Tachometer, bench_dbc
 
 from .native import ffi, lib
+from .speed_source import bench_source
 
 
 @dataclass
@@ -39,6 +49,9 @@ class VirtualBoardOptions:
     block_s: float = 0.005  # simulated per wall-clock step
     poll_every: int = 20  # samples between main-loop passes (1 ms at 20 kHz)
     realtime: bool = True
+    speed: str = "host"  # the board's speed source at start: host, tach or can
+    profile: BenchProfile | None = None  # what the bench does (tach, can); default: the run-up
+    tach_pulses_per_rev: float = 1.0
 
 
 class VirtualBoard:
@@ -53,8 +66,22 @@ class VirtualBoard:
         tty.setraw(self._slave)  # binary link: no echo, no line discipline, no CR/LF mapping
         self.port = os.ttyname(self._slave)
         build = ffi.string(lib.avc_version()).decode()
+        # The bench: its own profile and signals when it gives the speed.
+        self.profile = options.profile or BenchProfile.runup()
+        self.exc = self.profile.excitation(options.torque_nm) if options.speed != "host" else None
+        self.signals = SpeedSignals(tachometer=Tachometer(pulses_per_rev=options.tach_pulses_per_rev))
+        board = default_board()
+        model_gearbox(model).fill(board.gearbox)
+        source = bench_source(
+            options.speed,
+            bench_dbc(),
+            "BenchSpeed.InputShaftSpeed",
+            "BenchSpeed.EngagedGear",
+            tach_pulses_per_rev=options.tach_pulses_per_rev,
+        )
+        source.fill(board.speed)
         self.kernel = VirtualBoardKernel(
-            self.plant.kernel, fs, self._master, str(options.log_dir), options.serial, build
+            self.plant.kernel, fs, self._master, str(options.log_dir), options.serial, build, board
         )
         self.late_steps = 0
         self.samples = 0
@@ -71,7 +98,15 @@ class VirtualBoard:
             while not self._stop.is_set() and (duration_s is None or simulated < duration_s):
                 fs = self.kernel.fs_hz
                 n = max(1, int(round(self.options.block_s * fs)))
-                block = self.primary.block(n, self.kernel.rpm, self.kernel.gear or 3)
+                if self.exc is None:
+                    block = self.primary.block(n, self.kernel.rpm, self.kernel.gear or 3)
+                else:
+                    t0, t1 = self.samples / fs, (self.samples + n) / fs
+                    mid = 0.5 * (t0 + t1)
+                    rpm = float(self.exc.rpm.at(np.array([mid]))[0])
+                    block = self.primary.block(n, rpm, int(gear_at(self.exc, mid)[0]))
+                    self.kernel.schedule_edges(self.signals.edges(self.exc, t0, t1))
+                    self.kernel.schedule_can(self.signals.frames(self.exc, t0, t1), self.signals.can.bitrate)
                 if block.shape[0] != n:
                     raise RuntimeError("primary block size")
                 self.kernel.run(block, self.options.poll_every)

@@ -18,6 +18,8 @@
 #define AVC_MAX_HARMONICS 8
 #define AVC_MAX_TABLE_POINTS 1024
 #define AVC_MAX_MIX_GROUPS 4
+#define AVC_MAX_GEARS 10
+#define AVC_MAX_RPM 30000            /* gearbox input speed, 1/min */
 
 /* algorithm */
 #define AVC_ALGO_SISO 0
@@ -29,6 +31,11 @@
 /* reference_mode */
 #define AVC_REF_RPM 0
 #define AVC_REF_FIXED 1
+
+/* mesh of an rpm-synchronous harmonic: which tooth count its order counts */
+#define AVC_MESH_TEETH 0   /* the configuration's teeth, whatever the gear */
+#define AVC_MESH_GEAR 1    /* the engaged gear's mesh: pinion_teeth[gear - 1] per input revolution */
+#define AVC_MESH_FINAL 2   /* the final drive: final_pinion_teeth x pinion/wheel of the engaged gear */
 
 /* weight_mode (SIMO, mixed): equal b = 1; path b_s = A_s / sum_k A_k^2 (eq. 6.11); given */
 #define AVC_WEIGHTS_EQUAL 0
@@ -63,6 +70,7 @@
 #define AVC_FAULT_SENSOR_FAILED 8u    /* a sensor sat at a rail too long and was dropped */
 #define AVC_FAULT_NO_ERROR_SENSOR 16u /* every sensor the algorithm needs has failed */
 #define AVC_FAULT_BUS 32u             /* an SPI transfer did not complete in time: output shut down at once */
+#define AVC_FAULT_SPEED_LOST 64u      /* the speed source fell silent or jumped implausibly: faded out */
 
 /* controller state */
 #define AVC_STATE_IDLE 0     /* output zero (V_DC), levels tracked */
@@ -71,6 +79,18 @@
 #define AVC_STATE_FADING 3   /* fault: output ramps to zero, adaptation frozen */
 #define AVC_STATE_FAULTED 4  /* output zero, coefficients reset, waiting for enable */
 
+/* The gearbox: gear g (1-based) meshes pinion_teeth[g-1] on the input shaft with
+ * wheel_teeth[g-1]; the output shaft's final drive meshes final_pinion_teeth with
+ * final_wheel_teeth. Gear mesh frequency = rpm / 60 x pinion; final drive mesh =
+ * rpm / 60 x pinion / wheel x final_pinion. n_gears 0: no gearbox described. */
+typedef struct {
+    int32_t n_gears;
+    float pinion_teeth[AVC_MAX_GEARS];
+    float wheel_teeth[AVC_MAX_GEARS];
+    float final_pinion_teeth;
+    float final_wheel_teeth;
+} avc_gearbox_t;
+
 typedef struct {
     float fs_hz;               /* sample rate of the control loop */
     int32_t n_sensors;         /* 1..AVC_MAX_SENSORS */
@@ -78,12 +98,16 @@ typedef struct {
     int32_t n_harmonics;       /* 1..AVC_MAX_HARMONICS */
     int32_t algorithm;         /* AVC_ALGO_* */
 
-    /* reference: f_n = orders[n] * teeth * rpm / 60, or fixed_hz[n] */
+    /* reference: f_n = orders[n] * teeth_n * rpm / 60 with teeth_n from mesh[n] (the fixed
+     * teeth, the engaged gear's mesh or the final drive of the gearbox), or fixed_hz[n] */
     int32_t reference_mode;
     float teeth;
     float orders[AVC_MAX_HARMONICS];
+    int32_t mesh[AVC_MAX_HARMONICS];   /* AVC_MESH_* */
     float fixed_hz[AVC_MAX_HARMONICS];
     float initial_rpm;
+    int32_t initial_gear;              /* 0: not known (gear and final-drive harmonics off) */
+    avc_gearbox_t gearbox;
 
     /* step size: tau_s > 0 gives mu_n = 2 / (tau_s fs sum_s b_s A_s^2) per harmonic, else mu */
     float mu;
@@ -161,6 +185,9 @@ typedef struct {
     uint32_t saturated;                         /* bit a: actuator a at its amplitude limit */
     int32_t active_switch_sensor;               /* switched: sensor adapting now, else -1 */
     uint64_t samples;                           /* samples processed since configure */
+    float rpm;                                  /* the operating point the frequencies follow */
+    int32_t gear;
+    int32_t n_harmonics;                        /* entries of frequencies_hz and mu in use */
     float frequencies_hz[AVC_MAX_HARMONICS];
     float mu[AVC_MAX_HARMONICS];                /* step size in use per harmonic */
     float sensor_level[AVC_MAX_SENSORS];        /* averaged e^2, volts^2 */

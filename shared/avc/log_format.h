@@ -22,7 +22,7 @@
 
 /* cffi:begin */
 #define AVC_LOG_FORMAT_MAJOR 2        /* readers refuse another major version */
-#define AVC_LOG_FORMAT_MINOR 0        /* minor versions only add record types or trailing fields */
+#define AVC_LOG_FORMAT_MINOR 1        /* minor versions only add record types or trailing fields */
 #define AVC_LOG_MAGIC 0x32435641u     /* "AVC2" */
 #define AVC_LOG_MAGIC_V1 0x52435641u  /* "AVCR": format 1, without nonces (refused, named) */
 #define AVC_LOG_MAX_RECORD 4096       /* payload bytes */
@@ -75,7 +75,8 @@ typedef struct {
 /* DATA payload: this header, then n_samples x n_adc uint16 ADC codes (by channel),
  * n_samples x n_dac uint16 DAC codes, n_samples uint8 bad-channel masks padded to 4
  * bytes, then n_actuators x n_harmonics x 2 float32 coefficients (Uc, Us) at the
- * block's last sample. */
+ * block's last sample, then (since 2.1) n_harmonics float32 tracked frequencies, Hz.
+ * rpm and gear: the operating point the harmonics followed at the block's last sample. */
 typedef struct {
     uint64_t first_sample;            /* sample index (extended timer tick) of sample 0 */
     uint32_t block;                   /* data block number, from 0 */

@@ -103,9 +103,6 @@
 /* LOG_START flags */
 #define AVC_LOG_START_OVERWRITE 1u    /* replace a file of the same name (otherwise refused) */
 
-/* gears: 0 = not known (neutral, or the bench does not say) */
-#define AVC_MAX_GEARS 10
-
 /* log states */
 #define AVC_LOG_IDLE 0
 #define AVC_LOG_RECORDING 1
@@ -123,7 +120,49 @@ typedef struct {
     uint16_t length;      /* payload bytes */
 } avc_frame_header_t;
 
-/* Board settings beside the controller's: rates and the channel map. */
+/* speed sources (avc_speed_config_t.source) */
+#define AVC_SPEED_HOST 0              /* SET_RPM from the host */
+#define AVC_SPEED_TACH 1              /* a tachometer on the capture pin */
+#define AVC_SPEED_CAN 2               /* speed (and gear) signals on CAN1 */
+
+/* CAN signal byte order, as a DBC file writes it (@0 / @1) */
+#define AVC_CAN_MOTOROLA 0            /* big endian; start bit is the MSB in DBC numbering */
+#define AVC_CAN_INTEL 1               /* little endian; start bit is the LSB */
+
+/* A signal in a CAN frame, described the way a DBC file does: physical value =
+ * raw x scale + offset. A frame with this id but another length is refused (counted). */
+typedef struct {
+    uint32_t frame_id;                   /* 11-bit, or 29-bit with extended */
+    uint8_t extended;
+    uint8_t dlc;                         /* the frame length the bench sends, 1..8 */
+    uint8_t start_bit;                   /* 0..63, DBC numbering */
+    uint8_t length;                      /* bits, 1..32 */
+    uint8_t byte_order;                  /* AVC_CAN_MOTOROLA or AVC_CAN_INTEL */
+    uint8_t is_signed;                   /* two's complement */
+    uint8_t enabled;                     /* 0: not used */
+    uint8_t reserved;
+    float scale;
+    float offset;
+} avc_can_signal_t;
+
+/* Where the board's speed and gear come from, and how they are judged. */
+typedef struct {
+    uint32_t source;                     /* AVC_SPEED_* */
+    float timeout_s;                     /* silence longer than this: SPEED_LOST (tach, CAN); also
+                                            sets the lowest tachometer speed, 60 / (ppr x timeout) */
+    float max_rate_rpm_s;                /* a faster change than this is a jump, not a speed */
+    float tracking_s;                    /* time constant of the speed estimate (noise vs. lag) */
+    float tach_pulses_per_rev;           /* tachometer pulses per input-shaft revolution */
+    float tach_glitch_fraction;          /* edges closer than this fraction of the expected
+                                            interval are glitches and ignored */
+    uint32_t can_bitrate;                /* 125000, 250000, 500000 or 1000000 */
+    float can_latency_s;                 /* how old a speed frame is when it arrives */
+    avc_can_signal_t can_speed;          /* input shaft speed, 1/min */
+    avc_can_signal_t can_gear;           /* engaged gear (disabled: gear from the host) */
+} avc_speed_config_t;
+
+/* Board settings beside the controller's: rates, the channel map, the gearbox and where
+ * the speed comes from. */
 typedef struct {
     float fs_hz;                         /* sample rate (the controller's fs_hz must match) */
     uint8_t adc_channels;                /* AD7928 channels converted per sample, 1..8 */
@@ -135,6 +174,8 @@ typedef struct {
     float bias_time_s;                   /* bias tracker time constant */
     uint32_t log_block_samples;          /* samples per log data block, 1..AVC_LOG_MAX_BLOCK_SAMPLES */
     uint32_t log_sync_blocks;            /* a sync marker every this many data blocks */
+    avc_gearbox_t gearbox;               /* the gearbox under test (the controller uses this one) */
+    avc_speed_config_t speed;
 } avc_board_config_t;
 
 typedef struct {
@@ -191,10 +232,15 @@ typedef struct {
     uint16_t count;
 } avc_msg_table_read_t;
 
+/* SET_RPM flags */
+#define AVC_RPM_GEAR_ONLY 1u          /* only the gear (a tachometer or CAN gives the speed) */
+#define AVC_RPM_KEEP_GEAR 2u          /* only the speed: the gear stays as it is */
+
 typedef struct {
     float rpm;
     uint8_t gear;
-    uint8_t reserved[3];
+    uint8_t flags;                    /* AVC_RPM_* */
+    uint8_t reserved[2];
 } avc_msg_rpm_t;
 
 typedef struct {
@@ -217,6 +263,12 @@ typedef struct {
     uint32_t channel_mask;
     uint32_t ring_dropped;               /* samples the board's ring lost so far */
     uint32_t stream_dropped;             /* samples not streamed (link backed up) so far */
+    float rpm;                           /* operating point at the frame's last sample */
+    uint8_t gear;
+    uint8_t n_harmonics;                 /* frequencies_hz entries in use */
+    uint8_t controller_state;
+    uint8_t reserved;
+    float frequencies_hz[AVC_MAX_HARMONICS]; /* the controller's tracked harmonics */
 } avc_msg_stream_data_t;
 
 typedef struct {
@@ -260,6 +312,25 @@ typedef struct {
     uint32_t tx_deferred_answers;        /* answers that waited for room (sent later, never dropped) */
 } avc_link_counters_t;
 
+/* The speed source's view: estimate and counters. */
+typedef struct {
+    uint32_t source;                     /* AVC_SPEED_* */
+    uint32_t valid;                      /* 1: the estimate is current */
+    float rpm;                           /* estimated input speed now */
+    float rate_rpm_s;                    /* estimated acceleration */
+    uint32_t gear;
+    uint32_t lost;                       /* times the source was lost (SPEED_LOST raised) */
+    uint32_t events;                     /* edges or frames taken */
+    uint32_t glitches;                   /* tach: edges too close to the previous one */
+    uint32_t missing;                    /* tach: pulses that never came */
+    uint32_t jumps;                      /* implausible changes refused */
+    uint32_t bad_values;                 /* CAN: speed or gear outside its range (ignored) */
+    uint32_t foreign_frames;             /* CAN: frames of other ids (ignored) */
+    uint32_t bad_length_frames;          /* CAN: frames of our ids with another length */
+    uint32_t dropped;                    /* edges or frames the receive queue lost */
+    uint32_t bus_errors;                 /* CAN controller errors */
+} avc_speed_status_t;
+
 typedef struct {
     avc_status_t controller;
     uint64_t samples;
@@ -288,6 +359,7 @@ typedef struct {
                                             (measured whether or not a controller runs) */
     uint32_t bus_timeouts;               /* SPI transfers that did not complete in time (AVC_FAULT_BUS) */
     uint32_t log_syncs;                  /* times the open log was committed to the card */
+    avc_speed_status_t speed;
 } avc_msg_status_t;
 
 typedef struct {

@@ -19,7 +19,7 @@ domain through the same response.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -58,6 +58,51 @@ class RpmProfile:
         rps = self.at(t) / 60.0
         dt = np.diff(t, prepend=t[0])
         return np.cumsum(0.5 * (rps + np.concatenate([[rps[0]], rps[:-1]])) * dt)
+
+    def _knots(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Breakpoint times, rpm and the revolutions turned up to each, from t = 0."""
+        times = np.asarray(self.times_s, dtype=float)
+        rpm = np.asarray(self.rpm, dtype=float)
+        if times[0] > 0.0:
+            times, rpm = np.concatenate([[0.0], times]), np.concatenate([[rpm[0]], rpm])
+        turned = np.concatenate([[0.0], np.cumsum(0.5 * (rpm[1:] + rpm[:-1]) / 60.0 * np.diff(times))])
+        return times, rpm, turned
+
+    def revolutions_at(self, t: np.ndarray | float) -> np.ndarray:
+        """Revolutions from t = 0, exactly (each segment's speed is linear in time)."""
+        times, rpm, turned = self._knots()
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, times.size - 1)
+        tau = t - times[i]
+        slope = np.zeros_like(tau)
+        inside = i + 1 < times.size
+        span = np.where(inside, times[np.minimum(i + 1, times.size - 1)] - times[i], 1.0)
+        slope[inside] = ((rpm[np.minimum(i + 1, times.size - 1)] - rpm[i]) / np.where(span > 0, span, 1.0))[inside]
+        return turned[i] + (rpm[i] * tau + 0.5 * slope * tau * tau) / 60.0
+
+    def times_at_revolutions(self, revolutions: np.ndarray) -> np.ndarray:
+        """The times the shaft has turned each number of revolutions (increasing; NaN for
+        one it never reaches): the inverse of revolutions_at, solved per segment."""
+        times, rpm, turned = self._knots()
+        z = np.asarray(revolutions, dtype=float)
+        out = np.full(z.shape, np.nan)
+        i = np.searchsorted(turned, z, side="right") - 1
+        ok = (i >= 0) & (i + 1 < times.size)
+        i = np.where(ok, i, 0)
+        r0 = rpm[i] / 60.0
+        span = times[np.minimum(i + 1, times.size - 1)] - times[i]
+        a = np.where(
+            span > 0, (rpm[np.minimum(i + 1, times.size - 1)] - rpm[i]) / 60.0 / np.where(span > 0, span, 1.0), 0.0
+        )
+        dz = z - turned[i]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # r0 tau + a tau^2 / 2 = dz, in the form that stays exact as a -> 0.
+            tau = np.where(
+                np.abs(a) > 1e-12, 2.0 * dz / (r0 + np.sqrt(np.maximum(r0 * r0 + 2.0 * a * dz, 0.0))), dz / r0
+            )
+        good = ok & np.isfinite(tau) & (tau >= 0)
+        out[good] = times[i][good] + tau[good]
+        return out
 
 
 @dataclass(frozen=True)
@@ -98,6 +143,8 @@ class Broadband:
 class Excitation:
     mesh: GearMesh | None = None
     rpm: RpmProfile = field(default_factory=lambda: RpmProfile.steady(0.0))
+    # (time_s, gear): the gear engaged from that time on (the mesh's gear before the first).
+    gear_changes: tuple[tuple[float, int], ...] = ()
     tones: Tones | None = None
     broadband: Broadband | None = field(default_factory=Broadband)
     seed: int = 1
@@ -106,6 +153,15 @@ class Excitation:
 def _bearing_phases(model: ModalModel, seed: int, count: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return rng.uniform(0, 2 * np.pi, (count, len(model.bearings)))
+
+
+def gear_at(exc: Excitation, t: np.ndarray | float) -> np.ndarray:
+    """The engaged gear at each time (the mesh's, then each change from its time on)."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    gear = np.full(t.shape, exc.mesh.gear if exc.mesh is not None else 0, dtype=np.int32)
+    for at, g in sorted(exc.gear_changes):
+        gear[t >= at] = g
+    return gear
 
 
 @dataclass(frozen=True)
@@ -160,26 +216,33 @@ def primary_displacement(
     y = np.zeros((n, n_out))
     load = model.gears.bearing_load
     if exc.mesh is not None:
-        mesh = exc.mesh
-        rpm = exc.rpm.at(t)
-        rev = exc.rpm.revolutions(t)
-        for order in mesh_orders(model, mesh, exc.seed):
-            f = order.frequency_hz(rpm)
-            if float(f.min()) >= 0.5 * fs_hz:
-                continue  # above Nyquist all the run: the sampled system never sees it
-            # The response on a fine grid over the frequencies this order sweeps.
-            lo, hi = float(f.min()), float(min(f.max(), 0.5 * fs_hz))
-            grid = np.arange(lo, hi + 2 * grid_step_hz, grid_step_hz)
-            p = response.frf(grid) @ order.pattern  # (G, out)
-            if output_filter is not None:
-                p = p * output_filter(grid)
-            amp = np.where(f < 0.5 * fs_hz, order.amplitude_n(mesh, rpm), 0.0)
-            theta = 2 * np.pi * order.teeth_per_rev * rev
-            carrier = amp * np.exp(1j * theta)
-            for o in range(n_out):
-                pr = np.interp(f, grid, p[:, o].real)
-                pi = np.interp(f, grid, p[:, o].imag)
-                y[:, o] += np.real((pr + 1j * pi) * carrier)
+        gears = gear_at(exc, t)
+        rpm_all = exc.rpm.at(t)
+        rev_all = exc.rpm.revolutions(t)
+        # Each gear meshes only while it is engaged; its tones keep the shaft's phase.
+        for g in np.unique(gears):
+            engaged = np.flatnonzero(gears == g)
+            if not 1 <= g <= len(model.gears.pinion_teeth):
+                continue  # neutral (0), or a gear the model does not have: no mesh
+            mesh = replace(exc.mesh, gear=int(g))
+            rpm, rev = rpm_all[engaged], rev_all[engaged]
+            for order in mesh_orders(model, mesh, exc.seed):
+                f = order.frequency_hz(rpm)
+                if float(f.min()) >= 0.5 * fs_hz:
+                    continue  # above Nyquist all the run: the sampled system never sees it
+                # The response on a fine grid over the frequencies this order sweeps.
+                lo, hi = float(f.min()), float(min(f.max(), 0.5 * fs_hz))
+                grid = np.arange(lo, hi + 2 * grid_step_hz, grid_step_hz)
+                p = response.frf(grid) @ order.pattern  # (G, out)
+                if output_filter is not None:
+                    p = p * output_filter(grid)
+                amp = np.where(f < 0.5 * fs_hz, order.amplitude_n(mesh, rpm), 0.0)
+                theta = 2 * np.pi * order.teeth_per_rev * rev
+                carrier = amp * np.exp(1j * theta)
+                for o in range(n_out):
+                    pr = np.interp(f, grid, p[:, o].real)
+                    pi = np.interp(f, grid, p[:, o].imag)
+                    y[engaged, o] += np.real((pr + 1j * pi) * carrier)
     if exc.tones is not None:
         tones = exc.tones
         phases = _bearing_phases(model, exc.seed + 1, len(tones.freqs_hz))

@@ -7,10 +7,32 @@ from typing import Any
 
 import numpy as np
 
-from avc.controller import ConfigError, ControllerConfig, _raise_for, _Table
-from avc.native import ffi, sim_lib
+from avc.controller import ConfigError, ControllerConfig, Gearbox, _raise_for, _Table
+from avc.native import ffi, lib, sim_lib
+from avc.speed_source import SpeedSource
 
 SENSOR_FAULTS = {"stuck-low": 1, "stuck-high": 2, "disconnected": 3}
+
+
+def can_frames(frames: list[tuple[float, int, bool, bytes]]) -> Any:
+    """(arrival s, id, extended, data) tuples as the kernel's avc_sim_can_frame_t array."""
+    c = ffi.new("avc_sim_can_frame_t[]", len(frames))
+    for i, (t, frame_id, extended, data) in enumerate(frames):
+        c[i].t_s, c[i].id, c[i].extended, c[i].dlc = t, frame_id, 1 if extended else 0, min(len(data), 8)
+        ffi.memmove(c[i].data, data[:8], min(len(data), 8))
+    return c
+
+
+def default_board() -> Any:
+    """The firmware's default board settings (avc_board_config_t)."""
+    return _default_board()
+
+
+def _default_board() -> Any:
+    """The firmware's default board settings (avc_board_config_t)."""
+    b = ffi.new("avc_board_config_t *")
+    lib.avc_default_board_config(b)
+    return b
 
 
 @dataclass
@@ -80,7 +102,14 @@ class VirtualBoardKernel:
     application (protocol, stream, logger) on a file descriptor and a log directory."""
 
     def __init__(
-        self, plant: KernelPlant, fs_hz: float, link_fd: int, log_dir: str, serial: int = 1, build: str = ""
+        self,
+        plant: KernelPlant,
+        fs_hz: float,
+        link_fd: int,
+        log_dir: str,
+        serial: int = 1,
+        build: str = "",
+        board: Any = None,
     ) -> None:
         self.ns = plant.c.shape[0]
         self._keep: list[Any] = []
@@ -92,7 +121,8 @@ class VirtualBoardKernel:
         err = ffi.new("avc_error_t *")
         log_dir_c = ffi.new("char[]", log_dir.encode())
         build_c = ffi.new("char[]", build.encode())
-        code = sim_lib.avc_vboard_init(self._ptr, p, faults, fs_hz, link_fd, log_dir_c, serial, build_c, err)
+        board_c = ffi.NULL if board is None else board
+        code = sim_lib.avc_vboard_init(self._ptr, p, faults, fs_hz, link_fd, log_dir_c, serial, build_c, board_c, err)
         _raise_for(code, err)
 
     def run(self, primary: np.ndarray, poll_every: int = 20) -> None:
@@ -127,6 +157,22 @@ class VirtualBoardKernel:
         c = ffi.new("avc_sim_counters_t *")
         sim_lib.avc_vboard_counters(self._ptr, c)
         return c
+
+    def board_config(self) -> Any:
+        """The board settings in use (avc_board_config_t; the host may change them)."""
+        b = ffi.new("avc_board_config_t *")
+        sim_lib.avc_vboard_board_config(self._ptr, b)
+        return b
+
+    def schedule_edges(self, times_s: np.ndarray) -> None:
+        t = np.ascontiguousarray(times_s, dtype=np.float64)
+        if t.size:
+            sim_lib.avc_vboard_schedule_edges(self._ptr, ffi.from_buffer("double[]", t), t.size)
+
+    def schedule_can(self, frames: list[tuple[float, int, bool, bytes]], bitrate: int) -> None:
+        sim_lib.avc_vboard_set_can_bus_bitrate(self._ptr, bitrate)
+        if frames:
+            sim_lib.avc_vboard_schedule_can(self._ptr, can_frames(frames), len(frames))
 
 
 class KernelSession:
@@ -179,6 +225,7 @@ class KernelSession:
         }
         n_coeff = (n + decimation - 1) // decimation
         coeff = np.zeros((n_coeff, self.na, max(self.n_harmonics, 1), 2), dtype=np.float32)
+        operating = np.zeros((n_coeff, 2 + max(self.n_harmonics, 1)), dtype=np.float32)
         rpm_ptr = ffi.NULL if rpm is None else ffi.from_buffer("float[]", np.ascontiguousarray(rpm, np.float32))
         drive_arr = None if drive is None else np.ascontiguousarray(drive, dtype=np.float32)
         drive_ptr = ffi.NULL if drive_arr is None else ffi.from_buffer("float[]", drive_arr)
@@ -191,10 +238,12 @@ class KernelSession:
             ffi.from_buffer("float[]", out["sensor_volts"]),
             ffi.from_buffer("float[]", out["actuator_volts"]),
             ffi.from_buffer("float[]", coeff) if self.n_harmonics else ffi.NULL,
+            ffi.from_buffer("float[]", operating) if self.n_harmonics else ffi.NULL,
             decimation,
             ffi.from_buffer("uint8_t[]", out["state"]),
         )
         out["coefficients"] = coeff[:, :, : self.n_harmonics]
+        out["operating"] = operating[:, : 2 + self.n_harmonics]
         return out
 
     def counters(self) -> dict[str, int]:
@@ -205,4 +254,40 @@ class KernelSession:
     def controller_status(self) -> Any:
         s = ffi.new("avc_status_t *")
         sim_lib.avc_sim_controller_status(self._ptr, s)
+        return s
+
+    def use_speed_source(self, source: SpeedSource, gearbox: Gearbox, can_bus_bitrate: int = 500000) -> None:
+        """The firmware's own speed tracking (tachometer or CAN) instead of the rpm array."""
+        speed = ffi.new("avc_speed_config_t *")
+        ffi.memmove(speed, ffi.addressof(_default_board(), "speed"), ffi.sizeof("avc_speed_config_t"))
+        source.fill(speed)
+        box = ffi.new("avc_gearbox_t *")
+        gearbox.fill(box)
+        err = ffi.new("avc_error_t *")
+        _raise_for(sim_lib.avc_sim_set_speed_source(self._ptr, speed, box, can_bus_bitrate, err), err)
+        self._keep += [speed, box]
+
+    def schedule_edges(self, times_s: np.ndarray) -> None:
+        t = np.ascontiguousarray(times_s, dtype=np.float64)
+        taken = sim_lib.avc_sim_schedule_edges(self._ptr, ffi.from_buffer("double[]", t), t.size)
+        if taken != t.size:
+            raise RuntimeError(f"the edge schedule is full: {taken} of {t.size} edges taken (schedule less ahead)")
+
+    def schedule_can(self, frames: list[tuple[float, int, bool, bytes]]) -> None:
+        if not frames:
+            return
+        taken = sim_lib.avc_sim_schedule_can(self._ptr, can_frames(frames), len(frames))
+        if taken != len(frames):
+            raise RuntimeError(f"the CAN schedule is full: {taken} of {len(frames)} frames taken")
+
+    def set_gear(self, gear: int) -> None:
+        sim_lib.avc_sim_set_gear(self._ptr, int(gear))
+
+    def restart(self) -> None:
+        """Clear faults and enable again (avc control clear, then start)."""
+        sim_lib.avc_sim_restart(self._ptr)
+
+    def speed_status(self) -> Any:
+        s = ffi.new("avc_speed_status_t *")
+        sim_lib.avc_sim_speed_status(self._ptr, s)
         return s

@@ -18,7 +18,9 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from avc.controller import ControllerConfig
+from avc.controller import ControllerConfig, Gearbox
+from avc.native import ffi
+from avc.speed_source import SpeedSource
 
 from .actuator import ImaParams
 from .excitation import Excitation, primary_displacement
@@ -26,6 +28,7 @@ from .kernel import KernelPlant, KernelSession
 from .model import ModalModel, load_model
 from .plant import continuous_modal, coupled_state_space, discretise
 from .sensor import SensorChain
+from .speed import SpeedSignals
 
 MOUNTING_POINTS = ("MPF1", "MPF2", "MPF3", "MPB1", "MPB2", "MPB3", "MPB4")
 
@@ -58,6 +61,11 @@ class Scenario:
     ima: ImaParams = field(default_factory=ImaParams)
     table_points: int = 1024
     coefficient_decimation: int = 20
+    # The board's speed source (None: the exact rpm of the profile, as a host would send
+    # it) and what the simulated bench sends it (tachometer edges, CAN frames).
+    board_speed: SpeedSource | None = None
+    bench_signals: SpeedSignals = field(default_factory=SpeedSignals)
+    restart_s: tuple[float, ...] = ()  # clear faults and start again (avc control clear, start)
 
 
 @dataclass
@@ -126,6 +134,22 @@ def primary_volts(plant: Plant, excitation: Excitation, n: int, noise_seed: int 
     return v.astype(np.float32)
 
 
+def model_gearbox(model: ModalModel) -> Gearbox:
+    """The model's gearbox as the controller and the board describe it."""
+    g = model.gears
+    return Gearbox(tuple(g.pinion_teeth), tuple(g.wheel_teeth), g.final_pinion_teeth, g.final_wheel_teeth)
+
+
+def _boundaries(scenario: Scenario, n: int, chunk: int) -> list[int]:
+    """Chunk starts: every chunk samples, and every gear change and restart, so each
+    happens at its own sample."""
+    fs = scenario.fs_hz
+    cuts = set(range(0, n, chunk))
+    cuts |= {int(round(t * fs)) for t, _ in scenario.excitation.gear_changes if 0 < t * fs < n}
+    cuts |= {int(round(t * fs)) for t in scenario.restart_s if 0 < t * fs < n}
+    return sorted(cuts)
+
+
 def table_grid(fs_hz: float, points: int, exact: list[float]) -> np.ndarray:
     """Controller table frequencies: a uniform grid with the scenario's fixed tones on it."""
     grid = np.linspace(100.0, 0.45 * fs_hz, points - len(exact))
@@ -150,11 +174,20 @@ class SimResult:
     multiplications_per_sample: int
     timing_s: dict[str, float]
     plant: Plant | None = None
+    fault_log: list[tuple[float, int]] = field(default_factory=list)
+    # At the coefficient times: the rpm, gear and frequencies the controller followed.
+    operating: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
+    speed_status: dict[str, float] = field(default_factory=dict)
 
     def save_npz(self, path: str | Path) -> None:
+        op = self.operating
         np.savez_compressed(
             path,
             fs_hz=self.fs_hz,
+            rpm=op[:, 0] if op.size else np.zeros(0, np.float32),
+            gear=op[:, 1].astype(np.uint8) if op.size else np.zeros(0, np.uint8),
+            frequencies_hz=op[:, 2:] if op.size else np.zeros((0, 0), np.float32),
+            operating_times_s=self.coefficient_times_s,
             sensor_names=np.array(self.sensor_names),
             actuator_names=np.array(self.actuator_names),
             sensor_volts=self.sensor_volts,
@@ -212,10 +245,28 @@ def run(
     )
     chunk = max(1, int(chunk_s * scenario.fs_hz))
     pieces: list[dict[str, np.ndarray]] = []
+    speed = scenario.board_speed
+    own_source = speed is not None and speed.source != "host"
+    if own_source and speed is not None and scenario.controller is not None:
+        session.use_speed_source(speed, model_gearbox(model), scenario.bench_signals.can.bitrate)
+    fs = scenario.fs_hz
+    gear_changes = {int(round(t * fs)): g for t, g in scenario.excitation.gear_changes}
+    restarts = {int(round(t * fs)) for t in scenario.restart_s}
+    starts = _boundaries(scenario, n, chunk)
+    fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
     t2 = time.perf_counter()
     with tqdm(total=n, unit="sample", unit_scale=True, disable=not progress, desc="closed loop") as bar:
-        for start in range(0, n, chunk):
-            stop = min(n, start + chunk)
+        for start, stop in zip(starts, starts[1:] + [n], strict=True):
+            if start in gear_changes:
+                session.set_gear(gear_changes[start])  # the host's post (CAN brings its own)
+            if start in restarts:
+                session.restart()
+            if own_source and speed is not None:
+                t0, t1 = start / fs, stop / fs
+                if speed.source == "tach":
+                    session.schedule_edges(scenario.bench_signals.edges(scenario.excitation, t0, t1))
+                else:
+                    session.schedule_can(scenario.bench_signals.frames(scenario.excitation, t0, t1))
             pieces.append(
                 session.run(
                     primary[start:stop],
@@ -225,13 +276,17 @@ def run(
                 )
             )
             bar.update(stop - start)
+            if scenario.controller is not None:
+                latched = int(session.controller_status().faults)
+                if latched != (fault_log[-1][1] if fault_log else 0):
+                    fault_log.append((stop / fs, latched))
     timing["closed_loop_s"] = time.perf_counter() - t2
     joined = {key: np.concatenate([p[key] for p in pieces]) for key in pieces[0]}
     # Coefficients were decimated per chunk: their sample times follow each chunk's start.
     coeff_times = np.concatenate(
         [
             (start + np.arange(p["coefficients"].shape[0]) * scenario.coefficient_decimation) / scenario.fs_hz
-            for start, p in zip(range(0, n, chunk), pieces, strict=True)
+            for start, p in zip(starts, pieces, strict=True)
         ]
     )
     from avc.controller import Controller
@@ -258,4 +313,12 @@ def run(
         multiplications_per_sample=mults,
         timing_s=timing,
         plant=plant,
+        fault_log=fault_log,
+        operating=joined["operating"],
+        speed_status=_speed_status(session) if own_source and scenario.controller is not None else {},
     )
+
+
+def _speed_status(session: KernelSession) -> dict[str, float]:
+    s = session.speed_status()
+    return {name: float(getattr(s, name)) for name, _ in ffi.typeof("avc_speed_status_t").fields}

@@ -87,20 +87,57 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
  * drive[n][n_actuators] open-loop actuator volts around operating_v, or NULL for the
  * controller. Outputs (any may be NULL): sensor_v[n][n_sensors] as the ADC read them
  * minus the bias; actuator_v[n][n_actuators] applied amplifier volts minus operating_v;
- * coefficients[n / decimation][n_actuators][n_harmonics][2]; state[n]. */
+ * coefficients[n / decimation][n_actuators][n_harmonics][2]; operating[n / decimation]
+ * [2 + n_harmonics]: the rpm, gear and frequencies the controller follows; state[n]. */
 int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float* rpm, const float* drive,
-                    float* sensor_v, float* actuator_v, float* coefficients, int32_t decimation,
-                    uint8_t* state);
+                    float* sensor_v, float* actuator_v, float* coefficients, float* operating,
+                    int32_t decimation, uint8_t* state);
 void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out);
 void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out);
+
+/* A CAN frame on the simulated bench's bus: it has arrived (its last bit is on the
+ * wire) at t_s since sample 0. */
+typedef struct {
+    double t_s;
+    uint32_t id;
+    uint8_t extended;
+    uint8_t dlc;
+    uint8_t reserved[2];
+    uint8_t data[8];
+} avc_sim_can_frame_t;
+
+/* The board's own speed source instead of the rpm array (tachometer or CAN): the
+ * firmware's tracker follows the edges and frames scheduled below, through the same HAL
+ * interfaces the board's capture and CAN drivers fill. gearbox: the controller's. The
+ * bench's CAN bus runs at can_bus_bitrate (a board set to another one receives nothing). */
+int32_t avc_sim_set_speed_source(avc_sim_t* sim, const avc_speed_config_t* speed, const avc_gearbox_t* gearbox,
+                                 uint32_t can_bus_bitrate, avc_error_t* err);
+/* Events in time order, ahead of the samples that reach them; returns how many fit. */
+int32_t avc_sim_schedule_edges(avc_sim_t* sim, const double* t_s, int32_t n);
+int32_t avc_sim_schedule_can(avc_sim_t* sim, const avc_sim_can_frame_t* frames, int32_t n);
+/* The engaged gear, as the host would post it (the controller follows it at once with
+ * the rpm array; through the tracker otherwise, unless CAN gives the gear). */
+void avc_sim_set_gear(avc_sim_t* sim, int32_t gear);
+/* Clear latched faults and enable again (what `avc clear` then `avc start` do). */
+void avc_sim_restart(avc_sim_t* sim);
+void avc_sim_speed_status(const avc_sim_t* sim, avc_speed_status_t* out);
 
 /* The virtual board: this kernel's plant and chips with the board's full main-loop
  * application (firmware/app/device: protocol, stream, SD logger) on a byte link (a
  * pseudo-terminal's fd) and a directory as its SD card. The caller paces it. */
 typedef struct avc_vboard avc_vboard_t;
 size_t avc_vboard_size(void);
+/* board: the board settings it starts with (NULL: the defaults at the plant's rate and
+ * channel map), e.g. a speed source and the gearbox of the simulated bench. */
 int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const avc_sim_faults_t* faults, float fs_hz,
-                        int32_t link_fd, const char* log_dir, uint32_t serial, const char* build, avc_error_t* err);
+                        int32_t link_fd, const char* log_dir, uint32_t serial, const char* build,
+                        const avc_board_config_t* board, avc_error_t* err);
+/* The simulated bench's tachometer edges and CAN frames (as avc_sim_schedule_*). */
+int32_t avc_vboard_schedule_edges(avc_vboard_t* vb, const double* t_s, int32_t n);
+int32_t avc_vboard_schedule_can(avc_vboard_t* vb, const avc_sim_can_frame_t* frames, int32_t n);
+void avc_vboard_set_can_bus_bitrate(avc_vboard_t* vb, uint32_t bitrate);
+/* The board settings in use (the host may have changed them). */
+void avc_vboard_board_config(const avc_vboard_t* vb, avc_board_config_t* out);
 /* n samples of primary[n][n_sensors]; the device's main loop runs every poll_every samples. */
 int32_t avc_vboard_run(avc_vboard_t* vb, int32_t n, const float* primary, int32_t poll_every);
 void avc_vboard_poll(avc_vboard_t* vb);

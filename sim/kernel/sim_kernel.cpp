@@ -32,6 +32,7 @@ struct avc_sim {
     int64_t sample = 0;
     int64_t enable_sample = 0;
     bool closed_loop = false;
+    bool own_speed_source = false;  // the tracker follows edges or frames; rpm[] is ignored
     float last_rpm = -1.0f;
     int32_t rpm_hold = 0;
 };
@@ -247,7 +248,8 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
 }
 
 int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float* rpm, const float* drive,
-                    float* sensor_v, float* actuator_v, float* coefficients, int32_t decimation, uint8_t* state) {
+                    float* sensor_v, float* actuator_v, float* coefficients, float* operating, int32_t decimation,
+                    uint8_t* state) {
     avc_sim* s = sim;
     const avc_sim_plant_t& p = s->plant;
     const int32_t ns = s->ns;
@@ -259,7 +261,7 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
         const int64_t t = s->sample;
         if (s->closed_loop) {
             if (t == s->enable_sample) s->board.controller.enable();
-            if (rpm != nullptr && (--s->rpm_hold <= 0 || k == 0)) {
+            if (rpm != nullptr && !s->own_speed_source && (--s->rpm_hold <= 0 || k == 0)) {
                 if (rpm[k] != s->last_rpm) {
                     s->board.controller.set_rpm(rpm[k]);
                     s->last_rpm = rpm[k];
@@ -279,6 +281,12 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
         if (state != nullptr) state[k] = got ? record.controller_state : 0;
         if (coefficients != nullptr && nh > 0 && (k % decimation) == 0) {
             s->board.controller.coefficients(coefficients + static_cast<int64_t>(k / decimation) * na * nh * 2);
+        }
+        if (operating != nullptr && nh > 0 && (k % decimation) == 0) {
+            float* row = operating + static_cast<int64_t>(k / decimation) * (2 + nh);
+            row[0] = s->board.controller.rpm();
+            row[1] = static_cast<float>(s->board.controller.gear());
+            s->board.controller.frequencies(row + 2);
         }
     }
     s->counters.samples = static_cast<uint64_t>(s->sample);
@@ -302,6 +310,63 @@ void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out) {
 }
 
 void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out) { sim->board.controller.status(out); }
+
+int32_t avc_sim_set_speed_source(avc_sim_t* sim, const avc_speed_config_t* speed, const avc_gearbox_t* gearbox,
+                                 uint32_t can_bus_bitrate, avc_error_t* err) {
+    if (speed == nullptr || gearbox == nullptr) return fail(err, AVC_ERR_NULL, "speed"), AVC_ERR_NULL;
+    avc::DeviceError e;
+    if (!avc::validate_speed_config(*speed, &e)) return fail(err, AVC_ERR_RANGE, e.field), AVC_ERR_RANGE;
+    if (avc::validate_gearbox(*gearbox, err) != AVC_OK) return AVC_ERR_RANGE;
+    avc::native::VirtualBoard& b = sim->board;
+    if (b.controller.configured() && memcmp(&b.controller.config().gearbox, gearbox, sizeof(*gearbox)) != 0) {
+        return fail(err, AVC_ERR_RANGE, "gearbox differs from the controller's"), AVC_ERR_RANGE;
+    }
+    b.can.set_bus_bitrate(can_bus_bitrate);
+    const char* field = nullptr;
+    if (!b.speed.init(*speed, *gearbox, b.speed_inputs(), &field)) return fail(err, AVC_ERR_RANGE, field), AVC_ERR_RANGE;
+    b.loop.attach_speed(&b.speed);
+    sim->own_speed_source = speed->source != AVC_SPEED_HOST;
+    if (err != nullptr) *err = avc::make_error(AVC_OK, nullptr);
+    return AVC_OK;
+}
+
+int32_t avc_sim_schedule_edges(avc_sim_t* sim, const double* t_s, int32_t n) {
+    int32_t k = 0;
+    for (; k < n; ++k) {
+        if (!sim->board.tach.schedule(static_cast<uint64_t>(t_s[k] * 1.0e12 + 0.5))) break;
+    }
+    return k;
+}
+
+int32_t avc_sim_schedule_can(avc_sim_t* sim, const avc_sim_can_frame_t* frames, int32_t n) {
+    int32_t k = 0;
+    for (; k < n; ++k) {
+        const avc_sim_can_frame_t& in = frames[k];
+        avc::hal::CanFrame f{};
+        f.id = in.id;
+        f.extended = in.extended;
+        f.dlc = in.dlc > 8 ? 8 : in.dlc;
+        memcpy(f.data, in.data, sizeof(f.data));
+        if (!sim->board.can.schedule(static_cast<uint64_t>(in.t_s * 1.0e12 + 0.5), f)) break;
+    }
+    return k;
+}
+
+void avc_sim_set_gear(avc_sim_t* sim, int32_t gear) {
+    avc::native::VirtualBoard& b = sim->board;
+    if (b.loop.speed() != nullptr) {
+        b.loop.post_operating_point(0.0f, gear, AVC_RPM_GEAR_ONLY);
+    } else if (b.controller.configured()) {
+        b.controller.set_operating_point(b.controller.rpm(), gear);
+    }
+}
+
+void avc_sim_restart(avc_sim_t* sim) {
+    sim->board.controller.clear_faults();
+    sim->board.controller.enable();
+}
+
+void avc_sim_speed_status(const avc_sim_t* sim, avc_speed_status_t* out) { sim->board.speed.status(out); }
 
 }  // extern "C"
 
@@ -351,13 +416,14 @@ extern "C" {
 size_t avc_vboard_size(void) { return sizeof(avc_vboard); }
 
 int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const avc_sim_faults_t* faults, float fs_hz,
-                        int32_t link_fd, const char* log_dir, uint32_t serial, const char* build, avc_error_t* err) {
+                        int32_t link_fd, const char* log_dir, uint32_t serial, const char* build,
+                        const avc_board_config_t* initial, avc_error_t* err) {
     avc_vboard* v = new (static_cast<void*>(vb)) avc_vboard();
     const int32_t code = avc_sim_init(&v->sim, plant, faults, nullptr, nullptr, nullptr, 0, err);
     if (code != AVC_OK) return code;
     if (log_dir == nullptr || !v->store.init(log_dir)) return fail(err, AVC_ERR_RANGE, "log_dir"), AVC_ERR_RANGE;
     v->link.attach(link_fd);
-    avc_board_config_t board = avc::default_board_config();
+    avc_board_config_t board = initial != nullptr ? *initial : avc::default_board_config();
     board.fs_hz = fs_hz;  // the rate the plant was discretised at
     board.n_sensors = static_cast<uint8_t>(plant->n_sensors);
     for (int k = 0; k < plant->n_sensors; ++k) board.sensor_channel[k] = static_cast<uint8_t>(plant->adc_channel[k]);
@@ -366,7 +432,11 @@ int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const av
     avc::DeviceError board_error;
     if (!avc::validate_board_config(board, &board_error)) {
         // The same limits the board applies (the AD7928's 1 MSPS over all channels, ...).
-        return fail(err, AVC_ERR_RANGE, board_error.field), AVC_ERR_RANGE;
+        if (err != nullptr) {
+            *err = avc_error_t{AVC_ERR_RANGE, board_error.index, board_error.field, board_error.has_range ? 1 : 0,
+                               board_error.lo, board_error.hi};
+        }
+        return AVC_ERR_RANGE;
     }
     v->sim.board.loop.init(avc::sample_loop_config(board), v->sim.board.adc, v->sim.board.dac, v->sim.board.controller,
                            v->sim.board.clock, v->sim.board.queue);
@@ -375,12 +445,14 @@ int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const av
     size_t i = 0;
     for (; build != nullptr && build[i] != '\0' && i + 1 < sizeof(v->build); ++i) v->build[i] = build[i];
     v->build[i] = '\0';
-    const avc::DeviceParts parts{&v->sim.board.loop, &v->sim.board.controller, &v->sim.board.queue, &v->identifier,
-                                 &v->sim.board.adc, &v->link, &v->store, &v->control};
+    const avc::DeviceParts parts{&v->sim.board.loop,   &v->sim.board.controller, &v->sim.board.queue,
+                                 &v->identifier,       &v->sim.board.adc,        &v->link,
+                                 &v->store,            &v->control,              &v->sim.board.speed,
+                                 v->sim.board.speed_inputs()};
     const avc::DeviceBuffers buffers{&v->secondary, &v->transmissibility, v->log_buffer, sizeof(v->log_buffer),
                                      v->tx_buffer, sizeof(v->tx_buffer)};
     if (!v->device.init(parts, buffers, avc::DeviceIdentity{"avc-firmware", v->build, "virtual-teensy41", serial}, board)) {
-        return fail(err, AVC_ERR_SIZE, "tx_buffer"), AVC_ERR_SIZE;
+        return fail(err, AVC_ERR_SIZE, "tx_buffer or speed source"), AVC_ERR_SIZE;
     }
     return AVC_OK;
 }
@@ -405,5 +477,13 @@ int32_t avc_vboard_gear(const avc_vboard_t* vb) { return vb->device.gear(); }
 void avc_vboard_status(const avc_vboard_t* vb, avc_msg_status_t* out) { vb->device.status(out); }
 void avc_vboard_shutdown(avc_vboard_t* vb) { vb->device.shutdown(); }
 void avc_vboard_counters(const avc_vboard_t* vb, avc_sim_counters_t* out) { avc_sim_counters(&vb->sim, out); }
+int32_t avc_vboard_schedule_edges(avc_vboard_t* vb, const double* t_s, int32_t n) {
+    return avc_sim_schedule_edges(&vb->sim, t_s, n);
+}
+int32_t avc_vboard_schedule_can(avc_vboard_t* vb, const avc_sim_can_frame_t* frames, int32_t n) {
+    return avc_sim_schedule_can(&vb->sim, frames, n);
+}
+void avc_vboard_set_can_bus_bitrate(avc_vboard_t* vb, uint32_t bitrate) { vb->sim.board.can.set_bus_bitrate(bitrate); }
+void avc_vboard_board_config(const avc_vboard_t* vb, avc_board_config_t* out) { *out = vb->device.board_config(); }
 
 }  // extern "C"

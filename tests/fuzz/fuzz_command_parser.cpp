@@ -139,7 +139,8 @@ struct Rig {
         const avc_board_config_t cfg = avc::default_board_config();
         board.loop.init(avc::sample_loop_config(cfg), board.adc, board.dac, board.controller, board.clock, board.queue);
         const avc::DeviceParts parts{&board.loop, &board.controller, &board.queue, &identifier,
-                                     &board.adc,  &link,             &store,       &control};
+                                     &board.adc,  &link,             &store,       &control,
+                                     &board.speed, board.speed_inputs()};
         const avc::DeviceBuffers buffers{&secondary, &transmissibility, log_buffer, sizeof(log_buffer),
                                          tx_buffer,  sizeof(tx_buffer)};
         if (!device.init(parts, buffers, avc::DeviceIdentity{"fuzz", "fuzz", "fuzz", 0}, cfg)) __builtin_trap();

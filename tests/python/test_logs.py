@@ -372,15 +372,17 @@ def test_coefficients_survive_a_configuration_change_mid_log(tmp_path: Path) -> 
     assert np.all(np.isfinite(coefficients[~one]))
 
 
-def test_a_gear_the_virtual_gearbox_does_not_have_is_refused_or_silent_never_fatal(tmp_path: Path) -> None:
+def test_a_gear_the_virtual_gearbox_does_not_have_is_refused_by_name_never_fatal(tmp_path: Path) -> None:
     from avc.link import BoardError
 
     with serving(VirtualBoardOptions(log_dir=tmp_path)) as board, Board(board.port) as link:
-        for gear in (8, 9, 10):  # within the protocol's 0..10, beyond the demo gearbox's 7
-            link.set_rpm(2000.0, gear)
-            time.sleep(0.1)
-        with pytest.raises(BoardError, match="gear.*allowed 0 .. 10"):
-            link.set_rpm(2000.0, 11)
+        # The virtual board describes the demonstration gearbox (7 gears) in its settings.
+        assert link.get_config().board.gearbox.n_gears == 7
+        link.set_rpm(2000.0, 7)
+        for gear in (8, 10, 11, 255):  # 8..10 within the protocol's limit, beyond this gearbox
+            with pytest.raises(BoardError, match=r"gear: a gear of board.gearbox.*allowed 0 .. 7"):
+                link.set_rpm(2000.0, gear)
+        assert link.status().gear == 7
         before = link.status().samples
         time.sleep(0.2)
         assert link.status().samples > before  # still running

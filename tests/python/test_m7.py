@@ -21,14 +21,20 @@ def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
     # 25 MHz tick under -icount shift=0 (1 ns per instruction).
     assert report["instructions_per_tick"] == 40.0
     configs = {c["name"]: c for c in report["configs"]}
-    assert set(configs) == {"siso-1", "simo-7x4x2", "switched-7", "mixed-7", "projected-7"}
+    assert set(configs) == {"siso-1", "simo-7x4x2", "switched-7", "mixed-7", "projected-7", "simo-7x4x2-can"}
     for c in configs.values():
         assert c["ok"], c["name"]
         assert 0 < c["controller_instructions_per_sample"] < c["isr_instructions_per_sample"]
+        assert c["isr_instructions_per_sample"] <= c["isr_max_instructions"] + 40  # a tick's resolution
         shares = c["budget_share"]
         assert set(shares) == {"20000", "50000", "100000"}
         # Share scales with the rate: the same instructions against a smaller budget.
         assert abs(shares["100000"] - 5 * shares["20000"]) < 1e-3
+    # Tracking the speed from CAN costs the tracker and, at each speed update, one
+    # harmonic's path gains: more on average and much more in the slowest interrupt.
+    can, fixed = configs["simo-7x4x2-can"], configs["simo-7x4x2"]
+    assert can["isr_instructions_per_sample"] > fixed["isr_instructions_per_sample"]
+    assert can["isr_max_instructions"] > 2 * fixed["isr_max_instructions"]
     # More sensors, harmonics and actuators cost more.
     assert (
         configs["simo-7x4x2"]["controller_instructions_per_sample"]

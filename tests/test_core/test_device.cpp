@@ -82,7 +82,8 @@ struct Rig {
         const avc_board_config_t cfg = avc::default_board_config();
         board.start(avc::sample_loop_config(cfg));
         const avc::DeviceParts parts{&board.loop, &board.controller, &board.queue, &identifier,
-                                     &board.adc,  &link,             &store,       &control};
+                                     &board.adc,  &link,             &store,       &control,
+                                     &board.speed, board.speed_inputs()};
         const avc::DeviceBuffers buffers{&secondary, &transmissibility, log_buffer, sizeof(log_buffer),
                                          tx_buffer,  sizeof(tx_buffer)};
         EXPECT_TRUE(device.init(parts, buffers, avc::DeviceIdentity{"test", "test", "test", 0}, cfg));
@@ -178,7 +179,7 @@ TEST(Device, AnAnswerSurvivesATransmitBufferFullOfEvents) {
     // than the 16 KB transmit buffer holds. Then a request.
     rig->link.accepting = false;
     for (int i = 0; i < 4000; ++i) rig->link.send(Bytes{0x11, 0x00});
-    const avc_msg_rpm_t m{2500.0f, 3, {0, 0, 0}};
+    const avc_msg_rpm_t m{2500.0f, 0, 0, {0, 0}};
     const uint16_t s = rig->send(AVC_CMD_SET_RPM, &m, sizeof(m));
     rig->run(10);
     rig->link.accepting = true;
@@ -233,25 +234,96 @@ TEST(Device, ARetransmissionAfterPipelinedRequestsGetsItsOwnAnswer) {
     EXPECT_EQ(after.samples, before.samples + 40u);
 }
 
-TEST(Device, GearAndRpmHaveTheirRanges) {
+// Sends a board-only SET_CONFIG; returns the answer's status.
+uint8_t set_board(Rig& rig, const avc_board_config_t& board) {
+    avc_msg_config_t m{};
+    m.board = board;
+    m.controller = avc::default_config();
+    m.flags = AVC_SET_CONFIG_BOARD_ONLY;
+    const uint16_t s = rig.send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig.run(2);
+    const auto got = answers_to(rig, s);
+    return got.size() == 1 ? got[0].header.status : 0xFF;
+}
+
+avc_gearbox_t six_speed() {
+    avc_gearbox_t g{};
+    g.n_gears = 6;
+    const float pinion[6] = {13, 19, 25, 29, 33, 37};
+    const float wheel[6] = {47, 41, 37, 31, 27, 23};
+    for (int i = 0; i < 6; ++i) {
+        g.pinion_teeth[i] = pinion[i];
+        g.wheel_teeth[i] = wheel[i];
+    }
+    g.final_pinion_teeth = 17;
+    g.final_wheel_teeth = 71;
+    return g;
+}
+
+TEST(Device, AGearTheGearboxDoesNotHaveIsRefusedByName) {
     auto rig = std::make_unique<Rig>();
-    for (uint8_t gear : {11, 200, 255}) {
-        const avc_msg_rpm_t m{1000.0f, gear, {0, 0, 0}};
+    auto refused = [&](uint8_t gear, float hi) {
+        const avc_msg_rpm_t m{1000.0f, gear, 0, {0, 0}};
         const uint16_t s = rig->send(AVC_CMD_SET_RPM, &m, sizeof(m));
         rig->run(2);
         const auto got = answers_to(*rig, s);
         ASSERT_EQ(got.size(), 1u);
-        EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_RANGE);
+        EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_RANGE) << "gear " << int(gear);
         const avc_msg_config_error_t e = error_of(got[0]);
         EXPECT_STREQ(e.field, "gear");
         EXPECT_EQ(e.has_range, 1u);
-        EXPECT_EQ(e.hi, static_cast<float>(AVC_MAX_GEARS));
-    }
-    const avc_msg_rpm_t fast{1.0e6f, 3, {0, 0, 0}};
+        EXPECT_EQ(e.hi, hi);
+    };
+    // No gearbox described: only gear 0 (not known).
+    refused(1, 0.0f);
+    avc_board_config_t board = avc::default_board_config();
+    board.gearbox = six_speed();
+    ASSERT_EQ(set_board(*rig, board), AVC_LINK_OK);
+    for (uint8_t gear : {7, 11, 255}) refused(gear, 6.0f);
+    const avc_msg_rpm_t fourth{1000.0f, 4, 0, {0, 0}};
+    const uint16_t ok = rig->send(AVC_CMD_SET_RPM, &fourth, sizeof(fourth));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, ok)[0].header.status, AVC_LINK_OK);
+    EXPECT_EQ(rig->device.gear(), 4);
+    const avc_msg_rpm_t fast{1.0e6f, 3, 0, {0, 0}};
     const uint16_t s = rig->send(AVC_CMD_SET_RPM, &fast, sizeof(fast));
     rig->run(2);
     EXPECT_STREQ(error_of(answers_to(*rig, s)[0]).field, "rpm");
-    EXPECT_EQ(rig->device.rpm(), 0.0f);
+    EXPECT_EQ(rig->device.rpm(), 1000.0f);
+    // A bad gearbox is refused by its field in full.
+    board.gearbox.wheel_teeth[2] = 0.0f;
+    avc_msg_config_t m{};
+    m.board = board;
+    m.controller = avc::default_config();
+    m.flags = AVC_SET_CONFIG_BOARD_ONLY;
+    const uint16_t bad = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    const avc_msg_config_error_t e = error_of(answers_to(*rig, bad)[0]);
+    EXPECT_STREQ(e.field, "board.gearbox.wheel_teeth");
+    EXPECT_EQ(e.index, 2);
+}
+
+TEST(Device, WithATachometerTheHostSendsTheGearOnly) {
+    auto rig = std::make_unique<Rig>();
+    avc_board_config_t board = avc::default_board_config();
+    board.gearbox = six_speed();
+    board.speed.source = AVC_SPEED_TACH;
+    ASSERT_EQ(set_board(*rig, board), AVC_LINK_OK);
+    const avc_msg_rpm_t both{2000.0f, 3, 0, {0, 0}};
+    uint16_t s = rig->send(AVC_CMD_SET_RPM, &both, sizeof(both));
+    rig->run(2);
+    const avc_msg_config_error_t e = error_of(answers_to(*rig, s)[0]);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_STATE);
+    EXPECT_STREQ(e.field, "board.speed.source");
+    const avc_msg_rpm_t gear_only{0.0f, 3, AVC_RPM_GEAR_ONLY, {0, 0}};
+    s = rig->send(AVC_CMD_SET_RPM, &gear_only, sizeof(gear_only));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    avc_msg_status_t st{};
+    rig->device.status(&st);
+    EXPECT_EQ(st.speed.source, static_cast<uint32_t>(AVC_SPEED_TACH));
+    EXPECT_EQ(st.speed.gear, 3u);
+    EXPECT_EQ(st.speed.valid, 0u);  // no edge yet
 }
 
 TEST(Device, AbsurdSettingsAreRefusedWithTheFieldInFullAndItsRange) {

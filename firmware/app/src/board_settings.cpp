@@ -2,6 +2,8 @@
 
 #include <math.h>
 
+#include "avc/app/can_signal.hpp"
+#include "avc/controller.hpp"
 #include "board_timing.hpp"
 
 namespace avc {
@@ -9,6 +11,32 @@ namespace avc {
 namespace {
 
 bool in_range(float x, float lo, float hi) { return isfinite(x) && x >= lo && x <= hi; }
+
+avc_can_signal_t can_signal(uint32_t id, uint8_t start_bit, uint8_t length, float scale, uint8_t enabled) {
+    avc_can_signal_t s{};
+    s.frame_id = id;
+    s.dlc = 8;
+    s.start_bit = start_bit;
+    s.length = length;
+    s.byte_order = AVC_CAN_INTEL;
+    s.scale = scale;
+    s.enabled = enabled;
+    return s;
+}
+
+bool check_signal(const avc_can_signal_t& s, const char* name, DeviceError* error) {
+    if (s.enabled > 1) {
+        *error = range_error("enabled", 0.0f, 1.0f);
+        error->section = name;
+        return false;
+    }
+    if (s.enabled == 0) return true;
+    const char* field = nullptr;
+    if (can_signal_valid(s, &field)) return true;
+    *error = field_error(field, "a signal inside its frame: id 11 bits (29 extended), dlc 1..8, 1..32 bits, finite scale");
+    error->section = name;
+    return false;
+}
 
 }  // namespace
 
@@ -23,7 +51,55 @@ avc_board_config_t default_board_config() {
     b.bias_time_s = 2.0f;
     b.log_block_samples = 20;
     b.log_sync_blocks = 100;
+    b.gearbox = avc_gearbox_t{};
+    avc_speed_config_t& sp = b.speed;
+    sp.source = AVC_SPEED_HOST;
+    sp.timeout_s = 0.25f;
+    sp.max_rate_rpm_s = 5000.0f;
+    sp.tracking_s = 0.02f;
+    sp.tach_pulses_per_rev = 1.0f;
+    sp.tach_glitch_fraction = 0.5f;
+    sp.can_bitrate = 500000;
+    sp.can_latency_s = 0.002f;
+    // Placeholders a bench's DBC replaces: speed 16 bits at 0.25 1/min, gear 4 bits.
+    sp.can_speed = can_signal(0x100, 0, 16, 0.25f, 1);
+    sp.can_gear = can_signal(0x100, 16, 4, 1.0f, 0);
     return b;
+}
+
+bool validate_speed_config(const avc_speed_config_t& s, DeviceError* error) {
+    auto bad = [error](DeviceError e) {
+        if (e.section == nullptr) e.section = "board.speed";
+        *error = e;
+        return false;
+    };
+    if (s.source > AVC_SPEED_CAN) return bad(range_error("source", 0.0f, 2.0f, "0 host, 1 tachometer, 2 CAN"));
+    if (!in_range(s.timeout_s, 0.01f, 10.0f)) return bad(range_error("timeout_s", 0.01f, 10.0f, "s"));
+    if (!in_range(s.max_rate_rpm_s, 1.0f, 100000.0f)) {
+        return bad(range_error("max_rate_rpm_s", 1.0f, 100000.0f, "1/min per s"));
+    }
+    if (!in_range(s.tracking_s, 0.001f, 1.0f)) return bad(range_error("tracking_s", 0.001f, 1.0f, "s"));
+    if (!in_range(s.tach_pulses_per_rev, 1.0f, 1000.0f)) {
+        return bad(range_error("tach_pulses_per_rev", 1.0f, 1000.0f, "pulses per input-shaft revolution"));
+    }
+    if (!in_range(s.tach_glitch_fraction, 0.05f, 0.9f)) {
+        return bad(range_error("tach_glitch_fraction", 0.05f, 0.9f, "of the expected edge interval"));
+    }
+    if (s.can_bitrate != 125000u && s.can_bitrate != 250000u && s.can_bitrate != 500000u && s.can_bitrate != 1000000u) {
+        return bad(field_error("can_bitrate", "125000, 250000, 500000 or 1000000 bit/s"));
+    }
+    if (!in_range(s.can_latency_s, 0.0f, 0.5f)) return bad(range_error("can_latency_s", 0.0f, 0.5f, "s"));
+    if (!check_signal(s.can_speed, "board.speed.can_speed", error) || !check_signal(s.can_gear, "board.speed.can_gear", error)) {
+        return false;
+    }
+    if (s.source == AVC_SPEED_CAN && s.can_speed.enabled == 0) {
+        return bad(field_error("can_speed", "the CAN source needs its speed signal"));
+    }
+    if (s.can_speed.enabled && s.can_gear.enabled && s.can_speed.frame_id == s.can_gear.frame_id &&
+        s.can_speed.extended == s.can_gear.extended && s.can_speed.dlc != s.can_gear.dlc) {
+        return bad(field_error("can_gear", "in the speed signal's frame, but with another dlc"));
+    }
+    return true;
 }
 
 bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
@@ -75,6 +151,9 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
     if (b.log_sync_blocks < 1 || b.log_sync_blocks > 100000) {
         return bad(range_error("log_sync_blocks", 1.0f, 100000.0f));
     }
+    avc_error_t err = make_error(AVC_OK, nullptr);
+    if (validate_gearbox(b.gearbox, &err) != AVC_OK) return bad(core_error(err.code, err));
+    if (!validate_speed_config(b.speed, error)) return false;  // named board.speed.*
     return true;
 }
 

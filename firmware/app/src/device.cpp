@@ -11,7 +11,7 @@ namespace {
 
 constexpr uint32_t kLogPreallocateDefault = 64u * 1024u * 1024u;
 constexpr uint32_t kSectorsPerPoll = 8;
-constexpr float kMaxRpm = 30000.0f;
+constexpr float kMaxRpm = AVC_MAX_RPM;  // gearbox input speed
 
 static_assert(sizeof(avc_board_config_t) % 4 == 0, "board config layout");
 static_assert(sizeof(avc_msg_status_t) % 8 == 0, "status layout");
@@ -62,14 +62,25 @@ bool Device::init(const DeviceParts& parts, const DeviceBuffers& buffers, const 
     id_ = identity;
     board_ = board;
     const bool link_fits = link_.init(*p_.link, buffers.tx_buffer, buffers.tx_capacity);
-    stream_.init(link_, *p_.queue);
+    stream_.init(link_, *p_.queue, *p_.controller);
     log_.init(*p_.store, buffers.log_buffer, buffers.log_capacity,
               LogIdentity{id_.firmware, id_.build, id_.board, firmware_version()}, *p_.loop, *p_.controller);
     log_.set_board(board_);
     tables_.init(*buffers.secondary, *buffers.transmissibility);
     p_.loop->attach_identifier(p_.identifier);
+    // The host is the default source, which needs no hardware; a board whose settings
+    // name another source starts it here.
+    const char* field = nullptr;
+    bool speed_ok = p_.speed->init(board_.speed, board_.gearbox, p_.speed_inputs, &field);
+    if (!speed_ok) {
+        avc_board_config_t host = board_;
+        host.speed.source = AVC_SPEED_HOST;
+        p_.speed->init(host.speed, host.gearbox, p_.speed_inputs, &field);
+        board_ = host;
+    }
+    p_.loop->attach_speed(p_.speed);
     level_alpha_ = 1.0f / (0.1f * board_.fs_hz);  // the loop was started by the board layer
-    return link_fits;
+    return link_fits && speed_ok;
 }
 
 bool Device::expect(const Frame& f, uint32_t size) {
@@ -161,6 +172,8 @@ void Device::cmd_set_config(const Frame& f) {
     memcpy(&m, f.payload, sizeof(m));
     DeviceError e;
     if (!validate_board_config(m.board, &e)) return error(f, AVC_LINK_ERR_RANGE, e);
+    // One gearbox description: the board's. The controller's copy is filled from it.
+    m.controller.gearbox = m.board.gearbox;
     const bool board_changes = memcmp(&m.board, &board_, sizeof(board_)) != 0;
     const bool busy = p_.identifier->state() == AVC_IDENT_RUNNING ||
                       (p_.controller->configured() && p_.controller->state() != AVC_STATE_IDLE &&
@@ -175,6 +188,12 @@ void Device::cmd_set_config(const Frame& f) {
         if (p_.controller->configured() && running.fs_hz != m.board.fs_hz) {
             return error(f, AVC_LINK_ERR_RANGE,
                          in_section(field_error("fs_hz", "differs from the configured controller's fs_hz"), "board"));
+        }
+        if (p_.controller->configured() &&
+            memcmp(&running.gearbox, &m.board.gearbox, sizeof(running.gearbox)) != 0) {
+            return error(f, AVC_LINK_ERR_STATE,
+                         in_section(field_error("gearbox", "differs from the controller's: send its configuration too"),
+                                    "board"));
         }
         if (p_.controller->configured() && running.n_sensors > m.board.n_sensors) {
             return error(f, AVC_LINK_ERR_RANGE,
@@ -224,12 +243,12 @@ void Device::cmd_set_config(const Frame& f) {
         while (p_.queue->pop(r)) {
         }
         const avc_board_config_t previous = board_;
-        if (!apply_board(m.board)) {
-            // The timer cannot run at that rate: back to the settings that worked.
-            apply_board(previous);
-            return error(f, AVC_LINK_ERR_RANGE,
-                         in_section(field_error("fs_hz", "the sample timer cannot make this rate (PIT: 24 MHz / fs_hz whole)"),
-                                    "board"));
+        if (!apply_board(m.board, &e)) {
+            // The timer cannot run at that rate, or the speed source does not start: back
+            // to the settings that worked.
+            DeviceError ignored;
+            apply_board(previous, &ignored);
+            return error(f, AVC_LINK_ERR_RANGE, e);
         }
     }
     if (board_only) return ok(f);
@@ -241,15 +260,27 @@ void Device::cmd_set_config(const Frame& f) {
     p_.loop->request_hold(idle_code_of(m.controller), idle_code_of(m.controller));
 }
 
-// New board settings into the sample loop (the timer is stopped), then the timer restarted.
-bool Device::apply_board(const avc_board_config_t& board) {
+// New board settings into the sample loop and the speed source (the timer is stopped),
+// then the timer restarted.
+bool Device::apply_board(const avc_board_config_t& board, DeviceError* e) {
     board_ = board;
     log_.set_board(board_);
     p_.loop->init(sample_loop_config(board_), *p_.adc, *p_.loop->dac_driver(), *p_.controller,
                   *p_.loop->clock_source(), *p_.queue);
     have_tick_ = false;  // sample numbering continues from the next record
     level_alpha_ = 1.0f / (0.1f * board_.fs_hz);
-    return p_.board->start_sampling(board_.fs_hz);
+    const char* field = nullptr;
+    if (!p_.speed->init(board_.speed, board_.gearbox, p_.speed_inputs, &field)) {
+        *e = in_section(field_error(field, "this board cannot start that speed source"), "board.speed");
+        return false;
+    }
+    if (gear_ > board_.gearbox.n_gears) gear_ = 0;
+    if (!p_.board->start_sampling(board_.fs_hz)) {
+        *e = in_section(field_error("fs_hz", "the sample timer cannot make this rate (PIT: 24 MHz / fs_hz whole)"),
+                        "board");
+        return false;
+    }
+    return true;
 }
 
 void Device::cmd_table_write(const Frame& f) {
@@ -296,20 +327,39 @@ void Device::cmd_set_rpm(const Frame& f) {
     if (!expect(f, sizeof(avc_msg_rpm_t))) return;
     avc_msg_rpm_t m;
     memcpy(&m, f.payload, sizeof(m));
-    if (!(m.rpm >= 0.0f && m.rpm <= kMaxRpm)) return error(f, AVC_LINK_ERR_RANGE, range_error("rpm", 0.0f, kMaxRpm, "1/min"));
-    if (m.gear > AVC_MAX_GEARS) {
-        return error(f, AVC_LINK_ERR_RANGE, range_error("gear", 0.0f, AVC_MAX_GEARS, "0 for not known"));
+    const bool gear_only = (m.flags & AVC_RPM_GEAR_ONLY) != 0;
+    const bool keep_gear = (m.flags & AVC_RPM_KEEP_GEAR) != 0;
+    if ((m.flags & ~(AVC_RPM_GEAR_ONLY | AVC_RPM_KEEP_GEAR)) != 0 || (gear_only && keep_gear)) {
+        return error(f, AVC_LINK_ERR_RANGE, field_error("flags", "AVC_RPM_GEAR_ONLY or AVC_RPM_KEEP_GEAR, not both"));
     }
-    if (m.gear != gear_) {
-        // The event closes the block taken at the old operating point first.
-        uint32_t bits;
-        memcpy(&bits, &m.rpm, sizeof(bits));
-        log_.event(AVC_EVENT_RPM, bits, &m, sizeof(m), next_sample_);
+    const avc_speed_config_t& sp = board_.speed;
+    if (!gear_only) {
+        if (sp.source != AVC_SPEED_HOST) {
+            return error(f, AVC_LINK_ERR_STATE,
+                         in_section(field_error("source", sp.source == AVC_SPEED_TACH
+                                                              ? "the speed comes from the tachometer: send the gear only"
+                                                              : "the speed comes from CAN: send the gear only"),
+                                    "board.speed"));
+        }
+        if (!(m.rpm >= 0.0f && m.rpm <= kMaxRpm)) {
+            return error(f, AVC_LINK_ERR_RANGE, range_error("rpm", 0.0f, kMaxRpm, "1/min"));
+        }
+    }
+    if (!keep_gear) {
+        if (sp.source == AVC_SPEED_CAN && sp.can_gear.enabled) {
+            return error(f, AVC_LINK_ERR_STATE,
+                         in_section(field_error("can_gear", "the gear comes from CAN"), "board.speed"));
+        }
+        if (m.gear > board_.gearbox.n_gears) {
+            return error(f, AVC_LINK_ERR_RANGE,
+                         range_error("gear", 0.0f, static_cast<float>(board_.gearbox.n_gears),
+                                     board_.gearbox.n_gears > 0 ? "a gear of board.gearbox, 0 for not known"
+                                                                : "0: board.gearbox describes no gears"));
+        }
         gear_ = m.gear;
     }
-    rpm_ = m.rpm;
-    log_.set_operating_point(rpm_, gear_);
-    p_.loop->post_rpm(m.rpm);
+    if (!gear_only) rpm_ = m.rpm;
+    p_.loop->post_operating_point(m.rpm, m.gear, m.flags);
     ok(f);
 }
 
@@ -392,7 +442,6 @@ void Device::cmd_log_start(const Frame& f) {
     // Unique per file: the board's changing bits, the host's, and the count of logs.
     const uint32_t nonce = mix32(p_.board->random32() ^ mix32(m.nonce) ^ mix32(++logs_opened_ * 0x9E3779B9u));
     const uint32_t preallocate = m.preallocate_bytes > 0 ? m.preallocate_bytes : kLogPreallocateDefault;
-    log_.set_operating_point(rpm_, gear_);
     switch (log_.open(m.name, preallocate, nonce, (m.flags & AVC_LOG_START_OVERWRITE) != 0, next_sample_)) {
         case LogSession::OpenResult::kOk: return ok(f);
         case LogSession::OpenResult::kExists:
@@ -512,7 +561,6 @@ void Device::apply_pending() {
             link_.answer_error(pending_request_, AVC_LINK_ERR_CONFIG, core_error(code, err));
             return;
         }
-        if (rpm_ > 0.0f) p_.loop->post_rpm(rpm_);
         avc_msg_config_t applied = pending_config_;
         applied.board = board_;
         log_.event(AVC_EVENT_CONFIG, 0, &applied, sizeof(applied), next_sample_);
@@ -561,6 +609,17 @@ void Device::on_record(const SampleRecord& r, uint64_t sample) {
     for (int s = 0; s < board_.n_sensors; ++s) {
         const float v = (static_cast<float>(r.adc[board_.sensor_channel[s]]) + 0.5f) * volts_per_code - p_.loop->bias_v(s);
         level_v2_[s] += level_alpha_ * (v * v - level_v2_[s]);
+    }
+    if (!have_gear_ || r.gear != record_gear_) {
+        // A gear change sits between the blocks taken before and after it.
+        if (have_gear_) {
+            const avc_msg_rpm_t op{r.rpm, r.gear, 0, {0, 0}};
+            uint32_t bits;
+            memcpy(&bits, &r.rpm, sizeof(bits));
+            log_.event(AVC_EVENT_RPM, bits, &op, sizeof(op), sample);
+        }
+        have_gear_ = true;
+        record_gear_ = r.gear;
     }
     log_.on_record(r, sample);
     stream_.on_record(r, sample);
@@ -624,6 +683,7 @@ void Device::status(avc_msg_status_t* out) const {
     p_.loop->read_consistent([&] {
         p_.controller->status(&st.controller);
         ls = p_.loop->status();
+        p_.speed->status(&st.speed);
         for (int s = 0; s < AVC_MAX_SENSORS; ++s) st.bias_v[s] = p_.loop->bias_v(s);
     });
     st.samples = ls.samples;
@@ -648,8 +708,9 @@ void Device::status(avc_msg_status_t* out) const {
     st.log_dropouts = log_.dropped();
     st.log_write_errors = log_.errors();
     st.log_syncs = log_.syncs();
-    st.rpm = rpm_;
-    st.gear = gear_;
+    // The source's view now (the controller's status has the operating point it follows).
+    st.rpm = st.speed.rpm;
+    st.gear = st.speed.gear;
     st.configured = p_.controller->configured() ? 1u : 0u;
     st.ident = ident_status();
     for (int s = 0; s < AVC_MAX_SENSORS; ++s) st.level_v2[s] = s < board_.n_sensors ? level_v2_[s] : 0.0f;

@@ -79,6 +79,8 @@ void LogSession::on_record(const SampleRecord& r, uint64_t sample) {
     dac_[fill_ * 2 + 1] = r.dac[1];
     bad_[fill_] = r.bad_channels;
     last_state_ = r.controller_state;
+    rpm_ = r.rpm;
+    gear_ = r.gear;
     if (++fill_ >= board_.log_block_samples) flush_block();
 }
 
@@ -136,15 +138,14 @@ void LogSession::flush_block() {
     h.state = last_state_;
     h.gear = gear_;
     float coefficients[AVC_MAX_ACTUATORS * AVC_MAX_HARMONICS * 2];
-    avc_status_t cs{};
-    bool configured = false;
+    float frequencies[AVC_MAX_HARMONICS] = {};
+    uint32_t faults = 0;
     uint8_t na = 0;
     uint8_t nh = 0;
     // One consistent copy of what the interrupt updates (the set of one sample).
     loop_->read_consistent([&] {
-        configured = controller_->configured();
-        controller_->status(&cs);
-        if (configured) {
+        faults = controller_->faults();
+        if (controller_->configured()) {
             na = static_cast<uint8_t>(controller_->config().n_actuators);
             nh = static_cast<uint8_t>(controller_->config().n_harmonics);
             controller_->coefficients(coefficients);
@@ -152,19 +153,23 @@ void LogSession::flush_block() {
             na = nh = 0;
         }
     });
-    h.faults = cs.faults;
+    h.faults = faults;
     h.n_actuators = na;
     h.n_harmonics = nh;
+    // The frequencies of the block's own operating point, as the stream's.
+    for (uint8_t k = 0; k < nh; ++k) frequencies[k] = harmonic_frequency_hz(controller_->config(), k, rpm_, gear_);
     const uint32_t bad_bytes = (n + 3u) & ~3u;
     for (uint32_t i = n; i < bad_bytes; ++i) bad_[i] = 0;
-    const LogPart parts[5] = {
+    // Format 2.1 appends the tracked frequencies; a 2.0 reader stops after the coefficients.
+    const LogPart parts[6] = {
         {&h, sizeof(h)},
         {adc_, n * h.n_adc * 2u},
         {dac_, n * h.n_dac * 2u},
         {bad_, bad_bytes},
         {coefficients, static_cast<uint32_t>(na) * nh * 8u},
+        {frequencies, static_cast<uint32_t>(nh) * 4u},
     };
-    if (!writer_.append(AVC_LOG_DATA, parts, 5)) {
+    if (!writer_.append(AVC_LOG_DATA, parts, 6)) {
         note_dropout(first_, n, 2);  // buffer full: the card is behind
         return;
     }

@@ -19,6 +19,43 @@ void SampleLoop::init(const SampleLoopConfig& cfg, Ad7928& adc, Mcp4922& dac, Co
     budget_cycles_ = static_cast<uint32_t>(static_cast<float>(clock.cycles_per_second()) / cfg.fs_hz);
     started_ = false;
     output_shut_ = true;
+    operating_point_countdown_ = 0;
+    host_posted_ = false;
+}
+
+// The tracker each sample, hold or not (its queues keep draining); the controller's
+// operating point every few samples, or at once when the gear changed, and only while the
+// interrupt owns the controller (configured, not held for the main loop).
+void SampleLoop::follow_speed(bool hold, bool use_controller) {
+    if (op_posted_.load(std::memory_order_acquire) && op_posted_.exchange(false, std::memory_order_acq_rel)) {
+        const float rpm = op_rpm_.load(std::memory_order_relaxed);
+        const int32_t gear = op_gear_.load(std::memory_order_relaxed);
+        const uint32_t flags = op_flags_.load(std::memory_order_relaxed);
+        if (flags & AVC_RPM_GEAR_ONLY) {
+            speed_->set_gear(gear);
+        } else {
+            speed_->set_host(rpm, (flags & AVC_RPM_KEEP_GEAR) ? speed_->gear() : gear);
+        }
+        host_posted_ = true;
+    }
+    speed_->update();
+    if (hold) return;  // a loss stays pending until the main loop hands the controller back
+    const bool lost = speed_->take_lost();
+    if (!use_controller) return;  // unconfigured: nothing to fault, nothing to follow
+    if (lost) controller_->fade_out(AVC_FAULT_SPEED_LOST);
+    // Not valid (lost, or not yet locked): the last operating point stands, so a fade
+    // runs on the frequencies it had and nothing jumps.
+    if (speed_->source() != AVC_SPEED_HOST && !speed_->valid()) return;
+    // Host source: the configuration's initial rpm and gear stand until the host posts.
+    if (speed_->source() == AVC_SPEED_HOST && !host_posted_) return;
+    const int32_t gear = speed_->gear_known() ? speed_->gear() : controller_->gear();
+    if (operating_point_countdown_ > 0 && gear == controller_->gear()) {
+        --operating_point_countdown_;
+        return;
+    }
+    operating_point_countdown_ = kOperatingPointSamples - 1u;
+    const float rpm = speed_->rpm_now();
+    if (rpm != controller_->rpm() || gear != controller_->gear()) controller_->set_operating_point(rpm, gear);
 }
 
 void SampleLoop::fail_bus() {
@@ -103,6 +140,8 @@ void SampleLoop::on_sample(uint32_t tick) {
         e[s] = v - bias_[s];
     }
 
+    if (speed_ != nullptr) follow_speed(hold, use_controller);
+
     uint16_t codes[AVC_MAX_ACTUATORS] = {0, 0};
     if (hold) {
         held_generation_.store(hold_generation_.load(std::memory_order_acquire), std::memory_order_release);
@@ -120,9 +159,6 @@ void SampleLoop::on_sample(uint32_t tick) {
                 status_.bus_fault = false;
             }
         }
-        if (rpm_posted_.load(std::memory_order_acquire) && rpm_posted_.exchange(false, std::memory_order_acq_rel)) {
-            controller_->set_rpm(rpm_.load(std::memory_order_relaxed));
-        }
         if (identifier_ != nullptr && identifier_->step(e, codes)) {
             write_dac(codes[0], codes[1]);
         } else if (use_controller) {
@@ -139,6 +175,13 @@ void SampleLoop::on_sample(uint32_t tick) {
     }
     record.dac[0] = codes[0];
     record.dac[1] = codes[1];
+    if (use_controller) {
+        record.rpm = controller_->rpm();
+        record.gear = static_cast<uint8_t>(controller_->gear());
+    } else if (speed_ != nullptr) {
+        record.rpm = speed_->rpm_now();
+        record.gear = static_cast<uint8_t>(speed_->gear());
+    }
     queue_->push(record);
 
     ++status_.samples;
@@ -151,9 +194,11 @@ void SampleLoop::on_sample(uint32_t tick) {
     sequence_.store(sequence + 2u, std::memory_order_release);
 }
 
-void SampleLoop::post_rpm(float rpm) {
-    rpm_.store(rpm, std::memory_order_relaxed);
-    rpm_posted_.store(true, std::memory_order_release);
+void SampleLoop::post_operating_point(float rpm, int32_t gear, uint32_t flags) {
+    op_rpm_.store(rpm, std::memory_order_relaxed);
+    op_gear_.store(gear, std::memory_order_relaxed);
+    op_flags_.store(flags, std::memory_order_relaxed);
+    op_posted_.store(true, std::memory_order_release);
 }
 
 void SampleLoop::request_hold(uint16_t code0, uint16_t code1) {

@@ -14,11 +14,12 @@ uint32_t popcount(uint32_t x) {
 
 }  // namespace
 
-static_assert(sizeof(avc_msg_stream_data_t) == 20, "stream header layout");
+static_assert(sizeof(avc_msg_stream_data_t) == 60, "stream header layout");
 
-void StreamSender::init(LinkServer& link, const SampleQueue& queue) {
+void StreamSender::init(LinkServer& link, const SampleQueue& queue, const Controller& controller) {
     link_ = &link;
     queue_ = &queue;
+    controller_ = &controller;
     mask_ = 0;
     channels_ = 0;
     fill_ = 0;
@@ -55,6 +56,9 @@ void StreamSender::on_record(const SampleRecord& r, uint64_t sample) {
         for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) {
             if (mask_ & (1u << (AVC_STREAM_DAC_SHIFT + a))) *v++ = r.dac[a];
         }
+        last_rpm_ = r.rpm;
+        last_gear_ = r.gear;
+        last_state_ = r.controller_state;
         if (++fill_ >= capacity_) flush();
     }
     if (fill_ > 0 && r.tick - first_tick_ >= kMaxAgeTicks * decimation_) flush();
@@ -68,7 +72,23 @@ void StreamSender::on_lost(uint32_t samples) {
 void StreamSender::flush() {
     if (fill_ == 0) return;
     uint8_t out[AVC_LINK_MAX_PAYLOAD];
-    avc_msg_stream_data_t h{first_tick_, fill_, decimation_, mask_, queue_->dropped(), dropped_};
+    avc_msg_stream_data_t h{};
+    h.first_tick = first_tick_;
+    h.n_samples = fill_;
+    h.decimation = decimation_;
+    h.channel_mask = mask_;
+    h.ring_dropped = queue_->dropped();
+    h.stream_dropped = dropped_;
+    h.rpm = last_rpm_;
+    h.gear = last_gear_;
+    h.controller_state = last_state_;
+    // The frequencies of the frame's own operating point (the controller may have moved
+    // on since its last sample was taken); the configuration changes only in this loop.
+    const int32_t nh = controller_->configured() ? controller_->config().n_harmonics : 0;
+    for (int32_t n = 0; n < nh; ++n) {
+        h.frequencies_hz[n] = harmonic_frequency_hz(controller_->config(), n, last_rpm_, last_gear_);
+    }
+    h.n_harmonics = static_cast<uint8_t>(nh);
     const uint32_t values = static_cast<uint32_t>(fill_) * channels_ * 2u;
     memcpy(out, &h, sizeof(h));
     memcpy(out + sizeof(h), values_, values);

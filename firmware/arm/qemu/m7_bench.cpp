@@ -10,7 +10,9 @@
 #include <math.h>
 #include <stdint.h>
 
+#include "avc/app/board_settings.hpp"
 #include "avc/app/sample_loop.hpp"
+#include "avc/app/speed_tracker.hpp"
 #include "avc/controller.hpp"
 #include "semihost.hpp"
 
@@ -89,12 +91,42 @@ public:
     }
 };
 
+// The speed inputs of a CAN bench: a 24 MHz timebase advanced per sample, and a speed
+// frame every 10 ms (the default layout: 16 bits Intel from bit 0 at 0.25 1/min).
+class SampleTimebase final : public avc::hal::Timebase {
+public:
+    uint32_t now() override { return ticks; }
+    uint32_t hz() const override { return 24000000u; }
+    uint32_t ticks = 0;
+};
+
+class BenchCan final : public avc::hal::CanBus {
+public:
+    bool start(uint32_t) override { return true; }
+    bool pop(avc::hal::CanFrame* f) override {
+        if (!pending) return false;
+        pending = false;
+        *f = frame;
+        return true;
+    }
+    uint32_t dropped() override { return 0; }
+    uint32_t errors() override { return 0; }
+    void send(float rpm, uint32_t ticks) {
+        const uint32_t raw = static_cast<uint32_t>(rpm / 0.25f + 0.5f);
+        frame = avc::hal::CanFrame{0x100u, ticks, 0, 8, {0, 0}, {static_cast<uint8_t>(raw), static_cast<uint8_t>(raw >> 8)}};
+        pending = true;
+    }
+    avc::hal::CanFrame frame{};
+    bool pending = false;
+};
+
 struct Case {
     const char* name;
     int algorithm;
     int sensors;
     int actuators;
     int harmonics;
+    bool can_speed = false;  // orders of the gear's mesh, the speed tracked from CAN frames
 };
 
 constexpr Case kCases[] = {
@@ -103,6 +135,7 @@ constexpr Case kCases[] = {
     {"switched-7", AVC_ALGO_SWITCHED, 7, 1, 1},
     {"mixed-7", AVC_ALGO_MIXED, 7, 1, 1},
     {"projected-7", AVC_ALGO_PROJECTED, 7, 1, 1},
+    {"simo-7x4x2-can", AVC_ALGO_SIMO, 7, 2, 4, true},
 };
 
 constexpr int kTablePoints = 64;
@@ -122,6 +155,9 @@ avc::Ad7928 g_adc;
 avc::Mcp4922 g_dac;
 avc::SampleQueue g_queue;
 avc::SampleLoop g_loop;
+SampleTimebase g_timebase;
+BenchCan g_can;
+avc::SpeedTracker g_speed;
 
 void fill_tables(int sensors, int actuators) {
     for (int i = 0; i < kTablePoints; ++i) {
@@ -159,6 +195,24 @@ avc_config_t make_config(const Case& c) {
     if (c.algorithm == AVC_ALGO_PROJECTED) {
         cfg.projected_measured = 6;
         cfg.projected_virtual = 0;
+    }
+    if (c.can_speed) {
+        // Orders 1..4 of 3rd gear's 23-tooth mesh at 3000 1/min: 1150 .. 4600 Hz.
+        cfg.reference_mode = AVC_REF_RPM;
+        cfg.gearbox.n_gears = 6;
+        for (int g = 0; g < 6; ++g) {
+            cfg.gearbox.pinion_teeth[g] = 17.0f + 3.0f * static_cast<float>(g);
+            cfg.gearbox.wheel_teeth[g] = 43.0f - 3.0f * static_cast<float>(g);
+        }
+        cfg.gearbox.pinion_teeth[2] = 23.0f;
+        cfg.gearbox.final_pinion_teeth = 17.0f;
+        cfg.gearbox.final_wheel_teeth = 71.0f;
+        for (int n = 0; n < c.harmonics; ++n) {
+            cfg.orders[n] = static_cast<float>(n + 1);
+            cfg.mesh[n] = AVC_MESH_GEAR;
+        }
+        cfg.initial_rpm = 3000.0f;
+        cfg.initial_gear = 3;
     }
     return cfg;
 }
@@ -245,15 +299,36 @@ int main() {
         avc::SampleLoopConfig lc;
         lc.fs_hz = kFs;
         g_loop.init(lc, g_adc, g_dac, g_controller, g_clock, g_queue);
+        g_loop.attach_speed(nullptr);
+        if (c.can_speed) {
+            avc_speed_config_t sc = avc::default_board_config().speed;
+            sc.source = AVC_SPEED_CAN;
+            const char* field = nullptr;
+            g_speed.init(sc, make_config(c).gearbox, avc::SpeedInputs{&g_timebase, nullptr, &g_can}, &field);
+            g_loop.attach_speed(&g_speed);
+        }
+        // A run-up of 44 1/min per s over CAN at 100 Hz (one frame every 200 samples).
+        auto bench = [&](uint32_t sample) {
+            g_timebase.ticks += 1200u;
+            if (c.can_speed && sample % 200u == 0u) {
+                g_can.send(3000.0f + 44.4f * static_cast<float>(sample) / kFs, g_timebase.ticks);
+            }
+        };
         avc::SampleRecord record;
         uint32_t tick = 0;
         for (; tick < kWarmup; ++tick) {
+            bench(tick);
             g_loop.on_sample(tick);
             g_queue.pop(record);
         }
         t0 = systick();
+        uint32_t slowest = 0;  // the longest single interrupt path
         for (uint32_t k = 0; k < kSamples; ++k) {
+            bench(tick);
+            const uint32_t s0 = systick();
             g_loop.on_sample(tick++);
+            const uint32_t one = ticks_between(s0, systick());
+            if (one > slowest) slowest = one;
             if ((k & 255u) == 255u) {
                 // The main loop drains the ring in the background; keep it off the clock.
                 const uint32_t paused = systick();
@@ -274,8 +349,9 @@ int main() {
         const uint32_t peer_ticks = ticks_between(t0, systick());
         g_controller.status(&st);
         const avc::SampleLoopStatus& ls = g_loop.status();
-        const bool loop_ok = st.state == AVC_STATE_RUNNING && st.faults == 0 && ls.flagged_samples == 0 &&
-                             ls.missed_ticks == 0 && g_queue.dropped() == 0;
+        bool loop_ok = st.state == AVC_STATE_RUNNING && st.faults == 0 && ls.flagged_samples == 0 &&
+                       ls.missed_ticks == 0 && g_queue.dropped() == 0;
+        if (c.can_speed) loop_ok = loop_ok && g_speed.valid() && st.rpm > 3000.0f;  // it followed the frames
         if (!controller_ok || !loop_ok) ++failures;
 
         avc::semihost::write("{\"name\": \"");
@@ -285,6 +361,7 @@ int main() {
         print_field("controller_ticks", controller_ticks);
         print_field("baseline_ticks", baseline_ticks);
         print_field("isr_ticks", isr_ticks);
+        print_field("isr_max_ticks", slowest);
         print_field("peer_ticks", peer_ticks);
         print_field("multiplications_per_sample", static_cast<uint64_t>(g_controller.multiplications_per_sample()));
         print_field("ok", controller_ok && loop_ok ? 1u : 0u, true);

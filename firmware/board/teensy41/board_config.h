@@ -34,11 +34,18 @@ constexpr uint32_t kLpspiClockHz = 240000000u;
 // samples on the delayed SCK edge, which only adds margin.
 constexpr uint32_t kLpspiInputSetupNs = 10;
 
-// Speed reference and vehicle bus.
-// Reserved for the speed inputs (tachometer, CAN1); nothing applies them yet.
-constexpr uint8_t kTachPin = 3;
-constexpr uint8_t kCanTxPin = 22;  // CAN1
+// Speed inputs. The tachometer on pin 15 (pad GPIO_AD_B1_03, ALT8 GPT2_CAPTURE1): a
+// 32-bit counter latched by the hardware at each edge. Pin 3 (the first prototype's
+// choice) offers only a 16-bit FlexPWM capture that shares its submodule with pin 2, the
+// DAC's LDAC. Pin 15 takes 3.3 V logic: a tachometer with another output level needs a
+// comparator or level shifter. CAN1 on pins 22 (TX) and 23 (RX, pad GPIO_AD_B1_09, ALT2)
+// through a 3.3 V transceiver to the bench's bus.
+constexpr uint8_t kTachPin = 15;
+constexpr uint8_t kCanTxPin = 22;
 constexpr uint8_t kCanRxPin = 23;
+// The capture and CAN interrupts only move latched data into rings; below the sample
+// timer, above Teensyduino's USB and defaults.
+constexpr uint8_t kSpeedIrqPriority = 32;
 
 constexpr uint32_t kSampleRateHz = 20000u;
 // The PIT runs from the 24 MHz oscillator (Teensyduino's IntervalTimer: 24 counts per

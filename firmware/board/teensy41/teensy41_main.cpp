@@ -8,8 +8,11 @@
 
 #include "avc/app/device.hpp"
 #include "avc/app/sample_loop.hpp"
+#include "avc/app/speed_tracker.hpp"
 #include "board_config.h"
 #include "board_timing.hpp"
+#include "flexcan_bus.hpp"
+#include "gpt_capture.hpp"
 #include "lpspi_bus.hpp"
 #include "teensy41_hal.hpp"
 
@@ -61,6 +64,10 @@ avc::Identifier identifier;
 avc::Device device;
 avc::board::UsbSerialLink usb_link;
 avc::board::SdFileStore sd_store;
+avc::board::GptTimebase gpt_timebase;
+avc::board::GptEdgeCapture tach_capture;
+avc::board::FlexCanBus can_bus;
+avc::SpeedTracker speed_tracker;
 TeensyBoardControl board_control(sample_timer, sample_loop);
 
 DMAMEM avc::PathTable staged_secondary;
@@ -90,6 +97,57 @@ uint8_t route_pins(SPIClass& spi, uint8_t sck, uint8_t miso, uint8_t mosi, uint8
     const uint8_t mask = spi.setCS(cs);
     if (mask == 0) halt(bus);
     return static_cast<uint8_t>(__builtin_ctz(mask));
+}
+
+void gpt2_isr() { tach_capture.on_interrupt(); }
+void can1_isr() { can_bus.on_interrupt(); }
+
+// GPT2: the timebase (free-running at 24 MHz) and the tachometer's capture on pin 15.
+void start_timebase_and_tachometer() {
+    using namespace avc::board;
+    static_assert(kTachPin == 15, "the routing below is GPT2_CAPTURE1 on pin 15 (pad GPIO_AD_B1_03)");
+    CCM_CCGR0 |= CCM_CCGR0_GPT2_BUS(CCM_CCGR_ON) | CCM_CCGR0_GPT2_SERIAL(CCM_CCGR_ON);
+    IOMUXC_GPR_GPR5 &= ~IOMUXC_GPR_GPR5_GPT2_CAPIN1_SEL;  // capture 1 from the pad, not the ENET timer
+    IOMUXC_SW_MUX_CTL_PAD_GPIO_AD_B1_03 = 8;               // ALT8: GPT2_CAPTURE1
+    IOMUXC_GPT2_IPP_IND_CAPIN1_SELECT_INPUT = 1;           // daisy: from GPIO_AD_B1_03
+    // Hysteresis against a slow or noisy tachometer edge; a 100 k pull-up for an
+    // open-collector sensor.
+    IOMUXC_SW_PAD_CTL_PAD_GPIO_AD_B1_03 = IOMUXC_PAD_HYS | IOMUXC_PAD_PKE | IOMUXC_PAD_PUE | IOMUXC_PAD_PUS(2);
+    GptRegisters* gpt = reinterpret_cast<GptRegisters*>(kGpt2Base);
+    if (!gpt_start(gpt)) halt("GPT2 did not leave reset");
+    // Every speed is measured in its ticks: check they come at 24 MHz against the CPU's.
+    const uint32_t cycles0 = ARM_DWT_CYCCNT;
+    const uint32_t ticks0 = gpt->CNT;
+    while (ARM_DWT_CYCCNT - cycles0 < F_CPU_ACTUAL / 1000u) {
+    }
+    const uint32_t ticks = gpt->CNT - ticks0;  // 24000 in 1 ms
+    if (ticks < 23760u || ticks > 24240u) halt("GPT2 does not count at 24 MHz: check perclk (CCM_CSCMR1)");
+    gpt_timebase.attach(gpt);
+    tach_capture.attach(gpt);
+    attachInterruptVector(IRQ_GPT2, gpt2_isr);
+    NVIC_SET_PRIORITY(IRQ_GPT2, kSpeedIrqPriority);
+    NVIC_ENABLE_IRQ(IRQ_GPT2);
+}
+
+// FlexCAN1 on pins 22 and 23 with its clock root at the 24 MHz oscillator; the controller
+// itself starts when the board's speed source is CAN (SpeedTracker::init).
+void prepare_can() {
+    using namespace avc::board;
+    static_assert(kCanTxPin == 22 && kCanRxPin == 23, "the routing below is FlexCAN1 on pads GPIO_AD_B1_08/09");
+    // The clock root changes only while the module's clock is gated off.
+    CCM_CCGR0 &= ~(CCM_CCGR0_CAN1(CCM_CCGR_ON) | CCM_CCGR0_CAN1_SERIAL(CCM_CCGR_ON));
+    CCM_CSCMR2 = (CCM_CSCMR2 & ~(CCM_CSCMR2_CAN_CLK_SEL(3) | CCM_CSCMR2_CAN_CLK_PODF(0x3F))) |
+                 CCM_CSCMR2_CAN_CLK_SEL(1) | CCM_CSCMR2_CAN_CLK_PODF(0);
+    CCM_CCGR0 |= CCM_CCGR0_CAN1(CCM_CCGR_ON) | CCM_CCGR0_CAN1_SERIAL(CCM_CCGR_ON);
+    IOMUXC_SW_MUX_CTL_PAD_GPIO_AD_B1_08 = 0x12;  // ALT2 FLEXCAN1_TX, SION
+    IOMUXC_SW_PAD_CTL_PAD_GPIO_AD_B1_08 = 0x10B0;
+    IOMUXC_SW_MUX_CTL_PAD_GPIO_AD_B1_09 = 0x12;  // ALT2 FLEXCAN1_RX, SION
+    IOMUXC_SW_PAD_CTL_PAD_GPIO_AD_B1_09 = 0x10B0;
+    IOMUXC_FLEXCAN1_RX_SELECT_INPUT = 2;           // daisy: from GPIO_AD_B1_09
+    can_bus.attach(reinterpret_cast<FlexCanRegisters*>(kFlexCan1Base), &gpt_timebase, &cycle_clock);
+    attachInterruptVector(IRQ_CAN1, can1_isr);
+    NVIC_SET_PRIORITY(IRQ_CAN1, kSpeedIrqPriority);
+    NVIC_ENABLE_IRQ(IRQ_CAN1);
 }
 
 // Every bus timing was computed for kLpspiClockHz: LPSPI_CLK_SEL 1 (PLL3 PFD0), PODF 2
@@ -127,6 +185,8 @@ void setup() {
     adc.init(adc_bus, adc_pcs, kAdcChannels, avc::Ad7928Addressing::kExplicit);
     dac.init(dac_bus, dac_pcs, ldac, cycle_clock, kDacBuffered);
     sd_store.begin();  // without a card the log commands answer AVC_LINK_ERR_FILE
+    start_timebase_and_tachometer();
+    prepare_can();
     // Unconfigured until the host uploads a configuration and a secondary path: the
     // loop acquires and streams, the DAC stays shut down.
     controller.init();
@@ -134,12 +194,13 @@ void setup() {
     board.fs_hz = static_cast<float>(kSampleRateHz);
     board.adc_channels = kAdcChannels;
     sample_loop.init(avc::sample_loop_config(board), adc, dac, controller, cycle_clock, queue);
-    const avc::DeviceParts parts{&sample_loop, &controller, &queue, &identifier, &adc, &usb_link, &sd_store,
-                                 &board_control};
+    const avc::DeviceParts parts{&sample_loop,  &controller, &queue,         &identifier,
+                                 &adc,          &usb_link,   &sd_store,      &board_control,
+                                 &speed_tracker, avc::SpeedInputs{&gpt_timebase, &tach_capture, &can_bus}};
     const avc::DeviceBuffers buffers{&staged_secondary, &staged_transmissibility, log_buffer, sizeof(log_buffer),
                                      tx_buffer, sizeof(tx_buffer)};
     if (!device.init(parts, buffers, avc::DeviceIdentity{"avc-firmware", build_id(), "teensy41", 0}, board)) {
-        halt("the transmit ring is not a power of two of at least 8 KiB");
+        halt("the transmit ring is not a power of two of at least 8 KiB, or the speed source did not start");
     }
     if (!board_control.start_sampling(board.fs_hz)) halt("the sample timer cannot run at kSampleRateHz");
 }

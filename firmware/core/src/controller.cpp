@@ -126,6 +126,7 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
     saturated_ = 0;
     samples_ = 0;
     rpm_ = cfg_.reference_mode == AVC_REF_RPM ? cfg_.initial_rpm : 0.0f;
+    gear_ = cfg_.initial_gear;
     for (int s = 0; s < AVC_MAX_SENSORS; ++s) {
         level_[s] = 0.0f;
         level_before_[s] = 0.0f;
@@ -149,11 +150,79 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
     }
 }
 
-void Controller::set_rpm(float rpm) {
+void Controller::set_rpm(float rpm) { set_operating_point(rpm, gear_); }
+
+int32_t Controller::frequencies(float* hz) const {
+    if (!configured_) return 0;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) hz[n] = harmonic_[n].f_hz;
+    return cfg_.n_harmonics;
+}
+
+void Controller::set_operating_point(float rpm, int32_t gear) {
     if (!configured_ || cfg_.reference_mode != AVC_REF_RPM) return;
     if (!finite(rpm) || rpm < 0.0f) rpm = 0.0f;
+    // A gear the gearbox does not have is "not known": its meshes cannot be named.
+    if (gear < 0 || gear > cfg_.gearbox.n_gears) gear = 0;
+    const bool new_gear = gear != gear_;
     rpm_ = rpm;
-    for (int n = 0; n < cfg_.n_harmonics; ++n) refresh_harmonic(n);
+    gear_ = gear;
+    if (new_gear) {
+        for (int n = 0; n < cfg_.n_harmonics; ++n) refresh_harmonic(n);
+        return;
+    }
+    // A speed that moves on: every harmonic's frequency (its phase increment) at once,
+    // the path-dependent gains of one harmonic per call, in turn. The gains then lag by
+    // at most n_harmonics calls, a fraction of a hertz on a run-up; a harmonic that turns
+    // on or off is refreshed whole at once.
+    for (int n = 0; n < cfg_.n_harmonics; ++n) retune_harmonic(n);
+    const int n = static_cast<int>(next_refresh_ % static_cast<uint32_t>(cfg_.n_harmonics));
+    ++next_refresh_;
+    refresh_harmonic(n);
+}
+
+void Controller::retune_harmonic(int n) {
+    Harmonic& h = harmonic_[n];
+    const float fs = cfg_.fs_hz;
+    const float f = harmonic_frequency_hz(cfg_, n, rpm_, gear_);
+    bool active = f > 0.0f && f < 0.45f * fs && path_.locate(f).inside;
+    if (active && cfg_.algorithm == AVC_ALGO_PROJECTED) active = ratio_.locate(f).inside;
+    if (active != h.active) {
+        refresh_harmonic(n);
+        return;
+    }
+    h.f_hz = f;
+    h.phase.set_frequency(active ? f : 0.0f, fs);
+    note_operating_point(n, f, active);
+}
+
+// A new operating point invalidates the guard's level before control: re-take it.
+void Controller::note_operating_point(int n, float f, bool active) {
+    if (cfg_.guard_retake_fraction > 0.0f && state_ == AVC_STATE_RUNNING) {
+        const bool was = (guard_ref_active_ >> n) & 1u;
+        const float ref = guard_ref_hz_[n];
+        const float moved = ref > 0.0f ? fabsf(f - ref) / ref : 1.0f;
+        if (was != active || (active && moved > cfg_.guard_retake_fraction)) guard_retake_ = true;
+    }
+}
+
+// Tooth contacts per input-shaft revolution of harmonic n's mesh in a gear.
+static float mesh_teeth(const avc_config_t& cfg, int n, int32_t gear) {
+    const avc_gearbox_t& g = cfg.gearbox;
+    switch (cfg.mesh[n]) {
+        case AVC_MESH_GEAR:
+            return gear >= 1 && gear <= g.n_gears ? g.pinion_teeth[gear - 1] : 0.0f;
+        case AVC_MESH_FINAL:
+            return gear >= 1 && gear <= g.n_gears
+                       ? g.final_pinion_teeth * g.pinion_teeth[gear - 1] / g.wheel_teeth[gear - 1]
+                       : 0.0f;
+        default:
+            return cfg.teeth;
+    }
+}
+
+float harmonic_frequency_hz(const avc_config_t& cfg, int n, float rpm, int32_t gear) {
+    if (cfg.reference_mode != AVC_REF_RPM) return cfg.fixed_hz[n];
+    return cfg.orders[n] * mesh_teeth(cfg, n, gear) * rpm / 60.0f;
 }
 
 int32_t Controller::set_fixed_frequencies(const float* hz, int32_t count, avc_error_t* err) {
@@ -343,9 +412,7 @@ void Controller::refresh_harmonic(int n) {
     const int ns = cfg_.n_sensors;
     const int na = cfg_.n_actuators;
     const float fs = cfg_.fs_hz;
-    const float f = cfg_.reference_mode == AVC_REF_RPM
-                        ? cfg_.orders[n] * cfg_.teeth * rpm_ / 60.0f
-                        : cfg_.fixed_hz[n];
+    const float f = harmonic_frequency_hz(cfg_, n, rpm_, gear_);
     const GridPosition at = path_.locate(f);
     bool active = f > 0.0f && f < 0.45f * fs && at.inside;
     GridPosition ratio_at{0, 0.0f, false};
@@ -355,13 +422,7 @@ void Controller::refresh_harmonic(int n) {
     }
     h.f_hz = f;
     h.phase.set_frequency(active ? f : 0.0f, fs);
-    // A new operating point invalidates the guard's level before control: re-take it.
-    if (cfg_.guard_retake_fraction > 0.0f && state_ == AVC_STATE_RUNNING) {
-        const bool was = (guard_ref_active_ >> n) & 1u;
-        const float ref = guard_ref_hz_[n];
-        const float moved = ref > 0.0f ? fabsf(f - ref) / ref : 1.0f;
-        if (was != active || (active && moved > cfg_.guard_retake_fraction)) guard_retake_ = true;
-    }
+    note_operating_point(n, f, active);
     if (!active) {
         // Switched off, not aliased: its drive stops and restarts from zero.
         if (h.active) clear_harmonic_coefficients(n);
@@ -938,6 +999,9 @@ void Controller::status(avc_status_t* out) const {
     out->failed_sensors = failed_;
     out->saturated = saturated_;
     out->samples = samples_;
+    out->rpm = rpm_;
+    out->gear = gear_;
+    out->n_harmonics = configured_ ? cfg_.n_harmonics : 0;
     out->active_switch_sensor =
         cfg_.algorithm == AVC_ALGO_SWITCHED && configured_ ? cfg_.switch_order[switch_position_] : -1;
     for (int n = 0; n < cfg_.n_harmonics; ++n) {

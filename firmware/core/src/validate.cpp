@@ -34,7 +34,7 @@ int32_t check_range(const Reporter& r, float x, float lo, float hi, const char* 
 // Physical ranges of the settings (units in the names). Wide enough for any bench this
 // board can drive, narrow enough that a typo (3e38, a unit slip of 1000) is refused
 // instead of being converted to something undefined.
-constexpr float kMaxRpm = 30000.0f;          // gearbox input speed
+constexpr float kMaxRpm = AVC_MAX_RPM;  // gearbox input speed
 constexpr float kMaxTeeth = 1000.0f;
 constexpr float kMaxOrder = 100.0f;
 constexpr float kMaxSeconds = 3600.0f;       // any time constant or duration
@@ -49,6 +49,21 @@ constexpr float kMaxMu = 1.0e6f;
 constexpr float kMaxLeakage = 1.0e6f;
 constexpr float kMaxWeight = 1.0e6f;
 constexpr float kMaxMarginDb = 60.0f;
+
+// The gearbox, when harmonics follow its meshes (needed) or when it is given (checked).
+int32_t check_gearbox(const Reporter& r, const avc_gearbox_t& g, bool needed) {
+    if (g.n_gears == 0 && !needed) return AVC_OK;
+    if (g.n_gears < 1 || g.n_gears > AVC_MAX_GEARS) {
+        return r.out_of_range("gearbox.n_gears", 1.0f, static_cast<float>(AVC_MAX_GEARS));
+    }
+    int32_t code = AVC_OK;
+    for (int i = 0; i < g.n_gears; ++i) {
+        if ((code = check_range(r, g.pinion_teeth[i], 1.0f, kMaxTeeth, "gearbox.pinion_teeth", i))) return code;
+        if ((code = check_range(r, g.wheel_teeth[i], 1.0f, kMaxTeeth, "gearbox.wheel_teeth", i))) return code;
+    }
+    if ((code = check_range(r, g.final_pinion_teeth, 1.0f, kMaxTeeth, "gearbox.final_pinion_teeth"))) return code;
+    return check_range(r, g.final_wheel_teeth, 1.0f, kMaxTeeth, "gearbox.final_wheel_teeth");
+}
 
 struct TableNames {
     const char* table;
@@ -131,6 +146,11 @@ int32_t validate(const avc_config_t& c, const avc_table_t* path, const avc_table
     return validate_settings(c, path_range, ratio_range, err);
 }
 
+int32_t validate_gearbox(const avc_gearbox_t& gearbox, avc_error_t* err) {
+    const Reporter r{err};
+    return check_gearbox(r, gearbox, false);
+}
+
 avc_config_t default_config() {
     avc_config_t c{};
     c.fs_hz = 20000.0f;
@@ -145,6 +165,9 @@ avc_config_t default_config() {
         c.fixed_hz[n] = 2500.0f;
     }
     c.initial_rpm = 0.0f;
+    c.initial_gear = 0;
+    for (int n = 0; n < AVC_MAX_HARMONICS; ++n) c.mesh[n] = AVC_MESH_TEETH;
+    c.gearbox = avc_gearbox_t{};
     c.mu = 0.0f;
     c.tau_s = 0.1f;
     c.leakage = 0.0f;
@@ -195,11 +218,22 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
     const float table_hi = path_range.hi;
 
     if (c.reference_mode == AVC_REF_RPM) {
-        if ((code = check_range(r, c.teeth, 1.0f, kMaxTeeth, "teeth"))) return code;
+        bool by_gear = false;
         for (int n = 0; n < c.n_harmonics; ++n) {
             if ((code = check_range(r, c.orders[n], 0.01f, kMaxOrder, "orders", n))) return code;
+            if (c.mesh[n] < AVC_MESH_TEETH || c.mesh[n] > AVC_MESH_FINAL) {
+                return r.fail(AVC_ERR_UNKNOWN_MODE, "mesh", n);
+            }
+            by_gear = by_gear || c.mesh[n] != AVC_MESH_TEETH;
         }
+        if (!by_gear || c.teeth != 0.0f) {
+            if ((code = check_range(r, c.teeth, 1.0f, kMaxTeeth, "teeth"))) return code;
+        }
+        if ((code = check_gearbox(r, c.gearbox, by_gear))) return code;
         if ((code = check_range(r, c.initial_rpm, 0.0f, kMaxRpm, "initial_rpm"))) return code;
+        if (c.initial_gear < 0 || c.initial_gear > c.gearbox.n_gears) {
+            return r.out_of_range("initial_gear", 0.0f, static_cast<float>(c.gearbox.n_gears));
+        }
     } else if (c.reference_mode == AVC_REF_FIXED) {
         for (int n = 0; n < c.n_harmonics; ++n) {
             const float f = c.fixed_hz[n];

@@ -243,8 +243,16 @@ class Board:
             first += c.count
         return np.concatenate(freqs).astype(float), np.concatenate(values).astype(complex)
 
-    def set_rpm(self, rpm: float, gear: int = 0) -> None:
-        self.request(C["AVC_CMD_SET_RPM"], proto.pack("avc_msg_rpm_t", rpm=rpm, gear=gear))
+    def set_rpm(self, rpm: float, gear: int | None = None) -> None:
+        """The input speed (host speed source), and the gear if given (else it stays)."""
+        flags = C["AVC_RPM_KEEP_GEAR"] if gear is None else 0
+        self.request(C["AVC_CMD_SET_RPM"], proto.pack("avc_msg_rpm_t", rpm=rpm, gear=gear or 0, flags=flags))
+
+    def set_gear(self, gear: int) -> None:
+        """Only the engaged gear (0: not known), whatever gives the speed."""
+        self.request(
+            C["AVC_CMD_SET_RPM"], proto.pack("avc_msg_rpm_t", rpm=0.0, gear=gear, flags=C["AVC_RPM_GEAR_ONLY"])
+        )
 
     def control(self, action: str) -> None:
         code = {"start": "AVC_CONTROL_START", "stop": "AVC_CONTROL_STOP", "clear": "AVC_CONTROL_CLEAR_FAULTS"}[action]

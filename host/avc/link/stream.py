@@ -2,12 +2,14 @@
 
 Each frame says which timer tick its first sample had and the decimation, so a missing
 frame (lost on the link, or never sent because the board's transmit buffer was full)
-shows as a jump in ticks; nothing is interpolated.
+shows as a jump in ticks; nothing is interpolated. Each frame also carries the operating
+point at its last sample: rpm, gear, controller state and the tracked frequencies.
 """
 
 from __future__ import annotations
 
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -49,6 +51,18 @@ def parse_channels(text: str) -> int:
     return mask
 
 
+@dataclass
+class OperatingPoints:
+    """Per stream frame: the 64-bit tick of its last sample and the board's operating
+    point there."""
+
+    tick: np.ndarray  # int64
+    rpm: np.ndarray  # float32, 1/min
+    gear: np.ndarray  # uint8, 0 = not known
+    state: np.ndarray  # uint8, AVC_STATE_*
+    frequencies_hz: np.ndarray  # (frames, harmonics) float32, NaN past a frame's harmonics
+
+
 class StreamAssembler:
     """Collects stream frames (a Board subscriber) into arrays; thread-safe."""
 
@@ -66,6 +80,7 @@ class StreamAssembler:
         self.board_ring_dropped = 0
         self.board_stream_dropped = 0
         self.gaps: list[tuple[int, int]] = []  # (first missing tick, samples)
+        self._points: list[tuple[int, float, int, int, np.ndarray]] = []
 
     def __call__(self, frame: Frame) -> None:
         h = unpack("avc_msg_stream_data_t", frame.payload)
@@ -89,10 +104,29 @@ class StreamAssembler:
             self._chunks.append(values.copy())
             self._ticks.append(ticks)
             self._next_tick = start + n * self.decimation
+            nh = min(int(h.n_harmonics), C["AVC_MAX_HARMONICS"])
+            freqs = np.array([h.frequencies_hz[k] for k in range(nh)], dtype=np.float32)
+            if n > 0:
+                self._points.append((int(ticks[-1]), float(h.rpm), int(h.gear), int(h.controller_state), freqs))
             self.samples += n
             self.frames += 1
             self.board_ring_dropped = int(h.ring_dropped)
             self.board_stream_dropped = int(h.stream_dropped)
+
+    def operating_points(self) -> OperatingPoints:
+        with self._lock:
+            points = list(self._points)
+        nh = max((p[4].size for p in points), default=0)
+        freqs = np.full((len(points), nh), np.nan, dtype=np.float32)
+        for i, p in enumerate(points):
+            freqs[i, : p[4].size] = p[4]
+        return OperatingPoints(
+            np.array([p[0] for p in points], dtype=np.int64),
+            np.array([p[1] for p in points], dtype=np.float32),
+            np.array([p[2] for p in points], dtype=np.uint8),
+            np.array([p[3] for p in points], dtype=np.uint8),
+            freqs,
+        )
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:

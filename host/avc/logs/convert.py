@@ -62,6 +62,16 @@ def block_coefficients(log: LogFile) -> tuple[np.ndarray, np.ndarray]:
     return out, shapes
 
 
+def block_frequencies(log: LogFile) -> np.ndarray:
+    """Per block (n_blocks, harmonics): the tracked frequencies at its last sample, NaN
+    where a block has fewer harmonics (or was written before format 2.1)."""
+    nh = max((b.frequencies_hz.size for b in log.blocks), default=0)
+    out = np.full((len(log.blocks), nh), np.nan, dtype=np.float32)
+    for i, b in enumerate(log.blocks):
+        out[i, : b.frequencies_hz.size] = b.frequencies_hz
+    return out
+
+
 def to_npz(log: LogFile, path: str | Path) -> Path:
     adc_vpc, dac_vpc = _scales(log)
     samples = log.samples()
@@ -89,12 +99,14 @@ def to_npz(log: LogFile, path: str | Path) -> Path:
         block_first_sample=np.array([b.first_sample for b in log.blocks], dtype=np.int64),
         coefficients=coefficients,
         coefficient_shape=coefficient_shape,
+        block_frequencies_hz=block_frequencies(log),
         units=json.dumps(
             {
                 "adc_volts": "V at the ADC pin",
                 "dac_volts": "V at the DAC output",
                 "rpm": "1/min",
                 "coefficients": "amplifier V (Uc, Us)",
+                "block_frequencies_hz": "Hz, the harmonics' tracked frequencies at each block's last sample",
                 "time_s": "s",
             }
         ),
@@ -112,6 +124,8 @@ def to_csv(log: LogFile, path: str | Path) -> Path:
     adc = log.adc_codes()
     dac = log.dac_codes()
     extra = per_sample_block_values(log)
+    reps = [b.n_samples for b in log.blocks]
+    freqs = np.repeat(block_frequencies(log), reps, axis=0)
     with open(path, "w", newline="") as f:
         meta = _metadata(log)
         f.write(
@@ -126,6 +140,7 @@ def to_csv(log: LogFile, path: str | Path) -> Path:
             + [f"adc{c}_V" for c in range(adc.shape[1])]
             + [f"dac{a}_V" for a in range(dac.shape[1])]
             + ["rpm", "gear", "state", "faults"]
+            + [f"f{n + 1}_hz" for n in range(freqs.shape[1])]
         )
         t = samples / log.fs_hz
         adc_v = (adc.astype(np.float64) + 0.5) * adc_vpc
@@ -141,6 +156,7 @@ def to_csv(log: LogFile, path: str | Path) -> Path:
                     int(extra["gear"][i]),
                     int(extra["state"][i]),
                     int(extra["faults"][i]),
+                    *(f"{v:.2f}" for v in freqs[i]),
                 ]
             )
     return Path(path)

@@ -47,6 +47,7 @@ class DataBlock:
     dac: np.ndarray  # (n, n_dac) uint16
     bad: np.ndarray  # (n,) uint8
     coefficients: np.ndarray  # (n_actuators, n_harmonics, 2) float32
+    frequencies_hz: np.ndarray  # (n_harmonics,) float32 tracked at the last sample; NaN before format 2.1
 
 
 @dataclass
@@ -156,7 +157,13 @@ def _data_block(payload: bytes) -> DataBlock:
     bad = np.frombuffer(payload, np.uint8, n, at)
     at += sizes[2]
     coef = np.frombuffer(payload, np.float32, na * nh * 2, at).reshape(na, nh, 2)
-    # Bytes after the coefficients: fields of a newer minor version, skipped.
+    at += sizes[3]
+    # Format 2.1: the tracked frequencies. Bytes after what this reader knows: fields of
+    # a newer minor version, skipped.
+    if at + 4 * nh <= len(payload):
+        freqs = np.frombuffer(payload, np.float32, nh, at).copy()
+    else:
+        freqs = np.full(nh, np.nan, np.float32)
     return DataBlock(
         int(h.block),
         int(h.first_sample),
@@ -169,6 +176,7 @@ def _data_block(payload: bytes) -> DataBlock:
         dac,
         bad,
         coef,
+        freqs,
     )
 
 

@@ -37,6 +37,13 @@ int32_t validate_table(const avc_table_t* table, int rows, int cols, TableKind k
 int32_t validate_settings(const avc_config_t& cfg, FrequencyRange secondary_path,
                           FrequencyRange transmissibility, avc_error_t* err);
 
+// The frequency harmonic n of a configuration has at an operating point: fixed_hz[n], or
+// order x the teeth of its mesh in that gear x rpm / 60 (0 where the gear names no mesh).
+float harmonic_frequency_hz(const avc_config_t& cfg, int n, float rpm, int32_t gear);
+
+// A gearbox description on its own (n_gears 0: none): teeth in range for every gear.
+int32_t validate_gearbox(const avc_gearbox_t& gearbox, avc_error_t* err);
+
 const char* error_name(int32_t code);
 
 // An error without a range (a missing table, a bad index, an unknown mode).
@@ -57,7 +64,15 @@ public:
     // Replaces the secondary path (same sizes), keeping the coefficients.
     int32_t set_secondary_path(const avc_table_t& secondary_path, avc_error_t* err);
 
+    // The speed and the engaged gear the rpm-synchronous harmonics follow (gear 0: not
+    // known; gear-mesh and final-drive harmonics are off then). set_rpm keeps the gear.
+    void set_operating_point(float rpm, int32_t gear);
     void set_rpm(float rpm);
+    float rpm() const { return rpm_; }
+    int32_t gear() const { return gear_; }
+    // The tracked frequency of each harmonic (0 where it has none: gear not known);
+    // returns the number of harmonics.
+    int32_t frequencies(float* hz) const;
     int32_t set_fixed_frequencies(const float* hz, int32_t count, avc_error_t* err);
 
     // enable: measure the level before control (arming), then adapt. disable: output
@@ -68,6 +83,10 @@ public:
     // A fault found outside the core (a stalled bus): latched, and the output goes to
     // zero at once (no fade: the signal chain itself cannot be trusted).
     void raise_fault(uint32_t fault);
+    // A fault outside the controller that asks for a fade (the speed source lost): running
+    // control fades out over fade_time_s on its last frequencies, arming stops at once;
+    // latched until cleared.
+    void fade_out(uint32_t fault) { begin_fade(fault); }
 
     // One sample: e[n_sensors] sensor volts (bias removed) in; u[n_actuators] actuator
     // volts around v_dc and dac[n_actuators] codes out (either may be null).
@@ -79,6 +98,7 @@ public:
     int32_t multiplications_per_sample() const { return multiplications_; }
     bool configured() const { return configured_; }
     int32_t state() const { return state_; }
+    uint32_t faults() const { return faults_; }
     const avc_config_t& config() const { return cfg_; }
 
 private:
@@ -108,6 +128,8 @@ private:
     void apply(const avc_config_t& cfg, const avc_table_t* secondary_path,
                const avc_table_t* transmissibility);
     void refresh_harmonic(int n);
+    void retune_harmonic(int n);
+    void note_operating_point(int n, float f, bool active);
     void refresh_all();
     void compute_weights(const Harmonic& h, float* b) const;
     void update_multiplications();
@@ -140,6 +162,8 @@ private:
     float set_ws_[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS][AVC_MAX_HARMONICS];
 
     float rpm_;
+    int32_t gear_;
+    uint32_t next_refresh_ = 0;  // the harmonic whose gains the next speed change refreshes
     int32_t state_;
     uint32_t faults_;
     uint32_t failed_;

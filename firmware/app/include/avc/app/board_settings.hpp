@@ -12,6 +12,8 @@ namespace avc {
 avc_board_config_t default_board_config();
 // Checks every field against its range; on error says which and why.
 bool validate_board_config(const avc_board_config_t& b, DeviceError* error);
+// The speed source's settings (part of the above), named board.speed.*.
+bool validate_speed_config(const avc_speed_config_t& s, DeviceError* error);
 SampleLoopConfig sample_loop_config(const avc_board_config_t& b);
 
 }  // namespace avc

@@ -18,6 +18,7 @@
 #include "avc/app/link_server.hpp"
 #include "avc/app/log_session.hpp"
 #include "avc/app/sample_loop.hpp"
+#include "avc/app/speed_tracker.hpp"
 #include "avc/app/staged_tables.hpp"
 #include "avc/app/stream_sender.hpp"
 #include "avc/controller.hpp"
@@ -73,6 +74,8 @@ struct DeviceParts {
     hal::ByteLink* link;
     hal::FileStore* store;
     BoardControl* board;
+    SpeedTracker* speed;       // the sample loop follows it
+    SpeedInputs speed_inputs;  // the timebase, tachometer capture and CAN the board has
 };
 
 class Device final : public RequestHandler {
@@ -89,6 +92,8 @@ public:
 
     const avc_link_counters_t& link_counters() const { return link_.counters(); }
     const avc_board_config_t& board_config() const { return board_; }
+    // What the host last asked for with SET_RPM (the virtual board's gearbox follows it
+    // when the host is the speed source).
     float rpm() const { return rpm_; }
     uint8_t gear() const { return gear_; }
     uint64_t samples_seen() const { return next_sample_; }
@@ -121,7 +126,7 @@ private:
     void cmd_log_list(const Frame& f);
     void cmd_log_delete(const Frame& f);
 
-    bool apply_board(const avc_board_config_t& board);
+    bool apply_board(const avc_board_config_t& board, DeviceError* e);
     void apply_pending();
     uint16_t idle_code() const;
     static uint16_t idle_code_of(const avc_config_t& c);
@@ -145,6 +150,8 @@ private:
 
     float rpm_ = 0.0f;
     uint8_t gear_ = 0;
+    bool have_gear_ = false;      // the log's view of the gear, from the records
+    uint8_t record_gear_ = 0;
     uint32_t last_faults_ = 0;
     uint8_t last_ident_state_ = AVC_IDENT_IDLE;
     bool ident_apply_ = false;

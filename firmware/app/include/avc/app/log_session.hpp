@@ -1,6 +1,7 @@
 // The SD log of one recording (shared/avc/log_format.h): the file header with the full
 // configuration, data blocks assembled from the sample ring (raw codes, DAC codes,
-// bad-channel masks, the controller's coefficients), events, dropouts with their exact
+// bad-channel masks, the operating point and the controller's coefficients and tracked
+// frequencies at the block's last sample), events, dropouts with their exact
 // sample ranges, sync markers that also commit the file to the card, and the end record.
 // Main loop only; the LogWriter under it never waits for the card.
 #pragma once
@@ -32,10 +33,6 @@ public:
     // The board settings the next blocks are written with (the caller changes them only
     // while no log is open).
     void set_board(const avc_board_config_t& board) { board_ = board; }
-    void set_operating_point(float rpm, uint8_t gear) {
-        rpm_ = rpm;
-        gear_ = gear;
-    }
 
     // An existing file is refused unless overwrite is set.
     OpenResult open(const char* name, uint32_t preallocate, uint32_t nonce, bool overwrite, uint64_t next_sample);

@@ -6,6 +6,13 @@
 // at once and keeps it shut, in every state (idle, identifying, controlling), until the
 // faults are cleared; acquisition goes on trying.
 //
+// The speed and gear: a SpeedTracker (tachometer, CAN, or what the host posts) is updated
+// every sample; every kOperatingPointSamples (1 ms at 20 kHz) and at once on a gear change
+// the controller gets the tracked operating point, so the harmonics follow a ramp in small
+// steps while their phase accumulators run on (no step in the reference). A source that
+// is lost raises AVC_FAULT_SPEED_LOST (the controller fades out). Without a tracker (the
+// batch simulator) the controller keeps what it is given.
+//
 // The main loop reads the interrupt's state (status counters, the controller's status
 // and coefficients) only through read_consistent(): a sequence count that is odd while a
 // sample is being processed makes the reader copy again, so a 64-bit counter or a set of
@@ -18,6 +25,7 @@
 
 #include "avc/app/identifier.hpp"
 #include "avc/app/sample_ring.hpp"
+#include "avc/app/speed_tracker.hpp"
 #include "avc/controller.hpp"
 #include "avc/drivers/ad7928.hpp"
 #include "avc/drivers/mcp4922.hpp"
@@ -64,7 +72,9 @@ public:
     //    the DAC holds codes (V_DC); once held() is true the main loop may configure
     //    the controller, then release_hold(). Acquisition never pauses.
     enum Action : uint8_t { kNoAction = 0, kEnable, kDisable, kClearFaults };
-    void post_rpm(float rpm);
+    // The host's speed and gear (AVC_RPM_* flags: only the gear, or keep the gear). Taken
+    // by the tracker at the next sample; for other sources only the gear counts.
+    void post_operating_point(float rpm, int32_t gear, uint32_t flags);
     // One action at a time: false while the previous one waits for the interrupt.
     bool post_action(Action a) {
         uint8_t none = kNoAction;
@@ -78,6 +88,10 @@ public:
     void release_hold() { hold_.store(false, std::memory_order_release); }
     // While an identification runs, it drives the DAC instead of the controller.
     void attach_identifier(Identifier* identifier) { identifier_ = identifier; }
+    // The speed source (while the timer is stopped, or before it starts).
+    void attach_speed(SpeedTracker* speed) { speed_ = speed; }
+    const SpeedTracker* speed() const { return speed_; }
+    static constexpr uint32_t kOperatingPointSamples = 20;
 
     // Main loop: copy() runs until it saw one consistent state of the interrupt's data
     // (status, controller, bias). copy must only read.
@@ -129,9 +143,17 @@ private:
     bool started_ = false;
     bool output_shut_ = true;
     Identifier* identifier_ = nullptr;
+    SpeedTracker* speed_ = nullptr;
+    uint32_t operating_point_countdown_ = 0;
+    bool host_posted_ = false;  // the configuration's initial operating point holds until the host speaks
+    void follow_speed(bool hold, bool use_controller);
     std::atomic<uint8_t> action_{kNoAction};
-    std::atomic<bool> rpm_posted_{false};
-    std::atomic<float> rpm_{0.0f};
+    // The host's operating point: written by the main loop, then the flag; the interrupt
+    // takes the three after seeing the flag (a post overtaking it shows a sample later).
+    std::atomic<bool> op_posted_{false};
+    std::atomic<float> op_rpm_{0.0f};
+    std::atomic<int32_t> op_gear_{0};
+    std::atomic<uint32_t> op_flags_{0};
     std::atomic<bool> hold_{false};
     // held() compares generations, so a hold requested while the interrupt is midway
     // through a sample is never mistaken for the previous, already released one.

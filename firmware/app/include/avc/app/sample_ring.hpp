@@ -17,7 +17,9 @@ struct SampleRecord {
     uint16_t dac[AVC_MAX_ACTUATORS];      // MCP4922 codes written
     uint8_t bad_channels;                 // channel-ID mismatches this sample
     uint8_t controller_state;             // AVC_STATE_*
-    uint16_t reserved;
+    uint8_t gear;                         // the operating point the harmonics follow
+    uint8_t reserved;
+    float rpm;
 };
 
 template <uint32_t Capacity>
@@ -55,7 +57,7 @@ private:
     std::atomic<uint32_t> dropped_{0};
 };
 
-// 4096 records = 205 ms at 20 kHz, 41 ms at 100 kHz (28 bytes each, 112 KiB).
+// 4096 records = 205 ms at 20 kHz, 51 ms at 80 kHz (32 bytes each, 128 KiB).
 using SampleQueue = SampleRing<4096>;
 
 }  // namespace avc

@@ -1,5 +1,7 @@
 // The live stream: selected ADC and DAC channels of every n-th sample, packed into
-// STREAM_DATA frames (shared/avc/protocol.h) as they come out of the sample ring. A frame
+// STREAM_DATA frames (shared/avc/protocol.h) as they come out of the sample ring, each
+// with the operating point, controller state and tracked frequencies at its last sample.
+// A frame
 // that finds no room in the link's ring is dropped and counted; the host sees the gap in
 // the ticks. Main loop only.
 #pragma once
@@ -9,6 +11,7 @@
 #include "avc/app/device_error.hpp"
 #include "avc/app/link_server.hpp"
 #include "avc/app/sample_ring.hpp"
+#include "avc/controller.hpp"
 #include "avc/protocol.h"
 
 namespace avc {
@@ -18,7 +21,9 @@ public:
     static constexpr uint32_t kMaxAgeTicks = 200;  // send a partly filled frame after 200 samples
     static constexpr uint16_t kMaxDecimation = 1000;
 
-    void init(LinkServer& link, const SampleQueue& queue);
+    // controller: its configuration names the harmonics (read in the main loop, which is
+    // where it changes).
+    void init(LinkServer& link, const SampleQueue& queue, const Controller& controller);
     // A STREAM request: false (and why) for a mask or decimation out of range.
     bool configure(const avc_msg_stream_t& m, DeviceError* error);
     void on_record(const SampleRecord& r, uint64_t sample);
@@ -30,6 +35,10 @@ public:
 private:
     LinkServer* link_ = nullptr;
     const SampleQueue* queue_ = nullptr;
+    const Controller* controller_ = nullptr;
+    float last_rpm_ = 0.0f;
+    uint8_t last_gear_ = 0;
+    uint8_t last_state_ = 0;
     uint32_t mask_ = 0;
     uint16_t decimation_ = 1;
     uint16_t capacity_ = 0;  // samples per frame

@@ -59,6 +59,52 @@ protected:
     ~SampleTimer() = default;
 };
 
+// A free-running 32-bit counter that edges and CAN frames are stamped in (the board's GPT2
+// at 24 MHz; natively, virtual time). The sample interrupt reads it to know "now".
+class Timebase {
+public:
+    virtual uint32_t now() = 0;
+    virtual uint32_t hz() const = 0;
+
+protected:
+    ~Timebase() = default;
+};
+
+// Input-capture edges of a tachometer: the hardware latches the timebase at each edge; an
+// interrupt queues the stamps. pop() is non-blocking; dropped() counts queue overflows.
+class EdgeCapture {
+public:
+    virtual bool start() = 0;
+    virtual bool pop(uint32_t* ticks) = 0;
+    virtual uint32_t dropped() = 0;
+
+protected:
+    ~EdgeCapture() = default;
+};
+
+// A received classic CAN 2.0 frame, stamped with the timebase on reception.
+struct CanFrame {
+    uint32_t id;        // 11 or 29 bits
+    uint32_t ticks;     // timebase at reception
+    uint8_t extended;   // 1: 29-bit identifier
+    uint8_t dlc;        // 0..8
+    uint8_t reserved[2];
+    uint8_t data[8];
+};
+
+// A CAN controller receiving every frame on the bus (the board's FlexCAN1, natively a
+// queue the simulator fills). pop() is non-blocking.
+class CanBus {
+public:
+    virtual bool start(uint32_t bitrate) = 0;
+    virtual bool pop(CanFrame* frame) = 0;
+    virtual uint32_t dropped() = 0;   // frames the receive queue could not hold
+    virtual uint32_t errors() = 0;    // bus errors the controller counted
+
+protected:
+    ~CanBus() = default;
+};
+
 // Byte stream to the host (USB serial on the board, a pseudo-terminal natively).
 class ByteLink {
 public:

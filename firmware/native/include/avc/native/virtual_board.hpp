@@ -6,7 +6,9 @@
 #pragma once
 
 #include "avc/app/sample_loop.hpp"
+#include "avc/app/speed_tracker.hpp"
 #include "avc/native/virtual_chips.hpp"
+#include "avc/native/virtual_speed.hpp"
 #include "board_timing.hpp"
 
 namespace avc {
@@ -25,6 +27,12 @@ struct VirtualBoard {
     Controller controller;
     SampleQueue queue;
     SampleLoop loop;
+    // The speed inputs the simulator feeds, and the tracker the sample loop follows.
+    VirtualTimebase timebase{time};
+    VirtualEdgeCapture tach;
+    VirtualCanBus can;
+    SpeedTracker speed;
+    SpeedInputs speed_inputs() { return SpeedInputs{&timebase, &tach, &can}; }
     uint64_t sample_period_ps = 50000000;  // 20 kHz until start()
 
     // Chips on their buses (chip select 0 on each), drivers brought up as at power-on,
@@ -47,6 +55,8 @@ struct VirtualBoard {
     // previous sample's bus traffic took (a sample that ran long shows as late).
     void sample(uint64_t index) {
         time.advance_to_ps(index * sample_period_ps);
+        tach.deliver(time.now_ps());
+        can.deliver(time.now_ps());
         loop.on_sample(static_cast<uint32_t>(index));
     }
 
