@@ -4,7 +4,7 @@ VENV := .venv
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 APT_PACKAGES := cmake g++ make git libgtest-dev python3-venv python3-dev qemu-system-arm \
                 gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib clang \
-                libclang-rt-dev
+                libclang-rt-dev chromium chromium-driver
 
 .PHONY: setup system-packages venv demo test test-native test-sanitize arm lint test-python fuzz fuzz-build bench clean
 

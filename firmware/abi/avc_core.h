@@ -5,7 +5,7 @@
  * to avc_controller_align(), then call avc_controller_init(). No function allocates.
  * Every function that can fail returns AVC_OK or an AVC_ERR_* code and fills the
  * optional avc_error_t with the offending field; on failure nothing changes.
- * Types, limits and codes: avc/config.h. Formulas: CONTROL.md.
+ * Types, limits and codes: avc/config.h. Formulas: docs/CONTROL.md.
  */
 #ifndef AVC_CORE_H
 #define AVC_CORE_H
@@ -31,7 +31,7 @@ size_t avc_controller_align(void);
 /* Unconfigured controller in caller storage: step() does nothing until configure. */
 void avc_controller_init(avc_controller_t* ctrl);
 
-/* Every field at its default (CONTROL.md defaults; 20 kHz, SISO, 2500 Hz, tau 0.1 s). */
+/* Every field at its default (docs/CONTROL.md defaults; 20 kHz, SISO, 2500 Hz, tau 0.1 s). */
 void avc_default_config(avc_config_t* cfg);
 /* Check without applying. */
 int32_t avc_validate(const avc_config_t* cfg, const avc_table_t* secondary_path,

@@ -12,6 +12,7 @@ set(AVC_APP_SOURCES
     ${AVC_FIRMWARE_DIR}/app/src/sample_loop.cpp
     ${AVC_FIRMWARE_DIR}/app/src/can_signal.cpp
     ${AVC_FIRMWARE_DIR}/app/src/speed_tracker.cpp
+    ${AVC_FIRMWARE_DIR}/app/src/harmonic_meter.cpp
     ${AVC_FIRMWARE_DIR}/app/src/identifier.cpp
     ${AVC_FIRMWARE_DIR}/app/src/frame_codec.cpp
     ${AVC_FIRMWARE_DIR}/app/src/log_writer.cpp

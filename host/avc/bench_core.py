@@ -15,7 +15,7 @@ import numpy as np
 from .controller import Controller, ControllerConfig
 
 FS_HZ = 20000.0
-# Per-sample multiplications for the study's own implementation (thesis table 7.1), where
+# Per-sample multiplications for the study's own implementation (as the study reports them), where
 # it gives them: one actuator, one harmonic, 7 sensors, 4 in the mix.
 STUDY_COUNTS = {"siso-1": 6, "simo-7x1": 30, "switched-7": 6, "mixed-7": 10}
 
@@ -105,6 +105,6 @@ def format_table(report: dict[str, Any]) -> str:
             f"{r['multiplications_per_sample']:>7}{'-' if study is None else study:>7}"
             f"{r['native_ns_per_step']:>10.1f}{r['time_ratio_to_siso']:>8.2f}"
         )
-    lines.append("mults: the core's own count (error mixing, gradient, update, output); study: thesis table 7.1.")
+    lines.append("mults: the core's own count (error mixing, gradient, update, output); study: as the study reports.")
     lines.append("ns/step: native x86-64 time per sample of the whole step (guard, limits, reference included).")
     return "\n".join(lines)

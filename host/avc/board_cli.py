@@ -11,20 +11,55 @@ from typing import Any
 
 from .cli_types import integer, number
 from .inputs import InputError
+from .native import constants
+
+MAX_RPM = constants()["AVC_MAX_RPM"]  # the core's limit for the input speed
+
+
+def _port(args: argparse.Namespace) -> str:
+    """--port, or the first Teensy found."""
+    from .link import find_boards
+
+    if args.port is not None:
+        return str(args.port)
+    boards = find_boards()
+    if not boards:
+        raise InputError("no Teensy board found; give --port (a virtual board prints its port)")
+    return str(boards[0].device)
 
 
 def _board(args: argparse.Namespace) -> Any:
-    from .link import Board, find_boards
+    from .link import Board
 
-    port = args.port
-    if port is None:
-        boards = find_boards()
-        if not boards:
-            from .inputs import InputError
+    return Board(_port(args), timeout_s=args.timeout)
 
-            raise InputError("no Teensy board found; give --port (a virtual board prints its port)")
-        port = boards[0].device
-    return Board(port, timeout_s=args.timeout)
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from .serve import Server
+
+    port = _port(args)
+    server = Server(port, args.listen)
+    print(
+        f"serving {port} at {server.url}: other avc commands given --port {port} (or --port {server.url}) "
+        "share it; Ctrl-C stops",
+        flush=True,
+    )
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def _cmd_live(args: argparse.Namespace) -> int:
+    from .live import serve
+
+    with _board(args) as board:
+        try:
+            serve(board, args.http_port, not args.no_browser)
+        except KeyboardInterrupt:
+            pass
+    return 0
 
 
 def _cmd_devices(args: argparse.Namespace) -> int:
@@ -64,17 +99,19 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
 
     with _board(args) as board:
         try:
-            monitor(board, args.interval, args.count)
+            monitor(board, args.interval, args.count, as_json=args.json)
         except KeyboardInterrupt:
             pass
     return 0
 
 
 def _cmd_record(args: argparse.Namespace) -> int:
+    from .export import format_of
     from .link.stream import parse_channels
     from .record import record
 
     mask = parse_channels(args.channels)
+    format_of(args.out)  # a wrong extension is named before the board is touched
     with _board(args) as board:
         rec = record(board, args.seconds, mask, args.decimation, args.out, progress=not args.json)
     summary = {
@@ -95,14 +132,33 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
 
 def _cmd_config_get(args: argparse.Namespace) -> int:
-    from .board_config import describe
+    from .board_config import describe, to_toml
 
     with _board(args) as board:
-        data = describe(board.get_config())
-    text = json.dumps(data, indent=2)
+        config = board.get_config()
+    text = json.dumps(describe(config), indent=2) + "\n" if args.json else to_toml(config)
     if args.out:
-        Path(args.out).write_text(text + "\n")
-    print(text)
+        Path(args.out).write_text(text)
+    print(text, end="")
+    return 0
+
+
+def _cmd_config_check(args: argparse.Namespace) -> int:
+    from . import board_config
+    from .native import ffi, lib
+
+    running = ffi.new("avc_msg_config_t *")
+    lib.avc_default_board_config(ffi.addressof(running, "board"))
+    msg = board_config.load(args.file, running, out=sys.stderr)
+    names = board_config.sensor_names(msg.board)
+    what = "board settings"
+    if "controller" in board_config.sections(args.file):
+        c = msg.controller
+        what += f" and a {['SISO', 'SIMO', 'switched', 'mixed', 'projected'][int(c.algorithm)]} controller"
+    print(
+        f"{args.file}: valid ({what}; {len(names)} sensors {', '.join(names)}, "
+        f"{msg.board.fs_hz:g} Hz), checked by the firmware's own validators"
+    )
     return 0
 
 
@@ -119,7 +175,7 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
     )
     ratio = board_config.load_table(args.transmissibility) if args.transmissibility else None
     with _board(args) as board:
-        msg = board_config.load(args.file, board.get_config())
+        msg = board_config.load(args.file, board.get_config(), out=sys.stderr)
         for table in (args.secondary, args.transmissibility):
             rate = board_config.table_rate(table) if table else None
             if rate is not None and abs(rate - msg.board.fs_hz) > 1e-3:
@@ -134,12 +190,13 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
                 board.write_table(C["AVC_TABLE_SECONDARY"], *secondary)
             if ratio is not None:
                 board.write_table(C["AVC_TABLE_TRANSMISSIBILITY"], ratio[0], ratio[1].reshape(-1, 1, 1))
-            board.set_config(msg, use_transmissibility=ratio is not None)
+            board_only = "controller" not in board_config.sections(args.file) and secondary is None
+            board.set_config(msg, use_transmissibility=ratio is not None, board_only=board_only)
         except BoardError as exc:
             # A refused configuration is a refused input: status 2, like every other.
             print(f"avc: error: the board kept its running configuration: {exc}", file=sys.stderr)
             return 2
-    print("configuration applied")
+    print("board settings applied (the controller as it was)" if board_only else "configuration applied")
     return 0
 
 
@@ -228,13 +285,35 @@ def _cmd_logs_delete(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_logs_start(args: argparse.Namespace) -> int:
+    with _board(args) as board:
+        board.log_start(args.name)
+    print(f"logging to {args.name} on the board's card (avc logs stop closes it)")
+    return 0
+
+
+def _cmd_logs_stop(args: argparse.Namespace) -> int:
+    with _board(args) as board:
+        board.log_stop()
+    print("log closed")
+    return 0
+
+
 def _cmd_logs_convert(args: argparse.Namespace) -> int:
+    from .export import write
+    from .inputs import InputError
     from .logs import read_log
-    from .logs.convert import to_csv, to_npz
+    from .logs.convert import to_csv, to_npz, to_series
 
     log = read_log(args.file)
     out = Path(args.out or Path(args.file).with_suffix("." + args.to))
-    (to_npz if args.to == "npz" else to_csv)(log, out)
+    if args.to in ("npz", "csv"):
+        (to_npz if args.to == "npz" else to_csv)(log, out)
+    else:
+        try:
+            write(to_series(log), out.with_suffix("." + args.to) if out.suffix != "." + args.to else out)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
     summary = log.summary()
     if args.json:
         print(json.dumps({"out": str(out), **summary}, indent=2, default=str))
@@ -279,8 +358,8 @@ def _cmd_virtual_board(args: argparse.Namespace) -> int:
                 rpm, gear = float(rpm_text), int(gear_text)
             except ValueError:
                 raise InputError(f"--profile {args.profile}: expected steady:RPM,GEAR") from None
-            if not (0 <= rpm <= 30000 and 0 <= gear <= n_gears):
-                raise InputError(f"--profile {args.profile}: rpm 0..30000 and gear 0..{n_gears}")
+            if not (0 <= rpm <= MAX_RPM and 0 <= gear <= n_gears):
+                raise InputError(f"--profile {args.profile}: rpm 0..{MAX_RPM} and gear 0..{n_gears}")
             profile = BenchProfile.steady(rpm, gear)
         else:
             try:
@@ -328,13 +407,42 @@ def register(sub: Any) -> None:
     fl.add_argument("--json", action="store_true")
     fl.set_defaults(func=_cmd_flash)
 
+    srv = sub.add_parser(
+        "serve",
+        help="own the board's port and share it with other avc commands",
+        description="Open the board's port for this program alone and serve its requests, events and stream "
+        "to several local clients (avc monitor, record, live, scripts) over a socket on 127.0.0.1. A command "
+        "given the device path while the server runs finds the server by itself; each client gets its own "
+        "stream channels and decimation.",
+    )
+    srv.add_argument("--port", help="serial port (default: the first Teensy found)")
+    srv.add_argument("--listen", type=integer(0, 65535), default=0, help="TCP port on 127.0.0.1 (default: any free)")
+    srv.set_defaults(func=_cmd_serve)
+
+    live = sub.add_parser(
+        "live",
+        help="a live view of the board in the browser",
+        description="Serve a page on 127.0.0.1 that updates five times a second from the board's stream and "
+        "status: each harmonic's level at each sensor against time and rpm, the spectrum with the mesh orders "
+        "marked, the drive against its limit, state and faults, and start/stop/clear buttons.",
+    )
+    _port_args(live)
+    live.add_argument("--http-port", type=integer(1, 65535), default=5006, help="page port (default 5006)")
+    live.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    live.set_defaults(func=_cmd_live)
+
     mon = sub.add_parser(
         "monitor",
-        help="live levels and status in the terminal",
-        description="Poll the board's status and show levels, faults and every error counter.",
+        help="what the controller does: levels per harmonic and sensor, drive, faults, counters",
+        description="Poll the board's status: per harmonic its frequency and its level at each sensor before "
+        "control and now (dB in the sensor's unit), the drive against its limit, failed sensors, the guard, "
+        "faults with their meaning, the speed source, link, chip and log counters. --json prints one JSON "
+        "object per update (for scripts).",
     )
     _port_args(mon)
-    mon.add_argument("--interval", type=number(0.05, 3600.0, "s"), default=0.5, help="seconds between updates")
+    mon.add_argument(
+        "--interval", type=number(0.05, 3600.0, "s"), default=0.5, help="seconds between updates (default 0.5)"
+    )
     mon.add_argument("--count", type=integer(1, 10**9), help="stop after this many updates (default: until Ctrl-C)")
     mon.set_defaults(func=_cmd_monitor)
 
@@ -348,20 +456,39 @@ def register(sub: Any) -> None:
     rec.add_argument("--seconds", type=number(0.001, 86400.0, "s"), default=10.0, help="how long (default 10 s)")
     rec.add_argument("--channels", default="all", help="e.g. adc0-7,dac0-1 (default all)")
     rec.add_argument("--decimation", type=integer(1, 1000), default=1, help="every n-th sample (default 1)")
-    rec.add_argument("--out", default="recording.npz")
+    rec.add_argument(
+        "--out",
+        default="recording.npz",
+        help="output file, format by extension: .npz (everything raw), .mf4, .uff, .wav, .mat, .csv "
+        "(sensors in their units, drives in amplifier volts, rpm and gear; default recording.npz)",
+    )
     rec.set_defaults(func=_cmd_record)
 
     config = sub.add_parser("config", help="get or set the board's configuration")
     config_sub = config.add_subparsers(dest="config_command", metavar="ACTION", required=True)
-    get = config_sub.add_parser("get", help="print the running configuration as JSON")
+    get = config_sub.add_parser(
+        "get",
+        help="print the running configuration as TOML (avc config set takes it back)",
+        description="Print the board's running [board], [gearbox], [speed] and [controller] settings as "
+        "TOML in the keys `avc config set` reads, so `avc config get > bench.toml` saves a bench set-up.",
+    )
     _port_args(get)
     get.add_argument("--out", help="also write it to this file")
     get.set_defaults(func=_cmd_config_get)
+    chk = config_sub.add_parser(
+        "check",
+        help="validate a configuration file offline",
+        description="Check a bench TOML file without a board: every key and range, then the firmware's "
+        "own board and controller validators through the C ABI (on top of the board's defaults).",
+    )
+    chk.add_argument("file")
+    chk.set_defaults(func=_cmd_config_check)
     put = config_sub.add_parser(
         "set",
         help="apply a TOML configuration (and tables)",
-        description="Apply [board] and [controller] settings from a TOML file. The board "
-        "validates everything first; a rejected configuration leaves the running one.",
+        description="Apply [board], [gearbox], [speed] and [controller] settings from a TOML file "
+        "(examples/bench.toml; the keys of avc config get). The board validates everything first; a "
+        "rejected configuration leaves the running one.",
     )
     _port_args(put)
     put.add_argument("file")
@@ -384,7 +511,7 @@ def register(sub: Any) -> None:
         "and says so; give it the gear alone with `avc gear`.",
     )
     _port_args(rpm)
-    rpm.add_argument("rpm", type=number(0.0, 30000.0, "1/min"), help="input shaft speed, 1/min")
+    rpm.add_argument("rpm", type=number(0.0, MAX_RPM, "1/min"), help="input shaft speed, 1/min")
     rpm.add_argument(
         "--gear", type=integer(0, 10), help="engaged gear, 0 for not known (default: the gear stays as it is)"
     )
@@ -402,7 +529,7 @@ def register(sub: Any) -> None:
     ident = sub.add_parser(
         "identify",
         help="run the on-board secondary-path identification",
-        description="Stepped sine with synchronous demodulation on the board (TOOLS.md 1); "
+        description="Stepped sine with synchronous demodulation on the board (docs/TOOLS.md 1); "
         "the table is saved (npz) and plotted, and with --apply becomes the controller's.",
     )
     _port_args(ident)
@@ -440,10 +567,23 @@ def register(sub: Any) -> None:
     _port_args(delete)
     delete.add_argument("names", nargs="+")
     delete.set_defaults(func=_cmd_logs_delete)
-    conv = logs_sub.add_parser("convert", help="log file to npz or CSV (units and metadata kept)")
+    start = logs_sub.add_parser("start", help="start an SD log on the board")
+    _port_args(start)
+    start.add_argument("name", help="file name on the card, e.g. run01.avl (an existing one is refused)")
+    start.set_defaults(func=_cmd_logs_start)
+    stop = logs_sub.add_parser("stop", help="close the running SD log")
+    _port_args(stop)
+    stop.set_defaults(func=_cmd_logs_stop)
+    conv = logs_sub.add_parser(
+        "convert",
+        help="log file to npz, CSV, MDF4, UFF 58, WAV or .mat",
+        description="npz and CSV keep every raw field with units and metadata; mf4 (ASAM MDF 4.10), uff "
+        "(universal file type 58 time records), wav (32-bit float, one scale for all channels) and mat "
+        "hold the sensors by name in their units, the drives in amplifier volts, rpm and gear.",
+    )
     conv.add_argument("file")
-    conv.add_argument("--to", choices=["npz", "csv"], default="npz")
-    conv.add_argument("--out")
+    conv.add_argument("--to", choices=["npz", "csv", "mf4", "uff", "wav", "mat"], default="npz")
+    conv.add_argument("--out", help="output file (default: the log's name with the format's extension)")
     conv.add_argument("--json", action="store_true")
     conv.set_defaults(func=_cmd_logs_convert)
     check = logs_sub.add_parser(

@@ -1,22 +1,30 @@
-"""Board configuration files for `avc config set`: TOML with
+"""Board configuration files for `avc config set`, `avc config check` and `avc config get`:
+TOML with
 
-    [board]       rates, channel map, conditioning, log blocks (avc_board_config_t fields)
+    [board]       rates, channel map, conditioning, log blocks (avc_board_config_t fields);
+                  sensors = ["MPF1", ...] (names, in sensor order; n_sensors follows),
+                  sensor_channel = [...] (the ADC channel of each), sensor_unit = ["m/s^2", ...],
+                  sensor_v_per_unit = [...] (sensitivity at the ADC pin, V per unit; 0: volts),
+                  actuators = ["P10"] (names; the controller drives one per name, DAC A then B)
     [gearbox]     pinion_teeth = [...], wheel_teeth = [...], final_pinion_teeth, final_wheel_teeth
     [speed]       source = "host" | "tach" | "can", timeout_s, max_rate_rpm_s, tracking_s,
                   tach_pulses_per_rev, tach_glitch_fraction, can_bitrate, can_latency_s,
                   dbc = "bench.dbc" (beside this file; "simulated-bench" for the virtual
-                  board's), speed_signal = "Message.Signal", gear_signal = "Message.Signal"
-    [controller]  ControllerConfig fields, as in scenario files (orders follow the engaged
-                  gear's mesh of [gearbox]: mesh = "gear" | "final" | "teeth")
+                  board's), speed_signal = "Message.Signal", gear_signal = "Message.Signal";
+                  or the layouts themselves: can_speed = {frame_id = ..., dlc = 8, start_bit = ...,
+                  length = ..., byte_order = "intel" | "motorola", signed = false, scale = ..., offset = ...}
+    [controller]  the same section as in scenario files (avc.controller_settings): sensors by
+                  name, harmonics_hz or orders of a mesh of [gearbox]
 
 Fields not given keep the board's running values (board, gearbox, speed) or the core's
 defaults (controller). Every value is checked against its range here (file, section and
-key named) and again by the board. Tables come from an FRF npz.
+key named) and again by the board's own validator (through the C ABI here, on the board
+when applied). A scenario file's simulator sections ([plant], [run], [excitation], ...)
+are named and left out. Tables come from an FRF npz.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import difflib
 import sys
 from pathlib import Path
@@ -24,11 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from .controller import ConfigError, ControllerConfig, Gearbox
+from . import controller_settings
+from .controller import ConfigError, ControllerConfig, Gearbox, NativeTable, raise_for_code
 from .inputs import InputError
-from .link.protocol import to_dict
+from .link.protocol import C, to_dict
 from .native import ffi, lib
-from .schema import ListOf, Num, OneOf, Spec, Text, check
+from .schema import ListOf, Num, OneOf, Spec, Table, Text, check
 from .speed_source import SOURCES, dbc_signal, load_dbc
 
 if sys.version_info >= (3, 11):
@@ -36,12 +45,12 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+NAMED = ("sensors", "sensor_unit", "sensor_v_per_unit", "actuators")
 BOARD_FIELDS = [
     name
     for name, _ in ffi.typeof("avc_board_config_t").fields
-    if not name.startswith("reserved") and name not in ("gearbox", "speed")
-]
-CONTROLLER_FIELDS = [f.name for f in dataclasses.fields(ControllerConfig)]
+    if not name.startswith("reserved") and name not in ("gearbox", "speed", "sensor_info", "actuator_name")
+] + list(NAMED)
 
 
 class BoardConfigError(ValueError):
@@ -66,7 +75,12 @@ BOARD_SCHEMA: dict[str, Spec] = {
     "bias_time_s": Num(0.01, 3600.0, "s"),
     "log_block_samples": Num(1, 64, integer=True),
     "log_sync_blocks": Num(1, 100000, integer=True),
+    "sensors": ListOf(Text(), 1, 8),
+    "sensor_unit": ListOf(Text(), 1, 8),
+    "sensor_v_per_unit": ListOf(Num(0.0, 1e6, "V per unit"), 1, 8),
+    "actuators": ListOf(Text(), 1, 2),
 }
+SIMULATOR_SECTIONS = ("plant", "run", "sensors", "actuators", "excitation", "faults", "drive")
 
 
 TEETH = Num(1.0, 1000.0, "teeth")
@@ -89,6 +103,19 @@ SPEED_SCHEMA: dict[str, Spec] = {
     "speed_signal": Text(),
     "gear_signal": Text(),
 }
+SIGNAL_SCHEMA: dict[str, Spec] = {
+    "frame_id": Num(0, 2**29 - 1, integer=True),
+    "extended": Num(0, 1, integer=True),
+    "dlc": Num(1, 8, integer=True),
+    "start_bit": Num(0, 63, integer=True),
+    "length": Num(1, 32, integer=True),
+    "byte_order": Text(("intel", "motorola")),
+    "signed": Num(0, 1, integer=True),
+    "scale": Num(-1e9, 1e9),
+    "offset": Num(-1e9, 1e9),
+}
+SPEED_SCHEMA["can_speed"] = Table(SIGNAL_SCHEMA, ("frame_id", "dlc", "start_bit", "length", "byte_order", "scale"))
+SPEED_SCHEMA["can_gear"] = SPEED_SCHEMA["can_speed"]
 SECTIONS = ("board", "gearbox", "speed", "controller")
 
 
@@ -127,6 +154,13 @@ def _speed(body: dict[str, Any], msg: Any, path: Path) -> None:
         sp.can_latency_s = float(body["can_latency_s"])
     if "can_bitrate" in body:
         sp.can_bitrate = int(body["can_bitrate"])
+    for key in ("can_speed", "can_gear"):
+        if key in body:
+            if "dbc" in body:
+                raise BoardConfigError(f"{path}: [speed] {key}: give the dbc and signal names or the layout, not both")
+            _layout(body[key], getattr(sp, key))
+    if "can_speed" in body and "can_gear" not in body:
+        sp.can_gear.enabled = 0
     names = [k for k in ("speed_signal", "gear_signal") if k in body]
     if names and "dbc" not in body:
         raise BoardConfigError(f"{path}: [speed] {names[0]}: name the dbc the signal is in")
@@ -150,23 +184,27 @@ def _speed(body: dict[str, Any], msg: Any, path: Path) -> None:
             raise BoardConfigError(str(exc)) from None
 
 
-def load(path: str | Path, running: Any) -> Any:
-    """An avc_msg_config_t from the file, on top of the running one (from get_config)."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as exc:
-        raise BoardConfigError(f"{path}: {exc}") from None
-    if not data:
-        raise BoardConfigError(f"{path}: sets nothing; give [board], [gearbox], [speed] and/or [controller] settings")
-    for section, body in data.items():
-        if section not in SECTIONS:
-            raise BoardConfigError(f"{path}: unknown section [{section}]; use {', '.join(f'[{s}]' for s in SECTIONS)}")
-        if not isinstance(body, dict):
-            raise BoardConfigError(f"{path}: [{section}] must be a table of settings, not {body!r}")
-    msg = ffi.new("avc_msg_config_t *")
-    ffi.memmove(msg, ffi.buffer(running), ffi.sizeof("avc_msg_config_t"))
-    board = data.get("board", {})
+def _layout(table: dict[str, Any], signal: Any) -> None:
+    signal.frame_id = int(table["frame_id"])
+    signal.extended = int(table.get("extended", 1 if table["frame_id"] > 0x7FF else 0))
+    signal.dlc = int(table["dlc"])
+    signal.start_bit = int(table["start_bit"])
+    signal.length = int(table["length"])
+    signal.byte_order = C["AVC_CAN_INTEL"] if table["byte_order"] == "intel" else C["AVC_CAN_MOTOROLA"]
+    signal.is_signed = int(table.get("signed", 0))
+    signal.scale = float(table["scale"])
+    signal.offset = float(table.get("offset", 0.0))
+    signal.enabled = 1
+
+
+def _text(target: Any, value: str, path: Path, key: str, index: int) -> None:
+    raw = value.encode("ascii", "replace")
+    if len(raw) >= len(target):
+        raise BoardConfigError(f"{path}: [board] {key}[{index}]: {value!r} is longer than {len(target) - 1} characters")
+    ffi.memmove(target, raw + b"\0" * (len(target) - len(raw)), len(target))
+
+
+def _board(board: dict[str, Any], msg: Any, path: Path) -> None:
     for key, value in board.items():
         if key not in BOARD_FIELDS:
             raise _unknown("board", key, BOARD_FIELDS)
@@ -176,8 +214,87 @@ def load(path: str | Path, running: Any) -> Any:
         if key == "sensor_channel":
             for i, ch in enumerate(value):
                 msg.board.sensor_channel[i] = int(ch)
-        else:
+        elif key not in NAMED:
             setattr(msg.board, key, value)
+    b = msg.board
+    if "sensors" in board:
+        names = board["sensors"]
+        if "n_sensors" in board and board["n_sensors"] != len(names):
+            raise BoardConfigError(f"{path}: [board] n_sensors: {board['n_sensors']}, but {len(names)} sensors named")
+        if len(set(names)) != len(names):
+            raise BoardConfigError(f"{path}: [board] sensors: names repeat")
+        b.n_sensors = len(names)
+        for s in range(C["AVC_MAX_SENSORS"]):
+            _text(b.sensor_info[s].name, names[s] if s < len(names) else "", path, "sensors", s)
+    n = int(b.n_sensors)
+    for key in ("sensor_channel", "sensor_unit", "sensor_v_per_unit"):
+        if key in board and len(board[key]) != n:
+            raise BoardConfigError(f"{path}: [board] {key}: {len(board[key])} values for {n} sensors")
+    for s, unit in enumerate(board.get("sensor_unit", [])):
+        _text(b.sensor_info[s].unit, unit, path, "sensor_unit", s)
+    for s, v in enumerate(board.get("sensor_v_per_unit", [])):
+        b.sensor_info[s].volts_per_unit = float(v)
+    if "actuators" in board:
+        names = board["actuators"]
+        if len(set(names)) != len(names):
+            raise BoardConfigError(f"{path}: [board] actuators: names repeat")
+        for a in range(C["AVC_MAX_ACTUATORS"]):
+            _text(b.actuator_name[a], names[a] if a < len(names) else "", path, "actuators", a)
+
+
+def sensor_names(board: Any) -> list[str]:
+    """The sensors' names on a board configuration; s<index> where none was given."""
+    return [ffi.string(board.sensor_info[s].name).decode() or f"s{s}" for s in range(int(board.n_sensors))]
+
+
+def actuator_names(board: Any) -> list[str]:
+    """The named actuators; one unnamed actuator (a0) if none was named."""
+    names = [ffi.string(board.actuator_name[a]).decode() for a in range(C["AVC_MAX_ACTUATORS"])]
+    return [n for n in names if n] or ["a0"]
+
+
+def sensor_units(board: Any) -> list[tuple[str, float]]:
+    """(unit, volts per unit) of each sensor; ("V", 1.0) where no sensitivity was given."""
+    out = []
+    for s in range(int(board.n_sensors)):
+        info = board.sensor_info[s]
+        unit = ffi.string(info.unit).decode()
+        out.append((unit or "V", float(info.volts_per_unit)) if info.volts_per_unit > 0 else ("V", 1.0))
+    return out
+
+
+def sections(path: str | Path) -> list[str]:
+    """The sections a (loadable) file has."""
+    return list(tomllib.loads(Path(path).read_text()))
+
+
+def load(path: str | Path, running: Any, out: Any = None) -> Any:
+    """An avc_msg_config_t from the file, on top of the running one (from get_config)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as exc:
+        raise BoardConfigError(f"{path}: {exc}") from None
+    if not data:
+        raise BoardConfigError(f"{path}: sets nothing; give [board], [gearbox], [speed] and/or [controller] settings")
+    skipped = [section for section in data if section in SIMULATOR_SECTIONS]
+    for section, body in data.items():
+        if section in skipped:
+            continue
+        if section not in SECTIONS:
+            raise BoardConfigError(f"{path}: unknown section [{section}]; use {', '.join(f'[{s}]' for s in SECTIONS)}")
+        if not isinstance(body, dict):
+            raise BoardConfigError(f"{path}: [{section}] must be a table of settings, not {body!r}")
+    if skipped and not set(data) & set(SECTIONS):
+        raise BoardConfigError(f"{path}: a scenario without [controller] or [speed]: nothing for the board")
+    if skipped and out is not None:
+        print(
+            f"{path}: {' '.join(f'[{s}]' for s in skipped)} describe the simulated run, not the board: left out",
+            file=out,
+        )
+    msg = ffi.new("avc_msg_config_t *")
+    ffi.memmove(msg, ffi.buffer(running), ffi.sizeof("avc_msg_config_t"))
+    _board(data.get("board", {}), msg, path)
     if "gearbox" in data:
         _gearbox(data["gearbox"], msg, path)
     if "speed" in data:
@@ -191,35 +308,133 @@ def load(path: str | Path, running: Any) -> Any:
         where = f"[{section or 'board'}] {key}" if inside else field
         if section in ("speed.can_speed", "speed.can_gear"):
             where = f"[speed] {section.split('.')[1].replace('can_', '')}_signal ({key})"
+        # The board's per-channel fields as the file spells them.
+        file_key = {"sensor_info.name": "sensors", "sensor_info.unit": "sensor_unit",
+                    "sensor_info.volts_per_unit": "sensor_v_per_unit", "actuator_name": "actuators"}  # fmt: skip
+        short = field.removeprefix("board.")
+        if short in file_key:
+            where = f"[board] {file_key[short]}" + (f"[{err.index}]" if err.index >= 0 else "")
         detail = ffi.string(err.reason).decode()
         limits = f" (allowed {err.lo:g} .. {err.hi:g})" if err.has_range else ""
         raise BoardConfigError(f"{path}: {where}: {detail}{limits}")
     settings = data.get("controller")
     if settings is not None:
-        for key in settings:
-            if key == "gearbox":
-                raise BoardConfigError(f"{path}: [controller] gearbox: describe it once, in the [gearbox] section")
-            if key not in CONTROLLER_FIELDS:
-                raise _unknown("controller", key, CONTROLLER_FIELDS)
-        settings = dict(settings)
-        settings.setdefault("fs_hz", float(msg.board.fs_hz))
+        names = sensor_names(msg.board)
+        scenario_names = data.get("sensors", {}).get("names") if isinstance(data.get("sensors"), dict) else None
+        if scenario_names and not any(msg.board.sensor_info[s].name[0] != b"\0" for s in range(len(names))):
+            names = [str(n) for n in scenario_names][: len(names)]  # a scenario's names for an unnamed board
         box = msg.board.gearbox
-        if box.n_gears > 0 and settings.get("mesh") != "teeth":
-            settings.setdefault(
-                "gearbox",
-                Gearbox(
-                    tuple(box.pinion_teeth[i] for i in range(box.n_gears)),
-                    tuple(box.wheel_teeth[i] for i in range(box.n_gears)),
-                    box.final_pinion_teeth,
-                    box.final_wheel_teeth,
-                ),
+        gearbox = (
+            Gearbox(
+                tuple(box.pinion_teeth[i] for i in range(box.n_gears)),
+                tuple(box.wheel_teeth[i] for i in range(box.n_gears)),
+                box.final_pinion_teeth,
+                box.final_wheel_teeth,
             )
+            if box.n_gears > 0
+            else None
+        )
+
+        def fail(section: str, key: str | None, problem: str) -> BoardConfigError:
+            return BoardConfigError(f"{path}: [{section}]" + (f" {key}" if key else "") + f": {problem}")
+
+        cfg = controller_settings.parse(
+            settings, names, len(actuator_names(msg.board)), float(msg.board.fs_hz), gearbox, fail
+        )
         try:
-            c = ControllerConfig(**settings).to_c()
+            c = cfg.to_c()
         except ConfigError as exc:
             raise BoardConfigError(f"{path}: [controller] {exc}") from None
+        _core_check(c, path)
         ffi.memmove(ffi.addressof(msg.controller), c, ffi.sizeof("avc_config_t"))
+        msg.controller.gearbox = msg.board.gearbox
     return msg
+
+
+def _core_check(c: Any, path: Path) -> None:
+    """The core's validator (avc_validate, as the board runs it) on the whole controller set."""
+    freqs = np.array([1.0, 0.5 * float(c.fs_hz)])
+    path_table = NativeTable(freqs, np.full((2, int(c.n_sensors), int(c.n_actuators)), 0.1 + 0j),
+                             (int(c.n_sensors), int(c.n_actuators)), "secondary")  # fmt: skip
+    ratio = NativeTable(freqs, np.ones(2, dtype=complex), (1, 1), "transmissibility")
+    err = ffi.new("avc_error_t *")
+    code = lib.avc_validate(c, path_table.view, ratio.view if int(c.algorithm) == 4 else ffi.NULL, err)
+    try:
+        raise_for_code(code, err)
+    except ConfigError as exc:
+        key = controller_settings.FILE_KEY.get(exc.field, exc.field)
+        raise BoardConfigError(f"{path}: [controller] {key}: {str(exc).split(': ', 1)[-1]}") from None
+
+
+def _num(value: float) -> float | int:
+    """A float32 setting as the shortest decimal that reads back to the same float32."""
+    v = float(value)
+    return int(v) if v.is_integer() and abs(v) < 2**31 else float(str(np.float32(v)))
+
+
+def _signal_table(sig: Any) -> dict[str, Any]:
+    return {
+        "frame_id": int(sig.frame_id),
+        "extended": int(sig.extended),
+        "dlc": int(sig.dlc),
+        "start_bit": int(sig.start_bit),
+        "length": int(sig.length),
+        "byte_order": "intel" if sig.byte_order == C["AVC_CAN_INTEL"] else "motorola",
+        "signed": int(sig.is_signed),
+        "scale": _num(sig.scale),
+        "offset": _num(sig.offset),
+    }
+
+
+def to_tables(config: Any) -> dict[str, Any]:
+    """A get_config answer as the TOML tables `load` takes back to the same settings."""
+    b = config.board
+    n = int(b.n_sensors)
+    board: dict[str, Any] = {
+        key: _num(getattr(b, key)) for key in BOARD_SCHEMA if key not in NAMED and key != "sensor_channel"
+    }
+    board["sensor_channel"] = [int(b.sensor_channel[s]) for s in range(n)]
+    if any(b.sensor_info[s].name[0] != b"\0" for s in range(n)):
+        board["sensors"] = sensor_names(b)
+    board["sensor_unit"] = [ffi.string(b.sensor_info[s].unit).decode() for s in range(n)]
+    board["sensor_v_per_unit"] = [_num(b.sensor_info[s].volts_per_unit) for s in range(n)]
+    actuators = [ffi.string(b.actuator_name[a]).decode() for a in range(C["AVC_MAX_ACTUATORS"])]
+    if any(actuators):
+        board["actuators"] = [a for a in actuators if a]
+    out: dict[str, Any] = {"board": board}
+    box = b.gearbox
+    if box.n_gears > 0:
+        out["gearbox"] = {
+            "pinion_teeth": [_num(box.pinion_teeth[i]) for i in range(box.n_gears)],
+            "wheel_teeth": [_num(box.wheel_teeth[i]) for i in range(box.n_gears)],
+            "final_pinion_teeth": _num(box.final_pinion_teeth),
+            "final_wheel_teeth": _num(box.final_wheel_teeth),
+        }
+    sp = b.speed
+    source = {v: k for k, v in SOURCES.items()}[int(sp.source)]
+    speed: dict[str, Any] = {"source": source}
+    for key in ("timeout_s", "max_rate_rpm_s", "tracking_s", "tach_pulses_per_rev", "tach_glitch_fraction",
+                "can_bitrate", "can_latency_s"):  # fmt: skip
+        speed[key] = _num(getattr(sp, key))
+    for key in ("can_speed", "can_gear"):
+        if getattr(sp, key).enabled:
+            speed[key] = _signal_table(getattr(sp, key))
+    out["speed"] = speed
+    if config.flags:
+        cfg = ControllerConfig.from_c(config.controller)
+        table = controller_settings.to_table(cfg, sensor_names(b))
+        out["controller"] = {k: _num(v) if isinstance(v, float) else v for k, v in table.items()}
+    return out
+
+
+def to_toml(config: Any) -> str:
+    """`avc config get` as a file `avc config set` takes back unchanged."""
+    import tomli_w
+
+    head = "# avc config get: the board's running settings; `avc config set` takes this file back.\n"
+    if not config.flags:
+        head += "# The controller is not configured: add a [controller] section.\n"
+    return head + tomli_w.dumps(to_tables(config))
 
 
 def describe(config: Any) -> dict[str, Any]:

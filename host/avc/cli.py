@@ -147,7 +147,7 @@ def _cmd_plant_export(args: argparse.Namespace) -> int:
     model = load_model(args.plant)
     from .inputs import npz_path
 
-    data = export_frf(model, args.out, fs_hz=args.fs, gear=gear_of(model, args.gear))
+    data = export_frf(model, args.out, fs_hz=args.fs, gear=gear_of(model, args.gear), progress=True)
     print(
         f"wrote {npz_path(args.out)}: secondary {data['secondary'].shape} (freqs, points, candidates), "
         f"primary {data['primary'].shape}, {data['freqs_hz'][0]:.0f}-{data['freqs_hz'][-1]:.0f} Hz"
@@ -363,7 +363,7 @@ def _cmd_place_check(args: argparse.Namespace) -> int:
 def _cmd_bench_place(args: argparse.Namespace) -> int:
     from .placement import bench
 
-    report = bench.measure(args.candidates, args.freqs, tuple(args.workers))
+    report = bench.measure(args.candidates, args.freqs, tuple(args.workers), progress=True)
     print(json.dumps(report, indent=2) if args.json else bench.format_report(report))
     return 0
 
@@ -390,8 +390,9 @@ def _add_placement_options(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
+    from .cli_types import Parser
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="avc",
         description="Active vibration control of gear whine: firmware core, simulator and bench tools.",
     )
@@ -531,7 +532,7 @@ def build_parser() -> argparse.ArgumentParser:
     place = sub.add_parser(
         "place",
         help="actuator placement: scores, pairs, attenuation, checks",
-        description="Actuator placement from secondary-path FRFs (TOOLS.md section 6).",
+        description="Actuator placement from secondary-path FRFs (docs/TOOLS.md section 6).",
     )
     place_sub = place.add_subparsers(dest="place_command", metavar="ACTION", required=True)
     single = place_sub.add_parser(

@@ -25,8 +25,10 @@ __all__ = [
     "ControllerConfig",
     "ControllerStatus",
     "Fault",
+    "NativeTable",
     "State",
     "default_settings",
+    "raise_for_code",
 ]
 
 
@@ -210,6 +212,62 @@ class ControllerConfig:
             else:
                 out.append(float(order) * (self.gearbox.mesh_hz(mesh, rpm, gear) if self.gearbox else 0.0))
         return out
+
+    @classmethod
+    def from_c(cls, c: Any) -> ControllerConfig:
+        """The settings of a core avc_config_t (the inverse of to_c for what a user sets)."""
+        n, ns = int(c.n_harmonics), int(c.n_sensors)
+        f32 = lambda v: float(np.float32(v))  # noqa: E731 - the core's single precision, shortest repr
+        names = {v: k for k, v in _MESHES.items()}
+        box = c.gearbox
+        gearbox = (
+            Gearbox(
+                tuple(f32(box.pinion_teeth[i]) for i in range(box.n_gears)),
+                tuple(f32(box.wheel_teeth[i]) for i in range(box.n_gears)),
+                f32(box.final_pinion_teeth),
+                f32(box.final_wheel_teeth),
+            )
+            if box.n_gears > 0
+            else None
+        )
+        fixed = c.reference_mode == 1
+        weights: str | list[float] = {v: k for k, v in _WEIGHT_MODES.items()}.get(int(c.weight_mode), "given")
+        if weights == "given":
+            weights = [f32(c.weights[s]) for s in range(ns)]
+        groups = [[s for s in range(32) if c.mix_group_mask[g] >> s & 1] for g in range(c.mix_group_count)]
+        scalars = {
+            name: f32(getattr(c, name))
+            for name in (
+                "fs_hz", "tau_s", "mu", "leakage", "switch_period_s", "projected_average_s", "v_dc", "v_min",
+                "v_max", "amp_gain", "dac_vref", "sensor_rail_low_v", "sensor_rail_high_v", "sensor_lsb_v",
+                "stuck_time_s", "guard_margin_db", "guard_time_s", "fade_time_s", "level_average_s",
+                "guard_retake_fraction",
+            )
+        }  # fmt: skip
+        return cls(
+            n_sensors=ns,
+            n_actuators=int(c.n_actuators),
+            algorithm=Algorithm(int(c.algorithm)).name.lower(),
+            fixed_hz=tuple(f32(c.fixed_hz[i]) for i in range(n)) if fixed else None,
+            orders=None if fixed else tuple(f32(c.orders[i]) for i in range(n)),
+            teeth=None if fixed else f32(c.teeth),
+            mesh=None if fixed else tuple(names[int(c.mesh[i])] for i in range(n)),
+            gearbox=gearbox,
+            gear=int(c.initial_gear),
+            rpm=f32(c.initial_rpm),
+            weights=weights,
+            siso_sensor=int(c.siso_sensor),
+            switch_order=[int(c.switch_order[i]) for i in range(c.switch_count)] or None,
+            mix_groups=groups or None,
+            mix_references=[int(c.mix_reference[g]) for g in range(len(groups))] or None,
+            mix_signs=[[f32(c.mix_signs[g][s]) for s in range(ns)] for g in range(len(groups))]
+            if c.mix_sign_mode == 1
+            else "auto",
+            projected_measured=int(c.projected_measured),
+            projected_virtual=int(c.projected_virtual),
+            guard={v: k for k, v in _GUARD_MODES.items()}[int(c.guard_mode)],
+            **scalars,
+        )
 
     @property
     def n_harmonics(self) -> int:
@@ -403,7 +461,7 @@ def _bits(mask: int) -> list[int]:
     return [i for i in range(32) if mask >> i & 1]
 
 
-class _Table:
+class NativeTable:
     """A complex table in the core's layout, kept alive as long as the view is used."""
 
     def __init__(self, freqs_hz: ArrayLike, values: ArrayLike, shape: tuple[int, int], name: str) -> None:
@@ -430,7 +488,8 @@ class _Table:
         self.view.im = ffi.from_buffer("float[]", self.im)
 
 
-def _raise_for(code: int, err: Any) -> None:
+def raise_for_code(code: int, err: Any) -> None:
+    """ConfigError for a core or kernel error code (with its avc_error_t); nothing for AVC_OK."""
     if code == 0:
         return
     field_name = ffi.string(err.field).decode() if err.field != ffi.NULL else "config"
@@ -477,14 +536,14 @@ class Controller:
         """Apply a new configuration; on ConfigError the running one stays untouched."""
         c = config.to_c()
         path = (
-            _Table(*secondary_path, (config.n_sensors, config.n_actuators), "secondary_path")
+            NativeTable(*secondary_path, (config.n_sensors, config.n_actuators), "secondary_path")
             if _shape_ok(config)
             else None
         )
-        ratio = _Table(*transmissibility, (1, 1), "transmissibility") if transmissibility is not None else None
+        ratio = NativeTable(*transmissibility, (1, 1), "transmissibility") if transmissibility is not None else None
         err = ffi.new("avc_error_t *")
         code = lib.avc_configure(self._ptr, c, path.view if path else ffi.NULL, ratio.view if ratio else ffi.NULL, err)
-        _raise_for(code, err)
+        raise_for_code(code, err)
         self._config = config
         self._ns = int(c.n_sensors)
         self._na = int(c.n_actuators)
@@ -498,9 +557,9 @@ class Controller:
 
     def set_secondary_path(self, freqs_hz: ArrayLike, values: ArrayLike) -> None:
         """Replace the secondary path (same sizes); the coefficients are kept."""
-        table = _Table(freqs_hz, values, (self._ns, self._na), "secondary_path")
+        table = NativeTable(freqs_hz, values, (self._ns, self._na), "secondary_path")
         err = ffi.new("avc_error_t *")
-        _raise_for(lib.avc_set_secondary_path(self._ptr, table.view, err), err)
+        raise_for_code(lib.avc_set_secondary_path(self._ptr, table.view, err), err)
 
     @property
     def config(self) -> ControllerConfig:
@@ -529,7 +588,7 @@ class Controller:
     def set_frequencies(self, fixed_hz: Sequence[float]) -> None:
         hz = np.ascontiguousarray(fixed_hz, dtype=np.float32)
         err = ffi.new("avc_error_t *")
-        _raise_for(lib.avc_set_fixed_frequencies(self._ptr, ffi.from_buffer("float[]", hz), hz.size, err), err)
+        raise_for_code(lib.avc_set_fixed_frequencies(self._ptr, ffi.from_buffer("float[]", hz), hz.size, err), err)
 
     def enable(self) -> None:
         lib.avc_enable(self._ptr)

@@ -4,7 +4,7 @@
 2500 Hz with one actuator at P10, every multi-point strategy of the study in closed loop
 through the firmware; then all four tones at once, and two actuators (clutch-case P1
 plus transverse-case P10). Each case is reported next to the least-squares optimum of
-its own objective (CONTROL.md section 7).
+its own objective (docs/CONTROL.md section 7).
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def base_scenario(seconds: float) -> Scenario:
 
 
 def transmissibility(scenario: Scenario, measured: int, virtual: int) -> complex:
-    """T_vp at the control frequency from an open-loop recording (TOOLS.md 1: G_pv / G_pp)."""
+    """T_vp at the control frequency from an open-loop recording (docs/TOOLS.md 1: G_pv / G_pp)."""
     open_loop = run(replace(scenario, duration_s=0.6, controller=None))
     fs = open_loop.fs_hz
     d = tone_phasors(open_loop.sensor_volts, CONTROL_HZ, fs, int(0.1 * fs), open_loop.sensor_volts.shape[0])

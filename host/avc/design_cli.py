@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from .cli_types import integer, number
+from .native import constants
 
 
 def _dump(data: Any) -> str:
@@ -30,8 +31,11 @@ def _cmd_conditioning(args: argparse.Namespace) -> int:
 
     values = {f.name: getattr(args, f.name) for f in fields(cond.ConditioningSpec) if getattr(args, f.name) is not None}
     result = cond.design(cond.ConditioningSpec(**values))
-    cond.plot(result, args.plot)
-    print(_dump(result) if args.json else cond.format_report(result) + f"\nplot: {args.plot}")
+    # With --json (a script) nothing lands in the working folder unless asked for.
+    plot = args.plot or (None if args.json else "conditioning.png")
+    if plot:
+        cond.plot(result, plot)
+    print(_dump(result) if args.json else cond.format_report(result) + f"\nplot: {plot}")
     return 0
 
 
@@ -69,6 +73,14 @@ def _cmd_frf(args: argparse.Namespace) -> int:
             args.out, est, rec.fs_hz, outputs, [x_name], housing=frf.model_housing(outputs + [x_name]), extra=extra
         )
         title = ("transmissibility to " if args.reference else "FRF from ") + x_name
+    if Path(args.out).suffix.lower() in (".uff", ".unv"):
+        # The universal file instead of the npz: the same FRFs (and coherence) as type 58.
+        from .export import write_frf_uff
+
+        with np.load(path) as z:
+            h, coh, names_in = z["H"], z["coherence"], [str(n) for n in z["candidate_names"]]
+        path.unlink()
+        path = write_frf_uff(args.out, est.freqs_hz, h, outputs, names_in, unit="V/V", coherence=coh)
     plot = args.plot or str(Path(args.out).with_suffix(".png"))
     frf.plot(plot, est, outputs, title)
     good = est.coherence[np.isfinite(est.coherence)]
@@ -202,7 +214,7 @@ def _cmd_model_update(args: argparse.Namespace) -> int:
     model = load_model(args.plant)
     excitation = args.excitation.split(",") if args.excitation else model.bearings
     meas = load_measurement(args.measurement, excitation)
-    result = update_damping(model, meas, args.min_sensitivity)
+    result = update_damping(model, meas, args.min_sensitivity, progress=True)
     updated = replace(model, damping=result["damping"])
     Path(args.out).write_text(json.dumps(updated.to_json(), indent=1))
     if args.plot:
@@ -289,7 +301,7 @@ def register(sub: Any) -> None:
         cond.add_argument(
             flag, dest=f.name, type=str if f.name == "series" else float, default=None, help=f"default {f.default}"
         )
-    cond.add_argument("--plot", default="conditioning.png")
+    cond.add_argument("--plot", help="plot file (default conditioning.png; none with --json unless given)")
     cond.add_argument("--json", action="store_true")
     cond.set_defaults(func=_cmd_conditioning)
 
@@ -309,7 +321,7 @@ def register(sub: Any) -> None:
     frf.add_argument("--estimator", choices=["h1", "h2"], default="h1")
     frf.add_argument("--stepped", help="an `avc identify` npz to convert")
     frf.add_argument("--out", default="frf.npz")
-    frf.add_argument("--plot")
+    frf.add_argument("--plot", help="plot file (default: next to --out)")
     frf.add_argument("--json", action="store_true")
     frf.set_defaults(func=_cmd_frf)
 
@@ -317,7 +329,7 @@ def register(sub: Any) -> None:
     csub = cal.add_subparsers(dest="calibrate_command", metavar="STEP", required=True)
     camp = csub.add_parser("campaign", help="simulate a calibration campaign (run-ups with MFC and accelerometer)")
     camp.add_argument("--out", default="campaign")
-    camp.add_argument("--plant")
+    camp.add_argument("--plant", help="modal model JSON (default: the demonstration gearbox)")
     camp.add_argument("--points", default="MPB1,MPF2")
     camp.add_argument("--gears", default="1,2,3")
     camp.add_argument("--torques", default="50,100,150,200")
@@ -340,23 +352,23 @@ def register(sub: Any) -> None:
         help="the reference accelerometer's sensitivity, V per m/s^2 (default: from the runs)",
     )
     mfc.add_argument("--out", default="calibration.json")
-    mfc.add_argument("--plot")
+    mfc.add_argument("--plot", help="plot file (default: next to --out)")
     mfc.add_argument("--json", action="store_true")
     mfc.set_defaults(func=_cmd_calibrate)
     app = csub.add_parser("apply", help="MFC volts to acceleration with a calibration")
     app.add_argument("calibration")
     app.add_argument("recording")
     app.add_argument("--channels", help="MFC channels (default: every sensor)")
-    app.add_argument("--out")
+    app.add_argument("--out", help="npz of accelerations (default: RECORDING.accel.npz)")
     app.add_argument("--json", action="store_true")
     app.set_defaults(func=_cmd_apply)
 
     model = sub.add_parser("model", help="modal model: simulated tests and damping update")
     msub = model.add_subparsers(dest="model_command", metavar="STEP", required=True)
     meas = msub.add_parser("measure", help="simulate an impact test (receptance) or an operating test (--reference)")
-    meas.add_argument("--plant")
+    meas.add_argument("--plant", help="modal model JSON (default: the demonstration gearbox)")
     meas.add_argument("--inputs", default="P1,P9,P10", help="force points (or excitation points with --reference)")
-    meas.add_argument("--outputs")
+    meas.add_argument("--outputs", help="response points (default: every sensor point but EOL)")
     meas.add_argument("--reference", help="reference point: transmissibilities")
     meas.add_argument("--band", type=number(0.0, 1e6, "Hz"), nargs=2, default=(300.0, 8000.0), metavar=("LO", "HI"))
     meas.add_argument("--resolution", type=number(0.001, 1000.0, "Hz"), default=0.25, help="Hz")
@@ -375,7 +387,7 @@ def register(sub: Any) -> None:
     upd.add_argument("--excitation", help="transmissibility: uncorrelated force points (default: the bearings)")
     upd.add_argument("--min-sensitivity", type=number(0.0, 1e6), default=0.5)
     upd.add_argument("--out", default="updated_plant.json")
-    upd.add_argument("--plot")
+    upd.add_argument("--plot", help="plot of the damping before and after (default: none)")
     upd.add_argument("--json", action="store_true")
     upd.set_defaults(func=_cmd_model_update)
 
@@ -386,15 +398,19 @@ def register(sub: Any) -> None:
         "(required acceleration / transfer accelerance) over a speed range, worst case over points "
         "and candidates, against the coupled actuator's force at its voltage limit.",
     )
-    fr.add_argument("--plant")
+    fr.add_argument("--plant", help="modal model JSON (default: the demonstration gearbox)")
     fr.add_argument("--gear", type=integer(1, 10), default=3)
     fr.add_argument("--torque", type=number(1.0, 5000.0, "N m"), default=100.0)
     fr.add_argument(
-        "--rpm", type=number(0.0, 30000.0, "1/min"), nargs=2, default=(1000.0, 5000.0), metavar=("LO", "HI")
+        "--rpm",
+        type=number(0.0, constants()["AVC_MAX_RPM"], "1/min"),
+        nargs=2,
+        default=(1000.0, 5000.0),
+        metavar=("LO", "HI"),
     )
     fr.add_argument("--rpm-step", type=number(0.01, 10000.0, "1/min"), default=25.0)
-    fr.add_argument("--points")
-    fr.add_argument("--candidates")
+    fr.add_argument("--points", help="points to cancel at (default: every sensor point but EOL)")
+    fr.add_argument("--candidates", help="actuator positions (default: every candidate)")
     fr.add_argument(
         "--amplitude", type=number(0.001, 1000.0, "V"), default=60.0, help="actuator voltage amplitude (V_DC 60 V)"
     )

@@ -1,5 +1,5 @@
 """`avc identify`: the board's own stepped-sine identification of the secondary path
-(TOOLS.md section 1) — start it, follow it, read the table back, save and plot it."""
+(docs/TOOLS.md section 1) — start it, follow it, read the table back, save and plot it."""
 
 from __future__ import annotations
 

@@ -28,7 +28,7 @@ def power_sum_db(levels_db: np.ndarray, axis: int = 0) -> np.ndarray:
 
 
 def objective_optimum(h: np.ndarray, d: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """U* = argmin ||C (d + H U)||^2 (CONTROL.md section 7) by least squares.
+    """U* = argmin ||C (d + H U)||^2 (docs/CONTROL.md section 7) by least squares.
 
     h: (ns, na), d: (ns,), c: (n_objective, ns); returns the residual at every sensor."""
     u, *_ = np.linalg.lstsq(c @ h, -(c @ d), rcond=None)

@@ -41,7 +41,9 @@ def show(plant_file: str | None, out: Path, fs_hz: float = 20000.0) -> str:
     grid = np.linspace(200.0, 0.45 * fs_hz, 1500)
     points = sensor_points(model)
     fig, axes = plt.subplots(3, 4, figsize=(13, 8), sharex=True, sharey=True)
-    for ax, cand in zip(axes.flat, model.candidates, strict=False):
+    from tqdm import tqdm
+
+    for ax, cand in zip(axes.flat, tqdm(model.candidates, desc="plant show", unit="candidate"), strict=False):
         h = build_plant(model, fs_hz, tuple(points), (cand,)).secondary(grid)[:, :, 0]
         for s, name in enumerate(points):
             ax.semilogy(grid, np.abs(h[:, s]), lw=0.6, label=name)

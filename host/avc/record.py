@@ -1,7 +1,9 @@
-"""`avc record`: stream chosen channels to an npz file, with a progress display, and
+"""`avc record`: stream chosen channels to a file, with a progress display, and
 say exactly how many samples were lost (none, on a healthy link). The board's operating
 point (rpm, gear, controller state, tracked frequencies) comes with every stream frame and
-is kept beside the samples, at the tick of each frame's last sample."""
+is kept beside the samples, at the tick of each frame's last sample. An npz keeps
+everything (codes, volts, ticks, the operating points); .mf4, .uff, .wav, .mat and .csv
+hold the channels by name in their units, with rpm and gear as channels."""
 
 from __future__ import annotations
 
@@ -13,7 +15,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from . import channels
 from .board_config import describe
+from .export import format_of, write
 from .link import Board
 from .link.stream import StreamAssembler, channel_names
 
@@ -65,7 +69,9 @@ def record(
     keep = points.tick <= (ticks[-1] if ticks.size else -1)
     names = channel_names(channel_mask)
     path = Path(out) if out is not None else None
-    if path is not None:
+    if path is not None and format_of(path) != "npz":
+        _export(path, config, fs / decimation, ticks, values, names, points, fs, identity)
+    elif path is not None:
         vpc_adc = float(config.board.adc_vref_v) / 4096.0
         vpc_dac = float(config.controller.dac_vref) / 4096.0
         scale = np.array([vpc_adc if n.startswith("adc") else vpc_dac for n in names], dtype=np.float32)
@@ -109,3 +115,31 @@ def record(
         seconds,
         fs,
     )
+
+
+def _export(
+    path: Path, config: object, fs: float, ticks: np.ndarray, values: np.ndarray, names: list[str],
+    points: object, board_fs: float, identity: dict,
+) -> None:  # fmt: skip
+    """The recording in another format: sensors in their units, drives in amplifier volts."""
+    setup = describe(config)
+    adc_cols = [i for i, n in enumerate(names) if n.startswith("adc")]
+    dac_cols = [i for i, n in enumerate(names) if n.startswith("dac")]
+    vref_adc = float(setup["board"]["adc_vref_v"])
+    vref_dac = float(setup["controller"]["dac_vref"])
+    at = np.asarray(points.tick)  # type: ignore[attr-defined]
+    series = channels.series(
+        fs,
+        (values[:, adc_cols].astype(np.float64) + 0.5) * vref_adc / 4096.0,
+        [int(names[i][3:]) for i in adc_cols],
+        values[:, dac_cols].astype(np.float64) * vref_dac / 4096.0,
+        [int(names[i][3:]) for i in dac_cols],
+        setup["board"],
+        float(setup["controller"]["amp_gain"]),
+        channels.hold(at, points.rpm, ticks) if at.size else None,  # type: ignore[attr-defined]
+        channels.hold(at, points.gear, ticks) if at.size else None,  # type: ignore[attr-defined]
+        start_s=float(ticks[0]) / board_fs if ticks.size else 0.0,
+        times_s=ticks / board_fs if ticks.size and np.any(np.diff(ticks) != ticks[1] - ticks[0]) else None,
+        comment=f"avc record from {identity.get('board', 'board')} {identity.get('build', '')}".strip(),
+    )
+    write(series, path)

@@ -24,7 +24,8 @@ Nothing runs until the whole file has been checked and the controller configured
                   weights = "equal" | "path" | [...], tau_s, mu, leakage, siso_sensor = "MPB1",
                   switch_order = [...names], switch_period_s, mix_groups = [[...names]],
                   projected_measured = "MPB4", projected_virtual = "MPF1",
-                  guard_margin_db, guard_time_s, fade_time_s, v_dc, v_min, v_max
+                  guard_margin_db, guard_time_s, fade_time_s, v_dc, v_min, v_max, ...
+                  (the same section as a bench file's: avc.controller_settings lists every key)
     [faults]      sensors = [{name = "MPB2", kind = "stuck-low" | "stuck-high" | "disconnected", at_s = 1.0}]
                   actuators_dead = [{name = "P10", at_s = 1.0}], path_phase_error_deg, path_gain_error
 """
@@ -43,8 +44,10 @@ from avc_sim.model import ModalModel, ModelError, load_model
 from avc_sim.runner import MOUNTING_POINTS, Scenario, model_gearbox
 from avc_sim.speed import CanBench, SpeedSignals, Tachometer, bench_dbc
 
+from . import controller_settings
 from .controller import ConfigError, Controller, ControllerConfig
 from .inputs import InputError
+from .native import constants
 from .schema import ListOf, Num, OneOf, Spec, Table, Text, check
 from .speed_source import SpeedSource, dbc_signal, load_dbc
 
@@ -54,6 +57,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 EXAMPLES = Path(__file__).parent / "scenarios"
+MAX_RPM = constants()["AVC_MAX_RPM"]  # the core's limit for the input speed
 
 # Every key with its kind and physical range (avc.schema): a value outside is refused with
 # the file, the section, the key and what was expected, before anything runs.
@@ -71,7 +75,7 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "tone_force_n": OneOf((FORCE, ListOf(FORCE, 1, 16))),
         "gear": Num(1, 10, integer=True),
         "torque_nm": Num(0.0, 5000.0, "N m"),
-        "rpm": Num(0.0, 30000.0, "1/min"),
+        "rpm": Num(0.0, MAX_RPM, "1/min"),
         "rpm_profile": OneOf((Text(("runup",)), ListOf(ListOf(Num(0.0, 1e6), 2, 2), 2))),
         "harmonics": ListOf(Num(1, 50, integer=True), 1, 16),
         "final_drive_harmonics": ListOf(Num(1, 50, integer=True), 0, 16),
@@ -97,28 +101,7 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "gear_signal": Text(),
         "silences": ListOf(ListOf(SECONDS, 2, 2), 1, 20),
     },
-    "controller": {
-        "algorithm": Text(("siso", "simo", "mimo", "switched", "mixed", "projected")),
-        "weights": OneOf((Text(("equal", "path")), ListOf(Num(0.0, 1e6), 1, 8))),
-        "harmonics_hz": ListOf(Num(1.0, 100000.0, "Hz"), 1, 8),
-        "orders": ListOf(Num(0.01, 100.0), 1, 8),
-        "mesh": OneOf((Text(("gear", "final", "teeth")), ListOf(Text(("gear", "final", "teeth")), 1, 8))),
-        "tau_s": Num(1e-5, 3600.0, "s"),
-        "mu": Num(0.0, 1e6),
-        "leakage": Num(0.0, 1e6),
-        "siso_sensor": NAME,
-        "switch_order": NAMES,
-        "switch_period_s": Num(1e-5, 60.0, "s"),
-        "mix_groups": ListOf(NAMES, 1, 4),
-        "projected_measured": NAME,
-        "projected_virtual": NAME,
-        "guard_margin_db": Num(0.1, 60.0, "dB"),
-        "guard_time_s": Num(1e-5, 60.0, "s"),
-        "fade_time_s": Num(1e-5, 60.0, "s"),
-        "v_dc": Num(0.0, 1000.0, "V"),
-        "v_min": Num(0.0, 1000.0, "V"),
-        "v_max": Num(0.0, 1000.0, "V"),
-    },
+    "controller": controller_settings.SCHEMA,
     "faults": {
         "sensors": ListOf(
             Table(
@@ -342,8 +325,8 @@ def _excitation(body: dict[str, Any], model: ModalModel, fs: float, fail: Any) -
             rpm = RpmProfile(tuple(times), tuple(float(p[1]) for p in profile))
         else:
             raise fail("excitation", "rpm_profile", 'use "runup" or a list of [time_s, rpm] pairs')
-        if np.any(np.asarray(rpm.rpm) < 0) or np.any(np.asarray(rpm.rpm) > 30000):
-            raise fail("excitation", "rpm_profile", "rpm must lie in 0 .. 30000 1/min")
+        if np.any(np.asarray(rpm.rpm) < 0) or np.any(np.asarray(rpm.rpm) > MAX_RPM):
+            raise fail("excitation", "rpm_profile", f"rpm must lie in 0 .. {MAX_RPM} 1/min")
         mesh = GearMesh(
             gear=gear,
             torque_nm=float(body.get("torque_nm", 100.0)),
@@ -387,63 +370,17 @@ def _controller(
 ) -> ControllerConfig | None:
     if body is None:
         return None
-
-    def index(key: str, name: Any) -> int:
-        if name not in sensors:
-            raise fail("controller", key, f"{name!r} is not one of the run's sensors ({', '.join(sensors)})")
-        return sensors.index(name)
-
-    harmonics = body.get("harmonics_hz")
-    orders = body.get("orders")
-    if (harmonics is None) == (orders is None):
-        raise fail("controller", "harmonics_hz", "give harmonics_hz (fixed) or orders (rpm-synchronous), not both")
-    settings: dict[str, Any] = {
-        "n_sensors": len(sensors),
-        "n_actuators": n_actuators,
-        "fs_hz": fs,
-        "algorithm": body.get("algorithm", "simo"),
-        "weights": body.get("weights", "equal"),
-    }
-    if harmonics is not None:
-        settings["fixed_hz"] = tuple(float(f) for f in harmonics)
-    elif orders is not None:
-        mesh = body.get("mesh", "gear")
-        settings.update(
-            orders=tuple(float(o) for o in orders),
-            fixed_hz=None,
-            mesh=mesh if isinstance(mesh, str) else tuple(mesh),
-            rpm=float(exc.rpm.at(np.array([0.0]))[0]),
-        )
-        if mesh == "teeth":
-            settings["teeth"] = float(teeth)  # the starting gear's pinion, whatever gear follows
-        else:
-            settings["gearbox"] = gearbox
-            settings["gear"] = int(gear_at(exc, 0.0)[0])
-    for key in (
-        "tau_s",
-        "mu",
-        "leakage",
-        "switch_period_s",
-        "guard_margin_db",
-        "guard_time_s",
-        "fade_time_s",
-        "v_dc",
-        "v_min",
-        "v_max",
-    ):
-        if key in body:
-            settings[key] = float(body[key])
-    if "siso_sensor" in body:
-        settings["siso_sensor"] = index("siso_sensor", body["siso_sensor"])
-    if "switch_order" in body:
-        settings["switch_order"] = [index("switch_order", n) for n in body["switch_order"]]
-    if "mix_groups" in body:
-        settings["mix_groups"] = [[index("mix_groups", n) for n in group] for group in body["mix_groups"]]
-    if "projected_measured" in body:
-        settings["projected_measured"] = index("projected_measured", body["projected_measured"])
-    if "projected_virtual" in body:
-        settings["projected_virtual"] = index("projected_virtual", body["projected_virtual"])
-    return ControllerConfig(**settings)
+    return controller_settings.parse(
+        body,
+        sensors,
+        n_actuators,
+        fs,
+        gearbox,
+        fail,
+        rpm=float(exc.rpm.at(np.array([0.0]))[0]),
+        gear=int(gear_at(exc, 0.0)[0]),
+        teeth=float(teeth),  # the starting gear's pinion, whatever gear follows
+    )
 
 
 def _check_controller(scenario: Scenario, fail: Any) -> None:

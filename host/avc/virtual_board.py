@@ -72,6 +72,12 @@ class VirtualBoard:
         self.signals = SpeedSignals(tachometer=Tachometer(pulses_per_rev=options.tach_pulses_per_rev))
         board = default_board()
         model_gearbox(model).fill(board.gearbox)
+        # The simulated points by name, as a bench file would give them.
+        board.n_sensors = len(options.sensors)
+        for s, name in enumerate(options.sensors):
+            board.sensor_info[s].name = name.encode()
+        for a, name in enumerate(options.actuators):
+            board.actuator_name[a] = name.encode()
         source = bench_source(
             options.speed,
             bench_dbc(),

@@ -37,7 +37,7 @@
 #define AVC_MESH_GEAR 1    /* the engaged gear's mesh: pinion_teeth[gear - 1] per input revolution */
 #define AVC_MESH_FINAL 2   /* the final drive: final_pinion_teeth x pinion/wheel of the engaged gear */
 
-/* weight_mode (SIMO, mixed): equal b = 1; path b_s = A_s / sum_k A_k^2 (eq. 6.11); given */
+/* weight_mode (SIMO, mixed): equal b = 1; path b_s = A_s / sum_k A_k^2 (docs/CONTROL.md section 4); given */
 #define AVC_WEIGHTS_EQUAL 0
 #define AVC_WEIGHTS_PATH 1
 #define AVC_WEIGHTS_GIVEN 2
@@ -136,7 +136,7 @@ typedef struct {
     int32_t projected_virtual;
     float projected_average_s; /* time constant of the primary phasor tracker */
 
-    /* output chain: V = v_dc + u, DAC code = round(V / amp_gain / dac_vref * 4095) */
+    /* output chain: V = v_dc + u, DAC code = round(V / amp_gain / dac_vref * 4096), at most 4095 */
     float v_dc;
     float v_min;
     float v_max;
@@ -196,5 +196,11 @@ typedef struct {
     float output_gain;                          /* 1 running, ramps to 0 on fade */
 } avc_status_t;
 /* cffi:end */
+
+/* Output chain ranges shared by the validator and the identifier (float: outside the cffi block). */
+#define AVC_MIN_AMP_GAIN 0.1f        /* power amplifier gain, V/V */
+#define AVC_MAX_AMP_GAIN 1000.0f
+#define AVC_MIN_DAC_VREF 0.5f        /* MCP4922 VREF, V: up to VDD = 5.5 V */
+#define AVC_MAX_DAC_VREF 5.5f
 
 #endif /* AVC_CONFIG_H */

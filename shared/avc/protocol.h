@@ -17,7 +17,9 @@
 #include "avc/config.h"
 
 /* cffi:begin */
-#define AVC_PROTOCOL_VERSION 2
+#define AVC_PROTOCOL_VERSION 3
+#define AVC_CHANNEL_NAME_LEN 12        /* with its terminating NUL */
+#define AVC_CHANNEL_UNIT_LEN 8
 #define AVC_LINK_MAX_PAYLOAD 2048
 #define AVC_LINK_HEADER_SIZE 10
 #define AVC_LINK_CRC_SIZE 4
@@ -161,6 +163,13 @@ typedef struct {
     avc_can_signal_t can_gear;           /* engaged gear (disabled: gear from the host) */
 } avc_speed_config_t;
 
+/* What a sensor is: recordings, logs and reports show its readings in its unit. */
+typedef struct {
+    char name[AVC_CHANNEL_NAME_LEN];     /* point name, e.g. "MPF1"; empty: "s<index>" */
+    char unit[AVC_CHANNEL_UNIT_LEN];     /* engineering unit, e.g. "m/s^2", "ustrain"; empty: "V" */
+    float volts_per_unit;                /* sensitivity at the ADC pin, V per unit; 0: volts */
+} avc_channel_info_t;
+
 /* Board settings beside the controller's: rates, the channel map, the gearbox and where
  * the speed comes from. */
 typedef struct {
@@ -176,6 +185,8 @@ typedef struct {
     uint32_t log_sync_blocks;            /* a sync marker every this many data blocks */
     avc_gearbox_t gearbox;               /* the gearbox under test (the controller uses this one) */
     avc_speed_config_t speed;
+    avc_channel_info_t sensor_info[AVC_MAX_SENSORS]; /* name, unit and sensitivity of sensor s */
+    char actuator_name[AVC_MAX_ACTUATORS][AVC_CHANNEL_NAME_LEN];
 } avc_board_config_t;
 
 typedef struct {
@@ -360,6 +371,13 @@ typedef struct {
     uint32_t bus_timeouts;               /* SPI transfers that did not complete in time (AVC_FAULT_BUS) */
     uint32_t log_syncs;                  /* times the open log was committed to the card */
     avc_speed_status_t speed;
+    /* Tone amplitude (peak, V at the ADC pin) of harmonic n at sensor s, lock-in with a 0.1 s
+       average in the main loop; and the same when control last started. */
+    float harmonic_level_v[AVC_MAX_HARMONICS][AVC_MAX_SENSORS];
+    float harmonic_level_before_v[AVC_MAX_HARMONICS][AVC_MAX_SENSORS];
+    float drive_amplitude_v[AVC_MAX_ACTUATORS]; /* sum over harmonics of |U|: peak drive around v_dc */
+    float drive_limit_v;                 /* room the output chain gives: min(v_max - v_dc, v_dc - v_min) */
+    uint32_t reserved_meter;
 } avc_msg_status_t;
 
 typedef struct {

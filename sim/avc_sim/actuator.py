@@ -1,4 +1,4 @@
-"""Piezo inertial-mass actuator (IMA) and its joint to the housing (TOOLS.md section 3).
+"""Piezo inertial-mass actuator (IMA) and its joint to the housing (docs/TOOLS.md section 3).
 
     m_a xa'' + c_p (xa' - xb') + k_p (xa - xb) = F_p,                F_p = Ke V
     m_b xb'' + c_j (xb' - xg') + k_j (xb - xg) = -F_p + c_p (xa' - xb') + k_p (xa - xb)
@@ -30,7 +30,7 @@ class Joint:
     damping_ns_per_m: float
 
 
-# Thesis table 5.1.
+# Joint stiffness and damping for the two mounts (docs/TOOLS.md section 3).
 JOINTS = {"clutch": Joint(3e7, 500.0), "transverse": Joint(3e10, 750.0)}
 
 

@@ -1,5 +1,5 @@
 """A simulated MFC calibration campaign: the reference accelerometer beside the MFC at
-a mounting point, both recorded while the gearbox runs up (thesis 4.5: 24 run-ups,
+a mounting point, both recorded while the gearbox runs up (the study's campaign: 24 run-ups,
 2 points x 3 gears x 4 torques).
 
 The accelerometer is piezoelectric with its own resonance (17 kHz for the study's

@@ -50,7 +50,11 @@ def export_frf(
     freqs_hz: np.ndarray | None = None,
     gear: int = 3,
     chain: SensorChain | None = None,
+    progress: bool = False,
 ) -> dict[str, np.ndarray]:
+    """progress: a tqdm bar over the candidates (each a coupled plant of its own), on stderr."""
+    from tqdm import tqdm
+
     chain = chain or SensorChain()
     freqs = np.linspace(100.0, 0.45 * fs_hz, 2048) if freqs_hz is None else np.asarray(freqs_hz, dtype=float)
     model.need("sensor", "an FRF export")
@@ -58,7 +62,7 @@ def export_frf(
     points = sensor_points(model)
     candidates = model.need("candidate", "an FRF export")
     secondary = np.empty((freqs.size, len(points), len(candidates)), dtype=complex)
-    for c, name in enumerate(candidates):
+    for c, name in enumerate(tqdm(candidates, desc="plant export", unit="candidate", disable=not progress)):
         plant = build_plant(model, fs_hz, tuple(points), (name,), chain)
         secondary[:, :, c] = plant.secondary(freqs)[:, :, 0]
     bare = coupled_state_space(model, [])

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from avc.controller import ConfigError, ControllerConfig, Gearbox, _raise_for, _Table
+from avc.controller import ConfigError, ControllerConfig, Gearbox, NativeTable, raise_for_code
 from avc.native import ffi, lib, sim_lib
 from avc.speed_source import SpeedSource
 
@@ -123,7 +123,7 @@ class VirtualBoardKernel:
         build_c = ffi.new("char[]", build.encode())
         board_c = ffi.NULL if board is None else board
         code = sim_lib.avc_vboard_init(self._ptr, p, faults, fs_hz, link_fd, log_dir_c, serial, build_c, board_c, err)
-        _raise_for(code, err)
+        raise_for_code(code, err)
 
     def run(self, primary: np.ndarray, poll_every: int = 20) -> None:
         block = np.ascontiguousarray(primary, dtype=np.float32)
@@ -202,16 +202,16 @@ class KernelSession:
             self.n_harmonics = int(cfg_c.n_harmonics)
             if secondary_path is None:
                 raise ConfigError(10, "secondary_path", None, "a controller needs a secondary path")
-            path = _Table(*secondary_path, (self.ns, self.na), "secondary_path")
+            path = NativeTable(*secondary_path, (self.ns, self.na), "secondary_path")
             self._keep.append(path)
             path_view = path.view
             if transmissibility is not None:
-                ratio = _Table(*transmissibility, (1, 1), "transmissibility")
+                ratio = NativeTable(*transmissibility, (1, 1), "transmissibility")
                 self._keep.append(ratio)
                 ratio_view = ratio.view
         code = sim_lib.avc_sim_init(self._ptr, p, faults, cfg_c, path_view, ratio_view, enable_sample, err)
         self._keep += [faults, cfg_c]
-        _raise_for(code, err)
+        raise_for_code(code, err)
 
     def run(
         self, primary: np.ndarray, rpm: np.ndarray | None = None, drive: np.ndarray | None = None, decimation: int = 20
@@ -264,7 +264,7 @@ class KernelSession:
         box = ffi.new("avc_gearbox_t *")
         gearbox.fill(box)
         err = ffi.new("avc_error_t *")
-        _raise_for(sim_lib.avc_sim_set_speed_source(self._ptr, speed, box, can_bus_bitrate, err), err)
+        raise_for_code(sim_lib.avc_sim_set_speed_source(self._ptr, speed, box, can_bus_bitrate, err), err)
         self._keep += [speed, box]
 
     def schedule_edges(self, times_s: np.ndarray) -> None:

@@ -1,4 +1,4 @@
-"""Closed-loop runs: the system-level model block for block (SYSTEM.md): UUT (modal
+"""Closed-loop runs: the system-level model block for block (docs/ARCHITECTURE.md, the simulator): UUT (modal
 housing with the actuators coupled), sensor chain, the firmware controller through its
 own drivers and word-level chips, power amplifier, actuator.
 

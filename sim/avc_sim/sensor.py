@@ -1,4 +1,4 @@
-"""MFC sensor chain (TOOLS.md section 4): strain from the housing motion, charge
+"""MFC sensor chain (docs/TOOLS.md section 4): strain from the housing motion, charge
 amplifier and gain stage, conditioning filters, bias, noise, ADC range.
 
 The MFC measures strain; the housing's strain at a mounting point is modelled as

@@ -20,7 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from avc.native import constants
+
 from .excitation import Excitation, GearMesh, RpmProfile, gear_at
+
+MAX_RPM = constants()["AVC_MAX_RPM"]  # the firmware's limit for the input speed
 
 
 def bench_dbc() -> Path:
@@ -187,8 +191,8 @@ def load_profile(path: str | Path, n_gears: int) -> BenchProfile:
             raise ProfileError(f"{path}: line {number}: time_s {cells[0]}: expected 0 .. 1e7 s")
         if rows and t < rows[-1][0]:
             raise ProfileError(f"{path}: line {number}: time_s {cells[0]} is before the line above")
-        if not (np.isfinite(rpm) and 0.0 <= rpm <= 30000.0):
-            raise ProfileError(f"{path}: line {number}: rpm {cells[1]}: expected 0 .. 30000 1/min")
+        if not (np.isfinite(rpm) and 0.0 <= rpm <= MAX_RPM):
+            raise ProfileError(f"{path}: line {number}: rpm {cells[1]}: expected 0 .. {MAX_RPM} 1/min")
         if gear_value != int(gear_value) or not 0 <= int(gear_value) <= n_gears:
             raise ProfileError(f"{path}: line {number}: gear {cells[2]}: expected 0 (neutral) .. {n_gears}")
         rows.append((t, rpm, int(gear_value)))

@@ -109,7 +109,7 @@ def test_sim_run_writes_results_series_and_plots(tmp_path) -> None:
         (SHORT.replace("duration_s = 1.2", "duration_s = -1"), ["[run] duration_s", "0.001 .. 600 s", "got -1"]),
         (SHORT.replace("harmonics_hz = [2500]", "harmonics_hz = [9500]"), ["[controller] harmonics_hz", "0.45 fs"]),
         (SHORT.replace('algorithm = "simo"', 'algorithm = "fast"'), ["[controller] algorithm", "one of 'siso'"]),
-        (SHORT.replace("tau_s = 0.05", "tau_s = -0.1"), ["[controller] tau_s", "1e-05 .. 3600 s"]),
+        (SHORT.replace("tau_s = 0.05", "tau_s = -0.1"), ["[controller] tau_s", "0 .. 3600 s", "got -0.1"]),
         (SHORT + '\n[sensors]\nnames = ["MPF1", "MPX9"]\n', ["[sensors] names", "'MPX9' is not one of"]),
         (
             SHORT + '\n[faults]\nsensors = [{name = "MPF1", kind = "melted", at_s = 0.5}]\n',

@@ -222,7 +222,7 @@ def _simo_config(board: Board, grid: np.ndarray, algorithm: str = "simo") -> obj
 
     cfg_file = Path(os.environ.get("TMPDIR", "/tmp")) / f"simo-{os.getpid()}.toml"
     cfg_file.write_text(
-        f'[board]\nn_sensors = 7\n[controller]\nn_sensors = 7\nalgorithm = "{algorithm}"\nsiso_sensor = 3\n'
+        f'[board]\nn_sensors = 7\n[controller]\nalgorithm = "{algorithm}"\nsiso_sensor = "MPB1"\n'
         f"orders = {MESH_ORDERS}\nteeth = 23\ntau_s = 0.05\n"
     )
     plant = _plant()
@@ -251,6 +251,55 @@ def test_config_round_trip_and_a_bad_config_leaves_the_running_one(vboard) -> No
             board.set_config(bad)
         kept = board.get_config()
         assert bytes(ffi.buffer(kept)) == bytes(ffi.buffer(running))
+
+
+def test_config_get_writes_toml_that_config_set_takes_back_unchanged(vboard, tmp_path) -> None:
+    """examples/bench.toml onto the board, then get -> set -> get: the same text and the
+    same bytes on the board, every value the file gave read back by name."""
+    import tomllib
+
+    grid = _grid()
+    table = tmp_path / "path.npz"
+    np.savez(table, freqs_hz=grid, H=_plant().secondary(grid), fs_hz=20000.0)
+    bench = Path(__file__).parents[2] / "examples" / "bench.toml"
+    assert avc("config", "check", str(bench)).returncode == 0
+    result = avc("config", "set", "--port", vboard.port, str(bench), "--secondary", str(table))
+    assert result.returncode == 0, result.stderr
+    first, second = tmp_path / "first.toml", tmp_path / "second.toml"
+    assert avc("config", "get", "--port", vboard.port, "--out", str(first)).returncode == 0
+    with Board(vboard.port) as board:
+        applied = bytes(ffi.buffer(board.get_config()))
+    result = avc("config", "set", "--port", vboard.port, str(first))
+    assert result.returncode == 0, result.stderr
+    assert avc("config", "get", "--port", vboard.port, "--out", str(second)).returncode == 0
+    assert second.read_text() == first.read_text()
+    with Board(vboard.port) as board:
+        assert bytes(ffi.buffer(board.get_config())) == applied
+    given, got = tomllib.loads(bench.read_text()), tomllib.loads(first.read_text())
+    for section in ("board", "gearbox", "speed", "controller"):
+        for key, value in given[section].items():
+            assert got[section][key] == pytest.approx(value), (section, key)
+    assert got["controller"]["siso_sensor"] in given["board"]["sensors"]  # names, not indices
+    assert got["controller"]["algorithm"] == "simo" and got["speed"]["source"] == "host"
+
+
+def test_config_check_names_what_the_board_would_refuse(tmp_path) -> None:
+    bench = (Path(__file__).parents[2] / "examples" / "bench.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    for old, new, message in [
+        ('"MPB4"]', '"MP B4"]', "[board] sensors[6]: letters, digits"),
+        ('sensor_unit = ["V", "V", "V", "V", "V", "V", "V"]', 'sensor_unit = ["V"]', "1 values for 7 sensors"),
+        ("sensor_v_per_unit = [0, 0, 0, 0, 0, 0, 0]", "sensor_v_per_unit = [0, 0, 0, 0, 0, 0, -1]", "item 6"),
+        ('algorithm = "simo" ', 'algorithm = "siso"\nsiso_sensor = "MPB9"\n#', "MPB9"),
+        ("gear = 3 ", "gear = 9 ", "gears 1..7"),
+        ("v_max = 120.0", "v_max = 20.0", "v_dc"),
+        ('actuators = ["P10"]', 'actuators = ["P10", "P10"]', "names repeat"),
+    ]:
+        assert old in bench, old
+        bad.write_text(bench.replace(old, new))
+        result = avc("config", "check", str(bad))
+        assert result.returncode == 2 and message in result.stderr, (new, result.stderr)
+        assert len(result.stderr.strip().splitlines()) == 1 and str(bad) in result.stderr
 
 
 def _tone_levels(board: Board, channel: int, freqs: list[float], seconds: float = 0.5) -> np.ndarray:
@@ -305,7 +354,7 @@ def test_identify_apply_gives_the_controller_the_measured_path(vboard) -> None:
     grid = _grid()
     cfg_file = Path(os.environ.get("TMPDIR", "/tmp")) / f"siso-{os.getpid()}.toml"
     cfg_file.write_text(
-        f'[board]\nn_sensors = 7\n[controller]\nn_sensors = 7\nalgorithm = "siso"\nsiso_sensor = 3\n'
+        f'[board]\nn_sensors = 7\n[controller]\nalgorithm = "siso"\nsiso_sensor = "MPB1"\n'
         f"orders = {MESH_ORDERS}\nteeth = 23\ntau_s = 0.05\n"
     )
     with Board(vboard.port) as board:

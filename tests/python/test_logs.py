@@ -132,8 +132,9 @@ def test_unknown_record_types_are_skipped_and_a_newer_major_version_refused(clea
     log = read_log(target)
     assert log.unknown_records == 1 and not log.lost_records and not log.damaged_ranges
     header = recs[0]
-    target.write_bytes(_rewrite(data, header, lambda body: struct.pack_into("<H", body, HEAD, 3)))
-    with pytest.raises(LogFormatError, match="format 3.x.*2.x only"):
+    major = C["AVC_LOG_FORMAT_MAJOR"]
+    target.write_bytes(_rewrite(data, header, lambda body: struct.pack_into("<H", body, HEAD, major + 1)))
+    with pytest.raises(LogFormatError, match=f"format {major + 1}.x.*{major}.x only"):
         read_log(target)
 
 
@@ -350,8 +351,8 @@ def test_coefficients_survive_a_configuration_change_mid_log(tmp_path: Path) -> 
         for harmonics in ("[2500.0]", "[2300.0, 3450.0]"):
             cfg = tmp_path / "c.toml"
             cfg.write_text(
-                f'[board]\nn_sensors = 7\n[controller]\nn_sensors = 7\nalgorithm = "siso"\nsiso_sensor = 3\n'
-                f"fixed_hz = {harmonics}\n"
+                f'[board]\nn_sensors = 7\n[controller]\nalgorithm = "siso"\nsiso_sensor = "MPB1"\n'
+                f"harmonics_hz = {harmonics}\n"
             )
             link.set_config(load(cfg, link.get_config()))
             if harmonics == "[2500.0]":

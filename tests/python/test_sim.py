@@ -228,7 +228,7 @@ def test_simo_with_exported_paths_settles_at_the_least_squares_optimum(model, tm
         h = exported["secondary"][i, rows, c][:, None]
         d = before_control(result, f)
         a = np.abs(h[:, 0])
-        b = a / np.sum(a**2)  # path weights, eq. 6.11
+        b = a / np.sum(a**2)  # path weights, docs/CONTROL.md section 4
         w = np.sqrt(b)[:, None]
         u, *_ = np.linalg.lstsq(w * h, -(w[:, 0] * d), rcond=None)
         optimum = np.sum(b * np.abs(d + h @ u) ** 2)

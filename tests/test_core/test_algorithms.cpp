@@ -168,7 +168,7 @@ TEST(Siso, CancelsTheToneCompletely) {
     EXPECT_NEAR(-w[1], expected.imag(), 1e-3 * std::abs(expected));  // W = Uc - j Us
 }
 
-// CONTROL.md section 5: the error phasor decays as exp(-t / tau).
+// docs/CONTROL.md section 5: the error phasor decays as exp(-t / tau).
 TEST(Siso, TauGivesThePredictedConvergenceTime) {
     for (float tau : {0.02f, 0.1f}) {
         SisoCase k = siso_case(0.0, tau);
@@ -267,7 +267,7 @@ TEST(Mixed, DrivesTheMixedErrorToZero) {
     c->enable();
     const long n = static_cast<long>(2.0 * kFs);
     LoopRun r = run_loop(*c, plant, tones, n);
-    // Independent mix: sigma from the true phases against the reference, b from eq. 6.11.
+    // Independent mix: sigma from the true phases against the reference, b = A_s / sum A_k^2 (path weights).
     const auto H = paths_at(plant, f);
     double sum_a2 = 0.0;
     for (int s = 0; s < 3; ++s) sum_a2 += std::norm(H[static_cast<size_t>(s)][0]);

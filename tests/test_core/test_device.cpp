@@ -324,6 +324,19 @@ TEST(Device, WithATachometerTheHostSendsTheGearOnly) {
     EXPECT_EQ(st.speed.source, static_cast<uint32_t>(AVC_SPEED_TACH));
     EXPECT_EQ(st.speed.gear, 3u);
     EXPECT_EQ(st.speed.valid, 0u);  // no edge yet
+    // A start on a source that gives no speed is refused: the harmonics would sit on
+    // stale frequencies.
+    stage_path(*rig);
+    avc_msg_config_t m = good_config();
+    m.board = board;
+    const uint16_t c = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(3);
+    ASSERT_EQ(answers_to(*rig, c)[0].header.status, AVC_LINK_OK);
+    const avc_msg_control_t start{AVC_CONTROL_START, {0, 0, 0}};
+    s = rig->send(AVC_CMD_CONTROL, &start, sizeof(start));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_STATE);
+    EXPECT_STREQ(error_of(answers_to(*rig, s)[0]).field, "speed");
 }
 
 TEST(Device, AbsurdSettingsAreRefusedWithTheFieldInFullAndItsRange) {

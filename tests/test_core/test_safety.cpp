@@ -1,5 +1,5 @@
 // Output limits, anti-windup, configuration validation, NaN faults, failed sensors,
-// harmonic switch-off and multiplication counts (CONTROL.md sections 1, 3, 4, 6).
+// harmonic switch-off and multiplication counts (docs/CONTROL.md sections 1, 3, 4, 6).
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -46,7 +46,7 @@ TEST(Limits, OutputStaysInsideTheLimitsAndCoefficientsDoNotWindUp) {
     c->enable();
     const long n = static_cast<long>(2.0 * kFs);
     LoopRun r = run_loop(*c, b.plant, b.tones, n);
-    const double codes_per_volt = 4095.0 / (45.0 * 3.3);
+    const double codes_per_volt = 4096.0 / (45.0 * 3.3);  // MCP4922: VOUT = VREF x D / 4096
     for (long k = 0; k < n; ++k) {
         const double u = r.u[static_cast<size_t>(k)];
         const double volts_from_code = r.dac[static_cast<size_t>(k)] / codes_per_volt;

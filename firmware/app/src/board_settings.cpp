@@ -1,6 +1,7 @@
 #include "avc/app/board_settings.hpp"
 
 #include <math.h>
+#include <stddef.h>
 
 #include "avc/app/can_signal.hpp"
 #include "avc/controller.hpp"
@@ -102,6 +103,23 @@ bool validate_speed_config(const avc_speed_config_t& s, DeviceError* error) {
     return true;
 }
 
+namespace {
+
+// A NUL-terminated label inside its field: names go into file headers and channel lists,
+// so only characters every tool accepts (units may also hold ^ / * and a space).
+bool is_label(const char* text, size_t size, bool unit = false) {
+    for (size_t i = 0; i < size; ++i) {
+        const char c = text[i];
+        if (c == '\0') return true;
+        const bool plain = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' ||
+                           c == '-' || c == '.' || c == '+';
+        if (!plain && !(unit && (c == '^' || c == '/' || c == '*' || c == ' '))) return false;
+    }
+    return false;  // no terminator
+}
+
+}  // namespace
+
 bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
     auto bad = [error](const DeviceError& e) {
         *error = e;
@@ -150,6 +168,28 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
     }
     if (b.log_sync_blocks < 1 || b.log_sync_blocks > 100000) {
         return bad(range_error("log_sync_blocks", 1.0f, 100000.0f));
+    }
+    for (int s = 0; s < AVC_MAX_SENSORS; ++s) {
+        const avc_channel_info_t& info = b.sensor_info[s];
+        DeviceError e;
+        if (!is_label(info.name, sizeof(info.name))) {
+            e = field_error("sensor_info.name", "letters, digits and _-.+ only, at most 11 of them");
+        } else if (!is_label(info.unit, sizeof(info.unit), true)) {
+            e = field_error("sensor_info.unit", "printable characters only, at most 7 of them");
+        } else if (!(info.volts_per_unit == 0.0f || in_range(info.volts_per_unit, 1e-9f, 1e6f))) {
+            e = range_error("sensor_info.volts_per_unit", 1e-9f, 1e6f, "V per unit, or 0 for volts");
+        } else {
+            continue;
+        }
+        e.index = s;
+        return bad(e);
+    }
+    for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) {
+        if (!is_label(b.actuator_name[a], sizeof(b.actuator_name[a]))) {
+            DeviceError e = field_error("actuator_name", "letters, digits and _-.+ only, at most 11 of them");
+            e.index = a;
+            return bad(e);
+        }
     }
     avc_error_t err = make_error(AVC_OK, nullptr);
     if (validate_gearbox(b.gearbox, &err) != AVC_OK) return bad(core_error(err.code, err));

@@ -80,6 +80,7 @@ bool Device::init(const DeviceParts& parts, const DeviceBuffers& buffers, const 
     }
     p_.loop->attach_speed(p_.speed);
     level_alpha_ = 1.0f / (0.1f * board_.fs_hz);  // the loop was started by the board layer
+    meter_.init(board_.fs_hz, 0.1f, board_.n_sensors);
     return link_fits && speed_ok;
 }
 
@@ -269,6 +270,7 @@ bool Device::apply_board(const avc_board_config_t& board, DeviceError* e) {
                   *p_.loop->clock_source(), *p_.queue);
     have_tick_ = false;  // sample numbering continues from the next record
     level_alpha_ = 1.0f / (0.1f * board_.fs_hz);
+    meter_.init(board_.fs_hz, 0.1f, board_.n_sensors);
     const char* field = nullptr;
     if (!p_.speed->init(board_.speed, board_.gearbox, p_.speed_inputs, &field)) {
         *e = in_section(field_error(field, "this board cannot start that speed source"), "board.speed");
@@ -376,6 +378,11 @@ void Device::cmd_control(const Frame& f) {
         }
         if (p_.identifier->state() == AVC_IDENT_RUNNING) {
             return error(f, AVC_LINK_ERR_STATE, field_error("controller", "an identification is running"));
+        }
+        // Started on a lost source the harmonics would sit on stale frequencies.
+        if (board_.speed.source != AVC_SPEED_HOST && !p_.speed->valid()) {
+            return error(f, AVC_LINK_ERR_STATE,
+                         field_error("speed", "the speed source is lost: start once avc monitor shows it valid"));
         }
     }
     // The interrupt takes one action per sample: a second one in the same pass would
@@ -595,6 +602,7 @@ void Device::drain_ring() {
             // The ring overflowed: these samples never reached the main loop.
             log_.lost(next_sample_, gap);
             stream_.on_lost(gap);
+            meter_.skip(gap);
             next_sample_ += gap;
         }
         next_tick_ = r.tick + 1u;
@@ -606,10 +614,13 @@ void Device::drain_ring() {
 void Device::on_record(const SampleRecord& r, uint64_t sample) {
     // Sensor levels for the status, from the same codes and bias the sample loop used.
     const float volts_per_code = board_.adc_vref_v / 4096.0f;
+    float error_v[AVC_MAX_SENSORS];
     for (int s = 0; s < board_.n_sensors; ++s) {
         const float v = (static_cast<float>(r.adc[board_.sensor_channel[s]]) + 0.5f) * volts_per_code - p_.loop->bias_v(s);
         level_v2_[s] += level_alpha_ * (v * v - level_v2_[s]);
+        error_v[s] = v;
     }
+    meter_.add(error_v);
     if (!have_gear_ || r.gear != record_gear_) {
         // A gear change sits between the blocks taken before and after it.
         if (have_gear_) {
@@ -637,6 +648,13 @@ void Device::watch_events() {
         log_.event(AVC_EVENT_FAULT, cs.faults, nullptr, 0, next_sample_);
     }
     last_faults_ = cs.faults;
+    // The meter follows the controller's harmonics; their levels as control starts are kept.
+    float frequencies[AVC_MAX_HARMONICS] = {};
+    const int32_t n = p_.controller->configured() ? cs.n_harmonics : 0;
+    for (int32_t k = 0; k < n && k < AVC_MAX_HARMONICS; ++k) frequencies[k] = cs.frequencies_hz[k];
+    meter_.set_frequencies(frequencies, n);
+    if (cs.state == AVC_STATE_ARMING && last_state_ != AVC_STATE_ARMING) meter_.capture_before();
+    last_state_ = cs.state;
     const uint8_t ident = p_.identifier->state();
     if (ident != last_ident_state_) {
         last_ident_state_ = ident;
@@ -680,8 +698,10 @@ void Device::status(avc_msg_status_t* out) const {
     st = avc_msg_status_t{};
     SampleLoopStatus ls{};
     // One sample's view of everything the interrupt updates.
+    float coefficients[AVC_MAX_ACTUATORS * AVC_MAX_HARMONICS * 2] = {};
     p_.loop->read_consistent([&] {
         p_.controller->status(&st.controller);
+        if (p_.controller->configured()) p_.controller->coefficients(coefficients);
         ls = p_.loop->status();
         p_.speed->status(&st.speed);
         for (int s = 0; s < AVC_MAX_SENSORS; ++s) st.bias_v[s] = p_.loop->bias_v(s);
@@ -714,6 +734,28 @@ void Device::status(avc_msg_status_t* out) const {
     st.configured = p_.controller->configured() ? 1u : 0u;
     st.ident = ident_status();
     for (int s = 0; s < AVC_MAX_SENSORS; ++s) st.level_v2[s] = s < board_.n_sensors ? level_v2_[s] : 0.0f;
+    for (int n = 0; n < AVC_MAX_HARMONICS; ++n) {
+        for (int s = 0; s < AVC_MAX_SENSORS; ++s) {
+            st.harmonic_level_v[n][s] = meter_.level_v(n, s);
+            st.harmonic_level_before_v[n][s] = meter_.level_before_v(n, s);
+        }
+    }
+    if (p_.controller->configured()) {
+        const avc_config_t& c = p_.controller->config();
+        // Coefficients are [actuator][harmonic][Uc, Us]: each harmonic adds |U| to the peak.
+        for (int a = 0; a < c.n_actuators; ++a) {
+            float peak = 0.0f;
+            for (int k = 0; k < c.n_harmonics; ++k) {
+                const float uc = coefficients[(a * c.n_harmonics + k) * 2];
+                const float us = coefficients[(a * c.n_harmonics + k) * 2 + 1];
+                peak += sqrtf(uc * uc + us * us);
+            }
+            st.drive_amplitude_v[a] = peak * st.controller.output_gain;
+        }
+        const float up = c.v_max - c.v_dc;
+        const float down = c.v_dc - c.v_min;
+        st.drive_limit_v = up < down ? up : down;
+    }
 }
 
 }  // namespace avc

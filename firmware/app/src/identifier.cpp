@@ -35,8 +35,10 @@ uint8_t Identifier::start(const avc_msg_ident_t& r, int n_sensors, float fs_hz, 
     }
     if (!(r.settle_s >= 0.0f && r.settle_s <= 60.0f)) return bad(range_error("settle_s", 0.0f, 60.0f, "s"));
     if (!(r.measure_s > 0.0f && r.measure_s <= 60.0f)) return bad(range_error("measure_s", 0.0f, 60.0f, "s"));
-    if (!(r.amp_gain >= 0.1f && r.amp_gain <= 1000.0f)) return bad(range_error("amp_gain", 0.1f, 1000.0f, "V/V"));
-    if (!(r.dac_vref >= 0.5f && r.dac_vref <= 5.5f)) return bad(range_error("dac_vref", 0.5f, 5.5f, "V"));
+    if (!(r.amp_gain >= AVC_MIN_AMP_GAIN && r.amp_gain <= AVC_MAX_AMP_GAIN))
+        return bad(range_error("amp_gain", AVC_MIN_AMP_GAIN, AVC_MAX_AMP_GAIN, "V/V"));
+    if (!(r.dac_vref >= AVC_MIN_DAC_VREF && r.dac_vref <= AVC_MAX_DAC_VREF))
+        return bad(range_error("dac_vref", AVC_MIN_DAC_VREF, AVC_MAX_DAC_VREF, "V"));
     const float full_scale = r.amp_gain * r.dac_vref;
     if (!(r.v_dc >= 0.0f && r.v_dc <= full_scale)) return bad(range_error("v_dc", 0.0f, full_scale, "V"));
     const float headroom = r.v_dc < full_scale - r.v_dc ? r.v_dc : full_scale - r.v_dc;

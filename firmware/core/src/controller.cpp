@@ -89,7 +89,7 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
 
     const float fs = cfg_.fs_hz;
     const float dac_top = cfg_.amp_gain * cfg_.dac_vref;
-    codes_per_volt_ = 4095.0f / dac_top;
+    codes_per_volt_ = 4096.0f / dac_top;  // MCP4922: VOUT = VREF x D / 4096 (gain 1x)
     const float v_lo = cfg_.v_min;
     const float v_hi = cfg_.v_max < dac_top ? cfg_.v_max : dac_top;
     code_min_ = static_cast<int32_t>(ceilf(v_lo * codes_per_volt_ - 1e-4f));
@@ -448,7 +448,7 @@ void Controller::refresh_harmonic(int n) {
         for (int a = 0; a < na; ++a) a2[s] += h.hc[s][a] * h.hc[s][a] + h.hs[s][a] * h.hs[s][a];
     }
 
-    float denominator = 0.0f;  // sum_s b_s A_s^2 of CONTROL.md section 5
+    float denominator = 0.0f;  // sum_s b_s A_s^2 of docs/CONTROL.md section 5
     h.n_channels = 0;
     switch (cfg_.algorithm) {
         case AVC_ALGO_SISO: {

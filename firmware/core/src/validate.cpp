@@ -39,10 +39,6 @@ constexpr float kMaxTeeth = 1000.0f;
 constexpr float kMaxOrder = 100.0f;
 constexpr float kMaxSeconds = 3600.0f;       // any time constant or duration
 constexpr float kMaxGuardSeconds = 60.0f;
-constexpr float kMaxAmpGain = 1000.0f;       // power amplifier V/V
-constexpr float kMinAmpGain = 0.1f;
-constexpr float kMinDacVref = 0.5f;          // MCP4922 VREF: up to VDD = 5.5 V
-constexpr float kMaxDacVref = 5.5f;
 constexpr float kMaxActuatorVolts = 1000.0f;
 constexpr float kMaxSensorVolts = 100.0f;    // rails, bias removed (any conditioning output)
 constexpr float kMaxMu = 1.0e6f;
@@ -348,8 +344,8 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
             break;
     }
 
-    if ((code = check_range(r, c.amp_gain, kMinAmpGain, kMaxAmpGain, "amp_gain"))) return code;
-    if ((code = check_range(r, c.dac_vref, kMinDacVref, kMaxDacVref, "dac_vref"))) return code;
+    if ((code = check_range(r, c.amp_gain, AVC_MIN_AMP_GAIN, AVC_MAX_AMP_GAIN, "amp_gain"))) return code;
+    if ((code = check_range(r, c.dac_vref, AVC_MIN_DAC_VREF, AVC_MAX_DAC_VREF, "dac_vref"))) return code;
     const float dac_top = c.amp_gain * c.dac_vref;
     if ((code = check_range(r, c.v_min, 0.0f, dac_top, "v_min"))) return code;
     if ((code = check_range(r, c.v_max, c.v_min, kMaxActuatorVolts, "v_max"))) return code;

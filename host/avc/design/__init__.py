@@ -1,2 +1,2 @@
-"""Engineering tools of the design chain (TOOLS.md): sensor conditioning, FRF and
+"""Engineering tools of the design chain (docs/TOOLS.md): sensor conditioning, FRF and
 transmissibility estimation, MFC calibration, modal damping update, force requirement."""

@@ -1,5 +1,4 @@
-"""MFC calibration against a reference accelerometer (TOOLS.md section 5, thesis
-eq. 4.10-4.13): fit
+"""MFC calibration against a reference accelerometer (docs/TOOLS.md section 5): fit
 
     Vacc(s) = Gs (s^3 + Lm s^2 + Mm s + Nm) / (s^2 + Pa s + Qa) Vmfc(s)
 

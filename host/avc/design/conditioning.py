@@ -1,4 +1,4 @@
-"""MFC signal conditioning design (TOOLS.md section 4, thesis 4.3-4.4, table 4.2).
+"""MFC signal conditioning design (docs/TOOLS.md section 4).
 
 From the MFC data, the strain range, the ADC range and bias and the wanted corners:
 
@@ -76,7 +76,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
 }
 
 
-# Table 4.2 and the values the study's text states (thesis 4.4).
+# The study's component table and the values its text states.
 STUDY_PARTS = {"Rp": 1e3, "Rf": 20e6, "Cf": 500e-12, "R1": 270.0, "Rg1": 10e3, "Rg2": 30e3, "R2": 3e3, "C1": 4.7e-9}
 STUDY_STATED = {
     "q_pc_per_ppm": 505.0,

@@ -1,4 +1,4 @@
-"""Actuator force requirement (thesis 3.1.4, TOOLS.md section 2): the force an actuator
+"""Actuator force requirement (docs/TOOLS.md section 2): the force an actuator
 at a candidate point must apply to cancel the gear-mesh vibration at a mounting point,
 
     F_required(f) = a_primary(f) / A_ic(f),

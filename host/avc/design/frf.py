@@ -1,4 +1,4 @@
-"""FRF and transmissibility estimation (TOOLS.md section 1) from any recording.
+"""FRF and transmissibility estimation (docs/TOOLS.md section 1) from any recording.
 
 H1 = G_xy / G_xx and H2 = G_yy / G_yx with coherence |G_xy|^2 / (G_xx G_yy), Welch
 averaged (scipy.signal.csd/welch); one segment would make the coherence identically 1,

@@ -1,4 +1,4 @@
-"""Modal damping update (TOOLS.md section 2): identify the damping ratios of the modes
+"""Modal damping update (docs/TOOLS.md section 2): identify the damping ratios of the modes
 the data can see by Levenberg-Marquardt (scipy.optimize.least_squares), zeta = exp(theta).
 
 Data are either force-known FRFs (receptance, m/N: outputs x force inputs) or
@@ -18,6 +18,7 @@ problem with every mode in it).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -104,9 +105,17 @@ def sensitivities(model: ModalModel, meas: Measurement, damping: np.ndarray, spa
 
 
 def update_damping(
-    model: ModalModel, meas: Measurement, min_sensitivity: float = 0.5, sweeps: int = 2, span: float = 5.0
+    model: ModalModel,
+    meas: Measurement,
+    min_sensitivity: float = 0.5,
+    sweeps: int = 2,
+    span: float = 5.0,
+    progress: bool = False,
 ) -> dict[str, Any]:
-    """Fit the identifiable modes' damping; returns the new damping and a per-mode report."""
+    """Fit the identifiable modes' damping; returns the new damping and a per-mode report.
+    progress: a tqdm bar over the mode groups (on stderr)."""
+    from tqdm import tqdm
+
     damping = model.damping.astype(float).copy()
     sens = sensitivities(model, meas, damping, span)
     modes = np.flatnonzero(sens >= min_sensitivity)
@@ -122,8 +131,10 @@ def update_damping(
     f = meas.freqs_hz
     everything = np.arange(model.freqs_hz.size)
     cost_before = cost_after = 0.0
+    bar = tqdm(total=sweeps * len(groups), desc="model update", unit="group", disable=not progress)
     for sweep in range(sweeps):
         for g in groups:
+            bar.update(1)
             lo = min(_window(model, r, damping, span)[0] for r in g)
             hi = max(_window(model, r, damping, span)[1] for r in g)
             sel = (f >= lo) & (f <= hi)
@@ -182,6 +193,7 @@ def update_damping(
         }
         for r in modes
     ]
+    bar.close()
     return {
         "damping": damping,
         "identified": report,
@@ -233,8 +245,25 @@ def save_measurement(path: str, meas: Measurement) -> None:
 
 
 def load_measurement(path: str, excitation: list[str] | None = None) -> Measurement:
-    """A receptance file (`avc model measure`) or a transmissibility FRF from `avc frf --reference`."""
+    """A receptance file (`avc model measure`), a transmissibility FRF from `avc frf
+    --reference`, or a hammer test's universal file (type 58 FRFs of displacement,
+    velocity or acceleration over force, turned into receptances)."""
     from avc.inputs import open_npz
+
+    if Path(path).suffix.lower() in (".uff", ".unv"):
+        from avc.export import ExportError, read_frf_uff, to_receptance
+
+        uff = read_frf_uff(path)
+        over_force = uff.reference_type == 13 or uff.unit.endswith("/N")
+        if uff.response_type not in (8, 11, 12) or not over_force:
+            raise ExportError(
+                f"{path}: FRFs of data type {uff.response_type} over {uff.reference_type} ({uff.unit or 'no unit'}); "
+                "a model update needs displacement, velocity or acceleration over force (UFF types 8, 11, 12 over 13)"
+            )
+        h = to_receptance(uff)
+        if not np.any(h):
+            raise ExportError(f"{path}: every FRF is zero: no response to fit")
+        return Measurement("receptance", uff.freqs_hz, h, uff.responses, uff.references)
 
     with open_npz(path, "a measurement: avc model measure output or avc frf --reference output") as z:
         freqs = z.array("freqs_hz", ndim=1).astype(float)

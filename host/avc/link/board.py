@@ -54,8 +54,65 @@ class HostLinkCounters:
     timeouts: int = 0
 
 
+def _open(port: str) -> Any:
+    """The port, opened for this program alone; a device another program holds is
+    reached through its `avc serve` if one runs, else named as busy."""
+    if port.startswith("socket://"):  # avc serve's socket (socket://127.0.0.1:PORT)
+        return _SocketLink(port)
+    try:
+        return serial.Serial(port, baudrate=115200, timeout=0.02, exclusive=True)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        if "lock" not in str(exc).lower() and "busy" not in str(exc).lower():
+            raise BoardError("open", "no port", f"cannot open {port}: {exc}") from None
+    from ..serve import served_address
+
+    url = served_address(port)
+    if url is None:
+        raise BoardError(
+            "open",
+            "busy",
+            f"{port} is in use by another program (avc monitor, record or a terminal?); close it, or run "
+            f"`avc serve --port {port}` once and every avc command can share the board",
+        )
+    return _SocketLink(url)
+
+
+class _SocketLink:
+    """avc serve's socket with the few serial-port calls Board uses; a read returns what
+    has arrived (pyserial's socket:// reads byte by byte when asked for what waits)."""
+
+    def __init__(self, url: str) -> None:
+        import socket
+
+        host, _, number = url.removeprefix("socket://").partition(":")
+        try:
+            self._sock = socket.create_connection((host, int(number)), timeout=2.0)
+        except (OSError, ValueError) as exc:
+            raise BoardError("open", "no server", f"cannot reach {url}: {exc} (is avc serve running?)") from None
+        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._sock.settimeout(0.02)
+        self.in_waiting = 0
+
+    def read(self, size: int = 1) -> bytes:
+        try:
+            data = self._sock.recv(65536)
+        except TimeoutError:
+            return b""
+        if not data:
+            raise OSError("avc serve closed the connection")
+        return data
+
+    def write(self, data: bytes) -> int:
+        self._sock.sendall(data)
+        return len(data)
+
+    def close(self) -> None:
+        self._sock.close()
+
+
 class Board:
-    """One board on a serial port (USB CDC of a Teensy, or a virtual board's pty)."""
+    """One board on a serial port (USB CDC of a Teensy, or a virtual board's pty), or on
+    the socket of an `avc serve` that shares one."""
 
     def __init__(self, port: str, timeout_s: float = 1.0, retries: int = 4) -> None:
         self.port = port
@@ -63,10 +120,7 @@ class Board:
         self.retries = retries
         self.counters = HostLinkCounters()
         self.events: collections.deque[Frame] = collections.deque(maxlen=1000)
-        try:
-            self._serial = serial.Serial(port, baudrate=115200, timeout=0.02)
-        except (serial.SerialException, OSError, ValueError) as exc:
-            raise BoardError("open", "no port", f"cannot open {port}: {exc}") from None
+        self._serial = _open(port)
         self._seq = random.randrange(1 << 16)  # a new session never matches the board's cached one
         self._lock = threading.Lock()
         self._responses: dict[int, Frame] = {}
@@ -201,10 +255,15 @@ class Board:
         """avc_msg_config_t (board, controller, flags = 1 when configured)."""
         return proto.unpack("avc_msg_config_t", self.request(C["AVC_CMD_GET_CONFIG"]).payload)
 
-    def set_config(self, config: Any, use_transmissibility: bool = False, timeout_s: float = 3.0) -> None:
+    def set_config(
+        self, config: Any, use_transmissibility: bool = False, timeout_s: float = 3.0, board_only: bool = False
+    ) -> None:
         """config: an avc_msg_config_t (from get_config, edited). Validated on the board;
-        a rejected one leaves the running configuration in place."""
-        config.flags = C["AVC_SET_CONFIG_USE_TRANSMISSIBILITY"] if use_transmissibility else 0
+        a rejected one leaves the running configuration in place. board_only: apply the
+        board settings and leave the controller as it is (configured or not)."""
+        config.flags = (C["AVC_SET_CONFIG_USE_TRANSMISSIBILITY"] if use_transmissibility else 0) | (
+            C["AVC_SET_CONFIG_BOARD_ONLY"] if board_only else 0
+        )
         self.request(C["AVC_CMD_SET_CONFIG"], bytes(ffi.buffer(config)), timeout_s=timeout_s)
 
     def write_table(self, table: int, freqs_hz: np.ndarray, values: np.ndarray) -> None:

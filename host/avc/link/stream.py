@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -18,6 +19,20 @@ from avc.native import ffi
 from .protocol import C, Frame, unpack
 
 _HEAD = ffi.sizeof("avc_msg_stream_data_t")
+
+
+def split_frame(payload: bytes) -> tuple[object, np.ndarray] | None:
+    """A STREAM_DATA payload as its header and its values (samples x channels in bit
+    order, uint16); None when the payload does not hold what its header says."""
+    try:
+        h = unpack("avc_msg_stream_data_t", payload)
+    except ValueError:
+        return None
+    channels = bin(int(h.channel_mask)).count("1")
+    n = int(h.n_samples)
+    if channels == 0 or len(payload) != _HEAD + 2 * n * channels:
+        return None
+    return h, np.frombuffer(payload, "<u2", n * channels, _HEAD).reshape(n, channels)
 
 
 def channel_names(mask: int) -> list[str]:
@@ -83,11 +98,14 @@ class StreamAssembler:
         self._points: list[tuple[int, float, int, int, np.ndarray]] = []
 
     def __call__(self, frame: Frame) -> None:
-        h = unpack("avc_msg_stream_data_t", frame.payload)
+        parsed = split_frame(frame.payload)
+        if parsed is None:
+            return
+        h: Any = parsed[0]
+        values = parsed[1]
         if h.channel_mask != self.channel_mask or h.decimation != self.decimation:
             return  # frames of an earlier stream setting still in flight
         n = h.n_samples
-        values = np.frombuffer(frame.payload, np.uint16, n * self.n_channels, _HEAD).reshape(n, self.n_channels)
         with self._lock:
             # Ticks are 32-bit on the wire; the distance from the expected one (mod 2^32)
             # extends them to 64 bits and says how many samples did not arrive.

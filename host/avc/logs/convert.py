@@ -1,4 +1,5 @@
-"""Board logs to npz or CSV, with units and metadata kept."""
+"""Board logs to npz or CSV with units and metadata kept, or to MDF4, UFF 58, WAV and .mat
+with the channels named in their engineering units (avc.export)."""
 
 from __future__ import annotations
 
@@ -160,3 +161,33 @@ def to_csv(log: LogFile, path: str | Path) -> Path:
                 ]
             )
     return Path(path)
+
+
+def to_series(log: LogFile) -> Any:
+    """The log's sensors (in their units), drives (amplifier volts), rpm and gear as an
+    avc.export.TimeSeries; samples lost in the log keep their true times."""
+    from .. import channels
+
+    if log.header is None:
+        raise ValueError(f"{log.path}: no intact file header: the channels' names and units are unknown")
+    adc_vpc, dac_vpc = _scales(log)
+    samples = log.samples()
+    adc, dac = log.adc_codes(), log.dac_codes()
+    extra = per_sample_block_values(log)
+    board = log.header["board"]
+    controller = log.header["controller"]
+    even = samples.size < 2 or bool(np.all(np.diff(samples) == 1))
+    return channels.series(
+        log.fs_hz,
+        (adc.astype(np.float64) + 0.5) * adc_vpc,
+        list(range(adc.shape[1])),
+        dac.astype(np.float64) * dac_vpc,
+        list(range(dac.shape[1])),
+        board,
+        float(controller["amp_gain"]),
+        extra["rpm"],
+        extra["gear"],
+        start_s=float(samples[0]) / log.fs_hz if samples.size else 0.0,
+        comment=f"avc log {log.path.name} ({log.header.get('board_name', '')} {log.header.get('build', '')})",
+        times_s=None if even else samples / log.fs_hz,
+    )

@@ -1,6 +1,6 @@
 """Placement by achievable attenuation (which the study did not do): for given tones and
 their primary disturbance at the mounting points, the least-squares optimum of every
-candidate set (CONTROL.md section 7), its reduction per point and in sum, and the
+candidate set (docs/CONTROL.md section 7), its reduction per point and in sum, and the
 actuator voltage it needs against what the amplifier can give around V_DC."""
 
 from __future__ import annotations

@@ -62,13 +62,24 @@ def _worker_rss_mb() -> float:
     return psutil.Process().memory_info().rss / 2**20
 
 
-def measure(n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
+def measure(
+    n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, ...] = (1, 2), progress: bool = False
+) -> dict[str, Any]:
+    """progress: a tqdm bar over the stages (on stderr)."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=3 + len(workers), desc="bench place", unit="stage", disable=not progress)
+    bar.set_postfix_str("energies")
     t0 = time.perf_counter()
     dc, housing = synthetic_direct_cross(n_candidates, n_freqs=n_freqs)
     build_s = time.perf_counter() - t0
+    bar.update(1)
+    bar.set_postfix_str("singles")
     t0 = time.perf_counter()
     modal_spatial(dc.direct + dc.cross)
     singles_s = time.perf_counter() - t0
+    bar.update(1)
+    bar.set_postfix_str("pairs in this process")
     runs = []
     before = peak_rss_mb()
     t0 = time.perf_counter()
@@ -81,9 +92,11 @@ def measure(n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, 
             "peak_rss_before_pairs_mb": before,
         }
     )
+    bar.update(1)
     from distributed import Client, LocalCluster
 
     for n in workers:
+        bar.set_postfix_str(f"pairs on {n} dask worker(s)")
         with (
             LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
             Client(cluster) as client,
@@ -102,6 +115,8 @@ def measure(n_candidates: int = 2000, n_freqs: int = 25000, workers: tuple[int, 
                 "identical_to_single_process": same,
             }
         )
+        bar.update(1)
+    bar.close()
     n_pairs = int((np.array(housing) == "clutch").sum() * (np.array(housing) == "transverse").sum())
     return {
         "candidates": n_candidates,

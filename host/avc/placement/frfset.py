@@ -19,6 +19,12 @@ class FrfSet:
 
     @staticmethod
     def load(path: str | Path, points: list[str] | None = None) -> FrfSet:
+        """An npz in the export layout, or a universal file of FRFs (type 58): its responses
+        are the points, its references the candidates; housings of the demonstration
+        gearbox's point names are known, any other point is taken as transverse."""
+        if Path(path).suffix.lower() in (".uff", ".unv"):
+            frf = FrfSet._load_uff(path)
+            return frf.with_points(points) if points is not None else frf
         from avc.inputs import open_npz
 
         with open_npz(path, "secondary-path FRFs in the export layout (avc plant export, avc frf)") as z:
@@ -50,6 +56,24 @@ class FrfSet:
                 raise z.fail("freqs_hz", "expected at least two strictly increasing frequencies from 0 Hz up")
         frf = FrfSet(freqs.astype(float), tuple(names), tuple(housing), tuple(cand), tuple(cand_h), sec)
         return frf.with_points(points) if points is not None else frf
+
+    @staticmethod
+    def _load_uff(path: str | Path) -> FrfSet:
+        from avc.design.frf import model_housing
+        from avc.export import read_frf_uff
+
+        uff = read_frf_uff(path)
+        if not np.any(uff.frf):
+            raise ValueError(f"{path}: every FRF is zero")
+        housing = model_housing(uff.responses + uff.references)
+        return FrfSet(
+            uff.freqs_hz,
+            tuple(uff.responses),
+            tuple(housing.get(n, "transverse") for n in uff.responses),
+            tuple(uff.references),
+            tuple(housing.get(n, "transverse") for n in uff.references),
+            uff.frf,
+        )
 
     def with_points(self, points: list[str]) -> FrfSet:
         missing = [p for p in points if p not in self.point_names]

@@ -1,4 +1,4 @@
-"""Placement tables, the modal controllability colour map (thesis figure 5.9)."""
+"""Placement tables, the modal controllability colour map (as the study draws it)."""
 
 from __future__ import annotations
 

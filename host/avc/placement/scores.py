@@ -1,4 +1,4 @@
-"""Energy-based controllability scores (TOOLS.md section 6, thesis eq. 5.5-5.16).
+"""Energy-based controllability scores (docs/TOOLS.md section 6).
 
 f_n(P_i) = sum_k |G[k, i, n]|^2 over the mounting points k; for a set C the energies
 add: f_n(C) = sum_{i in C} f_n(P_i). Modal controllability M_n = f_n / max over the

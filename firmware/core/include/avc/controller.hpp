@@ -1,4 +1,4 @@
-// Narrowband FxLMS controller family (CONTROL.md): SISO, SIMO/MIMO, switched-error,
+// Narrowband FxLMS controller family (docs/CONTROL.md): SISO, SIMO/MIMO, switched-error,
 // mixed-error and projected-error, synchronous to the gear mesh harmonics.
 //
 // Fixed-size state, no heap, no exceptions. configure() runs in the main loop; step()

@@ -4,7 +4,7 @@
 // the increment is exact modulo one cycle: there is no accumulated rounding, whatever
 // the run length, and a frequency change (a new increment) keeps the phase continuous.
 // cos/sin come from a 512-entry table with linear interpolation: error <= (2 pi / 512)^2 / 8
-// = 1.9e-5 in amplitude and about 1e-3 degree in phase (CONTROL.md asks < 1e-4, < 0.05 deg).
+// = 1.9e-5 in amplitude and about 1e-3 degree in phase (docs/CONTROL.md asks < 1e-4, < 0.05 deg).
 #pragma once
 
 #include <stdint.h>

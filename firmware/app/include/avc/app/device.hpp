@@ -14,6 +14,7 @@
 
 #include "avc/app/board_settings.hpp"
 #include "avc/app/device_error.hpp"
+#include "avc/app/harmonic_meter.hpp"
 #include "avc/app/identifier.hpp"
 #include "avc/app/link_server.hpp"
 #include "avc/app/log_session.hpp"
@@ -153,6 +154,8 @@ private:
     bool have_gear_ = false;      // the log's view of the gear, from the records
     uint8_t record_gear_ = 0;
     uint32_t last_faults_ = 0;
+    int32_t last_state_ = AVC_STATE_IDLE;
+    HarmonicMeter meter_;
     uint8_t last_ident_state_ = AVC_IDENT_IDLE;
     bool ident_apply_ = false;
     int16_t ident_apply_result_ = 0;

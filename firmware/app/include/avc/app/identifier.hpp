@@ -1,5 +1,5 @@
 // On-board secondary-path identification by stepped sine with synchronous demodulation
-// (TOOLS.md section 1): at each frequency the actuator is driven with A cos(theta), the
+// (docs/TOOLS.md section 1): at each frequency the actuator is driven with A cos(theta), the
 // loop waits settle_s, then correlates the drive and every sensor with e^{-j theta} over
 // a whole number of periods; H = (sum e e^{-j theta}) / (sum u e^{-j theta}).
 // Drive and sensors are taken where the controller takes them (sensor volts after bias

@@ -1,4 +1,4 @@
-// AD7928 driver: 8-channel 12-bit SAR ADC on 16-bit SPI frames (SYSTEM.md).
+// AD7928 driver: 8-channel 12-bit SAR ADC on 16-bit SPI frames (docs/HARDWARE.md).
 //
 // Control word: WRITE b15, SEQ b14, ADD2..0 b12..10, PM1..0 b9..8 (11 normal), SHADOW b7,
 // RANGE b5 (1: 0..REFIN), CODING b4 (1: straight binary). Result frame: b15 = 0, b14..12
