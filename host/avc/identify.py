@@ -68,6 +68,14 @@ def run(board: Board, settings: IdentifySettings, progress: bool = True) -> tupl
                     "identify", "timeout", f"{st.point} of {st.n_points} points after {3 * expected_s:.0f} s"
                 )
             time.sleep(0.1)
+    except BaseException:
+        # Given up here (a timeout, Ctrl-C): stop the board's sweep too, so that it drives
+        # the actuator no longer and takes the next identification.
+        try:
+            board.control("stop")
+        except BoardError:
+            pass
+        raise
     finally:
         bar.close()
     if settings.apply:

@@ -346,6 +346,26 @@ def test_control_through_the_link_cancels_the_mesh_orders(vboard) -> None:
     assert np.all(reduction_db < -20.0), reduction_db
 
 
+def test_an_identification_the_host_gives_up_on_stops_on_the_board(vboard, monkeypatch) -> None:
+    """Ctrl-C (or a host timeout) during avc identify stops the board's sweep: the
+    actuator is no longer driven and the next identification may start."""
+    from avc import identify
+
+    def interrupted(_s: float) -> None:
+        raise KeyboardInterrupt
+
+    with Board(vboard.port) as board:
+        settings = identify.IdentifySettings(points=50, settle_s=0.5, measure_s=0.5)
+        monkeypatch.setattr(identify.time, "sleep", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            identify.run(board, settings, progress=False)
+        monkeypatch.undo()
+        deadline = time.monotonic() + 5
+        while board.ident_status().state == C["AVC_IDENT_RUNNING"] and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert board.ident_status().state == C["AVC_IDENT_ABORTED"]
+
+
 def test_identify_apply_gives_the_controller_the_measured_path(vboard) -> None:
     """Configure with a path 150 degrees wrong (control would diverge), identify on the
     board with --apply at the two mesh tones, then control: the measured path is used."""
