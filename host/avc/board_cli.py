@@ -106,12 +106,12 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
 
 
 def _cmd_record(args: argparse.Namespace) -> int:
-    from .export import format_of
+    from .export import check_target
     from .link.stream import parse_channels
     from .record import record
 
     mask = parse_channels(args.channels)
-    format_of(args.out)  # a wrong extension is named before the board is touched
+    check_target(args.out)  # a wrong extension or folder is named before the board is touched
     with _board(args) as board:
         rec = record(board, args.seconds, mask, args.decimation, args.out, progress=not args.json)
     summary = {
@@ -286,6 +286,8 @@ def _cmd_logs_delete(args: argparse.Namespace) -> int:
 
 
 def _cmd_logs_start(args: argparse.Namespace) -> int:
+    if not 1 <= len(args.name.encode()) <= 31:
+        raise InputError(f"{args.name[:40]!r}: a log name is a plain file name of 1 to 31 characters")
     with _board(args) as board:
         board.log_start(args.name)
     print(f"logging to {args.name} on the board's card (avc logs stop closes it)")
@@ -300,18 +302,21 @@ def _cmd_logs_stop(args: argparse.Namespace) -> int:
 
 
 def _cmd_logs_convert(args: argparse.Namespace) -> int:
-    from .export import write
+    from .export import check_target, write
     from .inputs import InputError
     from .logs import read_log
     from .logs.convert import to_csv, to_npz, to_series
 
     log = read_log(args.file)
     out = Path(args.out or Path(args.file).with_suffix("." + args.to))
+    if out.suffix.lower() != "." + args.to:
+        raise InputError(f"--out {out}: a .{args.to} file is written for --to {args.to}; name it so")
+    check_target(out)
     if args.to in ("npz", "csv"):
         (to_npz if args.to == "npz" else to_csv)(log, out)
     else:
         try:
-            write(to_series(log), out.with_suffix("." + args.to) if out.suffix != "." + args.to else out)
+            write(to_series(log), out)
         except ValueError as exc:
             raise InputError(str(exc)) from None
     summary = log.summary()

@@ -61,10 +61,22 @@ def format_of(path: str | Path, allowed: Sequence[str] = TIME_FORMATS) -> str:
     return kind
 
 
+def check_target(path: str | Path) -> str:
+    """The format of an output path, refused (one line) when the format is unknown or the
+    folder it goes into does not exist; checked before any recording starts."""
+    kind = format_of(path)
+    folder = Path(path).parent
+    if not folder.is_dir():
+        raise ExportError(f"{path}: the folder {folder} does not exist")
+    if Path(path).is_dir():
+        raise ExportError(f"{path}: is a folder; give a file name ending in .{kind}")
+    return kind
+
+
 def write(series: TimeSeries, path: str | Path) -> Path:
     """Write by extension; returns the path written."""
     path = Path(path)
-    kind = format_of(path)
+    kind = check_target(path)
     if not series.channels or series.n_samples == 0:
         raise ExportError(f"{path}: nothing to write (no samples)")
     writer = {"mf4": _mf4, "uff": _uff, "wav": _wav, "mat": _mat, "npz": _npz, "csv": _csv}[kind]

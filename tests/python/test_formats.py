@@ -92,6 +92,11 @@ def test_a_log_converts_to_uff58_wav_and_mat_read_by_their_own_readers(board_log
     for kind in ("uff", "wav", "mat"):
         result = avc("logs", "convert", str(log), "--to", kind, "--out", str(tmp_path / f"run.{kind}"))
         assert result.returncode == 0, (kind, result.stderr)
+    # A folder that is not there, or a name that is not the format's, is refused before anything is written.
+    missing = avc("logs", "convert", str(log), "--to", "wav", "--out", str(tmp_path / "nodir" / "x.wav"))
+    assert missing.returncode == 2 and "does not exist" in missing.stderr
+    other = avc("logs", "convert", str(log), "--to", "mf4", "--out", str(tmp_path / "x.wav"))
+    assert other.returncode == 2 and "--to mf4" in other.stderr and not (tmp_path / "x.mf4").exists()
     sets = pyuff.UFF(str(tmp_path / "run.uff")).read_sets()
     by_name = {s["id1"]: s for s in sets}
     assert all(s["type"] == 58 and s["func_type"] == 1 for s in sets)
@@ -123,6 +128,8 @@ def test_a_live_recording_writes_each_format_by_its_extension(board_log, tmp_pat
         assert result.returncode == 0, result.stderr
         bad = avc("record", "--port", board.port, "--seconds", "0.5", "--out", str(tmp_path / "live.xlsx"))
     assert bad.returncode == 2 and "live.xlsx" in bad.stderr and ".mf4" in bad.stderr
+    nowhere = avc("record", "--port", "/dev/null", "--seconds", "0.5", "--out", str(tmp_path / "nodir" / "r.wav"))
+    assert nowhere.returncode == 2 and "does not exist" in nowhere.stderr  # before any port is opened
     with MDF(out) as mdf:
         mpb1 = mdf.get("MPB1")
         assert mpb1.unit == "m/s^2" and mpb1.samples.size == 10000
