@@ -30,21 +30,27 @@ def free_port() -> int:
 def browser():
     from selenium import webdriver
     from selenium.webdriver.chrome.options import Options
-    from selenium.webdriver.chrome.service import Service
 
     options = Options()
-    for arg in (
-        "--headless=new",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-dev-shm-usage",
-        "--window-size=1400,1200",
-    ):
+    flags = ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1400,1200")
+    for arg in flags:
         options.add_argument(arg)
     options.binary_location = "/usr/bin/chromium"
-    driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+    # chromedriver on 127.0.0.1 directly: a machine without /etc/hosts has no "localhost".
+    port = free_port()
+    driver_process = subprocess.Popen(["/usr/bin/chromedriver", f"--port={port}"], stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+            break
+        except OSError:
+            time.sleep(0.1)
+    driver = webdriver.Remote(command_executor=f"http://127.0.0.1:{port}", options=options)
     yield driver
     driver.quit()
+    driver_process.terminate()
+    driver_process.wait(timeout=10)
 
 
 def _configure(port: str, tmp_path: Path) -> None:
