@@ -128,6 +128,10 @@ def _cmd_record(args: argparse.Namespace) -> int:
         else f"wrote {rec.path}: {rec.samples} samples, {rec.lost_samples} lost "
         f"(board: stream dropped {rec.board_stream_dropped}, ring dropped {rec.board_ring_dropped})"
     )
+    wanted = int(rec.seconds * rec.fs_hz / args.decimation)
+    if rec.samples < wanted:  # the board (or a virtual one behind) gave less than asked in time
+        print(f"avc: recorded {rec.samples} of {wanted} samples before the time limit", file=sys.stderr)
+        return 1
     return 0 if rec.lost_samples == 0 else 1
 
 
