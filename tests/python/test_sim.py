@@ -329,3 +329,21 @@ def test_two_actuators_reach_the_least_squares_optimum(model) -> None:
     after = np.sum(np.abs(phasor(result.sensor_volts, 2500.0, n - int(0.5 * FS))) ** 2)
     assert 10 * np.log10(optimum / np.sum(np.abs(d) ** 2)) < -3.0
     assert abs(10 * np.log10(after / optimum)) < 0.5
+
+
+@pytest.mark.parametrize("algorithm", ["simo", "switched", "mixed"])
+def test_at_low_speed_the_drive_stays_at_the_controlled_orders(model, algorithm) -> None:
+    # Starting from rest to 600 rpm the orders (up to 460 Hz) see paths 60-90 dB below
+    # the housing's strongest mode near 3.1 kHz. A step normalised at the order alone
+    # made the loop ring at that mode with tens of volts; a narrowband controller must
+    # drive only its own tones, all of them below 1 kHz here.
+    mesh = GearMesh(gear=3, torque_nm=100.0, harmonics=(1, 2), final_drive_harmonics=())
+    exc = Excitation(mesh=mesh, rpm=RpmProfile((0.0, 1.0, 6.0), (0.0, 0.0, 600.0)), broadband=Broadband(0.005))
+    cfg = ControllerConfig(
+        n_sensors=7, algorithm=algorithm, weights="path", orders=(1.0, 2.0), teeth=23, rpm=0.0, tau_s=0.05
+    )
+    result = run(Scenario(model=model, duration_s=6.0, control_on_s=0.3, excitation=exc, controller=cfg))
+    u = result.actuator_volts[int(1.5 * FS) :, 0]
+    f, p = signal.welch(u, fs=FS, nperseg=4096)
+    above = np.sqrt(np.sum(p[f > 1000.0]) * (f[1] - f[0]))
+    assert above < 0.05 * max(float(np.std(u)), 0.2), (above, float(np.std(u)))

@@ -66,6 +66,7 @@ int32_t Controller::set_secondary_path(const avc_table_t& secondary_path, avc_er
     code = validate_settings(cfg_, range, FrequencyRange{ratio_.first_hz(), ratio_.last_hz()}, err);
     if (code != AVC_OK) return code;
     path_.load(secondary_path, cfg_.n_sensors, cfg_.n_actuators);
+    compute_loop_envelope();
     refresh_all();
     return AVC_OK;
 }
@@ -140,6 +141,7 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
         harmonic_[n].di = 0.0f;
     }
     update_masks();
+    compute_loop_envelope();
     reset_coefficients();
     refresh_all();
     if (was_on) {
@@ -429,6 +431,7 @@ void Controller::refresh_harmonic(int n) {
         h.active = false;
         h.n_channels = 0;
         h.mu = 0.0f;
+        h.step_limit = 1.0f;
         h.leak = 1.0f;
         return;
     }
@@ -571,8 +574,114 @@ void Controller::refresh_harmonic(int n) {
             h.ks[j][a] *= h.mu;
         }
     }
+    limit_step(h);
     h.leak = 1.0f - h.mu * cfg_.leakage;
     if (h.leak < 0.0f) h.leak = 0.0f;
+}
+
+// The narrowband update of one harmonic is, from the errors to the drive, a linear
+// controller C(w) = (M / 2) (1 / (e^{j(w - w0)} - 1) + 1 / (e^{j(w + w0)} - 1)) with M the
+// error-to-gradient map (mu folded in). With mu normalised at w0, a path that is weak
+// there (a run-up's low speeds, 60-90 dB below the housing's strongest mode) makes M
+// large, and the loop H(w) C(w) at a strong mode elsewhere exceeds 1: the drive rings
+// there. Small gain: ||H(w)|| ||M|| k(w, w0) / 2 <= kMaxLoopGain keeps it stable; the
+// step is cut to meet it, and convergence at that frequency is slower by the same share.
+namespace {
+constexpr float kMaxLoopGain = 0.5f;
+constexpr float kTwoPi = 6.28318530718f;
+
+// 1 / |2 sin((w_i - w0) / 2)| + 1 / |2 sin((w_i + w0) / 2)| from half-angle sines and cosines.
+inline float update_gain(float si, float ci, float s0, float c0) {
+    const float minus = fabsf(2.0f * (si * c0 - ci * s0));
+    const float plus = fabsf(2.0f * (si * c0 + ci * s0));
+    return 1.0f / (minus > 1e-9f ? minus : 1e-9f) + 1.0f / (plus > 1e-9f ? plus : 1e-9f);
+}
+}  // namespace
+
+void Controller::compute_loop_envelope() {
+    for (int b = 0; b < kLoopBands; ++b) loop_envelope_[b] = 0.0f;
+    const int32_t n = path_.points();
+    if (n < 2) return;
+    const float fs = cfg_.fs_hz;
+    loop_band_lo_hz_ = path_.first_hz();
+    loop_band_width_hz_ = (path_.last_hz() - path_.first_hz()) / static_cast<float>(kLoopBands);
+    // Within ten adaptation bandwidths (1 / (2 pi tau)) of its tone the update is the
+    // designed loop, H there close to the table's value at the tone: not out of band.
+    const float tau = cfg_.tau_s > 0.0f ? cfg_.tau_s : 0.05f;
+    float guard_hz = 10.0f / (kTwoPi * tau);
+    if (guard_hz < 5.0f) guard_hz = 5.0f;
+    // The loop closes only through the sensors the update reads: the objective's, one at
+    // a time for switched error, the measured sensor for projected error.
+    uint32_t reads = objective_mask_;
+    if (cfg_.algorithm == AVC_ALGO_PROJECTED) reads = bit(cfg_.projected_measured);
+    const bool one_at_a_time = cfg_.algorithm == AVC_ALGO_SWITCHED;
+    for (int32_t i = 0; i < n; ++i) {
+        const float fi = path_.frequency_hz(i);
+        float norm = 0.0f;
+        for (int s = 0; s < cfg_.n_sensors; ++s) {
+            if (!(reads & bit(s))) continue;
+            const float row = path_.row_norm(i, s, cfg_.n_actuators);
+            norm = one_at_a_time ? (row > norm ? row : norm) : norm + row * row;
+        }
+        if (!one_at_a_time) norm = sqrtf(norm);
+        if (!(norm > 0.0f)) continue;
+        const float half_i = 0.5f * kTwoPi * fi / fs;
+        const float si = sinf(half_i);
+        const float ci = cosf(half_i);
+        for (int b = 0; b < kLoopBands; ++b) {
+            const float lo = loop_band_lo_hz_ + static_cast<float>(b) * loop_band_width_hz_;
+            const float hi = lo + loop_band_width_hz_;
+            if (fi > lo - guard_hz && fi < hi + guard_hz) continue;
+            // The band's edges bound k over every tone inside it: the nearer edge for the
+            // difference term; the sum term is largest at one of the two edges.
+            float worst = 0.0f;
+            const float edges[2] = {lo, hi};
+            for (float edge : edges) {
+                const float half_0 = 0.5f * kTwoPi * edge / fs;
+                const float k = update_gain(si, ci, sinf(half_0), cosf(half_0));
+                if (k > worst) worst = k;
+            }
+            const float bound = norm * worst;
+            if (bound > loop_envelope_[b]) loop_envelope_[b] = bound;
+        }
+    }
+}
+
+void Controller::limit_step(Harmonic& h) {
+    h.step_limit = 1.0f;
+    if (!(loop_band_width_hz_ > 0.0f) || h.n_channels == 0) return;
+    int b = static_cast<int>((h.f_hz - loop_band_lo_hz_) / loop_band_width_hz_);
+    if (b < 0) b = 0;
+    if (b >= kLoopBands) b = kLoopBands - 1;
+    // ||M||_F: the gradient coefficients, times the norm of what each channel reads.
+    float m2 = 0.0f;
+    for (int j = 0; j < h.n_channels; ++j) {
+        float k2 = 0.0f;
+        for (int a = 0; a < cfg_.n_actuators; ++a) k2 += h.kc[j][a] * h.kc[j][a] + h.ks[j][a] * h.ks[j][a];
+        float reads = 1.0f;
+        if (cfg_.algorithm == AVC_ALGO_MIXED) {
+            reads = 0.0f;
+            for (int s = 0; s < cfg_.n_sensors; ++s) reads += h.mix[j][s] * h.mix[j][s];
+        } else if (cfg_.algorithm == AVC_ALGO_PROJECTED) {
+            reads = h.tc * h.tc + h.ts * h.ts;
+        }
+        if (cfg_.algorithm == AVC_ALGO_SWITCHED) {
+            if (k2 > m2) m2 = k2;  // one list position adapts at a time
+        } else {
+            m2 += k2 * reads;
+        }
+    }
+    const float gain = 0.5f * sqrtf(m2) * loop_envelope_[b];
+    if (!(gain > kMaxLoopGain)) return;
+    const float scale = kMaxLoopGain / gain;
+    h.step_limit = scale;
+    h.mu *= scale;
+    for (int j = 0; j < h.n_channels; ++j) {
+        for (int a = 0; a < cfg_.n_actuators; ++a) {
+            h.kc[j][a] *= scale;
+            h.ks[j][a] *= scale;
+        }
+    }
 }
 
 // Multiplications of the algorithm proper per sample (error mixing, filtered reference

@@ -92,6 +92,10 @@ public:
     // volts around v_dc and dac[n_actuators] codes out (either may be null).
     void step(const float* e, float* u, uint16_t* dac);
 
+    // The share of the tau_s step harmonic n adapts with: 1, or less where the loop bound
+    // had to cut it (a path far below the table's strongest, as at a run-up's low speeds).
+    float step_limit(int n) const { return harmonic_[n].step_limit; }
+
     // [a][n][2] = (Uc, Us), switched sets summed.
     void coefficients(float* out) const;
     void status(avc_status_t* out) const;
@@ -110,6 +114,7 @@ private:
         float f_hz;
         bool active;
         float mu;
+        float step_limit;  // mu in use over the tau_s step: below 1 where the loop bound cut it
         float leak;   // 1 - mu * leakage
         float hc[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];  // H_sa(f_n)
         float hs[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
@@ -128,6 +133,8 @@ private:
     void apply(const avc_config_t& cfg, const avc_table_t* secondary_path,
                const avc_table_t* transmissibility);
     void refresh_harmonic(int n);
+    void limit_step(Harmonic& h);
+    void compute_loop_envelope();
     void retune_harmonic(int n);
     void note_operating_point(int n, float f, bool active);
     void refresh_all();
@@ -172,6 +179,15 @@ private:
     uint32_t objective_mask_ = 0;
     uint64_t samples_;
     int32_t multiplications_;
+
+    // Out-of-band loop bound of the secondary-path table (docs/CONTROL.md section 5), per
+    // band of harmonic frequencies: the largest ||H(f_i)||_F k(f_i, f) over the table's
+    // points f_i outside the band widened by the adaptation's own bandwidth, k the
+    // narrowband update's gain away from its tone. Computed when the table or tau changes.
+    static constexpr int kLoopBands = 64;
+    float loop_envelope_[kLoopBands];
+    float loop_band_lo_hz_ = 0.0f;
+    float loop_band_width_hz_ = 0.0f;
 
     // Output chain, derived at configure.
     float u_low_, u_high_, u_peak_;

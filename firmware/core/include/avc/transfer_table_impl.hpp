@@ -34,6 +34,13 @@ void TransferTable<Rows, Cols>::load(const avc_table_t& table, int rows, int col
 }
 
 template <int Rows, int Cols>
+float TransferTable<Rows, Cols>::row_norm(int32_t i, int row, int cols) const {
+    float sum = 0.0f;
+    for (int c = 0; c < cols; ++c) sum += magnitude_[row][c][i] * magnitude_[row][c][i];
+    return sqrtf(sum);
+}
+
+template <int Rows, int Cols>
 GridPosition TransferTable<Rows, Cols>::locate(float f_hz) const {
     GridPosition at{0, 0.0f, false};
     if (n_points_ < 2 || !(f_hz >= freqs_hz_[0]) || !(f_hz <= freqs_hz_[n_points_ - 1])) {
