@@ -92,7 +92,7 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
     from avc_sim.runner import run
 
     from . import report, scenario
-    from .cases import evaluate
+    from .cases import evaluate, follows_speed, open_loop_twin
 
     loaded = scenario.load(args.scenario)
     out = Path(args.out or f"reports/{loaded.path.stem}")
@@ -100,17 +100,21 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
     result = run(loaded.scenario, progress=not args.json, drive=loaded.drive())
     result.save_npz(out / "timeseries.npz")
     cases = []
+    figures: list[str] = []
     if loaded.scenario.controller is not None:
-        case = evaluate(loaded.path.stem, loaded.scenario, result)
-        report.write_case(out, case, loaded.scenario, result)
+        twin = open_loop_twin(loaded.scenario, progress=not args.json) if follows_speed(loaded.scenario) else None
+        case = evaluate(loaded.path.stem, loaded.scenario, result, reference=twin)
+        report.write_case(out, case, loaded.scenario, result, twin)
         cases.append(case)
+    else:
+        figures = report.write_open_loop(out, loaded.scenario, result)
     extra = {
         "scenario": str(loaded.path),
         "duration_s": loaded.scenario.duration_s,
         "control_on_s": loaded.scenario.control_on_s,
         "timing_s": result.timing_s,
     }
-    report.write_report(out, result.fs_hz, cases, f"avc sim run {loaded.path.name}", extra)
+    report.write_report(out, result.fs_hz, cases, f"avc sim run {loaded.path.name}", extra, figures)
     if args.json:
         print((out / "results.json").read_text())
     else:

@@ -97,7 +97,7 @@ def cases(seconds: float) -> list[tuple[str, Scenario, Any]]:
             replace(
                 base,
                 actuators=("P1", "P10"),
-                duration_s=seconds + 3.5,
+                duration_s=seconds + 5.0,
                 controller=replace(one, n_actuators=2, algorithm="simo", weights="path", tau_s=0.02),
             ),
             None,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import html
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -11,21 +12,41 @@ import numpy as np
 
 from avc_sim.runner import Scenario, SimResult
 
-from . import plots
+from . import order_tracks, plots
+from .cases import accel_scale, plant_of, tone_levels_over_time
+
+OPTIMUM_MEANING = (
+    "optimum: the level at each point with the drive that minimises this case's own objective "
+    "(for example the weighted sum of squares at the sensors, or the one SISO sensor) by least "
+    "squares, from the plant's exact secondary paths and the measured disturbance at that "
+    "frequency, without the drive limit. A case at its optimum does the best its objective can "
+    "with these actuators; points outside the objective can rise."
+)
+LEVELS = "dB re 1 um/s^2 (RMS acceleration)"
+
+
+def convergence_text(case: dict[str, Any]) -> str:
+    if case.get("follows_speed"):
+        return "follows the speed (see the order tracks)"
+    if case["convergence_s"] is None:
+        return "did not settle within the run"
+    return f"converged {case['convergence_s']:.2f} s"
 
 
 def case_table(case: dict[str, Any]) -> str:
-    conv = "n/a" if case["convergence_s"] is None else f"{case['convergence_s']:.2f} s"
     freqs = ", ".join(f"{f:.0f}" for f in case["frequencies_hz"])
     lines = [
         f"{case['name']}  [{case['algorithm']}, {freqs} Hz, actuators {', '.join(case['actuators'])}, "
-        f"{case['multiplications_per_sample']} mult/sample, converged {conv}]",
-        f"  {'point':<6}{'before':>9}{'after':>9}{'change':>9}{'optimum':>9}   dB re 1 um/s^2",
+        f"{case['multiplications_per_sample']} mult/sample, {convergence_text(case)}]",
+        f"  {'point':<6}{'before':>9}{'after':>9}{'change':>9}{'optimum':>9}   {LEVELS}",
     ]
     for name, p in case["points"].items():
         lines.append(
             f"  {name:<6}{p['before_db']:>9.1f}{p['after_db']:>9.1f}{p['change_db']:>+9.1f}{p['optimum_db']:>9.1f}"
         )
+    if "drive" in case:
+        drive = ", ".join(f"{a} {d['peak_v']:.1f} V peak" for a, d in case["drive"].items())
+        lines.append(f"  drive {drive} (limit {case['drive_limit_v']:.0f} V around the operating voltage)")
     return "\n".join(lines)
 
 
@@ -33,55 +54,157 @@ def slug(name: str) -> str:
     return "".join(c if c.isalnum() else "-" for c in name.lower()).strip("-")
 
 
-def write_case(out: Path, case: dict[str, Any], scenario: Scenario, result: SimResult) -> None:
+def write_case(
+    out: Path, case: dict[str, Any], scenario: Scenario, result: SimResult, reference: SimResult | None = None
+) -> None:
+    """The case's figures into the report folder; reference: the open-loop twin of a case
+    that follows the speed (its 'before')."""
     name = slug(case["name"])
-    on = int(scenario.control_on_s * result.fs_hz)
-    after = result.sensor_volts[-max(on, int(0.5 * result.fs_hz)) :]
+    fs = result.fs_hz
+    scale = accel_scale(plant_of(scenario, result), fs)
+    sensors = list(scenario.sensors)
+    b0, b1 = (int(round(t * fs)) for t in case["before_window_s"])
+    a0, a1 = (int(round(t * fs)) for t in case["evaluation_window_s"])
+    before_run = reference if reference is not None else result
     plots.spectra(
         out / f"{name}-spectra.png",
         case["name"],
-        result.fs_hz,
-        list(scenario.sensors),
-        result.sensor_volts[:on],
-        after,
+        fs,
+        sensors,
+        scale,
+        [
+            (
+                f"before ({case['before_window_s'][0]:g}-{case['before_window_s'][1]:g} s)",
+                before_run.sensor_volts[b0:b1],
+            ),
+            (
+                f"after ({case['evaluation_window_s'][0]:g}-{case['evaluation_window_s'][1]:g} s)",
+                result.sensor_volts[a0:a1],
+            ),
+        ],
         case["frequencies_hz"],
     )
-    if result.coefficients.size:
-        plots.convergence(
-            out / f"{name}-convergence.png",
-            case["name"],
-            result.coefficient_times_s,
-            result.coefficients,
-            scenario.control_on_s,
-        )
-    case["plots"] = [f"{name}-spectra.png", f"{name}-convergence.png"]
+    case["plots"] = [f"{name}-spectra.png"]
+    if reference is None:
+        times, levels = tone_levels_over_time(result.sensor_volts, case["frequencies_hz"], fs, scale)
+        optimum = [p["optimum_db"] for p in case["points"].values()]
+        plots.convergence(out / f"{name}-convergence.png", case["name"], times, levels, sensors, optimum,
+                          scenario.control_on_s)  # fmt: skip
+        case["plots"].append(f"{name}-convergence.png")
+        return
+    rpm, freqs, labels = order_tracks.order_frequencies(scenario, result.sensor_volts.shape[0])
+    controlled = order_tracks.track(result.sensor_volts, rpm, freqs, fs, scale, labels)
+    uncontrolled = order_tracks.track(reference.sensor_volts, rpm, freqs, fs, scale, labels)
+    plots.order_tracks(out / f"{name}-order-tracks.png", case["name"], sensors, controlled, uncontrolled)
+    order_tracks.write_csv(out / f"{name}-order-tracks.csv", controlled, uncontrolled, sensors)
+    case["plots"].append(f"{name}-order-tracks.png")
+    case["data"] = [f"{name}-order-tracks.csv"]
+    rise = _run_up_span(scenario)
+    top = int(np.argmax(rpm))
+    per_rev = [(label, float(freqs[top, k] / rpm[top] * 60.0)) for k, label in enumerate(labels)]
+    if rise is not None and plots.campbell(
+        out / f"{name}-campbell.png",
+        case["name"],
+        sensors,
+        fs,
+        scale,
+        scenario.excitation.rpm.at,
+        result.sensor_volts,
+        reference.sensor_volts,
+        per_rev,
+        rise,
+    ):
+        case["plots"].append(f"{name}-campbell.png")
 
 
-def write_report(out: Path, fs_hz: float, cases: list[dict[str, Any]], title: str, extra: dict[str, Any]) -> None:
+def write_open_loop(out: Path, scenario: Scenario, result: SimResult) -> list[str]:
+    """A run without a controller: its spectra over the whole run (after the first 0.1 s)."""
+    scale = accel_scale(plant_of(scenario, result), result.fs_hz)
+    start = min(int(0.1 * result.fs_hz), result.sensor_volts.shape[0] // 2)
+    plots.spectra(out / "spectra.png", "open loop", result.fs_hz, list(scenario.sensors), scale,
+                  [(f"{start / result.fs_hz:g} s to the end", result.sensor_volts[start:])], [])  # fmt: skip
+    return ["spectra.png"]
+
+
+def _span(window: list[float]) -> str:
+    return f"{window[0]:g}-{window[1]:g} s"
+
+
+def _run_up_span(scenario: Scenario) -> tuple[float, float] | None:
+    """(start, stop) in s of the longest stretch of rising speed, if it spans 10 % of the top speed."""
+    profile = scenario.excitation.rpm
+    times = np.clip(np.asarray(profile.times_s, dtype=float), 0.0, scenario.duration_s)
+    rpm = profile.at(times)
+    best, span = 0.0, None
+    for i in range(times.size - 1):
+        rise = rpm[i + 1] - rpm[i]
+        if rise > best and times[i + 1] > times[i]:
+            best, span = rise, (float(times[i]), float(times[i + 1]))
+    return span if span is not None and best >= 0.1 * max(float(rpm.max()), 1.0) else None
+
+
+def _configuration_html(case: dict[str, Any]) -> str:
+    config = case.get("configuration")
+    if not config:
+        return ""
+    return f"<details><summary>configuration</summary><pre>{html.escape(config)}</pre></details>"
+
+
+def _case_html(c: dict[str, Any]) -> str:
+    head = html.escape(f"{c['name']} ({c['algorithm']}, {', '.join(f'{f:.0f}' for f in c['frequencies_hz'])} Hz)")
+    cells = "".join(
+        f"<tr><td>{html.escape(p)}</td><td>{v['before_db']:.1f}</td><td>{v['after_db']:.1f}</td>"
+        f"<td>{v['change_db']:+.1f}</td><td>{v['optimum_db']:.1f}</td></tr>"
+        for p, v in c["points"].items()
+    )
+    drive = "".join(
+        f"<li>{html.escape(a)}: {d['peak_v']:.1f} V peak, {d['rms_v']:.1f} V RMS, "
+        f"{c['drive_limit_v'] - d['peak_v']:.1f} V below the {c['drive_limit_v']:.0f} V limit</li>"
+        for a, d in c.get("drive", {}).items()
+    )
+    windows = (
+        f"<p>Before: {_span(c['before_window_s'])} of {html.escape(c['before_source'])}; "
+        f"after: {_span(c['evaluation_window_s'])} of the controlled run. "
+        f"{html.escape(convergence_text(c)).capitalize()}; "
+        f"{c['multiplications_per_sample']} multiplications per sample.</p>"
+    )
+    imgs = "".join(f'<img src="{p}" width="640">' for p in c.get("plots", []))
+    data = "".join(f'<a href="{p}">{html.escape(p)}</a> ' for p in c.get("data", []))
+    return (
+        f"<h2>{head}</h2>{windows}<table border=1 cellpadding=3><tr><th>point</th><th>before</th><th>after</th>"
+        f"<th>change</th><th>optimum</th></tr>{cells}</table><p>Drive in the after window:</p><ul>{drive}</ul>"
+        f"{_configuration_html(c)}<p>{imgs}</p><p>{data}</p>"
+    )
+
+
+def write_report(
+    out: Path, fs_hz: float, cases: list[dict[str, Any]], title: str, extra: dict[str, Any], figures: Sequence[str] = ()
+) -> None:
+    """results.json, summary.txt and summary.html; the change bars when there are cases."""
     out.mkdir(parents=True, exist_ok=True)
     points = list(cases[0]["points"]) if cases else []
-    plots.change_bars(out / "change.png", cases, points)
+    figures = list(figures)
+    if cases:
+        plots.change_bars(out / "change.png", cases, points)
+        figures.insert(0, "change.png")
     results = {"fs_hz": fs_hz, "cases": cases, **extra}
     (out / "results.json").write_text(json.dumps(results, indent=2, default=_json_default))
-    text = "\n\n".join([title] + [case_table(c) for c in cases])
+    text = "\n\n".join([title] + [case_table(c) for c in cases] + ([OPTIMUM_MEANING] if cases else []))
     (out / "summary.txt").write_text(text + "\n")
-    rows = []
-    for c in cases:
-        head = html.escape(f"{c['name']} ({c['algorithm']}, {', '.join(f'{f:.0f}' for f in c['frequencies_hz'])} Hz)")
-        cells = "".join(
-            f"<tr><td>{html.escape(p)}</td><td>{v['before_db']:.1f}</td><td>{v['after_db']:.1f}</td>"
-            f"<td>{v['change_db']:+.1f}</td><td>{v['optimum_db']:.1f}</td></tr>"
-            for p, v in c["points"].items()
-        )
-        imgs = "".join(f'<img src="{p}" width="640">' for p in c.get("plots", []))
-        rows.append(
-            f"<h2>{head}</h2><table border=1 cellpadding=3><tr><th>point</th><th>before</th><th>after</th>"
-            f"<th>change</th><th>optimum</th></tr>{cells}</table><p>{imgs}</p>"
-        )
+    methods = (
+        f"<p>Levels in {LEVELS}, from the sensor volts through the sensor chain's gain at each frequency. "
+        "Table levels: synchronous demodulation at each harmonic over the stated windows (rectangular); "
+        "the change is after minus before, summed in power over the harmonics. "
+        f"Spectra: Welch, {plots.SPECTRUM_WINDOW} window, {plots.SPECTRUM_NPERSEG} samples per segment, "
+        "half overlap, RMS per line. Convergence and order tracks: Hann blocks along each harmonic's phase.</p>"
+        f"<p>{html.escape(OPTIMUM_MEANING)}</p>"
+        if cases
+        else f"<p>Levels in {LEVELS}. No controller ran.</p>"
+    )
+    images = "".join(f'<img src="{f}" width="900">' for f in figures)
     (out / "summary.html").write_text(
         f"<html><head><meta charset='utf-8'><title>{html.escape(title)}</title></head>"
-        f"<body><h1>{html.escape(title)}</h1><p>Levels in dB re 1 um/s^2.</p>"
-        f'<img src="change.png" width="900">{"".join(rows)}</body></html>'
+        f"<body><h1>{html.escape(title)}</h1>{methods}{images}{''.join(_case_html(c) for c in cases)}</body></html>"
     )
 
 

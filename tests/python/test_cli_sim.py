@@ -176,3 +176,48 @@ def test_a_run_up_with_rpm_tracking_ends_at_the_optimum_without_a_false_fault(tm
     assert case["frequencies_hz"] == pytest.approx([4000 / 60 * 23, 2 * 4000 / 60 * 23])
     for name, p in case["points"].items():
         assert abs(p["after_db"] - p["optimum_db"]) < 0.5, name
+
+
+ORDERS = ("gear_mesh_order_1", "gear_mesh_order_2")
+
+
+def test_a_run_up_reports_order_tracks_against_its_open_loop_twin_and_a_campbell_diagram(tmp_path) -> None:
+    out = tmp_path / "report"
+    result = avc("sim", "run", str(write(tmp_path, RUNUP)), "--out", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    case = json.loads(result.stdout)["cases"][0]
+    assert case["follows_speed"] and "open-loop twin" in case["before_source"]
+    assert case["before_window_s"] == case["evaluation_window_s"]  # the twin, same window
+    for plot in ("scenario-spectra.png", "scenario-order-tracks.png", "scenario-campbell.png"):
+        assert plot in case["plots"] and (out / plot).stat().st_size > 20000, plot
+    assert "scenario-convergence.png" not in case["plots"]
+    table = np.genfromtxt(out / "scenario-order-tracks.csv", delimiter=",", names=True)
+    # The hold at 4000 rpm: the order tracks (Hann blocks along each order's phase) and the
+    # table (rectangular demodulation at the fixed frequencies) are two estimates of one level.
+    t0, t1 = case["evaluation_window_s"]
+    hold = (table["time_s"] > t0) & (table["time_s"] < t1)
+    assert hold.sum() >= 3
+
+    def power_sum(point: str, which: str) -> float:
+        power = [np.mean(10 ** (table[f"{point}_{order}_{which}_dB"][hold] / 10)) for order in ORDERS]
+        return float(10 * np.log10(np.sum(power)))
+
+    for point, levels in case["points"].items():
+        assert abs(power_sum(point, "uncontrolled") - levels["before_db"]) < 0.5, point
+        assert abs(power_sum(point, "controlled") - levels["after_db"]) < 1.0, point
+    for k, order in enumerate(ORDERS):
+        np.testing.assert_allclose(table[f"{order}_Hz"][hold], (k + 1) * 4000.0 / 60 * 23, rtol=1e-3)
+    html = (out / "summary.html").read_text()
+    for part in ("optimum: the level at each point", "Before: ", "open-loop twin", "<summary>configuration",
+                 "V below the 60 V limit", "flattop"):  # fmt: skip
+        assert part in html, part
+
+
+def test_a_run_without_controller_reports_its_spectra_and_no_empty_change_plot(tmp_path) -> None:
+    out = tmp_path / "report"
+    text = "[run]\nduration_s = 1.0\ncontrol_on_s = 0.0\n[excitation]\ntones_hz = [2500]\n"
+    result = avc("sim", "run", str(write(tmp_path, text)), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert not (out / "change.png").exists()
+    assert (out / "spectra.png").stat().st_size > 20000
+    assert "No controller ran" in (out / "summary.html").read_text()
