@@ -112,8 +112,10 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
     mask = parse_channels(args.channels)
     check_target(args.out)  # a wrong extension or folder is named before the board is touched
+    if args.calibration and Path(args.out).suffix.lower() == ".npz":
+        raise InputError("--calibration: an npz keeps the board's raw codes; export to .mf4, .uff, .wav, .mat or .csv")
     with _board(args) as board:
-        rec = record(board, args.seconds, mask, args.decimation, args.out, progress=not args.json)
+        rec = record(board, args.seconds, mask, args.decimation, args.out, not args.json, args.calibration)
     summary = {
         "out": str(rec.path),
         "samples": rec.samples,
@@ -227,7 +229,7 @@ def _cmd_gear(args: argparse.Namespace) -> int:
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
-    from . import identify
+    from . import board_config, identify
 
     settings = identify.IdentifySettings(
         actuator=args.actuator,
@@ -245,9 +247,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         freqs, h = identify.run(board, settings, progress=not args.json)
         cfg = board.get_config()
         channels = list(cfg.board.sensor_channel)[: cfg.board.n_sensors]
-        identify.save(args.out, freqs, h, float(cfg.board.fs_hz), channels)
+        sensors, actuators = board_config.sensor_names(cfg.board), board_config.actuator_names(cfg.board)
+        identify.save(args.out, freqs, h, float(cfg.board.fs_hz), channels, sensors, actuators)
     plot = args.plot or str(Path(args.out).with_suffix(".png"))
-    identify.plot(plot, freqs, h)
+    identify.plot(plot, freqs, h, sensors, actuators)
     summary = {"out": args.out, "plot": plot, "points": int(freqs.size), "shape": list(h.shape)}
     print(json.dumps(summary, indent=2) if args.json else f"wrote {args.out} {h.shape} and {plot}")
     return 0
@@ -316,11 +319,13 @@ def _cmd_logs_convert(args: argparse.Namespace) -> int:
     if out.suffix.lower() != "." + args.to:
         raise InputError(f"--out {out}: a .{args.to} file is written for --to {args.to}; name it so")
     check_target(out)
+    if args.calibration and args.to in ("npz", "csv"):
+        raise InputError(f"--calibration: --to {args.to} keeps the log's volts; use mf4, uff, wav or mat")
     if args.to in ("npz", "csv"):
         (to_npz if args.to == "npz" else to_csv)(log, out)
     else:
         try:
-            write(to_series(log), out)
+            write(to_series(log, args.calibration), out)
         except ValueError as exc:
             raise InputError(str(exc)) from None
     summary = log.summary()
@@ -332,6 +337,11 @@ def _cmd_logs_convert(args: argparse.Namespace) -> int:
             f"lost blocks {summary['lost_blocks'] or 'none'}; damaged byte ranges {summary['damaged_ranges'] or 'none'}"
             f"; dropouts declared by the board {summary['dropouts'] or 'none'}"
         )
+    if not (log.intact and log.end is not None):
+        # Everything intact was converted; the exit status says that something was not.
+        lost = "its end is missing (not closed: a power cut?)" if log.intact else "records were lost or damaged"
+        print(f"avc: {args.file}: converted every intact record, but {lost}; see avc logs check", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -471,6 +481,14 @@ def register(sub: Any) -> None:
         help="output file, format by extension: .npz (everything raw), .mf4, .uff, .wav, .mat, .csv "
         "(sensors in their units, drives in amplifier volts, rpm and gear; default recording.npz)",
     )
+    rec.add_argument(
+        "--calibration",
+        action="append",
+        default=[],
+        metavar="SENSOR=FILE",
+        help="SENSOR=FILE: an avc calibrate mfc result that turns that sensor's volts into m/s^2 over the "
+        "calibration's band (outside it the channel is zero); repeat per sensor",
+    )
     rec.set_defaults(func=_cmd_record)
 
     config = sub.add_parser("config", help="get or set the board's configuration")
@@ -544,7 +562,13 @@ def register(sub: Any) -> None:
     _port_args(ident)
     ident.add_argument("--actuator", type=integer(0, 1), default=0)
     ident.add_argument("--n-actuators", type=integer(1, 2), default=1)
-    ident.add_argument("--points", type=integer(2, 1024), default=120)
+    ident.add_argument(
+        "--points",
+        type=integer(2, 1024),
+        default=1024,
+        help="frequency points; 1024, the table's maximum, puts them 0.29 %% apart from 300 to 6000 Hz (log "
+        "spacing), within the half-power band of modes damped at 0.15 %% and more",
+    )
     ident.add_argument("--f-start", type=number(1.0, 100000.0, "Hz"), default=300.0)
     ident.add_argument("--f-stop", type=number(1.0, 100000.0, "Hz"), default=6000.0)
     ident.add_argument("--linear", action="store_true", help="linear instead of log spacing")
@@ -593,6 +617,14 @@ def register(sub: Any) -> None:
     conv.add_argument("file")
     conv.add_argument("--to", choices=["npz", "csv", "mf4", "uff", "wav", "mat"], default="npz")
     conv.add_argument("--out", help="output file (default: the log's name with the format's extension)")
+    conv.add_argument(
+        "--calibration",
+        action="append",
+        default=[],
+        metavar="SENSOR=FILE",
+        help="SENSOR=FILE: an avc calibrate mfc result that turns that sensor's volts into m/s^2 over the "
+        "calibration's band (outside it the channel is zero); repeat per sensor",
+    )
     conv.add_argument("--json", action="store_true")
     conv.set_defaults(func=_cmd_logs_convert)
     check = logs_sub.add_parser(

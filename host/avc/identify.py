@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -23,7 +24,7 @@ TIMING = (
 class IdentifySettings:
     actuator: int = 0
     n_actuators: int = 1
-    points: int = 120
+    points: int = 1024  # the table's maximum: 0.29 % apart from 300 to 6000 Hz
     f_start_hz: float = 300.0
     f_stop_hz: float = 6000.0
     log_spacing: bool = True
@@ -97,28 +98,57 @@ def run(board: Board, settings: IdentifySettings, progress: bool = True) -> tupl
     return board.read_table(C["AVC_TABLE_SECONDARY"])
 
 
-def save(path: str | Path, freqs_hz: np.ndarray, h: np.ndarray, fs_hz: float, sensor_channel: list[int]) -> None:
-    np.savez_compressed(
-        path, freqs_hz=freqs_hz, H=h, fs_hz=fs_hz, sensor_channel=np.array(sensor_channel), timing=TIMING
-    )
+def save(
+    path: str | Path,
+    freqs_hz: np.ndarray,
+    h: np.ndarray,
+    fs_hz: float,
+    sensor_channel: list[int],
+    sensor_names: list[str] | None = None,
+    actuator_names: list[str] | None = None,
+) -> None:
+    arrays: dict[str, Any] = {
+        "freqs_hz": freqs_hz,
+        "H": h,
+        "fs_hz": fs_hz,
+        "sensor_channel": np.array(sensor_channel),
+        "timing": TIMING,
+    }
+    if sensor_names is not None:
+        arrays["sensor_names"] = np.array(sensor_names)
+    if actuator_names is not None:
+        arrays["actuator_names"] = np.array(actuator_names)
+    np.savez_compressed(path, **arrays)
 
 
-def plot(path: str | Path, freqs_hz: np.ndarray, h: np.ndarray, title: str = "on-board identification") -> None:
+def plot(
+    path: str | Path,
+    freqs_hz: np.ndarray,
+    h: np.ndarray,
+    sensor_names: list[str],
+    actuator_names: list[str],
+    title: str = "on-board identification",
+) -> None:
+    """Bode plot of every measured path, named sensor / actuator. A stepped sine has no
+    coherence; `avc frf` on a noise recording gives one."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_mag, ax_ph) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
-    for s in range(h.shape[1]):
-        for a in range(h.shape[2]):
-            ax_mag.semilogx(freqs_hz, 20 * np.log10(np.abs(h[:, s, a]) + 1e-30), label=f"sensor {s} / act {a}")
-            ax_ph.semilogx(freqs_hz, np.degrees(np.unwrap(np.angle(h[:, s, a]))))
-    ax_mag.set_ylabel("|H| dB re 1 V/V")
-    ax_ph.set_ylabel("phase (deg)")
+    fig, (ax_mag, ax_ph) = plt.subplots(2, 1, sharex=True, figsize=(9, 6.5))
+    measured = [a for a in range(h.shape[2]) if np.any(h[:, :, a])]
+    for a in measured:
+        for s in range(h.shape[1]):
+            label = f"{sensor_names[s] if s < len(sensor_names) else f's{s}'} / "
+            label += actuator_names[a] if a < len(actuator_names) else f"a{a}"
+            ax_mag.semilogx(freqs_hz, 20 * np.log10(np.abs(h[:, s, a]) + 1e-30), lw=0.8, label=label)
+            ax_ph.semilogx(freqs_hz, np.degrees(np.unwrap(np.angle(h[:, s, a]))), lw=0.8)
+    ax_mag.set_ylabel("|H| (dB re 1 sensor V per amplifier V)")
+    ax_ph.set_ylabel("phase (deg, unwrapped)")
     ax_ph.set_xlabel("frequency (Hz)")
-    ax_mag.set_title(title)
-    ax_mag.legend(fontsize=7, ncol=2)
+    ax_mag.set_title(f"{title}: {freqs_hz.size} points, {freqs_hz[0]:.0f}-{freqs_hz[-1]:.0f} Hz (stepped sine)")
+    ax_mag.legend(fontsize=7, ncol=3)
     for ax in (ax_mag, ax_ph):
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
