@@ -37,8 +37,9 @@ from .controller import ConfigError, ControllerConfig, Gearbox, NativeTable, rai
 from .inputs import InputError
 from .link.protocol import C, to_dict
 from .native import ffi, lib
-from .schema import ListOf, Num, OneOf, Spec, Table, Text, check
+from .schema import ListOf, Num, Spec, Table, Text, check
 from .speed_source import SOURCES, dbc_signal, load_dbc
+from .speed_source import SPEED_SCHEMA as BENCH_SPEED_SCHEMA
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -57,10 +58,10 @@ class BoardConfigError(ValueError):
     pass
 
 
-def _unknown(section: str, key: str, known: list[str]) -> BoardConfigError:
+def _unknown(path: Path, section: str, key: str, known: list[str]) -> BoardConfigError:
     close = difflib.get_close_matches(key, known, n=1)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return BoardConfigError(f"[{section}] {key}: unknown setting{hint}; known: {', '.join(known)}")
+    return BoardConfigError(f"{path}: [{section}] {key}: unknown setting{hint}; known: {', '.join(known)}")
 
 
 # The board's fields with their physical ranges (the board checks them again; here the
@@ -83,26 +84,14 @@ BOARD_SCHEMA: dict[str, Spec] = {
 SIMULATOR_SECTIONS = ("plant", "run", "sensors", "actuators", "excitation", "faults", "drive")
 
 
-TEETH = Num(1.0, 1000.0, "teeth")
+TEETH = Num(1.0, 1000.0, "teeth", whole=True)
 GEARBOX_SCHEMA: dict[str, Spec] = {
     "pinion_teeth": ListOf(TEETH, 1, 10),
     "wheel_teeth": ListOf(TEETH, 1, 10),
     "final_pinion_teeth": TEETH,
     "final_wheel_teeth": TEETH,
 }
-SPEED_SCHEMA: dict[str, Spec] = {
-    "source": Text(("host", "tach", "can")),
-    "timeout_s": Num(0.01, 10.0, "s"),
-    "max_rate_rpm_s": Num(1.0, 100000.0, "1/min per s"),
-    "tracking_s": Num(0.001, 1.0, "s"),
-    "tach_pulses_per_rev": Num(1.0, 1000.0, "pulses per revolution"),
-    "tach_glitch_fraction": Num(0.05, 0.9),
-    "can_bitrate": OneOf(tuple(Num(b, b, "bit/s", integer=True) for b in (125000, 250000, 500000, 1000000))),
-    "can_latency_s": Num(0.0, 0.5, "s"),
-    "dbc": Text(),
-    "speed_signal": Text(),
-    "gear_signal": Text(),
-}
+SPEED_SCHEMA: dict[str, Spec] = dict(BENCH_SPEED_SCHEMA)
 SIGNAL_SCHEMA: dict[str, Spec] = {
     "frame_id": Num(0, 2**29 - 1, integer=True),
     "extended": Num(0, 1, integer=True),
@@ -122,7 +111,7 @@ SECTIONS = ("board", "gearbox", "speed", "controller")
 def _gearbox(body: dict[str, Any], msg: Any, path: Path) -> None:
     for key, value in body.items():
         if key not in GEARBOX_SCHEMA:
-            raise _unknown("gearbox", key, list(GEARBOX_SCHEMA))
+            raise _unknown(path, "gearbox", key, list(GEARBOX_SCHEMA))
         problem = check(value, GEARBOX_SCHEMA[key])
         if problem is not None:
             raise BoardConfigError(f"{path}: [gearbox] {key}: {problem}")
@@ -140,7 +129,7 @@ def _gearbox(body: dict[str, Any], msg: Any, path: Path) -> None:
 def _speed(body: dict[str, Any], msg: Any, path: Path) -> None:
     for key, value in body.items():
         if key not in SPEED_SCHEMA:
-            raise _unknown("speed", key, list(SPEED_SCHEMA))
+            raise _unknown(path, "speed", key, list(SPEED_SCHEMA))
         problem = check(value, SPEED_SCHEMA[key])
         if problem is not None:
             raise BoardConfigError(f"{path}: [speed] {key}: {problem}")
@@ -181,7 +170,10 @@ def _speed(body: dict[str, Any], msg: Any, path: Path) -> None:
             else:
                 sp.can_gear.enabled = 0
         except InputError as exc:
-            raise BoardConfigError(str(exc)) from None
+            message = str(exc)
+            if not message.startswith(str(path)):
+                message = f"{path}: [speed] dbc: {message}"
+            raise BoardConfigError(message) from None
 
 
 def _layout(table: dict[str, Any], signal: Any) -> None:
@@ -207,7 +199,7 @@ def _text(target: Any, value: str, path: Path, key: str, index: int) -> None:
 def _board(board: dict[str, Any], msg: Any, path: Path) -> None:
     for key, value in board.items():
         if key not in BOARD_FIELDS:
-            raise _unknown("board", key, BOARD_FIELDS)
+            raise _unknown(path, "board", key, BOARD_FIELDS)
         problem = check(value, BOARD_SCHEMA[key])
         if problem is not None:
             raise BoardConfigError(f"{path}: [board] {key}: {problem}")
@@ -217,6 +209,10 @@ def _board(board: dict[str, Any], msg: Any, path: Path) -> None:
         elif key not in NAMED:
             setattr(msg.board, key, value)
     b = msg.board
+    for key in ("sensors", "actuators"):
+        for i, name in enumerate(board.get(key, [])):
+            if not name or "\0" in name:
+                raise BoardConfigError(f"{path}: [board] {key}[{i}]: {name!r}: a name of 1 to 11 letters or digits")
     if "sensors" in board:
         names = board["sensors"]
         if "n_sensors" in board and board["n_sensors"] != len(names):
@@ -238,6 +234,9 @@ def _board(board: dict[str, Any], msg: Any, path: Path) -> None:
         names = board["actuators"]
         if len(set(names)) != len(names):
             raise BoardConfigError(f"{path}: [board] actuators: names repeat")
+        both = sorted(set(names) & set(sensor_names(b)))
+        if both:
+            raise BoardConfigError(f"{path}: [board] actuators: {both[0]!r} is a sensor's name too")
         for a in range(C["AVC_MAX_ACTUATORS"]):
             _text(b.actuator_name[a], names[a] if a < len(names) else "", path, "actuators", a)
 
@@ -265,14 +264,14 @@ def sensor_units(board: Any) -> list[tuple[str, float]]:
 
 def sections(path: str | Path) -> list[str]:
     """The sections a (loadable) file has."""
-    return list(tomllib.loads(Path(path).read_text()))
+    return list(tomllib.loads(Path(path).read_text(encoding="utf-8-sig")))
 
 
 def load(path: str | Path, running: Any, out: Any = None) -> Any:
     """An avc_msg_config_t from the file, on top of the running one (from get_config)."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # -sig: editors that write a BOM
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as exc:
         raise BoardConfigError(f"{path}: {exc}") from None
     if not data:

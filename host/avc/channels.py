@@ -6,13 +6,20 @@ channels of their own."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .export import Channel, TimeSeries
+from .inputs import InputError
+
+if TYPE_CHECKING:
+    from .design.calibration import Calibration
+
+CALIBRATED_UNIT = "m/s^2"
 
 
 @dataclass(frozen=True)
@@ -36,6 +43,12 @@ def adc_labels(board: dict[str, Any]) -> list[Label]:
     return out
 
 
+def sensor_names(board: dict[str, Any]) -> list[str]:
+    """The sensors' names in sensor order (s<index> where none was given)."""
+    infos = board.get("sensor_info") or []
+    return [(infos[s].get("name") if s < len(infos) else "") or f"s{s}" for s in range(int(board["n_sensors"]))]
+
+
 def dac_labels(board: dict[str, Any], amp_gain: float) -> list[Label]:
     """Per DAC channel (A, B): the actuator's drive in volts at the amplifier output."""
     names = [n for n in board.get("actuator_name", []) if n]
@@ -55,13 +68,21 @@ def series(
     start_s: float = 0.0,
     comment: str = "",
     times_s: np.ndarray | None = None,
+    calibrations: Mapping[str, Calibration] | None = None,
 ) -> TimeSeries:
-    """A TimeSeries of the given pin volts (samples x channels) with names and units."""
+    """A TimeSeries of the given pin volts (samples x channels) with names and units.
+    calibrations: sensor name -> an MFC calibration (avc calibrate mfc), which turns that
+    sensor's volts into acceleration over the calibration's band."""
     adc, dac = adc_labels(board), dac_labels(board, amp_gain)
-    channels = [
-        Channel(adc[c].name, adc[c].unit, adc_volts[:, i].astype(np.float64) * adc[c].per_volt)
-        for i, c in enumerate(adc_channels)
-    ]
+    calibrations = calibrations or {}
+    channels = []
+    for i, c in enumerate(adc_channels):
+        volts = adc_volts[:, i].astype(np.float64)
+        cal = calibrations.get(adc[c].name)
+        if cal is None:
+            channels.append(Channel(adc[c].name, adc[c].unit, volts * adc[c].per_volt))
+        else:
+            channels.append(Channel(adc[c].name, CALIBRATED_UNIT, _calibrated(cal, volts, fs_hz, times_s)))
     channels += [
         Channel(dac[a].name, dac[a].unit, dac_volts[:, i].astype(np.float64) * dac[a].per_volt)
         for i, a in enumerate(dac_channels)
@@ -71,6 +92,36 @@ def series(
     if gear is not None:
         channels.append(Channel("gear", "", np.asarray(gear, dtype=np.float64)))
     return TimeSeries(fs_hz, channels, start_s, comment, times_s)
+
+
+def _calibrated(cal: Calibration, volts: np.ndarray, fs_hz: float, times_s: np.ndarray | None) -> np.ndarray:
+    """The calibration applied to every run of samples without a gap (it works on spectra)."""
+    from .design.calibration import apply
+
+    if times_s is None:
+        return apply(cal, volts, fs_hz)
+    breaks = np.flatnonzero(np.diff(times_s) > 1.5 / fs_hz) + 1
+    out = np.empty_like(volts)
+    for run in np.split(np.arange(volts.size), breaks):
+        out[run] = apply(cal, volts[run], fs_hz) if run.size > 1 else 0.0
+    return out
+
+
+def load_calibrations(items: Sequence[str], sensors: Sequence[str]) -> dict[str, Calibration]:
+    """--calibration NAME=FILE items: each file an avc calibrate mfc result for a named sensor."""
+    from .design.calibration import Calibration
+
+    out: dict[str, Calibration] = {}
+    for item in items:
+        name, sep, file = item.partition("=")
+        if not sep or not name or not file:
+            raise InputError(f"--calibration {item!r}: give SENSOR=FILE, e.g. MPB1=mpb1_calibration.json")
+        if name not in sensors:
+            raise InputError(f"--calibration {item!r}: no sensor {name!r}; the sensors are {', '.join(sensors)}")
+        if name in out:
+            raise InputError(f"--calibration {item!r}: {name} has a calibration already")
+        out[name] = Calibration.load(Path(file))
+    return out
 
 
 def hold(at_ticks: np.ndarray, values: np.ndarray, ticks: np.ndarray, before: float = np.nan) -> np.ndarray:

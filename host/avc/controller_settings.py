@@ -31,7 +31,7 @@ SCHEMA: dict[str, Spec] = {
     "harmonics_hz": ListOf(Num(1.0, 100000.0, "Hz"), 1, 8),
     "orders": ListOf(Num(0.01, 100.0), 1, 8),
     "mesh": OneOf((MESH, ListOf(MESH, 1, 8))),
-    "teeth": Num(1.0, 1000.0, "teeth"),
+    "teeth": Num(1.0, 1000.0, "teeth", whole=True),
     "gear": Num(0, 10, integer=True),
     "rpm": Num(0.0, float(constants()["AVC_MAX_RPM"]), "1/min"),
     "weights": OneOf((Text(("equal", "path")), ListOf(Num(0.0, 1e6), 1, 8))),
@@ -115,7 +115,8 @@ def parse(
 
     harmonics, orders = body.get("harmonics_hz"), body.get("orders")
     if (harmonics is None) == (orders is None):
-        raise fail("controller", "harmonics_hz", "give harmonics_hz (fixed) or orders (rpm-synchronous), not both")
+        which = "not both" if harmonics is not None else "one of them is needed"
+        raise fail("controller", "harmonics_hz", f"give harmonics_hz (fixed) or orders (rpm-synchronous): {which}")
     settings: dict[str, Any] = {
         "n_sensors": len(sensors),
         "n_actuators": n_actuators,

@@ -94,8 +94,10 @@ def _mf4(series: TimeSeries, path: Path) -> None:
         for c in series.channels
     ]
     mdf.append(signals, comment=series.comment or "avc recording")
-    mdf.save(path, overwrite=True)
+    saved = Path(mdf.save(path, overwrite=True))
     mdf.close()
+    if saved.resolve() != path.resolve():  # asammdf writes .MF4 and .mdf as .mf4: keep the name asked for
+        saved.replace(path)
 
 
 def _uff(series: TimeSeries, path: Path) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,10 +42,14 @@ def record(
     decimation: int = 1,
     out: str | Path | None = None,
     progress: bool = True,
+    calibrations: Sequence[str] = (),
 ) -> Recording:
+    """calibrations: SENSOR=FILE items (avc calibrate mfc results) for an export other than
+    npz, checked against the board's sensors before anything is streamed."""
     identity = board.identify()
     config = board.get_config()
     fs = float(config.board.fs_hz)
+    sensor_cals = channels.load_calibrations(calibrations, channels.sensor_names(describe(config)["board"]))
     assembler = StreamAssembler(channel_mask, decimation)
     before = board.status()
     board.subscribe(assembler)
@@ -70,7 +75,7 @@ def record(
     names = channel_names(channel_mask)
     path = Path(out) if out is not None else None
     if path is not None and format_of(path) != "npz":
-        _export(path, config, fs / decimation, ticks, values, names, points, fs, identity)
+        _export(path, config, fs / decimation, ticks, values, names, points, fs, identity, sensor_cals)
     elif path is not None:
         vpc_adc = float(config.board.adc_vref_v) / 4096.0
         vpc_dac = float(config.controller.dac_vref) / 4096.0
@@ -119,7 +124,7 @@ def record(
 
 def _export(
     path: Path, config: object, fs: float, ticks: np.ndarray, values: np.ndarray, names: list[str],
-    points: object, board_fs: float, identity: dict,
+    points: object, board_fs: float, identity: dict, calibrations: dict | None = None,
 ) -> None:  # fmt: skip
     """The recording in another format: sensors in their units, drives in amplifier volts."""
     setup = describe(config)
@@ -141,5 +146,6 @@ def _export(
         start_s=float(ticks[0]) / board_fs if ticks.size else 0.0,
         times_s=ticks / board_fs if ticks.size and np.any(np.diff(ticks) != ticks[1] - ticks[0]) else None,
         comment=f"avc record from {identity.get('board', 'board')} {identity.get('build', '')}".strip(),
+        calibrations=calibrations,
     )
     write(series, path)

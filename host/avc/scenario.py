@@ -49,7 +49,7 @@ from .controller import ConfigError, Controller, ControllerConfig
 from .inputs import InputError
 from .native import constants
 from .schema import ListOf, Num, OneOf, Spec, Table, Text, check
-from .speed_source import SpeedSource, dbc_signal, load_dbc
+from .speed_source import SPEED_SCHEMA, SpeedSource, dbc_signal, load_dbc
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -84,21 +84,12 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "gear_changes": ListOf(ListOf(Num(0.0, 600.0), 2, 2), 1, 20),
     },
     "speed": {
-        "source": Text(("host", "tach", "can")),
-        "timeout_s": Num(0.01, 10.0, "s"),
-        "max_rate_rpm_s": Num(1.0, 100000.0, "1/min per s"),
-        "tracking_s": Num(0.001, 1.0, "s"),
-        "tach_pulses_per_rev": Num(1.0, 1000.0),
-        "tach_glitch_fraction": Num(0.05, 0.9),
+        **SPEED_SCHEMA,
+        # The simulated bench: what the tachometer and the CAN bus deliver.
         "tach_jitter_s": Num(0.0, 1e-3, "s"),
         "missing_teeth": Num(0, 10, integer=True),
-        "can_bitrate": OneOf(tuple(Num(b, b, "bit/s", integer=True) for b in (125000, 250000, 500000, 1000000))),
         "can_period_s": Num(0.001, 1.0, "s"),
-        "can_latency_s": Num(0.0, 0.5, "s"),
         "can_loss": Num(0.0, 1.0),
-        "dbc": Text(),
-        "speed_signal": Text(),
-        "gear_signal": Text(),
         "silences": ListOf(ListOf(SECONDS, 2, 2), 1, 20),
     },
     "controller": controller_settings.SCHEMA,
@@ -170,7 +161,7 @@ def resolve(path_or_name: str) -> Path:
 def load(path_or_name: str) -> LoadedScenario:
     path = resolve(path_or_name)
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # -sig: editors that write a BOM
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: cannot be read as text ({exc})") from None
     except (tomllib.TOMLDecodeError, RecursionError) as exc:

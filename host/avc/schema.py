@@ -16,10 +16,11 @@ class Num:
     lo: float
     hi: float
     unit: str = ""
-    integer: bool = False
+    integer: bool = False  # a TOML integer
+    whole: bool = False  # a whole value, written 23 or 23.0 (tooth and pulse counts)
 
     def describe(self) -> str:
-        kind = "a whole number" if self.integer else "a number"
+        kind = "a whole number" if self.integer or self.whole else "a number"
         unit = f" {self.unit}" if self.unit else ""
         return f"{kind} in {self.lo:g} .. {self.hi:g}{unit}"
 
@@ -81,6 +82,8 @@ def check(value: Any, spec: Spec) -> str | None:
         if spec.integer and not isinstance(value, int):
             return f"expected {spec.describe()}, got {value!r}"
         if not math.isfinite(value) or not spec.lo <= value <= spec.hi:
+            return f"expected {spec.describe()}, got {value!r}"
+        if spec.whole and value != round(value):
             return f"expected {spec.describe()}, got {value!r}"
         return None
     if isinstance(spec, Text):

@@ -15,6 +15,23 @@ from pathlib import Path
 from typing import Any
 
 from .inputs import InputError
+from .schema import Num, OneOf, Spec, Text
+
+# The [speed] keys a bench file and a scenario share: the board's own settings. A bench
+# file adds the inline CAN layouts, a scenario the simulated bench's signals.
+SPEED_SCHEMA: dict[str, Spec] = {
+    "source": Text(("host", "tach", "can")),
+    "timeout_s": Num(0.01, 10.0, "s"),
+    "max_rate_rpm_s": Num(1.0, 100000.0, "1/min per s"),
+    "tracking_s": Num(0.001, 1.0, "s"),
+    "tach_pulses_per_rev": Num(1.0, 1000.0, "pulses per revolution", whole=True),
+    "tach_glitch_fraction": Num(0.05, 0.9),
+    "can_bitrate": OneOf(tuple(Num(b, b, "bit/s", integer=True) for b in (125000, 250000, 500000, 1000000))),
+    "can_latency_s": Num(0.0, 0.5, "s"),
+    "dbc": Text(),
+    "speed_signal": Text(),
+    "gear_signal": Text(),
+}
 
 SOURCES = {"host": 0, "tach": 1, "can": 2}
 SOURCE_NAMES = {v: k for k, v in SOURCES.items()}

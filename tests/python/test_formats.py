@@ -80,6 +80,12 @@ def test_a_log_converts_to_mdf4_with_names_units_and_speed(board_log, tmp_path) 
     assert set(np.unique(gear.samples)) == {3.0, 4.0}
     # The drive in volts at the amplifier output: DAC volts times the default 45 V/V.
     np.testing.assert_allclose(drive.samples, raw["dac_volts"][:, 0] * 45.0, rtol=1e-6)
+    # The name asked for is the name written (asammdf itself would write RUN.MF4 as RUN.mf4).
+    upper = tmp_path / "RUN.MF4"
+    assert avc("logs", "convert", str(log), "--to", "mf4", "--out", str(upper)).returncode == 0
+    assert upper.name in {p.name for p in tmp_path.iterdir()} and "RUN.mf4" not in {p.name for p in tmp_path.iterdir()}
+    with MDF(upper) as mdf:
+        assert mdf.get("MPB1").unit == "m/s^2"
 
 
 def test_a_log_converts_to_uff58_wav_and_mat_read_by_their_own_readers(board_log, tmp_path) -> None:
@@ -259,3 +265,46 @@ def test_place_reads_secondary_paths_from_a_universal_file(tmp_path) -> None:
         assert a["name"] == b["name"] and a["housing"] == b["housing"]
         for key in ("modal_score", "spatial_hat"):
             assert b[key] == pytest.approx(a[key], rel=1e-4), (a["name"], key)
+
+
+def test_an_mfc_calibration_turns_a_sensor_into_acceleration_in_an_export(board_log, tmp_path) -> None:
+    import json
+
+    from asammdf import MDF
+
+    log, _ = board_log
+    params = {"Gs": 0.8, "Lm": 2.0, "Mm": 3.0, "Nm": 1.5, "Pa": 0.7, "Qa": 2.5}
+    w0, sensitivity = 2 * np.pi * 1000.0, 0.01
+    cal = tmp_path / "mpf2.json"
+    cal.write_text(json.dumps({"params": params, "w0_rad_s": w0, "band_hz": [100.0, 8000.0],
+                               "sensitivity_v_per_ms2": sensitivity, "fit_error": []}))  # fmt: skip
+    out = tmp_path / "cal.mf4"
+    result = avc("logs", "convert", str(log), "--to", "mf4", "--out", str(out), "--calibration", f"MPF2={cal}")
+    assert result.returncode == 0, result.stderr
+    raw = _raw(log, tmp_path)
+    with MDF(out) as mdf:
+        mpf2, mpf1 = mdf.get("MPF2"), mdf.get("MPF1")
+    assert mpf2.unit == "m/s^2" and mpf1.unit == "V"
+    # The 3rd gear mesh at 3000 1/min (23 teeth): the calibrated tone is the raw tone times
+    # the model Gs (s^3 + Lm s^2 + Mm s + Nm) / (s^2 + Pa s + Qa), s = j f / 1 kHz, over the
+    # accelerometer's sensitivity.
+    f = 3000.0 / 60 * 23
+    s = 1j * f / 1000.0
+    model = params["Gs"] * (s**3 + params["Lm"] * s**2 + params["Mm"] * s + params["Nm"])
+    model /= s**2 + params["Pa"] * s + params["Qa"]
+    first = raw["rpm"] == 3000.0
+    t = raw["time_s"][first]
+    carrier = np.exp(-2j * np.pi * f * t)
+    raw_tone = 2 * np.mean(raw["adc_volts"][first, 1] * carrier)
+    calibrated_tone = 2 * np.mean(mpf2.samples[first] * carrier)
+    assert abs(raw_tone) > 1e-3
+    np.testing.assert_allclose(calibrated_tone, raw_tone * model / sensitivity, rtol=0.02)
+    for bad, message in [("MPX=" + str(cal), "no sensor 'MPX'"), ("MPF2", "give SENSOR=FILE"),
+                         ("MPF2=" + str(tmp_path / "none.json"), "none.json")]:  # fmt: skip
+        refused = avc("logs", "convert", str(log), "--to", "mf4", "--out", str(out), "--calibration", bad)
+        assert refused.returncode == 2 and message in refused.stderr, refused.stderr
+        assert len(refused.stderr.strip().splitlines()) == 1
+    npz = avc(
+        "logs", "convert", str(log), "--to", "npz", "--out", str(tmp_path / "x.npz"), "--calibration", f"MPF2={cal}"
+    )
+    assert npz.returncode == 2 and "keeps the log's volts" in npz.stderr

@@ -294,12 +294,18 @@ def test_config_check_names_what_the_board_would_refuse(tmp_path) -> None:
         ("gear = 3 ", "gear = 9 ", "gears 1..7"),
         ("v_max = 120.0", "v_max = 20.0", "v_dc"),
         ('actuators = ["P10"]', 'actuators = ["P10", "P10"]', "names repeat"),
+        ("final_pinion_teeth = 17", "final_pinion_teeth = 17.5", "a whole number in 1 .. 1000 teeth, got 17.5"),
+        ('sensors = ["MPF1"', 'sensors = [""', "[board] sensors[0]: '': a name of 1 to 11"),
+        ('actuators = ["P10"]', 'actuators = ["MPB4"]', "'MPB4' is a sensor's name too"),
     ]:
         assert old in bench, old
         bad.write_text(bench.replace(old, new))
         result = avc("config", "check", str(bad))
         assert result.returncode == 2 and message in result.stderr, (new, result.stderr)
         assert len(result.stderr.strip().splitlines()) == 1 and str(bad) in result.stderr
+    # A file an editor saved with a byte-order mark is read as the same file.
+    bad.write_bytes(b"\xef\xbb\xbf" + bench.encode())
+    assert avc("config", "check", str(bad)).returncode == 0
 
 
 def _tone_levels(board: Board, channel: int, freqs: list[float], seconds: float = 0.5) -> np.ndarray:

@@ -397,3 +397,9 @@ def test_logs_check_passes_only_a_whole_cleanly_closed_log(clean_log: Path, tmp_
     cut = tmp_path / "cut.avclog"
     cut.write_bytes(data[: len(data) - 100])  # the END record and a block cut away: a power cut
     assert main(["logs", "check", str(cut)]) == 1
+    # Converted all the same, every intact record, and the exit status says what happened.
+    assert main(["logs", "convert", str(clean_log), "--to", "npz", "--out", str(tmp_path / "whole.npz")]) == 0
+    assert main(["logs", "convert", str(cut), "--to", "npz", "--out", str(tmp_path / "cut.npz")]) == 1
+    with np.load(tmp_path / "cut.npz") as z, np.load(tmp_path / "whole.npz") as whole:
+        assert 0 < z["adc_volts"].shape[0] < whole["adc_volts"].shape[0]
+        np.testing.assert_array_equal(z["adc_volts"], whole["adc_volts"][: z["adc_volts"].shape[0]])

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -163,9 +164,10 @@ def to_csv(log: LogFile, path: str | Path) -> Path:
     return Path(path)
 
 
-def to_series(log: LogFile) -> Any:
+def to_series(log: LogFile, calibrations: Sequence[str] = ()) -> Any:
     """The log's sensors (in their units), drives (amplifier volts), rpm and gear as an
-    avc.export.TimeSeries; samples lost in the log keep their true times."""
+    avc.export.TimeSeries; samples lost in the log keep their true times. calibrations:
+    SENSOR=FILE items, avc calibrate mfc results that turn those sensors into m/s^2."""
     from .. import channels
 
     if log.header is None:
@@ -176,6 +178,7 @@ def to_series(log: LogFile) -> Any:
     extra = per_sample_block_values(log)
     board = log.header["board"]
     controller = log.header["controller"]
+    sensor_cals = channels.load_calibrations(calibrations, channels.sensor_names(board))
     even = samples.size < 2 or bool(np.all(np.diff(samples) == 1))
     return channels.series(
         log.fs_hz,
@@ -190,4 +193,5 @@ def to_series(log: LogFile) -> Any:
         start_s=float(samples[0]) / log.fs_hz if samples.size else 0.0,
         comment=f"avc log {log.path.name} ({log.header.get('board_name', '')} {log.header.get('build', '')})",
         times_s=None if even else samples / log.fs_hz,
+        calibrations=sensor_cals,
     )
