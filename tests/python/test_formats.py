@@ -294,7 +294,9 @@ def test_an_mfc_calibration_turns_a_sensor_into_acceleration_in_an_export(board_
     model /= s**2 + params["Pa"] * s + params["Qa"]
     first = raw["rpm"] == 3000.0
     t = raw["time_s"][first]
-    carrier = np.exp(-2j * np.pi * f * t)
+    # Hann-weighted: the model rises with f^3, so the other mesh harmonics leaking into a
+    # rectangular window would weigh more after calibration than before.
+    carrier = np.exp(-2j * np.pi * f * t) * np.hanning(t.size) / np.hanning(t.size).mean()
     raw_tone = 2 * np.mean(raw["adc_volts"][first, 1] * carrier)
     calibrated_tone = 2 * np.mean(mpf2.samples[first] * carrier)
     assert abs(raw_tone) > 1e-3
