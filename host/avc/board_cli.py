@@ -231,6 +231,16 @@ def _cmd_gear(args: argparse.Namespace) -> int:
 def _cmd_identify(args: argparse.Namespace) -> int:
     from . import board_config, identify
 
+    # Checked before the sweep (minutes at the defaults), not after it.
+    if Path(args.out).suffix.lower() != ".npz":
+        raise InputError(f"--out {args.out}: the table is written as .npz; name it so")
+    plot_path = Path(args.plot or Path(args.out).with_suffix(".png"))
+    if plot_path.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise InputError(f"--plot {plot_path}: give a .png, .pdf or .svg file")
+    for target in (Path(args.out), plot_path):
+        if not target.parent.is_dir():
+            raise InputError(f"{target}: the folder {target.parent} does not exist")
+
     settings = identify.IdentifySettings(
         actuator=args.actuator,
         n_actuators=args.n_actuators,
@@ -249,7 +259,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         channels = list(cfg.board.sensor_channel)[: cfg.board.n_sensors]
         sensors, actuators = board_config.sensor_names(cfg.board), board_config.actuator_names(cfg.board)
         identify.save(args.out, freqs, h, float(cfg.board.fs_hz), channels, sensors, actuators)
-    plot = args.plot or str(Path(args.out).with_suffix(".png"))
+    plot = str(plot_path)
     identify.plot(plot, freqs, h, sensors, actuators)
     summary = {"out": args.out, "plot": plot, "points": int(freqs.size), "shape": list(h.shape)}
     print(json.dumps(summary, indent=2) if args.json else f"wrote {args.out} {h.shape} and {plot}")
@@ -314,9 +324,15 @@ def _cmd_logs_convert(args: argparse.Namespace) -> int:
     from .logs import read_log
     from .logs.convert import to_csv, to_npz, to_series
 
+    if args.to is None:
+        # The format of --out when it is given, else npz.
+        suffix = Path(args.out).suffix.lower().lstrip(".") if args.out else "npz"
+        args.to = {"unv": "uff", "mdf": "mf4"}.get(suffix, suffix)
+        if args.to not in ("npz", "csv", "mf4", "uff", "wav", "mat"):
+            raise InputError(f"--out {args.out}: unknown format; use .npz, .csv, .mf4, .uff, .wav or .mat, or --to")
     log = read_log(args.file)
     out = Path(args.out or Path(args.file).with_suffix("." + args.to))
-    if out.suffix.lower() != "." + args.to:
+    if out.suffix.lower() != "." + args.to and (args.to, out.suffix.lower()) not in (("uff", ".unv"), ("mf4", ".mdf")):
         raise InputError(f"--out {out}: a .{args.to} file is written for --to {args.to}; name it so")
     check_target(out)
     if args.calibration and args.to in ("npz", "csv"):
@@ -467,9 +483,11 @@ def register(sub: Any) -> None:
 
     rec = sub.add_parser(
         "record",
-        help="stream channels to an npz file",
-        description="Stream raw ADC/DAC codes to an npz (codes, volts, ticks, metadata); exit 1 if "
-        "any sample was lost.",
+        help="stream channels to a file (npz, mf4, uff, wav, mat, csv)",
+        description="Stream the board's channels to a file chosen by its extension: .npz keeps the raw codes, "
+        "volts, ticks and operating points; .mf4, .uff, .wav, .mat and .csv hold the sensors by name in their "
+        "units, the drives in amplifier volts, rpm and gear. Exit 1 if any sample was lost or fewer arrived "
+        "than asked.",
     )
     _port_args(rec)
     rec.add_argument("--seconds", type=number(0.001, 86400.0, "s"), default=10.0, help="how long (default 10 s)")
@@ -508,7 +526,7 @@ def register(sub: Any) -> None:
         description="Check a bench TOML file without a board: every key and range, then the firmware's "
         "own board and controller validators through the C ABI (on top of the board's defaults).",
     )
-    chk.add_argument("file")
+    chk.add_argument("file", help="a bench file (TOML): [board], [gearbox], [speed], [controller]")
     chk.set_defaults(func=_cmd_config_check)
     put = config_sub.add_parser(
         "set",
@@ -518,7 +536,7 @@ def register(sub: Any) -> None:
         "rejected configuration leaves the running one.",
     )
     _port_args(put)
-    put.add_argument("file")
+    put.add_argument("file", help="a bench file (TOML): [board], [gearbox], [speed], [controller]")
     put.add_argument("--secondary", help="secondary-path npz (avc identify / avc frf output, or a plant export)")
     put.add_argument("--sensors", help="with a plant export: its point names for the rows")
     put.add_argument("--actuators", help="with a plant export: its candidate names for the columns")
@@ -566,8 +584,8 @@ def register(sub: Any) -> None:
         "--points",
         type=integer(2, 1024),
         default=1024,
-        help="frequency points; 1024, the table's maximum, puts them 0.29 %% apart from 300 to 6000 Hz (log "
-        "spacing), within the half-power band of modes damped at 0.15 %% and more",
+        help="frequency points; 1024, the table's maximum, puts them 0.29 % apart from 300 to 6000 Hz (log "
+        "spacing), within the half-power band of modes damped at 0.15 % and more",
     )
     ident.add_argument("--f-start", type=number(1.0, 100000.0, "Hz"), default=300.0)
     ident.add_argument("--f-stop", type=number(1.0, 100000.0, "Hz"), default=6000.0)
@@ -614,8 +632,12 @@ def register(sub: Any) -> None:
         "(universal file type 58 time records), wav (32-bit float, one scale for all channels) and mat "
         "hold the sensors by name in their units, the drives in amplifier volts, rpm and gear.",
     )
-    conv.add_argument("file")
-    conv.add_argument("--to", choices=["npz", "csv", "mf4", "uff", "wav", "mat"], default="npz")
+    conv.add_argument("file", help="an .avclog from the board's card (avc logs pull)")
+    conv.add_argument(
+        "--to",
+        choices=["npz", "csv", "mf4", "uff", "wav", "mat"],
+        help="output format (default: from --out's extension, else npz)",
+    )
     conv.add_argument("--out", help="output file (default: the log's name with the format's extension)")
     conv.add_argument(
         "--calibration",
@@ -634,7 +656,7 @@ def register(sub: Any) -> None:
         "blocks with their sample ranges, duplicates, out-of-order data, another file's records in reused "
         "clusters, the unwritten tail of a power cut. Exit 0 only for a whole, cleanly closed log.",
     )
-    check.add_argument("file")
+    check.add_argument("file", help="an .avclog from the board's card (avc logs pull)")
     check.set_defaults(func=_cmd_logs_check)
 
     vb = sub.add_parser(

@@ -26,6 +26,7 @@ are named and left out. Tables come from an FRF npz.
 from __future__ import annotations
 
 import difflib
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -213,6 +214,11 @@ def _board(board: dict[str, Any], msg: Any, path: Path) -> None:
         for i, name in enumerate(board.get(key, [])):
             if not name or "\0" in name:
                 raise BoardConfigError(f"{path}: [board] {key}[{i}]: {name!r}: a name of 1 to 11 letters or digits")
+            if _is_export_channel(name):
+                raise BoardConfigError(
+                    f"{path}: [board] {key}[{i}]: {name!r} is the name of another channel in recordings and exports "
+                    "(rpm, gear, time, adcN, dacN, drive_...); choose another"
+                )
     if "sensors" in board:
         names = board["sensors"]
         if "n_sensors" in board and board["n_sensors"] != len(names):
@@ -227,18 +233,35 @@ def _board(board: dict[str, Any], msg: Any, path: Path) -> None:
         if key in board and len(board[key]) != n:
             raise BoardConfigError(f"{path}: [board] {key}: {len(board[key])} values for {n} sensors")
     for s, unit in enumerate(board.get("sensor_unit", [])):
+        if "\0" in unit:
+            raise BoardConfigError(f"{path}: [board] sensor_unit[{s}]: {unit!r}: a unit without NUL characters")
         _text(b.sensor_info[s].unit, unit, path, "sensor_unit", s)
     for s, v in enumerate(board.get("sensor_v_per_unit", [])):
         b.sensor_info[s].volts_per_unit = float(v)
+    if "sensor_unit" in board or "sensor_v_per_unit" in board:
+        for s in range(n):
+            unit = ffi.string(b.sensor_info[s].unit).decode()
+            if unit not in ("", "V") and not b.sensor_info[s].volts_per_unit > 0:
+                raise BoardConfigError(
+                    f"{path}: [board] sensor_v_per_unit[{s}]: 0 reads the sensor in volts, but its unit is {unit!r}; "
+                    'give its sensitivity in V per unit, or the unit "V"'
+                )
     if "actuators" in board:
         names = board["actuators"]
         if len(set(names)) != len(names):
             raise BoardConfigError(f"{path}: [board] actuators: names repeat")
-        both = sorted(set(names) & set(sensor_names(b)))
+        both = sorted({n.casefold() for n in names} & {n.casefold() for n in sensor_names(b)})
         if both:
             raise BoardConfigError(f"{path}: [board] actuators: {both[0]!r} is a sensor's name too")
         for a in range(C["AVC_MAX_ACTUATORS"]):
             _text(b.actuator_name[a], names[a] if a < len(names) else "", path, "actuators", a)
+
+
+def _is_export_channel(name: str) -> bool:
+    low = name.casefold()
+    return (
+        low in ("rpm", "gear", "time", "time_s") or low.startswith("drive_") or bool(re.fullmatch(r"(adc|dac)\d+", low))
+    )
 
 
 def sensor_names(board: Any) -> list[str]:

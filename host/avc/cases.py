@@ -17,8 +17,8 @@ from avc_sim.runner import Plant, Scenario, SimResult, build_plant, run
 
 from . import controller_settings
 from .controller import Algorithm, ControllerConfig, _algorithm
-from .levels import accel_db, convergence_time, objective_optimum, power_sum_db, tone_phasors
-from .order_tracks import AccelScale, track
+from .levels import accel_db, convergence_time, objective_optimum, power_sum_db
+from .order_tracks import AccelScale, order_frequencies, track
 
 
 def objective_matrix(cfg: ControllerConfig, h: np.ndarray) -> np.ndarray:
@@ -59,21 +59,50 @@ def objective_matrix(cfg: ControllerConfig, h: np.ndarray) -> np.ndarray:
     return np.diag(np.sqrt(weights(members)))
 
 
-def evaluation_window(scenario: Scenario, length_s: float) -> tuple[int, int, float]:
-    """(start, stop, rpm) of the last window of length_s with steady, non-zero rpm (the
-    end of the run when the speed is constant; the hold of a run-up), else around the top speed."""
+def evaluation_window(scenario: Scenario, length_s: float, earliest_s: float = 0.0) -> tuple[int, int, float]:
+    """(start, stop, mean rpm) of the last window of length_s after earliest_s with steady,
+    non-zero rpm (the end of the run when the speed is constant; the hold of a run-up),
+    else of the window after earliest_s over which the speed changes least."""
     fs = scenario.fs_hz
     n = int(round(scenario.duration_s * fs))
     t = np.arange(n) / fs
     rpm = scenario.excitation.rpm.at(t)
-    w = int(length_s * fs)
-    for stop in range(n, w, -max(1, w // 4)):
+    w = max(1, int(length_s * fs))
+    first = min(int(earliest_s * fs), n - w)
+    best: tuple[float, int] | None = None
+    for stop in range(n, first + w - 1, -max(1, w // 4)):
         seg = rpm[stop - w : stop]
-        if seg.min() > 0 and seg.max() - seg.min() < 1e-6 * max(1.0, seg.max()):
-            return stop - w, stop, float(seg[0])
-    top = int(np.argmax(rpm))
-    start = int(np.clip(top - w // 2, 0, n - w))
-    return start, start + w, float(rpm[start : start + w].mean())
+        spread = float(seg.max() - seg.min()) / max(1.0, float(seg.max()))
+        if seg.min() > 0 and spread < 1e-6:
+            return stop - w, stop, float(seg.mean())
+        if seg.min() > 0 and (best is None or spread < best[0]):
+            best = (spread, stop)
+    stop = best[1] if best is not None else n
+    return stop - w, stop, float(rpm[stop - w : stop].mean())
+
+
+def speed_changes(scenario: Scenario) -> bool:
+    """Whether the controller follows a speed or gear that changes during the run."""
+    if scenario.controller is None or scenario.controller.orders is None:
+        return False
+    exc = scenario.excitation
+    rpm = exc.rpm.at(np.linspace(0.0, scenario.duration_s, 1001))
+    return bool(rpm.max() - rpm.min() > 1e-6 * max(1.0, rpm.max())) or any(
+        0.0 < at < scenario.duration_s for at, _ in exc.gear_changes
+    )
+
+
+def settle_s(scenario: Scenario) -> float:
+    """Time after control starts that a report leaves to convergence: five time constants."""
+    cfg = scenario.controller
+    tau = cfg.tau_s if cfg is not None and cfg.tau_s else 0.02
+    return 5.0 * float(tau)
+
+
+def needs_twin(scenario: Scenario) -> bool:
+    """An open-loop twin gives the 'before' when the speed changes or no time before
+    control is left to measure it."""
+    return scenario.controller is not None and (speed_changes(scenario) or scenario.control_on_s < 0.1)
 
 
 def case_frequencies(scenario: Scenario, rpm: float | None = None, at_s: float | None = None) -> list[float]:
@@ -86,6 +115,30 @@ def case_frequencies(scenario: Scenario, rpm: float | None = None, at_s: float |
         gear = int(gear_at(scenario.excitation, when)[0])
         return cfg.frequencies_hz(speed, gear)
     return [float(f) for f in (cfg.fixed_hz or [])]
+
+
+def window_rpm(scenario: Scenario, start: int, stop: int) -> list[float] | None:
+    """[lowest, highest] rpm in a window of a run that follows the speed, else None."""
+    if scenario.controller is None or scenario.controller.orders is None:
+        return None
+    rpm = scenario.excitation.rpm.at(np.arange(start, stop) / scenario.fs_hz)
+    return [round(float(rpm.min()), 1), round(float(rpm.max()), 1)]
+
+
+def harmonic_phases(scenario: Scenario, n: int, freqs: list[float]) -> np.ndarray:
+    """(n, harmonics) phase of every harmonic at every sample: 2 pi f k / fs for fixed tones,
+    the running integral of each order's frequency when the controller follows orders."""
+    cfg = scenario.controller
+    if cfg is not None and cfg.orders is not None and speed_changes(scenario):
+        _, per_sample, _ = order_frequencies(scenario, n)
+        return 2.0 * np.pi * np.cumsum(per_sample, axis=0) / scenario.fs_hz
+    k = np.arange(n)[:, None]
+    return 2.0 * np.pi * np.asarray(freqs, dtype=float)[None, :] * k / scenario.fs_hz
+
+
+def phase_phasors(x: np.ndarray, phase: np.ndarray, start: int, stop: int) -> np.ndarray:
+    """Complex amplitude of the tone with this phase in samples [start, stop) of every column."""
+    return 2.0 * (x[start:stop] * np.exp(-1j * phase[start:stop])[:, None]).mean(axis=0)
 
 
 def accel_scale(plant: Plant, fs_hz: float) -> AccelScale:
@@ -106,10 +159,6 @@ def plant_of(scenario: Scenario, result: SimResult) -> Plant:
     return build_plant(
         model, result.fs_hz, scenario.sensors, scenario.actuators, scenario.chain, scenario.amplifier, scenario.ima
     )
-
-
-def follows_speed(scenario: Scenario) -> bool:
-    return scenario.controller is not None and scenario.controller.orders is not None
 
 
 def open_loop_twin(scenario: Scenario, progress: bool = False) -> SimResult:
@@ -145,35 +194,40 @@ def evaluate(
     after_window_s: float = 0.5,
     reference: SimResult | None = None,
 ) -> dict[str, Any]:
-    """The case's table. reference: the open-loop twin of a case that follows the speed
-    (run here when not given); the 'before' window of a fixed-frequency case is the run's
-    own time before control."""
+    """The case's table. reference: the open-loop twin (run here when needs_twin and not
+    given). The 'after' window lies after control start plus settle_s: the run's end, or
+    with a changing speed its last steady stretch (else where it changes least); tones
+    are demodulated along each order's own phase, so a changing speed is followed."""
     cfg = scenario.controller
     assert cfg is not None
     fs = result.fs_hz
     n = result.sensor_volts.shape[0]
     plant = plant_of(scenario, result)
     on = int(scenario.control_on_s * fs)
-    if follows_speed(scenario):
-        # The speed changes: compare with an open-loop twin over the same steady window.
-        after_start, after_stop, rpm = evaluation_window(scenario, after_window_s)
+    earliest = min(scenario.control_on_s + settle_s(scenario), 0.5 * (scenario.control_on_s + scenario.duration_s))
+    length = min(after_window_s, scenario.duration_s - earliest)
+    if speed_changes(scenario):
+        after_start, after_stop, rpm = evaluation_window(scenario, length, earliest)
         freqs = case_frequencies(scenario, rpm, 0.5 * (after_start + after_stop) / fs)
+    else:
+        after_start, after_stop = n - int(length * fs), n
+        freqs = case_frequencies(scenario)
+    if needs_twin(scenario):
         twin = reference if reference is not None else open_loop_twin(scenario)
         before_signals = twin.sensor_volts
         before_start, before_stop = after_start, after_stop
         before_source = "the open-loop twin (the same run without control), same window"
     else:
-        freqs = case_frequencies(scenario)
         before_signals = result.sensor_volts
         before_start, before_stop = min(int(0.1 * fs), on // 2), on
-        after_start, after_stop = n - int(after_window_s * fs), n
         before_source = "this run before control started"
+    phases = harmonic_phases(scenario, n, freqs)
     chain_gain = plant.chain.volts_per_m * plant.chain.response(np.array(freqs), fs)
     before_db, after_db, optimum_db = [], [], []
     objective_signals = []
     for i, f in enumerate(freqs):
-        d = tone_phasors(before_signals, f, fs, before_start, before_stop)
-        e = tone_phasors(result.sensor_volts, f, fs, after_start, after_stop)
+        d = phase_phasors(before_signals, phases[:, i], before_start, before_stop)
+        e = phase_phasors(result.sensor_volts, phases[:, i], after_start, after_stop)
         h = plant.secondary(np.array([f]))[0]
         c = objective_matrix(cfg, h)
         residual = objective_optimum(h, d, c)
@@ -186,8 +240,11 @@ def evaluate(
     after = power_sum_db(np.array(after_db))
     optimum = power_sum_db(np.array(optimum_db))
     c0 = objective_signals[0]
-    convergence = None if follows_speed(scenario) else convergence_time(result.sensor_volts @ c0.T, freqs, fs, on)
+    convergence = None if speed_changes(scenario) else convergence_time(result.sensor_volts @ c0.T, freqs, fs, on)
     drive = result.actuator_volts[after_start:after_stop]
+    controlled = result.actuator_volts[on:] if on < n else result.actuator_volts[:0]
+    limit = drive_limit_v(scenario)
+    objective_change = float(np.sum(10 ** (after / 10)) / max(np.sum(10 ** (before / 10)), 1e-300))
     algorithm = cfg.algorithm if isinstance(cfg.algorithm, str) else cfg.algorithm.name.lower()
     points = {
         p: {
@@ -201,15 +258,21 @@ def evaluate(
     return {
         "name": name,
         "algorithm": algorithm,
-        "follows_speed": follows_speed(scenario),
+        "speed_changes": speed_changes(scenario),
         "configuration": configuration_toml(cfg, scenario.sensors),
         "frequencies_hz": [round(f, 3) for f in freqs],
         "actuators": list(scenario.actuators),
         "points": points,
         "convergence_s": None if convergence is None else round(convergence, 3),
+        "convergence_note": (
+            "the objective fell by less than 1 dB: no convergence to time"
+            if convergence is None and not speed_changes(scenario) and objective_change > 10 ** (-1.0 / 10)
+            else None
+        ),
         "multiplications_per_sample": result.multiplications_per_sample,
         "final_state": int(result.state[-1]),
         "evaluation_window_s": [round(after_start / fs, 3), round(after_stop / fs, 3)],
+        "window_rpm": window_rpm(scenario, after_start, after_stop),
         "before_window_s": [round(before_start / fs, 3), round(before_stop / fs, 3)],
         "before_source": before_source,
         "actuator_peak_v": round(float(np.abs(drive).max()), 2),
@@ -220,6 +283,15 @@ def evaluate(
             }
             for i, a in enumerate(scenario.actuators)
         },
-        "drive_limit_v": drive_limit_v(scenario),
+        "drive_limit_v": limit,
+        # Over the whole controlled run, not only the window: how close the drive came to
+        # the limit, and how long it sat there (the core holds it at the limit, never past).
+        "drive_run": {
+            a: {
+                "peak_v": round(float(np.abs(u).max()) if u.size else 0.0, 2),
+                "seconds_at_limit": round(float(np.count_nonzero(np.abs(u) >= 0.99 * limit)) / fs, 4),
+            }
+            for a, u in zip(scenario.actuators, controlled.T, strict=True)
+        },
         "chip_counters": result.counters,
     }

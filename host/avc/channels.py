@@ -6,6 +6,7 @@ channels of their own."""
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,14 +76,29 @@ def series(
     sensor's volts into acceleration over the calibration's band."""
     adc, dac = adc_labels(board), dac_labels(board, amp_gain)
     calibrations = calibrations or {}
+    recorded = {adc[c].name for c in adc_channels}
+    for name, cal in calibrations.items():
+        if name not in recorded:
+            raise InputError(f"--calibration {name}: {name} is not among the recorded channels")
+        if cal.band_hz[0] >= fs_hz / 2:
+            raise InputError(
+                f"--calibration {name}: its band {cal.band_hz[0]:g}-{cal.band_hz[1]:g} Hz lies above the "
+                f"{fs_hz / 2:g} Hz the data holds at {fs_hz:g} Hz"
+            )
+        if cal.band_hz[1] > fs_hz / 2:
+            print(
+                f"avc: --calibration {name}: its band ends at {cal.band_hz[1]:g} Hz, the data at {fs_hz / 2:g} Hz: "
+                f"{name} is calibrated up to there",
+                file=sys.stderr,
+            )
     channels = []
     for i, c in enumerate(adc_channels):
         volts = adc_volts[:, i].astype(np.float64)
-        cal = calibrations.get(adc[c].name)
-        if cal is None:
+        sensor_cal = calibrations.get(adc[c].name)
+        if sensor_cal is None:
             channels.append(Channel(adc[c].name, adc[c].unit, volts * adc[c].per_volt))
         else:
-            channels.append(Channel(adc[c].name, CALIBRATED_UNIT, _calibrated(cal, volts, fs_hz, times_s)))
+            channels.append(Channel(adc[c].name, CALIBRATED_UNIT, _calibrated(sensor_cal, volts, fs_hz, times_s)))
     channels += [
         Channel(dac[a].name, dac[a].unit, dac_volts[:, i].astype(np.float64) * dac[a].per_volt)
         for i, a in enumerate(dac_channels)

@@ -92,17 +92,21 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
     from avc_sim.runner import run
 
     from . import report, scenario
-    from .cases import evaluate, follows_speed, open_loop_twin
+    from .cases import evaluate, needs_twin, open_loop_twin
+    from .inputs import InputError
 
     loaded = scenario.load(args.scenario)
     out = Path(args.out or f"reports/{loaded.path.stem}")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: is a file; give a folder for the report")
     out.mkdir(parents=True, exist_ok=True)
+    report.clear_previous(out)
     result = run(loaded.scenario, progress=not args.json, drive=loaded.drive())
     result.save_npz(out / "timeseries.npz")
     cases = []
     figures: list[str] = []
     if loaded.scenario.controller is not None:
-        twin = open_loop_twin(loaded.scenario, progress=not args.json) if follows_speed(loaded.scenario) else None
+        twin = open_loop_twin(loaded.scenario, progress=not args.json) if needs_twin(loaded.scenario) else None
         case = evaluate(loaded.path.stem, loaded.scenario, result, reference=twin)
         report.write_case(out, case, loaded.scenario, result, twin)
         cases.append(case)

@@ -114,6 +114,9 @@ def parse(
         return list(sensors).index(name)
 
     harmonics, orders = body.get("harmonics_hz"), body.get("orders")
+    for key, values in (("harmonics_hz", harmonics), ("orders", orders)):
+        if isinstance(values, list) and len(set(values)) != len(values):
+            raise fail("controller", key, f"{values}: a value repeats; each harmonic once")
     if (harmonics is None) == (orders is None):
         which = "not both" if harmonics is not None else "one of them is needed"
         raise fail("controller", "harmonics_hz", f"give harmonics_hz (fixed) or orders (rpm-synchronous): {which}")

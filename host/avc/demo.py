@@ -23,7 +23,7 @@ from avc_sim.runner import MOUNTING_POINTS, Scenario, run
 from .cases import evaluate
 from .controller import ControllerConfig
 from .levels import tone_phasors
-from .report import case_table, write_case, write_report
+from .report import case_table, clear_previous, write_case, write_report
 
 STUDY_TONES = (1958.0, 2500.0, 2936.0, 4056.0)
 CONTROL_HZ = 2500.0
@@ -107,6 +107,7 @@ def cases(seconds: float) -> list[tuple[str, Scenario, Any]]:
 
 def run_demo(out: Path, seconds: float = 2.5, progress: bool = True) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
+    clear_previous(out)
     reports = []
     for name, scenario, ratio in tqdm(cases(seconds), desc="cases", disable=not progress):
         result = run(scenario, transmissibility=ratio)

@@ -317,7 +317,7 @@ def register(sub: Any) -> None:
     frf.add_argument("--input", help="input channel (an actuator command or a reference sensor)")
     frf.add_argument("--reference", help="reference channel: transmissibilities instead of FRFs")
     frf.add_argument("--outputs", help="comma-separated output channels (default: every sensor)")
-    frf.add_argument("--segments", type=integer(2, 4096), default=16, help="Welch segments, 50 %% overlap (default 16)")
+    frf.add_argument("--segments", type=integer(2, 4096), default=16, help="Welch segments, 50 % overlap (default 16)")
     frf.add_argument("--estimator", choices=["h1", "h2"], default="h1")
     frf.add_argument("--stepped", help="an `avc identify` npz to convert")
     frf.add_argument("--out", default="frf.npz")

@@ -120,7 +120,7 @@ def read_json(path: str | Path, what: str) -> Any:
     if not path.exists():
         raise InputError(f"{path}: no such file ({what})")
     try:
-        return json.loads(path.read_text())
+        return json.loads(path.read_text(encoding="utf-8-sig"))  # -sig: editors that write a BOM
     except IsADirectoryError:
         raise InputError(f"{path}: is a folder, not {what}") from None
     except (OSError, UnicodeDecodeError) as exc:

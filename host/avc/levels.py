@@ -47,7 +47,8 @@ def convergence_time(
     """Seconds after `start` until the tone level of e (the case's objective signals, one
     column each) first comes within settle_db of its final level (the median of the last
     0.3 s), or within settle_db of initial - depth_db when it goes deeper than that.
-    Levels in blocks of block_s. None if the level never gets there."""
+    Levels in blocks of block_s. None if the level never gets there, or never fell by
+    settle_db."""
     block = max(1, int(block_s * fs_hz))
     n_blocks = (e.shape[0] - start) // block
     if n_blocks < 8:
@@ -59,6 +60,8 @@ def convergence_time(
         power = sum(np.sum(np.abs(tone_phasors(e, f, fs_hz, a, a + block)) ** 2) for f in freqs)
         levels[i] = 10 * np.log10(power + 1e-30)
     final = float(np.median(levels[-max(2, int(0.3 / block_s)) :]))
+    if levels[0] - final < settle_db:
+        return None  # no reduction of settle_db: nothing converged
     target = max(final, levels[0] - depth_db) + settle_db
     inside = np.nonzero(levels <= target)[0]
     if inside.size == 0:

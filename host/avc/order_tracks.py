@@ -82,13 +82,17 @@ def track(
     return OrderTrack(times, rpm[:stop].reshape(n_blocks, block).mean(axis=1), f_mid, levels, labels)
 
 
-def write_csv(path: Path, controlled: OrderTrack, uncontrolled: OrderTrack, sensors: list[str]) -> None:
-    """One row per block: time, rpm, each order's frequency, then each order's level at
-    each sensor with control and in the open-loop twin (dB re 1 um/s^2)."""
-    columns = ["time_s", "rpm"] + [f"{lab} Hz" for lab in controlled.labels]
-    data = [controlled.times_s[:, None], controlled.rpm[:, None], controlled.freqs_hz]
+def write_csv(
+    path: Path, controlled: OrderTrack, uncontrolled: OrderTrack, sensors: list[str], gear: np.ndarray
+) -> None:
+    """One row per block: time, rpm, the gear engaged, each order's frequency, then each
+    order's level at each sensor with control and in the open-loop twin (dB re 1 um/s^2)."""
+    columns = ["time_s", "rpm", "gear"] + [f"{lab} Hz" for lab in controlled.labels]
+    data = [controlled.times_s[:, None], controlled.rpm[:, None], np.asarray(gear, float)[:, None], controlled.freqs_hz]
+    formats = ["%.5f", "%.2f", "%d"] + ["%.3f"] * len(controlled.labels)
     for k, lab in enumerate(controlled.labels):
         for s, name in enumerate(sensors):
             columns += [f"{name} {lab} controlled dB", f"{name} {lab} uncontrolled dB"]
             data += [controlled.levels_db[:, k, s : s + 1], uncontrolled.levels_db[:, k, s : s + 1]]
-    np.savetxt(path, np.hstack(data), delimiter=",", header=",".join(columns), comments="", fmt="%.4g")
+            formats += ["%.2f", "%.2f"]
+    np.savetxt(path, np.hstack(data), delimiter=",", header=",".join(columns), comments="", fmt=formats)

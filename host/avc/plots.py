@@ -136,10 +136,11 @@ def campbell(
     uncontrolled: np.ndarray,
     orders_per_rev: list[tuple[str, float]],
     span: tuple[float, float],
+    stretch: str = "run-up",
 ) -> bool:
-    """Campbell diagram of the run-up (time span, rising speed): spectrogram level against
-    rpm and frequency at every sensor, open-loop twin left, controlled right, the
-    controlled orders named at the right edge. Cells are max-pooled to about the figure's
+    """Campbell diagram of a sweep (time span over which the speed only rises, or only
+    falls): spectrogram level against rpm and frequency at every sensor, open-loop twin
+    left, controlled right, the controlled orders named at the sweep's end. Cells are max-pooled to about the figure's
     pixels so that one-line tones stay visible. False (nothing written) when the span is
     too short."""
     nper = 2048
@@ -170,17 +171,18 @@ def campbell(
             images.append(ax.pcolormesh(rpm, f_c, db, shading="nearest", rasterized=True, cmap="inferno"))
             ax.set_title(f"{names[s]}, {'controlled' if col else 'uncontrolled (open-loop twin)'}", fontsize=9)
             if col == 1:
+                edge = float(rpm.max())
                 for label, per_rev in orders_per_rev:
-                    f_end = rpm[-1] / 60.0 * per_rev
+                    f_end = edge / 60.0 * per_rev
                     if f_end < top_hz:
-                        ax.annotate(label, (rpm[-1], f_end), xytext=(4, 0), textcoords="offset points",
+                        ax.annotate(label, (edge, f_end), xytext=(4, 0), textcoords="offset points",
                                     fontsize=7, va="center", annotation_clip=False)  # fmt: skip
     top = max(float(np.nanmax(im.get_array())) for im in images)
     for im in images:
         im.set_clim(top - 50.0, top)
     fig.colorbar(images[0], ax=axes, location="bottom", shrink=0.5,
                  label="dB re 1 um/s^2 (Hann, 2048 samples, max-pooled)")  # fmt: skip
-    fig.suptitle(f"{title}: Campbell diagram of the run-up, {span[0]:g}-{span[1]:g} s")
+    fig.suptitle(f"{title}: Campbell diagram of the {stretch}, {span[0]:g}-{span[1]:g} s")
     fig.supxlabel("input speed (rpm)")
     fig.supylabel("frequency (Hz)")
     fig.savefig(path, dpi=100)

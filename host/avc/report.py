@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from avc_sim.excitation import gear_at
 from avc_sim.runner import Scenario, SimResult
 
 from . import order_tracks, plots
@@ -26,8 +27,10 @@ LEVELS = "dB re 1 um/s^2 (RMS acceleration)"
 
 
 def convergence_text(case: dict[str, Any]) -> str:
-    if case.get("follows_speed"):
+    if case.get("speed_changes"):
         return "follows the speed (see the order tracks)"
+    if case.get("convergence_note"):
+        return str(case["convergence_note"])
     if case["convergence_s"] is None:
         return "did not settle within the run"
     return f"converged {case['convergence_s']:.2f} s"
@@ -46,7 +49,12 @@ def case_table(case: dict[str, Any]) -> str:
         )
     if "drive" in case:
         drive = ", ".join(f"{a} {d['peak_v']:.1f} V peak" for a, d in case["drive"].items())
-        lines.append(f"  drive {drive} (limit {case['drive_limit_v']:.0f} V around the operating voltage)")
+        lines.append(
+            f"  drive {drive} in the after window (limit {case['drive_limit_v']:.0f} V around the operating voltage)"
+        )
+        for a, d in case.get("drive_run", {}).items():
+            if d["seconds_at_limit"] > 0:
+                lines.append(f"  {a} sat at the limit for {d['seconds_at_limit']:.3f} s of the controlled run")
     return "\n".join(lines)
 
 
@@ -85,24 +93,35 @@ def write_case(
         case["frequencies_hz"],
     )
     case["plots"] = [f"{name}-spectra.png"]
-    if reference is None:
+    if not case.get("speed_changes"):
         times, levels = tone_levels_over_time(result.sensor_volts, case["frequencies_hz"], fs, scale)
         optimum = [p["optimum_db"] for p in case["points"].values()]
         plots.convergence(out / f"{name}-convergence.png", case["name"], times, levels, sensors, optimum,
                           scenario.control_on_s)  # fmt: skip
         case["plots"].append(f"{name}-convergence.png")
         return
+    assert reference is not None, "a case whose speed changes is compared with its open-loop twin"
     rpm, freqs, labels = order_tracks.order_frequencies(scenario, result.sensor_volts.shape[0])
     controlled = order_tracks.track(result.sensor_volts, rpm, freqs, fs, scale, labels)
     uncontrolled = order_tracks.track(reference.sensor_volts, rpm, freqs, fs, scale, labels)
     plots.order_tracks(out / f"{name}-order-tracks.png", case["name"], sensors, controlled, uncontrolled)
-    order_tracks.write_csv(out / f"{name}-order-tracks.csv", controlled, uncontrolled, sensors)
+    gear = gear_at(scenario.excitation, controlled.times_s)
+    order_tracks.write_csv(out / f"{name}-order-tracks.csv", controlled, uncontrolled, sensors, gear)
     case["plots"].append(f"{name}-order-tracks.png")
     case["data"] = [f"{name}-order-tracks.csv"]
-    rise = _run_up_span(scenario)
-    top = int(np.argmax(rpm))
-    per_rev = [(label, float(freqs[top, k] / rpm[top] * 60.0)) for k, label in enumerate(labels)]
-    if rise is not None and plots.campbell(
+    sweep = sweep_span(scenario)
+    if sweep is None:
+        case["notes"] = case.get("notes", []) + ["no Campbell diagram: the speed never sweeps 10 % of its top"]
+        return
+    start_s, stop_s, rising = sweep
+    end = min(int(stop_s * fs), rpm.size) - 1  # the sweep's last sample, before what follows it
+    # Orders per revolution in the gear engaged at the sweep's end, where the labels go.
+    per_rev = [
+        (label, float(freqs[end, k] / rpm[end] * 60.0))
+        for k, label in enumerate(labels)
+        if rpm[end] > 0 and freqs[end, k] > 0
+    ]
+    if plots.campbell(
         out / f"{name}-campbell.png",
         case["name"],
         sensors,
@@ -112,9 +131,12 @@ def write_case(
         result.sensor_volts,
         reference.sensor_volts,
         per_rev,
-        rise,
+        (start_s, stop_s),
+        "run-up" if rising else "coast-down",
     ):
         case["plots"].append(f"{name}-campbell.png")
+    else:
+        case["notes"] = case.get("notes", []) + ["no Campbell diagram: the sweep is shorter than 0.4 s"]
 
 
 def write_open_loop(out: Path, scenario: Scenario, result: SimResult) -> list[str]:
@@ -126,21 +148,49 @@ def write_open_loop(out: Path, scenario: Scenario, result: SimResult) -> list[st
     return ["spectra.png"]
 
 
+REPORT_FILES = (
+    "change.png", "spectra.png", "summary.txt", "summary.html", "results.json", "*-spectra.png",
+    "*-convergence.png", "*-order-tracks.png", "*-order-tracks.csv", "*-campbell.png",
+)  # fmt: skip
+
+
+def clear_previous(out: Path) -> None:
+    """Remove an earlier report's files from a folder that is used again, so that no figure
+    of another run is left beside the new ones."""
+    for pattern in REPORT_FILES:
+        for old in out.glob(pattern):
+            old.unlink(missing_ok=True)
+
+
+def _sentence(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
 def _span(window: list[float]) -> str:
     return f"{window[0]:g}-{window[1]:g} s"
 
 
-def _run_up_span(scenario: Scenario) -> tuple[float, float] | None:
-    """(start, stop) in s of the longest stretch of rising speed, if it spans 10 % of the top speed."""
+def sweep_span(scenario: Scenario) -> tuple[float, float, bool] | None:
+    """(start, stop, rising) in s of the profile's longest stretch of one direction (merged
+    over its points), if it spans 10 % of the top speed within the run."""
     profile = scenario.excitation.rpm
     times = np.clip(np.asarray(profile.times_s, dtype=float), 0.0, scenario.duration_s)
+    times = np.unique(np.concatenate([[0.0], times, [scenario.duration_s]]))
     rpm = profile.at(times)
-    best, span = 0.0, None
-    for i in range(times.size - 1):
-        rise = rpm[i + 1] - rpm[i]
-        if rise > best and times[i + 1] > times[i]:
-            best, span = rise, (float(times[i]), float(times[i + 1]))
-    return span if span is not None and best >= 0.1 * max(float(rpm.max()), 1.0) else None
+    best: tuple[float, float, float, bool] | None = None
+    i = 0
+    while i < times.size - 1:
+        direction = np.sign(rpm[i + 1] - rpm[i])
+        j = i + 1
+        while j < times.size - 1 and np.sign(rpm[j + 1] - rpm[j]) == direction and direction != 0:
+            j += 1
+        change = abs(float(rpm[j] - rpm[i]))
+        if direction != 0 and (best is None or change > best[0]):
+            best = (change, float(times[i]), float(times[j]), bool(direction > 0))
+        i = j
+    if best is None or best[0] < 0.1 * max(float(rpm.max()), 1.0):
+        return None
+    return best[1], best[2], best[3]
 
 
 def _configuration_html(case: dict[str, Any]) -> str:
@@ -157,18 +207,29 @@ def _case_html(c: dict[str, Any]) -> str:
         f"<td>{v['change_db']:+.1f}</td><td>{v['optimum_db']:.1f}</td></tr>"
         for p, v in c["points"].items()
     )
+    whole = c.get("drive_run", {})
     drive = "".join(
         f"<li>{html.escape(a)}: {d['peak_v']:.1f} V peak, {d['rms_v']:.1f} V RMS, "
-        f"{c['drive_limit_v'] - d['peak_v']:.1f} V below the {c['drive_limit_v']:.0f} V limit</li>"
+        f"{c['drive_limit_v'] - d['peak_v']:.1f} V below the {c['drive_limit_v']:.0f} V limit; over the whole "
+        f"controlled run {whole.get(a, {}).get('peak_v', 0.0):.1f} V peak, "
+        f"{whole.get(a, {}).get('seconds_at_limit', 0.0):.3f} s at the limit</li>"
         for a, d in c.get("drive", {}).items()
     )
+    swept = c.get("window_rpm")
+    speed = ""
+    if swept:
+        speed = f" The speed in the after window: {swept[0]:g}-{swept[1]:g} rpm"
+        if swept[1] - swept[0] > 0.01 * max(swept[1], 1.0):
+            speed += " (it changes: the levels follow each order's phase; the optimum uses the paths at the mean)"
+        speed += "."
     windows = (
         f"<p>Before: {_span(c['before_window_s'])} of {html.escape(c['before_source'])}; "
-        f"after: {_span(c['evaluation_window_s'])} of the controlled run. "
-        f"{html.escape(convergence_text(c)).capitalize()}; "
+        f"after: {_span(c['evaluation_window_s'])} of the controlled run.{speed} "
+        f"{_sentence(html.escape(convergence_text(c)))}; "
         f"{c['multiplications_per_sample']} multiplications per sample.</p>"
     )
     imgs = "".join(f'<img src="{p}" width="640">' for p in c.get("plots", []))
+    imgs += "".join(f"<p>{html.escape(n)}</p>" for n in c.get("notes", []))
     data = "".join(f'<a href="{p}">{html.escape(p)}</a> ' for p in c.get("data", []))
     return (
         f"<h2>{head}</h2>{windows}<table border=1 cellpadding=3><tr><th>point</th><th>before</th><th>after</th>"

@@ -227,6 +227,11 @@ def load(path_or_name: str) -> LoadedScenario:
     controller = _controller(
         raw.get("controller"), sensors, len(actuators), teeth, excitation, fs, model_gearbox(model), fail
     )
+    if controller is not None and duration - control_on < 0.1:
+        raise fail(
+            "run", "duration_s", f"{duration:g} s ends {duration - control_on:.3g} s after control_on_s; the report "
+            "needs at least 0.1 s of control (its after window is the run's last 0.5 s at most)",
+        )  # fmt: skip
     board_speed, bench = _speed(raw.get("speed"), path, excitation, controller, duration, fail)
     restarts = tuple(float(t) for t in get("run", "restart_s", []))
     for i, t in enumerate(restarts):

@@ -255,7 +255,8 @@ def run(
     starts = _boundaries(scenario, n, chunk)
     fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
     t2 = time.perf_counter()
-    with tqdm(total=n, unit="sample", unit_scale=True, disable=not progress, desc="closed loop") as bar:
+    with tqdm(total=n, unit="sample", unit_scale=True, disable=not progress,
+              desc="closed loop" if scenario.controller is not None else "open loop") as bar:  # fmt: skip
         for start, stop in zip(starts, starts[1:] + [n], strict=True):
             if start in gear_changes:
                 session.set_gear(gear_changes[start])  # the host's post (CAN brings its own)

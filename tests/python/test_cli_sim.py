@@ -221,3 +221,48 @@ def test_a_run_without_controller_reports_its_spectra_and_no_empty_change_plot(t
     assert not (out / "change.png").exists()
     assert (out / "spectra.png").stat().st_size > 20000
     assert "No controller ran" in (out / "summary.html").read_text()
+
+
+COAST_DOWN = """
+[run]
+duration_s = 3.0
+control_on_s = 0.2
+[excitation]
+gear = 3
+torque_nm = 100
+rpm_profile = [[0.0, 5000.0], [3.0, 1000.0]]
+[controller]
+algorithm = "simo"
+orders = [1]
+tau_s = 0.05
+"""
+
+
+def test_a_coast_down_is_judged_after_control_has_settled_and_gets_its_campbell_diagram(tmp_path) -> None:
+    out = tmp_path / "report"
+    result = avc("sim", "run", str(write(tmp_path, COAST_DOWN)), "--out", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    case = json.loads(result.stdout)["cases"][0]
+    # Never before control started plus five time constants.
+    assert case["evaluation_window_s"][0] >= 0.2 + 5 * 0.05 - 1e-9
+    low, high = case["window_rpm"]
+    assert 1000.0 < low < high < 5000.0
+    assert "scenario-campbell.png" in case["plots"]
+    assert set(case["drive_run"]["P10"]) == {"peak_v", "seconds_at_limit"}
+    assert case["drive_run"]["P10"]["peak_v"] >= case["drive"]["P10"]["peak_v"]
+
+
+def test_orders_at_a_steady_speed_report_a_convergence_time_not_order_tracks(tmp_path) -> None:
+    # 6522 1/min: the 23-tooth mesh at 2500 Hz, where one actuator at P10 reduces the sum well.
+    text = COAST_DOWN.replace("rpm_profile = [[0.0, 5000.0], [3.0, 1000.0]]", "rpm = 6522")
+    out = tmp_path / "report"
+    result = avc("sim", "run", str(write(tmp_path, text)), "--out", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    case = json.loads(result.stdout)["cases"][0]
+    assert not case["speed_changes"] and case["before_source"] == "this run before control started"
+    assert case["convergence_s"] is not None and 0.0 < case["convergence_s"] < 1.0
+    assert "scenario-convergence.png" in case["plots"] and "scenario-order-tracks.png" not in case["plots"]
+    # A folder used again holds the new report only.
+    (out / "old-campbell.png").write_bytes(b"x")
+    assert avc("sim", "run", str(write(tmp_path, text)), "--out", str(out)).returncode == 0
+    assert not (out / "old-campbell.png").exists()

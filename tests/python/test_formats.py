@@ -306,6 +306,21 @@ def test_an_mfc_calibration_turns_a_sensor_into_acceleration_in_an_export(board_
         refused = avc("logs", "convert", str(log), "--to", "mf4", "--out", str(out), "--calibration", bad)
         assert refused.returncode == 2 and message in refused.stderr, refused.stderr
         assert len(refused.stderr.strip().splitlines()) == 1
+    for key, value, message in [
+        ("fit_error", 5, "fit_error: expected a list"),
+        ("band_hz", [12000.0, 50000.0], "lies above the 10000 Hz"),
+        ("band_hz", [300.0, 300.0], "is empty"),
+        ("params", {**params, "Gs": 1e300}, "no MFC calibration does"),
+    ]:
+        broken = tmp_path / f"broken-{key}.json"
+        broken.write_text(json.dumps({"params": params, "w0_rad_s": w0, "band_hz": [100.0, 8000.0],
+                                      "sensitivity_v_per_ms2": sensitivity, "fit_error": [], key: value}))  # fmt: skip
+        refused = avc("logs", "convert", str(log), "--to", "mf4", "--out", str(out), "--calibration", f"MPF2={broken}")
+        assert refused.returncode == 2 and message in refused.stderr, (key, refused.stderr)
+        assert len(refused.stderr.strip().splitlines()) == 1
+    # Without --to the format is the one --out names.
+    inferred = avc("logs", "convert", str(log), "--out", str(tmp_path / "inferred.mf4"), "--calibration", f"MPF2={cal}")
+    assert inferred.returncode == 0 and (tmp_path / "inferred.mf4").is_file(), inferred.stderr
     npz = avc(
         "logs", "convert", str(log), "--to", "npz", "--out", str(tmp_path / "x.npz"), "--calibration", f"MPF2={cal}"
     )

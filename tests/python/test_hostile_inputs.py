@@ -273,6 +273,33 @@ CASES: list[tuple[str, Callable[[Path], Path] | None, list[str], list[str]]] = [
         ["--gear", "outside 0 .. 10"],
     ),
     ("rpm-negative", None, ["rpm", "--port", "/nonexistent-port", "--", "-5"], ["outside 0 .. 30000"]),
+    (
+        "identify-out-not-npz",
+        None,
+        ["identify", "--port", "/nonexistent-port", "--out", "table.txt"],
+        ["--out table.txt", ".npz"],
+    ),
+    (
+        "identify-plot-unknown-format",
+        None,
+        ["identify", "--port", "/nonexistent-port", "--plot", "bode.xyz"],
+        ["--plot bode.xyz", ".png"],
+    ),
+    (
+        "sim-too-short-for-a-report",
+        text_file(
+            STEADY.replace("duration_s = 0.5\ncontrol_on_s = 0.1", "duration_s = 0.3\ncontrol_on_s = 0.25")
+            + '[controller]\nalgorithm = "simo"\norders = [1]\n'
+        ),
+        ["sim", "run", "{file}"],
+        ["[run] duration_s", "0.1 s of control"],
+    ),
+    (
+        "sim-orders-repeat",
+        text_file(STEADY + '[controller]\nalgorithm = "simo"\norders = [1, 1]\n'),
+        ["sim", "run", "{file}"],
+        ["[controller] orders", "repeats"],
+    ),
     ("record-decimation-0", None, ["record", "--port", "/nonexistent-port", "--decimation", "0"], ["--decimation"]),
     ("record-seconds-negative", None, ["record", "--port", "/nonexistent-port", "--seconds", "-1"], ["--seconds"]),
     (

@@ -296,7 +296,9 @@ def test_config_check_names_what_the_board_would_refuse(tmp_path) -> None:
         ('actuators = ["P10"]', 'actuators = ["P10", "P10"]', "names repeat"),
         ("final_pinion_teeth = 17", "final_pinion_teeth = 17.5", "a whole number in 1 .. 1000 teeth, got 17.5"),
         ('sensors = ["MPF1"', 'sensors = [""', "[board] sensors[0]: '': a name of 1 to 11"),
-        ('actuators = ["P10"]', 'actuators = ["MPB4"]', "'MPB4' is a sensor's name too"),
+        ('actuators = ["P10"]', 'actuators = ["mpb4"]', "'mpb4' is a sensor's name too"),
+        ('"MPB4"]', '"rpm"]', "'rpm' is the name of another channel"),
+        ('sensor_unit = ["V", "V"', 'sensor_unit = ["m/s^2", "V"', "sensor_v_per_unit[0]: 0 reads the sensor in volts"),
     ]:
         assert old in bench, old
         bad.write_text(bench.replace(old, new))

@@ -83,13 +83,26 @@ class Calibration:
             raise InputError(f"{where}: 'band_hz' must be [lo, hi] in Hz")
         lo = json_number({"lo": band[0]}, "lo", f"{where}: band_hz", 0.0, 1e6)
         hi = json_number({"hi": band[1]}, "hi", f"{where}: band_hz", lo, 1e6)
-        return Calibration(
+        if not hi > lo:
+            raise InputError(f"{where}: band_hz: [{lo:g}, {hi:g}] Hz is empty; the fit's band is [lo, hi] with lo < hi")
+        fit_error = d.get("fit_error", [])
+        if not isinstance(fit_error, list):
+            raise InputError(f"{where}: fit_error: expected a list (one entry per fitted run), got {fit_error!r}")
+        cal = Calibration(
             params,
             json_number(d, "w0_rad_s", where, 1e-3, 1e9),
             (lo, hi),
             json_number(d, "sensitivity_v_per_ms2", where, 1e-12, 1e6),
-            list(d.get("fit_error", [])),
+            fit_error,
         )
+        with np.errstate(all="ignore"):
+            gain = np.abs(cal.response(np.geomspace(max(lo, 1e-3), hi, 64))) / cal.sensitivity_v_per_ms2
+        if not np.all(np.isfinite(gain)) or gain.max() > 1e9:
+            raise InputError(
+                f"{where}: params: the model reaches {gain.max():.3g} m/s^2 per MFC volt in its band (or overflows); "
+                "no MFC calibration does"
+            )
+        return cal
 
 
 def params_vector(p: dict[str, float]) -> np.ndarray:
