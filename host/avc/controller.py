@@ -61,6 +61,7 @@ class State(enum.IntEnum):
 
 _WEIGHT_MODES = {"equal": 0, "path": 1}
 _GUARD_MODES = {"objective": 0, "any-sensor": 1}
+_STEP_NORMALISATIONS = {"scalar": 0, "matrix": 1}
 
 # Core field name -> the ControllerConfig field a user sets.
 _PYTHON_FIELD = {
@@ -184,6 +185,9 @@ class ControllerConfig:
     sensor_lsb_v: float | None = None
     stuck_time_s: float | None = None
     guard: str = "objective"
+    # "matrix": every direction of the coefficients converges with tau_s (the update times
+    # the inverse of its own dynamics); "scalar": one step size per harmonic.
+    step_normalisation: str = "matrix"
     guard_margin_db: float | None = None
     guard_time_s: float | None = None
     fade_time_s: float | None = None
@@ -266,6 +270,7 @@ class ControllerConfig:
             projected_measured=int(c.projected_measured),
             projected_virtual=int(c.projected_virtual),
             guard={v: k for k, v in _GUARD_MODES.items()}[int(c.guard_mode)],
+            step_normalisation={v: k for k, v in _STEP_NORMALISATIONS.items()}[int(c.step_normalisation)],
             **scalars,
         )
 
@@ -385,6 +390,11 @@ class ControllerConfig:
         if self.guard not in _GUARD_MODES:
             raise ConfigError(_code("UNKNOWN_MODE"), "guard", None, f"use one of {sorted(_GUARD_MODES)}")
         c.guard_mode = _GUARD_MODES[self.guard]
+        if self.step_normalisation not in _STEP_NORMALISATIONS:
+            raise ConfigError(
+                _code("UNKNOWN_MODE"), "step_normalisation", None, f"use one of {sorted(_STEP_NORMALISATIONS)}"
+            )
+        c.step_normalisation = _STEP_NORMALISATIONS[self.step_normalisation]
         return c
 
 

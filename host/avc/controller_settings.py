@@ -48,6 +48,7 @@ SCHEMA: dict[str, Spec] = {
     "projected_virtual": NAME,
     "projected_average_s": Num(1e-6, 60.0, "s"),
     "guard": Text(("objective", "any-sensor")),
+    "step_normalisation": Text(("matrix", "scalar")),
     "guard_margin_db": Num(0.1, 60.0, "dB"),
     "guard_time_s": Num(1e-5, 60.0, "s"),
     "guard_retake_fraction": Num(0.0, 1.0),
@@ -127,6 +128,7 @@ def parse(
         "algorithm": body.get("algorithm", "simo" if len(sensors) > 1 else "siso"),
         "weights": body.get("weights", "equal"),
         "guard": body.get("guard", "objective"),
+        "step_normalisation": body.get("step_normalisation", "matrix"),
         "mix_signs": body.get("mix_signs", "auto"),
     }
     if settings["algorithm"] == "mimo":
@@ -202,6 +204,7 @@ def to_table(cfg: ControllerConfig, sensors: Sequence[str]) -> dict[str, Any]:
     out["projected_measured"] = name(cfg.projected_measured)
     out["projected_virtual"] = name(cfg.projected_virtual)
     out["guard"] = cfg.guard
+    out["step_normalisation"] = cfg.step_normalisation
     for key in SCALARS:
         if key in ("teeth", "rpm"):
             continue

@@ -53,8 +53,9 @@ def transmissibility(scenario: Scenario, measured: int, virtual: int) -> complex
 
 
 def cases(seconds: float) -> list[tuple[str, Scenario, Any]]:
-    """(name, scenario, transmissibility) per case. Two actuators get a shorter tau and a
-    longer run: with path weights the two modes of H^H B H differ about 50-fold in speed."""
+    """(name, scenario, transmissibility) per case. Two actuators: with path weights the two
+    directions of the update differ about 50-fold in rate; the matrix step (the default)
+    gives both tau_s, the scalar one would need about 50 tau_s for the weak one."""
     base = base_scenario(seconds)
     one = ControllerConfig(n_sensors=7, fixed_hz=(CONTROL_HZ,), tau_s=0.1)
     t_vp = transmissibility(base, measured=6, virtual=0)

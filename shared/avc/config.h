@@ -46,6 +46,13 @@
 #define AVC_MIX_SIGNS_AUTO 0
 #define AVC_MIX_SIGNS_GIVEN 1
 
+/* step_normalisation (tau_s > 0): one step size per harmonic, mu_n = 2 / (tau_s fs trace),
+ * or the update multiplied by the inverse of its own (n_actuators x n_actuators) dynamics,
+ * so that every direction of the coefficients converges with tau_s (docs/CONTROL.md
+ * section 5). Zero is the scalar step: what firmware before this field did. */
+#define AVC_STEP_SCALAR 0
+#define AVC_STEP_MATRIX 1
+
 /* guard_mode: which levels the divergence guard compares with their level before control */
 #define AVC_GUARD_OBJECTIVE_SUM 0
 #define AVC_GUARD_ANY_SENSOR 1
@@ -157,6 +164,8 @@ typedef struct {
     float level_average_s;     /* time constant of the e^2 averages, and length of arming */
     float guard_retake_fraction; /* re-take the reference level when a harmonic moves this
                                     fraction from where it was taken (run-ups); 0: never */
+
+    int32_t step_normalisation;  /* AVC_STEP_*; last, so that logs of format 3.0 read as scalar */
 } avc_config_t;
 
 /* A complex transfer table over frequency. Values are laid out [point][row][column]

@@ -403,3 +403,26 @@ def test_logs_check_passes_only_a_whole_cleanly_closed_log(clean_log: Path, tmp_
     with np.load(tmp_path / "cut.npz") as z, np.load(tmp_path / "whole.npz") as whole:
         assert 0 < z["adc_volts"].shape[0] < whole["adc_volts"].shape[0]
         np.testing.assert_array_equal(z["adc_volts"], whole["adc_volts"][: z["adc_volts"].shape[0]])
+
+
+def test_a_format_3_0_header_reads_with_the_scalar_step_its_firmware_ran(clean_log: Path, tmp_path: Path) -> None:
+    from avc.native import ffi
+
+    data = clean_log.read_bytes()
+    header = records(data)[0]
+    assert header["type"] == C["AVC_LOG_FILE_HEADER"]
+    assert read_log(clean_log).header["controller"]["step_normalisation"] == C["AVC_STEP_MATRIX"]
+    # What a 3.0 board wrote: minor 0, sizeof(avc_config_t) without the field.
+    old_size = ffi.offsetof("avc_config_t", "step_normalisation")
+    size_at = ffi.offsetof("avc_log_file_header_t", "config_size")
+
+    def as_3_0(body: bytearray) -> None:
+        struct.pack_into("<H", body, HEAD + 2, 0)
+        struct.pack_into("<I", body, HEAD + size_at, old_size)
+
+    target = tmp_path / "old.avclog"
+    target.write_bytes(_rewrite(data, header, as_3_0))
+    old, new = read_log(target), read_log(clean_log)
+    assert old.header["format_minor"] == 0
+    assert old.header["controller"]["step_normalisation"] == C["AVC_STEP_SCALAR"]
+    np.testing.assert_array_equal(old.adc_codes(), new.adc_codes())

@@ -347,3 +347,29 @@ def test_at_low_speed_the_drive_stays_at_the_controlled_orders(model, algorithm)
     f, p = signal.welch(u, fs=FS, nperseg=4096)
     above = np.sqrt(np.sum(p[f > 1000.0]) * (f[1] - f[0]))
     assert above < 0.05 * max(float(np.std(u)), 0.2), (above, float(np.std(u)))
+
+
+def test_two_unequal_actuators_converge_with_tau_in_every_direction(model) -> None:
+    # P1 and P10 at 2500 Hz with path weights: the two directions of the SIMO update
+    # differ about 50-fold in rate. 12 tau_s after control on, the matrix step sits at the
+    # least-squares optimum of the objective at every point (the start is 25 dB above it);
+    # the scalar step's weak direction is still far from it (its time constant ~50 tau_s).
+    from avc.cases import evaluate
+
+    tau = 0.05
+    results = {}
+    for step in ("matrix", "scalar"):
+        cfg = ControllerConfig(
+            n_sensors=7, n_actuators=2, algorithm="simo", weights="path", fixed_hz=(2500.0,), tau_s=tau,
+            step_normalisation=step,
+        )  # fmt: skip
+        scenario = Scenario(
+            model=model, duration_s=0.3 + 12 * tau + 0.2, control_on_s=0.3, actuators=("P1", "P10"),
+            excitation=Excitation(tones=Tones(freqs_hz=(2500.0,), force_n=(3.0,)), broadband=Broadband(0.005)),
+            controller=cfg,
+        )  # fmt: skip
+        case = evaluate(step, scenario, run(scenario), after_window_s=0.2)
+        results[step] = max(p["after_db"] - p["optimum_db"] for p in case["points"].values())
+    print(f"\nworst point above its optimum 12 tau_s after control on: {results}")
+    assert results["matrix"] < 0.5
+    assert results["scalar"] > 2.0

@@ -574,9 +574,84 @@ void Controller::refresh_harmonic(int n) {
             h.ks[j][a] *= h.mu;
         }
     }
+    if (cfg_.tau_s > 0.0f && cfg_.step_normalisation == AVC_STEP_MATRIX && na > 1) normalise_directions(h);
     limit_step(h);
     h.leak = 1.0f - h.mu * cfg_.leakage;
     if (h.leak < 0.0f) h.leak = 0.0f;
+}
+
+// Averaged over a period, the update moves the coefficients by dW = -A (W - W*) per sample,
+// A = 1/2 sum_j conj(k_j)^T p_j (n_actuators square; k_j the gradient coefficients of error
+// channel j with mu folded in, p_j the path row that channel's error responds to). The
+// scalar mu gives A's eigenvalues the sum 2 / (tau_s fs): with unequal actuators the weak
+// direction is slow by the condition number. Multiplying the gradient coefficients by
+// M = c conj(A^-1), c = 1 / (tau_s fs), makes A = c I: every direction converges with
+// tau_s, and step() is unchanged (docs/CONTROL.md section 5). A is Hermitian positive
+// semidefinite; its smallest eigenvalue is floored at kConditionFloor of its trace, so a
+// direction no actuator reaches is left as slow as the scalar step makes it.
+namespace {
+constexpr float kConditionFloor = 1e-4f;
+}  // namespace
+
+void Controller::normalise_directions(Harmonic& h) {
+    const int na = cfg_.n_actuators;
+    // A for two actuators (the most the core drives): [[a00, a01], [conj(a01), a11]].
+    float a00 = 0.0f, a11 = 0.0f, a01_re = 0.0f, a01_im = 0.0f;
+    int used = 0;
+    for (int j = 0; j < h.n_channels; ++j) {
+        float pc[AVC_MAX_ACTUATORS] = {};
+        float ps[AVC_MAX_ACTUATORS] = {};
+        if (cfg_.algorithm == AVC_ALGO_MIXED) {
+            for (int s = 0; s < cfg_.n_sensors; ++s) {
+                for (int a = 0; a < na; ++a) {
+                    pc[a] += h.mix[j][s] * h.hc[s][a];
+                    ps[a] += h.mix[j][s] * h.hs[s][a];
+                }
+            }
+        } else {
+            const int s = cfg_.algorithm == AVC_ALGO_PROJECTED ? cfg_.projected_virtual : h.channel_sensor[j];
+            if (cfg_.algorithm == AVC_ALGO_SWITCHED && !sensor_usable(s)) continue;
+            for (int a = 0; a < na; ++a) {
+                pc[a] = h.hc[s][a];
+                ps[a] = h.hs[s][a];
+            }
+        }
+        // conj(k_a) p_b = (kc_a - j ks_a)(pc_b + j ps_b)
+        a00 += h.kc[j][0] * pc[0] + h.ks[j][0] * ps[0];
+        a11 += h.kc[j][1] * pc[1] + h.ks[j][1] * ps[1];
+        a01_re += h.kc[j][0] * pc[1] + h.ks[j][0] * ps[1];
+        a01_im += h.kc[j][0] * ps[1] - h.ks[j][0] * pc[1];
+        ++used;
+    }
+    if (used == 0) return;
+    const float share = cfg_.algorithm == AVC_ALGO_SWITCHED ? 0.5f / static_cast<float>(used) : 0.5f;
+    a00 *= share;
+    a11 *= share;
+    a01_re *= share;
+    a01_im *= share;
+    const float trace = a00 + a11;
+    if (!(trace > 0.0f)) return;
+    const float floor = kConditionFloor * trace;
+    a00 += floor;
+    a11 += floor;
+    const float det = a00 * a11 - (a01_re * a01_re + a01_im * a01_im);
+    if (!(det > 0.0f)) return;
+    // conj(A^-1) = [[a11, -conj(conj(a01))], ...] / det: A^-1 = [[a11, -a01], [-conj(a01), a00]] / det.
+    const float c = 1.0f / (cfg_.tau_s * cfg_.fs_hz * det);
+    // M = c conj(A^-1): M00 = c a11, M11 = c a00, M01 = -c conj(a01), M10 = -c a01.
+    const float m00 = c * a11;
+    const float m11 = c * a00;
+    const float m01_re = -c * a01_re, m01_im = c * a01_im;
+    const float m10_re = -c * a01_re, m10_im = -c * a01_im;
+    for (int j = 0; j < h.n_channels; ++j) {
+        const float k0c = h.kc[j][0], k0s = h.ks[j][0];
+        const float k1c = h.kc[j][1], k1s = h.ks[j][1];
+        // k'_a = sum_b M_ab k_b (complex k = kc + j ks)
+        h.kc[j][0] = m00 * k0c + (m01_re * k1c - m01_im * k1s);
+        h.ks[j][0] = m00 * k0s + (m01_re * k1s + m01_im * k1c);
+        h.kc[j][1] = (m10_re * k0c - m10_im * k0s) + m11 * k1c;
+        h.ks[j][1] = (m10_re * k0s + m10_im * k0c) + m11 * k1s;
+    }
 }
 
 // The narrowband update of one harmonic is, from the errors to the drive, a linear

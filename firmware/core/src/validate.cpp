@@ -200,6 +200,7 @@ avc_config_t default_config() {
     c.fade_time_s = 0.05f;
     c.level_average_s = 0.02f;
     c.guard_retake_fraction = 0.005f;
+    c.step_normalisation = AVC_STEP_MATRIX;
     return c;
 }
 
@@ -257,6 +258,9 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
     if (c.leakage > kMaxLeakage) return r.out_of_range("leakage", 0.0f, kMaxLeakage);
     if (c.tau_s == 0.0f && c.mu * c.leakage >= 1.0f) return r.fail(AVC_ERR_STEP_SIZE, "leakage");
 
+    if (c.step_normalisation != AVC_STEP_SCALAR && c.step_normalisation != AVC_STEP_MATRIX) {
+        return r.fail(AVC_ERR_UNKNOWN_MODE, "step_normalisation");
+    }
     if (c.weight_mode < AVC_WEIGHTS_EQUAL || c.weight_mode > AVC_WEIGHTS_GIVEN) {
         return r.fail(AVC_ERR_UNKNOWN_MODE, "weight_mode");
     }

@@ -287,6 +287,9 @@ def _take(log: LogFile, data: bytes, r: _Record, path: Path) -> None:
                     f"{path}: log format {major}.x; this reader reads {C['AVC_LOG_FORMAT_MAJOR']}.x only"
                 )
             log.header = to_dict(_struct("avc_log_file_header_t", payload))
+            if log.header["config_size"] < ffi.offsetof("avc_config_t", "step_normalisation") + 4:
+                # Written before the field existed (format 3.0): those boards ran the scalar step.
+                log.header["controller"]["step_normalisation"] = C["AVC_STEP_SCALAR"]
         elif r.type == C["AVC_LOG_DATA"]:
             log.blocks.append(_data_block(payload))
         elif r.type == C["AVC_LOG_EVENT"]:

@@ -134,6 +134,7 @@ private:
                const avc_table_t* transmissibility);
     void refresh_harmonic(int n);
     void limit_step(Harmonic& h);
+    void normalise_directions(Harmonic& h);
     void compute_loop_envelope();
     void retune_harmonic(int n);
     void note_operating_point(int n, float f, bool active);
