@@ -186,7 +186,7 @@ def test_a_run_up_reports_order_tracks_against_its_open_loop_twin_and_a_campbell
     result = avc("sim", "run", str(write(tmp_path, RUNUP)), "--out", str(out), "--json")
     assert result.returncode == 0, result.stderr
     case = json.loads(result.stdout)["cases"][0]
-    assert case["follows_speed"] and "open-loop twin" in case["before_source"]
+    assert case["speed_changes"] and "open-loop twin" in case["before_source"]
     assert case["before_window_s"] == case["evaluation_window_s"]  # the twin, same window
     for plot in ("scenario-spectra.png", "scenario-order-tracks.png", "scenario-campbell.png"):
         assert plot in case["plots"] and (out / plot).stat().st_size > 20000, plot
