@@ -100,6 +100,15 @@ def _mf4(series: TimeSeries, path: Path) -> None:
         saved.replace(path)
 
 
+# Universal file "specific data type" codes (dataset 58, record 8) by unit; 0 (unknown)
+# for the rest, whose unit label says what they are.
+UFF_DATA_TYPES = {"m/s^2": 12, "g": 12, "m/s": 11, "m": 8, "N": 13, "1/min": 19, "rpm": 19}
+
+
+def uff_data_type(unit: str) -> int:
+    return UFF_DATA_TYPES.get(unit, 0)
+
+
 def _uff(series: TimeSeries, path: Path) -> None:
     """One type-58 record per channel: time response, evenly spaced in seconds."""
     import pyuff
@@ -122,7 +131,7 @@ def _uff(series: TimeSeries, path: Path) -> None:
                 abscissa_spacing=1,
                 abscissa_spec_data_type=17,  # time
                 abscissa_axis_units_lab="s",
-                ordinate_spec_data_type=0,  # general: the unit label says what it is
+                ordinate_spec_data_type=uff_data_type(c.unit),
                 ordinate_axis_units_lab=c.unit,
                 orddenom_spec_data_type=0,
                 orddenom_axis_units_lab="",

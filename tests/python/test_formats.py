@@ -107,6 +107,9 @@ def test_a_log_converts_to_uff58_wav_and_mat_read_by_their_own_readers(board_log
     by_name = {s["id1"]: s for s in sets}
     assert all(s["type"] == 58 and s["func_type"] == 1 for s in sets)
     assert by_name["MPB1"]["ordinate_axis_units_lab"] == "m/s^2"
+    # The universal file's own data types: 12 acceleration, 19 rpm, 0 (unknown) for volts.
+    assert by_name["MPB1"]["ordinate_spec_data_type"] == 12 and by_name["rpm"]["ordinate_spec_data_type"] == 19
+    assert by_name["MPF1"]["ordinate_spec_data_type"] == 0
     np.testing.assert_allclose(by_name["MPB1"]["data"], raw["adc_volts"][:, 3] / 0.01, rtol=1e-5)
     np.testing.assert_allclose(np.diff(by_name["MPB1"]["x"]), 1 / 20000.0, rtol=1e-6)
     data, rate = soundfile.read(str(tmp_path / "run.wav"))
