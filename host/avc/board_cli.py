@@ -319,20 +319,16 @@ def _cmd_logs_stop(args: argparse.Namespace) -> int:
 
 
 def _cmd_logs_convert(args: argparse.Namespace) -> int:
-    from .export import check_target, write
+    from .export import check_target, format_of, write
     from .inputs import InputError
     from .logs import read_log
     from .logs.convert import to_csv, to_npz, to_series
 
-    if args.to is None:
-        # The format of --out when it is given, else npz.
-        suffix = Path(args.out).suffix.lower().lstrip(".") if args.out else "npz"
-        args.to = {"unv": "uff", "mdf": "mf4"}.get(suffix, suffix)
-        if args.to not in ("npz", "csv", "mf4", "uff", "wav", "mat"):
-            raise InputError(f"--out {args.out}: unknown format; use .npz, .csv, .mf4, .uff, .wav or .mat, or --to")
+    if args.to is None:  # the format --out names, else npz
+        args.to = format_of(args.out) if args.out else "npz"
     log = read_log(args.file)
     out = Path(args.out or Path(args.file).with_suffix("." + args.to))
-    if out.suffix.lower() != "." + args.to and (args.to, out.suffix.lower()) not in (("uff", ".unv"), ("mf4", ".mdf")):
+    if format_of(out) != args.to:
         raise InputError(f"--out {out}: a .{args.to} file is written for --to {args.to}; name it so")
     check_target(out)
     if args.calibration and args.to in ("npz", "csv"):

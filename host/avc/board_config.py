@@ -26,7 +26,6 @@ are named and left out. Tables come from an FRF npz.
 from __future__ import annotations
 
 import difflib
-import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from . import controller_settings
+from .channels import is_channel_name
 from .controller import ConfigError, ControllerConfig, Gearbox, NativeTable, raise_for_code
 from .inputs import InputError
 from .link.protocol import C, to_dict
@@ -214,7 +214,7 @@ def _board(board: dict[str, Any], msg: Any, path: Path) -> None:
         for i, name in enumerate(board.get(key, [])):
             if not name or "\0" in name:
                 raise BoardConfigError(f"{path}: [board] {key}[{i}]: {name!r}: a name of 1 to 11 letters or digits")
-            if _is_export_channel(name):
+            if is_channel_name(name):
                 raise BoardConfigError(
                     f"{path}: [board] {key}[{i}]: {name!r} is the name of another channel in recordings and exports "
                     "(rpm, gear, time, adcN, dacN, drive_...); choose another"
@@ -255,13 +255,6 @@ def _board(board: dict[str, Any], msg: Any, path: Path) -> None:
             raise BoardConfigError(f"{path}: [board] actuators: {both[0]!r} is a sensor's name too")
         for a in range(C["AVC_MAX_ACTUATORS"]):
             _text(b.actuator_name[a], names[a] if a < len(names) else "", path, "actuators", a)
-
-
-def _is_export_channel(name: str) -> bool:
-    low = name.casefold()
-    return (
-        low in ("rpm", "gear", "time", "time_s") or low.startswith("drive_") or bool(re.fullmatch(r"(adc|dac)\d+", low))
-    )
 
 
 def sensor_names(board: Any) -> list[str]:

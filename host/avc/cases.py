@@ -206,7 +206,8 @@ def evaluate(
     on = int(scenario.control_on_s * fs)
     earliest = min(scenario.control_on_s + settle_s(scenario), 0.5 * (scenario.control_on_s + scenario.duration_s))
     length = min(after_window_s, scenario.duration_s - earliest)
-    if speed_changes(scenario):
+    changing = speed_changes(scenario)
+    if changing:
         after_start, after_stop, rpm = evaluation_window(scenario, length, earliest)
         freqs = case_frequencies(scenario, rpm, 0.5 * (after_start + after_stop) / fs)
     else:
@@ -240,7 +241,7 @@ def evaluate(
     after = power_sum_db(np.array(after_db))
     optimum = power_sum_db(np.array(optimum_db))
     c0 = objective_signals[0]
-    convergence = None if speed_changes(scenario) else convergence_time(result.sensor_volts @ c0.T, freqs, fs, on)
+    convergence = None if changing else convergence_time(result.sensor_volts @ c0.T, freqs, fs, on)
     drive = result.actuator_volts[after_start:after_stop]
     controlled = result.actuator_volts[on:] if on < n else result.actuator_volts[:0]
     limit = drive_limit_v(scenario)
@@ -258,7 +259,7 @@ def evaluate(
     return {
         "name": name,
         "algorithm": algorithm,
-        "speed_changes": speed_changes(scenario),
+        "speed_changes": changing,
         "configuration": configuration_toml(cfg, scenario.sensors),
         "frequencies_hz": [round(f, 3) for f in freqs],
         "actuators": list(scenario.actuators),
@@ -266,7 +267,7 @@ def evaluate(
         "convergence_s": None if convergence is None else round(convergence, 3),
         "convergence_note": (
             "the objective fell by less than 1 dB: no convergence to time"
-            if convergence is None and not speed_changes(scenario) and objective_change > 10 ** (-1.0 / 10)
+            if convergence is None and not changing and objective_change > 10 ** (-1.0 / 10)
             else None
         ),
         "multiplications_per_sample": result.multiplications_per_sample,

@@ -6,6 +6,7 @@ channels of their own."""
 
 from __future__ import annotations
 
+import re
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -48,6 +49,15 @@ def sensor_names(board: dict[str, Any]) -> list[str]:
     """The sensors' names in sensor order (s<index> where none was given)."""
     infos = board.get("sensor_info") or []
     return [(infos[s].get("name") if s < len(infos) else "") or f"s{s}" for s in range(int(board["n_sensors"]))]
+
+
+def is_channel_name(name: str) -> bool:
+    """Whether a name is one the channels below give themselves (adcN, dacN, drive_..., rpm,
+    gear) or the time axis: a sensor or actuator called so would collide in an export."""
+    low = name.casefold()
+    if low in ("rpm", "gear", "time", "time_s") or low.startswith("drive_"):
+        return True
+    return re.fullmatch(r"(adc|dac)\d+", low) is not None
 
 
 def dac_labels(board: dict[str, Any], amp_gain: float) -> list[Label]:

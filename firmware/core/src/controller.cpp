@@ -690,6 +690,14 @@ void Controller::compute_loop_envelope() {
     uint32_t reads = objective_mask_;
     if (cfg_.algorithm == AVC_ALGO_PROJECTED) reads = bit(cfg_.projected_measured);
     const bool one_at_a_time = cfg_.algorithm == AVC_ALGO_SWITCHED;
+    // Half-angle sines and cosines of the band edges, once per table (not once per point).
+    float edge_s[kLoopBands + 1];
+    float edge_c[kLoopBands + 1];
+    for (int b = 0; b <= kLoopBands; ++b) {
+        const float half_0 = 0.5f * kTwoPi * (loop_band_lo_hz_ + static_cast<float>(b) * loop_band_width_hz_) / fs;
+        edge_s[b] = sinf(half_0);
+        edge_c[b] = cosf(half_0);
+    }
     for (int32_t i = 0; i < n; ++i) {
         const float fi = path_.frequency_hz(i);
         float norm = 0.0f;
@@ -709,13 +717,9 @@ void Controller::compute_loop_envelope() {
             if (fi > lo - guard_hz && fi < hi + guard_hz) continue;
             // The band's edges bound k over every tone inside it: the nearer edge for the
             // difference term; the sum term is largest at one of the two edges.
-            float worst = 0.0f;
-            const float edges[2] = {lo, hi};
-            for (float edge : edges) {
-                const float half_0 = 0.5f * kTwoPi * edge / fs;
-                const float k = update_gain(si, ci, sinf(half_0), cosf(half_0));
-                if (k > worst) worst = k;
-            }
+            const float k_lo = update_gain(si, ci, edge_s[b], edge_c[b]);
+            const float k_hi = update_gain(si, ci, edge_s[b + 1], edge_c[b + 1]);
+            const float worst = k_lo > k_hi ? k_lo : k_hi;
             const float bound = norm * worst;
             if (bound > loop_envelope_[b]) loop_envelope_[b] = bound;
         }
