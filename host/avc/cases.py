@@ -100,9 +100,11 @@ def settle_s(scenario: Scenario) -> float:
 
 
 def needs_twin(scenario: Scenario) -> bool:
-    """An open-loop twin gives the 'before' when the speed changes or no time before
-    control is left to measure it."""
-    return scenario.controller is not None and (speed_changes(scenario) or scenario.control_on_s < 0.1)
+    """An open-loop twin gives the 'before' when the speed changes, when the structure
+    drifts (the window's own uncontrolled level), or no time before control is left."""
+    return scenario.controller is not None and (
+        speed_changes(scenario) or scenario.control_on_s < 0.1 or scenario.drift is not None
+    )
 
 
 def case_frequencies(scenario: Scenario, rpm: float | None = None, at_s: float | None = None) -> list[float]:
@@ -229,7 +231,8 @@ def evaluate(
     for i, f in enumerate(freqs):
         d = phase_phasors(before_signals, phases[:, i], before_start, before_stop)
         e = phase_phasors(result.sensor_volts, phases[:, i], after_start, after_stop)
-        h = plant.secondary(np.array([f]))[0]
+        # A drifting structure: the optimum for the paths as they are in the window.
+        h = plant.secondary(np.array([f]), scenario.drift, 0.5 * (after_start + after_stop) / fs)[0]
         c = objective_matrix(cfg, h)
         residual = objective_optimum(h, d, c)
         before_db.append(accel_db(d, chain_gain[i], f))

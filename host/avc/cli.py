@@ -75,6 +75,14 @@ def _cmd_bench_speed(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench_robustness(args: argparse.Namespace) -> int:
+    from avc_sim import bench_robustness
+
+    report = bench_robustness.measure(progress=not args.json)
+    print(json.dumps(report, indent=2) if args.json else bench_robustness.format_report(report))
+    return 0
+
+
 def _cmd_bench_link(args: argparse.Namespace) -> int:
     from . import bench_link
     from .inputs import csv_list
@@ -486,6 +494,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     speedb.add_argument("--json", action="store_true", help="print the report as JSON")
     speedb.set_defaults(func=_cmd_bench_speed)
+    robust = bench_sub.add_parser(
+        "robustness",
+        help="adaptation with a wrong or drifting path: final level against the optimum",
+        description="SIMO, switched and mixed error at 2500 Hz on the demonstration gearbox, path tracking off and "
+        "on, against a table 150 degrees off, 2 % modal drift over 60 s through the 2513 Hz mode, an actuator "
+        "with 0.3 of its table's gain, and two actuators of unequal authority. Prints each run's objective in "
+        "its last second and the least-squares optimum for the plant as it is then, in dB re the same window "
+        "without control, and the faults that latched. About 3 minutes.",
+    )
+    robust.add_argument("--json", action="store_true", help="print the report as JSON")
+    robust.set_defaults(func=_cmd_bench_robustness)
     placeb = bench_sub.add_parser(
         "place",
         help="FE-size placement: singles, pairs, memory, 1 and 2 Dask workers",

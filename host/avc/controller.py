@@ -62,6 +62,7 @@ class State(enum.IntEnum):
 _WEIGHT_MODES = {"equal": 0, "path": 1}
 _GUARD_MODES = {"objective": 0, "any-sensor": 1}
 _STEP_NORMALISATIONS = {"scalar": 0, "matrix": 1}
+_PATH_TRACKING = {"off": 0, "online": 1}
 
 # Core field name -> the ControllerConfig field a user sets.
 _PYTHON_FIELD = {
@@ -193,6 +194,12 @@ class ControllerConfig:
     fade_time_s: float | None = None
     level_average_s: float | None = None
     guard_retake_fraction: float | None = None
+    # "online": the secondary path at each harmonic is estimated while controlling, from
+    # the response to a small known dither (docs/CONTROL.md section 8); "off": the table.
+    path_tracking: str = "off"
+    tracking_dither_v: float | None = None
+    tracking_block_s: float | None = None
+    tracking_memory_s: float | None = None
 
     def _meshes(self) -> list[str]:
         n = len(self.orders or ())
@@ -245,7 +252,7 @@ class ControllerConfig:
                 "fs_hz", "tau_s", "mu", "leakage", "switch_period_s", "projected_average_s", "v_dc", "v_min",
                 "v_max", "amp_gain", "dac_vref", "sensor_rail_low_v", "sensor_rail_high_v", "sensor_lsb_v",
                 "stuck_time_s", "guard_margin_db", "guard_time_s", "fade_time_s", "level_average_s",
-                "guard_retake_fraction",
+                "guard_retake_fraction", "tracking_dither_v", "tracking_block_s", "tracking_memory_s",
             )
         }  # fmt: skip
         return cls(
@@ -271,6 +278,7 @@ class ControllerConfig:
             projected_virtual=int(c.projected_virtual),
             guard={v: k for k, v in _GUARD_MODES.items()}[int(c.guard_mode)],
             step_normalisation={v: k for k, v in _STEP_NORMALISATIONS.items()}[int(c.step_normalisation)],
+            path_tracking={v: k for k, v in _PATH_TRACKING.items()}[int(c.path_tracking)],
             **scalars,
         )
 
@@ -328,6 +336,9 @@ class ControllerConfig:
             "fade_time_s": "fade_time_s",
             "level_average_s": "level_average_s",
             "guard_retake_fraction": "guard_retake_fraction",
+            "tracking_dither_v": "tracking_dither_v",
+            "tracking_block_s": "tracking_block_s",
+            "tracking_memory_s": "tracking_memory_s",
         }
         for name, c_name in scalars.items():
             value = getattr(self, name)
@@ -395,6 +406,9 @@ class ControllerConfig:
                 _code("UNKNOWN_MODE"), "step_normalisation", None, f"use one of {sorted(_STEP_NORMALISATIONS)}"
             )
         c.step_normalisation = _STEP_NORMALISATIONS[self.step_normalisation]
+        if self.path_tracking not in _PATH_TRACKING:
+            raise ConfigError(_code("UNKNOWN_MODE"), "path_tracking", None, f"use one of {sorted(_PATH_TRACKING)}")
+        c.path_tracking = _PATH_TRACKING[self.path_tracking]
         return c
 
 
@@ -465,6 +479,10 @@ class ControllerStatus:
     objective_level: float
     objective_level_before: float
     output_gain: float
+    # Path tracking: the estimate's phase against the table per harmonic (degrees), and
+    # the blocks estimated since control started (0 without tracking).
+    path_phase_error_deg: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    tracking_blocks: int = 0
 
 
 def _bits(mask: int) -> list[int]:
@@ -671,6 +689,8 @@ class Controller:
             objective_level=float(s.objective_level),
             objective_level_before=float(s.objective_level_before),
             output_gain=float(s.output_gain),
+            path_phase_error_deg=np.array(list(s.path_phase_error_deg)[: self._nh], dtype=np.float64),
+            tracking_blocks=int(s.tracking_blocks),
         )
 
 

@@ -49,6 +49,10 @@ SCHEMA: dict[str, Spec] = {
     "projected_average_s": Num(1e-6, 60.0, "s"),
     "guard": Text(("objective", "any-sensor")),
     "step_normalisation": Text(("matrix", "scalar")),
+    "path_tracking": Text(("off", "online")),
+    "tracking_dither_v": Num(1e-3, 10.0, "V"),
+    "tracking_block_s": Num(1e-4, 1.0, "s"),
+    "tracking_memory_s": Num(1e-4, 3600.0, "s"),
     "guard_margin_db": Num(0.1, 60.0, "dB"),
     "guard_time_s": Num(1e-5, 60.0, "s"),
     "guard_retake_fraction": Num(0.0, 1.0),
@@ -68,6 +72,7 @@ SCALARS = (
     "teeth", "rpm", "tau_s", "mu", "leakage", "switch_period_s", "projected_average_s", "guard_margin_db",
     "guard_time_s", "guard_retake_fraction", "fade_time_s", "level_average_s", "v_dc", "v_min", "v_max",
     "amp_gain", "dac_vref", "sensor_rail_low_v", "sensor_rail_high_v", "sensor_lsb_v", "stuck_time_s",
+    "tracking_dither_v", "tracking_block_s", "tracking_memory_s",
 )  # fmt: skip
 # Keys of the C struct that the section spells otherwise.
 FILE_KEY = {"fixed_hz": "harmonics_hz", "initial_rpm": "rpm", "initial_gear": "gear"}
@@ -129,6 +134,7 @@ def parse(
         "weights": body.get("weights", "equal"),
         "guard": body.get("guard", "objective"),
         "step_normalisation": body.get("step_normalisation", "matrix"),
+        "path_tracking": body.get("path_tracking", "off"),
         "mix_signs": body.get("mix_signs", "auto"),
     }
     if settings["algorithm"] == "mimo":
@@ -205,6 +211,7 @@ def to_table(cfg: ControllerConfig, sensors: Sequence[str]) -> dict[str, Any]:
     out["projected_virtual"] = name(cfg.projected_virtual)
     out["guard"] = cfg.guard
     out["step_normalisation"] = cfg.step_normalisation
+    out["path_tracking"] = cfg.path_tracking
     for key in SCALARS:
         if key in ("teeth", "rpm"):
             continue

@@ -80,6 +80,8 @@ def snapshot(st: Any, config: Any) -> dict[str, Any]:
                 "frequency_hz": float(c.frequencies_hz[n]),
                 "active": bool(c.active_harmonics >> n & 1),
                 "mu": float(c.mu[n]),
+                # Path tracking: the estimate's phase against the table (0 without tracking).
+                "path_phase_error_deg": float(c.path_phase_error_deg[n]),
                 "levels": levels,
             }
         )

@@ -28,6 +28,8 @@ Nothing runs until the whole file has been checked and the controller configured
                   (the same section as a bench file's: avc.controller_settings lists every key)
     [faults]      sensors = [{name = "MPB2", kind = "stuck-low" | "stuck-high" | "disconnected", at_s = 1.0}]
                   actuators_dead = [{name = "P10", at_s = 1.0}], path_phase_error_deg, path_gain_error
+    [drift]       the structure changing while it runs, linearly from start_s over duration_s:
+                  frequency_percent = -2.0 (every mode), damping_percent, actuator_gain = 0.8 (at the end)
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from avc_sim.drift import Drift
 from avc_sim.excitation import Broadband, Excitation, GearMesh, RpmProfile, Tones, gear_at
 from avc_sim.model import ModalModel, ModelError, load_model
 from avc_sim.runner import MOUNTING_POINTS, Scenario, model_gearbox
@@ -105,6 +108,13 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "actuators_dead": ListOf(Table({"name": NAME, "at_s": SECONDS}, ("name",)), 0, 2),
         "path_phase_error_deg": Num(-360.0, 360.0, "deg"),
         "path_gain_error": Num(0.0, 100.0),
+    },
+    "drift": {
+        "start_s": SECONDS,
+        "duration_s": Num(1e-3, 600.0, "s"),
+        "frequency_percent": Num(-20.0, 20.0, "%"),
+        "damping_percent": Num(-90.0, 500.0, "%"),
+        "actuator_gain": Num(0.01, 2.0, "x"),
     },
     # Open-loop band-limited noise on the actuators instead of a controller (FRF runs).
     "drive": {
@@ -276,6 +286,7 @@ def load(path_or_name: str) -> LoadedScenario:
         board_speed=board_speed,
         bench_signals=bench,
         restart_s=restarts,
+        drift=_drift(raw.get("drift"), duration, fail),
     )
     if controller is not None:
         _check_controller(scenario, fail)
@@ -288,6 +299,23 @@ def load(path_or_name: str) -> LoadedScenario:
         if not 0 < float(raw["drive"].get("noise_v_rms", 8.0)) <= 40.0:
             raise fail("drive", "noise_v_rms", "must be above 0 and at most 40 V (the amplifier swings +-60 V)")
     return LoadedScenario(path, scenario, model, raw)
+
+
+def _drift(body: dict[str, Any] | None, duration: float, fail: Any) -> Drift | None:
+    if body is None:
+        return None
+    drift = Drift(
+        start_s=float(body.get("start_s", 0.0)),
+        duration_s=float(body.get("duration_s", duration)),
+        frequency_percent=float(body.get("frequency_percent", 0.0)),
+        damping_percent=float(body.get("damping_percent", 0.0)),
+        actuator_gain=float(body.get("actuator_gain", 1.0)),
+    )
+    if drift.start_s >= duration:
+        raise fail("drift", "start_s", f"{drift.start_s:g} s is after the run's end ({duration:g} s)")
+    if not drift.moves_modes and drift.actuator_gain == 1.0:
+        raise fail("drift", None, "nothing drifts: give frequency_percent, damping_percent or actuator_gain")
+    return drift
 
 
 def _excitation(body: dict[str, Any], model: ModalModel, fs: float, fail: Any) -> tuple[Excitation, int]:

@@ -53,6 +53,12 @@
 #define AVC_STEP_SCALAR 0
 #define AVC_STEP_MATRIX 1
 
+/* path_tracking: the secondary path at each active harmonic is estimated while
+ * controlling, from the response to a small known dither on the coefficients, and
+ * replaces the table's value (docs/CONTROL.md section 8). Zero: the table as loaded. */
+#define AVC_TRACKING_OFF 0
+#define AVC_TRACKING_ONLINE 1
+
 /* guard_mode: which levels the divergence guard compares with their level before control */
 #define AVC_GUARD_OBJECTIVE_SUM 0
 #define AVC_GUARD_ANY_SENSOR 1
@@ -165,7 +171,13 @@ typedef struct {
     float guard_retake_fraction; /* re-take the reference level when a harmonic moves this
                                     fraction from where it was taken (run-ups); 0: never */
 
-    int32_t step_normalisation;  /* AVC_STEP_*; last, so that logs of format 3.0 read as scalar */
+    int32_t step_normalisation;  /* AVC_STEP_*; after the fields of log format 3.0, which reads as scalar */
+
+    /* online path tracking (fields of log format 3.2; older logs read as off) */
+    int32_t path_tracking;       /* AVC_TRACKING_* */
+    float tracking_dither_v;     /* dither amplitude per actuator and harmonic, volts */
+    float tracking_block_s;      /* lock-in block: one estimate per harmonic per block */
+    float tracking_memory_s;     /* time over which the path estimate averages */
 } avc_config_t;
 
 /* A complex transfer table over frequency. Values are laid out [point][row][column]
@@ -203,6 +215,10 @@ typedef struct {
     float objective_level;                      /* level the guard watches */
     float objective_level_before;               /* the same before control started */
     float output_gain;                          /* 1 running, ramps to 0 on fade */
+    /* path tracking: the estimate's phase against the table, per harmonic (degrees,
+     * arg sum conj(H_table) H_estimate over the tracked paths), and blocks since start */
+    float path_phase_error_deg[AVC_MAX_HARMONICS];
+    uint32_t tracking_blocks;
 } avc_status_t;
 /* cffi:end */
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .drift import Drift, interpolate, tone_response
 from .model import ModalModel
 from .plant import ContinuousModal
 
@@ -203,6 +204,7 @@ def primary_displacement(
     n: int,
     grid_step_hz: float = 0.25,
     output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
+    drift: Drift | None = None,
 ) -> np.ndarray:
     """Displacement (m) at the plant's outputs, (n, n_outputs), from the bearing forces.
 
@@ -210,8 +212,9 @@ def primary_displacement(
     (freqs (G,) -> multiplier (G, n_outputs)) turns displacement into what a transducer
     gives (an accelerometer, the MFC chain), applied exactly to every tone and to the
     noise spectrum; the same seeds give the same forces, so two transducers at one point
-    see one vibration."""
+    see one vibration. drift: the structure's slow change (its tones follow it)."""
     t = np.arange(n) / fs_hz
+    level = drift.progress(t) if drift is not None and drift.moves_modes else None
     n_out = response.c.shape[0]
     y = np.zeros((n, n_out))
     load = model.gears.bearing_load
@@ -233,25 +236,25 @@ def primary_displacement(
                 # The response on a fine grid over the frequencies this order sweeps.
                 lo, hi = float(f.min()), float(min(f.max(), 0.5 * fs_hz))
                 grid = np.arange(lo, hi + 2 * grid_step_hz, grid_step_hz)
-                p = response.frf(grid) @ order.pattern  # (G, out)
+                p = tone_response(drift, response, grid, order.pattern)  # (G, out) or per level
                 if output_filter is not None:
                     p = p * output_filter(grid)
                 amp = np.where(f < 0.5 * fs_hz, order.amplitude_n(mesh, rpm), 0.0)
                 theta = 2 * np.pi * order.teeth_per_rev * rev
                 carrier = amp * np.exp(1j * theta)
-                for o in range(n_out):
-                    pr = np.interp(f, grid, p[:, o].real)
-                    pi = np.interp(f, grid, p[:, o].imag)
-                    y[engaged, o] += np.real((pr + 1j * pi) * carrier)
+                at = interpolate(p, grid, f, None if level is None else level[engaged])
+                y[engaged] += np.real(at * carrier[:, None])
     if exc.tones is not None:
         tones = exc.tones
         phases = _bearing_phases(model, exc.seed + 1, len(tones.freqs_hz))
-        h_tones = response.frf(np.asarray(tones.freqs_hz))
-        if output_filter is not None:
-            h_tones = h_tones * output_filter(np.asarray(tones.freqs_hz))[:, :, None]
         for i, (f_tone, force) in enumerate(zip(tones.freqs_hz, tones.force_n, strict=True)):
             pattern = load[tones.gear - 1] * np.exp(1j * phases[i])
-            y += np.real((h_tones[i] @ pattern)[None, :] * force * np.exp(2j * np.pi * f_tone * t)[:, None])
+            grid = np.array([f_tone, f_tone + 1.0])
+            p = tone_response(drift, response, grid, pattern)
+            if output_filter is not None:
+                p = p * output_filter(grid)
+            at = interpolate(p, grid, np.full(n, f_tone), level) if level is not None else p[0][None, :]
+            y += np.real(at * force * np.exp(2j * np.pi * f_tone * t)[:, None])
     if exc.broadband is not None and exc.broadband.force_n_rms > 0:
         y += broadband_displacement(
             response, exc.broadband.force_n_rms, fs_hz, n, exc.seed + 2, output_filter=output_filter

@@ -251,6 +251,12 @@ class KernelSession:
         sim_lib.avc_sim_counters(self._ptr, c)
         return {name: int(getattr(c, name)) for name, _ in ffi.typeof("avc_sim_counters_t").fields}
 
+    def set_modes(self, lam: np.ndarray, beta: np.ndarray) -> None:
+        """New eigenvalues (M,) and input vectors (M, na) of the same plant, its state kept."""
+        arrays = [np.ascontiguousarray(x, dtype=np.float64) for x in (lam.real, lam.imag, beta.real, beta.imag)]
+        ptrs = [ffi.from_buffer("double[]", x) for x in arrays]
+        sim_lib.avc_sim_set_modes(self._ptr, *ptrs)
+
     def controller_status(self) -> Any:
         s = ffi.new("avc_status_t *")
         sim_lib.avc_sim_controller_status(self._ptr, s)

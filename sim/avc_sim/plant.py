@@ -90,6 +90,7 @@ class DiscreteModal:
     beta: np.ndarray  # (M, n_inputs) complex
     c: np.ndarray  # (n_outputs, M) complex, factor 2 of a folded pair included
     fs_hz: float
+    evals: np.ndarray | None = None  # (M,) the continuous eigenvalues lam came from
 
     def frf(self, freqs_hz: np.ndarray, inputs: slice | list[int] | None = None) -> np.ndarray:
         """Exact discrete-time response (n_freqs, n_outputs, n_inputs) from u[k] to y[k].
@@ -123,7 +124,7 @@ def discretise(ss: StateSpace, fs_hz: float, outputs: list[int] | None = None) -
     real = np.abs(evals.imag) <= 1e-9 * scale
     keep = upper | real
     weight = np.where(upper, 2.0, 1.0)[keep]
-    return DiscreteModal(lam[keep], beta[keep], c[:, keep] * weight[None, :], fs_hz)
+    return DiscreteModal(lam[keep], beta[keep], c[:, keep] * weight[None, :], fs_hz, evals[keep])
 
 
 def coupled_receptance(

@@ -23,10 +23,11 @@ from avc.native import ffi
 from avc.speed_source import SpeedSource
 
 from .actuator import ImaParams
+from .drift import Drift
 from .excitation import Excitation, primary_displacement
 from .kernel import KernelPlant, KernelSession
 from .model import ModalModel, load_model
-from .plant import continuous_modal, coupled_state_space, discretise
+from .plant import DiscreteModal, continuous_modal, coupled_state_space, discretise
 from .sensor import SensorChain
 from .speed import SpeedSignals
 
@@ -66,6 +67,7 @@ class Scenario:
     board_speed: SpeedSource | None = None
     bench_signals: SpeedSignals = field(default_factory=SpeedSignals)
     restart_s: tuple[float, ...] = ()  # clear faults and start again (avc control clear, start)
+    drift: Drift | None = None  # the structure's slow change while it runs
 
 
 @dataclass
@@ -82,9 +84,14 @@ class Plant:
     primary_response: Any  # ContinuousModal: bearing forces -> sensor displacement
     discrete: Any  # DiscreteModal: actuator volts -> sensor displacement
 
-    def secondary(self, freqs_hz: np.ndarray) -> np.ndarray:
-        """Exact discrete secondary path in sensor volts per actuator volt, (F, ns, na)."""
-        mech = self.discrete.frf(freqs_hz)
+    def secondary(self, freqs_hz: np.ndarray, drift: Drift | None = None, at_s: float = 0.0) -> np.ndarray:
+        """Exact discrete secondary path in sensor volts per actuator volt, (F, ns, na); with
+        a drift, the path as it is at at_s."""
+        disc = self.discrete
+        if drift is not None and disc.evals is not None:
+            lam, beta = drift.discrete(disc.evals, disc.beta, self.fs_hz, float(drift.progress(at_s)))
+            disc = DiscreteModal(lam, beta, disc.c, self.fs_hz, disc.evals)
+        mech = disc.frf(freqs_hz)
         return mech * (self.chain.volts_per_m * self.chain.response(freqs_hz, self.fs_hz))[:, None, None]
 
 
@@ -123,11 +130,13 @@ def build_plant(
     return Plant(model, fs_hz, sensors, actuators, chain, amplifier, kernel, primary, disc)
 
 
-def primary_volts(plant: Plant, excitation: Excitation, n: int, noise_seed: int = 7) -> np.ndarray:
+def primary_volts(
+    plant: Plant, excitation: Excitation, n: int, noise_seed: int = 7, drift: Drift | None = None
+) -> np.ndarray:
     """Open-loop disturbance at the sensors in volts (conditioned, noise added, no bias)."""
     from scipy import signal
 
-    x = primary_displacement(plant.model, plant.primary_response, excitation, plant.fs_hz, n)
+    x = primary_displacement(plant.model, plant.primary_response, excitation, plant.fs_hz, n, drift=drift)
     v = signal.sosfilt(plant.chain.sos(plant.fs_hz), x * plant.chain.volts_per_m, axis=0)
     rng = np.random.default_rng(noise_seed)
     v += plant.chain.noise_v_rms * rng.standard_normal(v.shape)
@@ -219,7 +228,7 @@ def run(
     timing["plant_s"] = time.perf_counter() - t0
     n = int(round(scenario.duration_s * scenario.fs_hz))
     t1 = time.perf_counter()
-    primary = primary_volts(plant, scenario.excitation, n)
+    primary = primary_volts(plant, scenario.excitation, n, drift=scenario.drift)
     timing["primary_s"] = time.perf_counter() - t1
     exact = (
         list(scenario.controller.fixed_hz or [])
@@ -243,6 +252,9 @@ def run(
         sensor_faults=faults,
         actuator_dead=dead,
     )
+    drift = scenario.drift
+    if drift is not None:
+        chunk_s = min(chunk_s, max(drift.duration_s / 200.0, 0.01))  # the plant moves in small steps
     chunk = max(1, int(chunk_s * scenario.fs_hz))
     pieces: list[dict[str, np.ndarray]] = []
     speed = scenario.board_speed
@@ -262,6 +274,9 @@ def run(
                 session.set_gear(gear_changes[start])  # the host's post (CAN brings its own)
             if start in restarts:
                 session.restart()
+            if drift is not None and plant.discrete.evals is not None:
+                level = float(drift.progress(0.5 * (start + stop) / fs))
+                session.set_modes(*drift.discrete(plant.discrete.evals, plant.discrete.beta, fs, level))
             if own_source and speed is not None:
                 t0, t1 = start / fs, stop / fs
                 if speed.source == "tach":

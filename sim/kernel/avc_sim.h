@@ -92,6 +92,10 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
 int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float* rpm, const float* drive,
                     float* sensor_v, float* actuator_v, float* coefficients, float* operating,
                     int32_t decimation, uint8_t* state);
+/* A plant that changes slowly while it runs (a housing that warms up, a joint that
+ * settles): new eigenvalues and input vectors for the same n_modes, the modal state kept. */
+int32_t avc_sim_set_modes(avc_sim_t* sim, const double* lam_re, const double* lam_im, const double* beta_re,
+                          const double* beta_im);
 void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out);
 void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out);
 

@@ -293,6 +293,20 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
     return AVC_OK;
 }
 
+int32_t avc_sim_set_modes(avc_sim_t* sim, const double* lam_re, const double* lam_im, const double* beta_re,
+                          const double* beta_im) {
+    if (lam_re == nullptr || lam_im == nullptr || beta_re == nullptr || beta_im == nullptr) return AVC_ERR_NULL;
+    for (int32_t i = 0; i < sim->m; ++i) {
+        sim->lr_f[i] = static_cast<float>(lam_re[i]);
+        sim->li_f[i] = static_cast<float>(lam_im[i]);
+        for (int32_t a = 0; a < sim->na; ++a) {
+            sim->br_f[a][i] = static_cast<float>(beta_re[i * sim->na + a]);
+            sim->bi_f[a][i] = static_cast<float>(beta_im[i * sim->na + a]);
+        }
+    }
+    return AVC_OK;
+}
+
 void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out) {
     *out = sim->counters;
     out->adc_frames = sim->board.adc_chip.frames();

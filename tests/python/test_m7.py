@@ -21,7 +21,10 @@ def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
     # 25 MHz tick under -icount shift=0 (1 ns per instruction).
     assert report["instructions_per_tick"] == 40.0
     configs = {c["name"]: c for c in report["configs"]}
-    assert set(configs) == {"siso-1", "simo-7x4x2", "switched-7", "mixed-7", "projected-7", "simo-7x4x2-can"}
+    assert set(configs) == {
+        "siso-1", "simo-7x4x2", "switched-7", "mixed-7", "projected-7", "simo-7x4x2-can",
+        "siso-1-track", "simo-7x4x2-track", "switched-7-track",
+    }  # fmt: skip
     for c in configs.values():
         assert c["ok"], c["name"]
         assert 0 < c["controller_instructions_per_sample"] < c["isr_instructions_per_sample"]
@@ -35,6 +38,12 @@ def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
     can, fixed = configs["simo-7x4x2-can"], configs["simo-7x4x2"]
     assert can["isr_instructions_per_sample"] > fixed["isr_instructions_per_sample"]
     assert can["isr_max_instructions"] > 2 * fixed["isr_max_instructions"]
+    # Path tracking adds its lock-in and Kalman steps (docs/CONTROL.md section 8).
+    for name in ("siso-1", "simo-7x4x2", "switched-7"):
+        plain = configs[name]["controller_instructions_per_sample"]
+        tracked = configs[name + "-track"]["controller_instructions_per_sample"]
+        print(f"{name}: {plain} instructions per sample, {tracked} with path tracking")
+        assert plain < tracked
     # More sensors, harmonics and actuators cost more.
     assert (
         configs["simo-7x4x2"]["controller_instructions_per_sample"]

@@ -127,6 +127,7 @@ struct Case {
     int actuators;
     int harmonics;
     bool can_speed = false;  // orders of the gear's mesh, the speed tracked from CAN frames
+    bool tracking = false;   // online path tracking (short blocks: several fall in the run)
 };
 
 constexpr Case kCases[] = {
@@ -136,6 +137,9 @@ constexpr Case kCases[] = {
     {"mixed-7", AVC_ALGO_MIXED, 7, 1, 1},
     {"projected-7", AVC_ALGO_PROJECTED, 7, 1, 1},
     {"simo-7x4x2-can", AVC_ALGO_SIMO, 7, 2, 4, true},
+    {"siso-1-track", AVC_ALGO_SISO, 1, 1, 1, false, true},
+    {"simo-7x4x2-track", AVC_ALGO_SIMO, 7, 2, 4, false, true},
+    {"switched-7-track", AVC_ALGO_SWITCHED, 7, 1, 1, false, true},
 };
 
 constexpr int kTablePoints = 64;
@@ -195,6 +199,13 @@ avc_config_t make_config(const Case& c) {
     if (c.algorithm == AVC_ALGO_PROJECTED) {
         cfg.projected_measured = 6;
         cfg.projected_virtual = 0;
+    }
+    if (c.tracking) {
+        // 10 ms blocks: the warm-up (4 blocks) ends inside the warm-up samples, and the
+        // measured 4000 samples hold 20 blocks with their Kalman steps.
+        cfg.path_tracking = AVC_TRACKING_ONLINE;
+        cfg.tracking_block_s = 0.01f;
+        cfg.tracking_memory_s = 0.2f;
     }
     if (c.can_speed) {
         // Orders 1..4 of 3rd gear's 23-tooth mesh at 3000 1/min: 1150 .. 4600 Hz.

@@ -16,6 +16,10 @@ namespace {
 inline bool finite(float x) { return isfinite(x) != 0; }
 inline uint32_t bit(int i) { return 1u << i; }
 
+// Blocks of dither before a tracking controller adapts (docs/CONTROL.md section 8).
+constexpr uint32_t kTrackingWarmupBlocks = 4;
+constexpr float kTrackingGateS = 0.001f;  // each tracked sensor read in turn for this long
+
 uint32_t ceil_samples(float seconds, float fs) {
     const float n = ceilf(seconds * fs - 1e-3f);
     return n < 1.0f ? 1u : static_cast<uint32_t>(n);
@@ -66,6 +70,11 @@ int32_t Controller::set_secondary_path(const avc_table_t& secondary_path, avc_er
     code = validate_settings(cfg_, range, FrequencyRange{ratio_.first_hz(), ratio_.last_hz()}, err);
     if (code != AVC_OK) return code;
     path_.load(secondary_path, cfg_.n_sensors, cfg_.n_actuators);
+    // A new table is a new starting point: what tracking learned was relative to the old.
+    for (int n = 0; n < cfg_.n_harmonics; ++n) {
+        clear_corrections(harmonic_[n]);
+        harmonic_[n].correction_hz = 0.0f;
+    }
     compute_loop_envelope();
     refresh_all();
     return AVC_OK;
@@ -141,6 +150,17 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
         harmonic_[n].di = 0.0f;
     }
     update_masks();
+    for (int n = 0; n < AVC_MAX_HARMONICS; ++n) {
+        clear_corrections(harmonic_[n]);
+        harmonic_[n].correction_hz = 0.0f;
+    }
+    if (tracking()) {
+        const PathTrackerSettings settings{cfg_.tracking_dither_v, ceil_samples(cfg_.tracking_block_s, fs),
+                                           cfg_.tracking_memory_s / cfg_.tracking_block_s,
+                                           ceil_samples(kTrackingGateS, fs)};
+        path_tracker_.configure(cfg_.n_sensors, cfg_.n_actuators, cfg_.n_harmonics, tracked_sensors(), settings);
+    }
+    tracking_next_ = cfg_.n_harmonics;
     compute_loop_envelope();
     reset_coefficients();
     refresh_all();
@@ -264,6 +284,8 @@ void Controller::enable() {
     arming_virtual_sum_ = 0.0f;
     over_count_ = 0;
     output_gain_ = 0.0f;
+    if (tracking()) path_tracker_.restart();
+    tracking_next_ = cfg_.n_harmonics;
     if (!has_error_signal()) {
         faults_ |= AVC_FAULT_NO_ERROR_SENSOR;
         state_ = AVC_STATE_FAULTED;
@@ -411,8 +433,6 @@ void Controller::refresh_all() {
 
 void Controller::refresh_harmonic(int n) {
     Harmonic& h = harmonic_[n];
-    const int ns = cfg_.n_sensors;
-    const int na = cfg_.n_actuators;
     const float fs = cfg_.fs_hz;
     const float f = harmonic_frequency_hz(cfg_, n, rpm_, gear_);
     const GridPosition at = path_.locate(f);
@@ -436,13 +456,96 @@ void Controller::refresh_harmonic(int n) {
         return;
     }
     h.active = true;
+    if (cfg_.algorithm == AVC_ALGO_PROJECTED) {
+        const Complex t = ratio_.value(ratio_at, 0, 0);
+        h.tc = t.re;
+        h.ts = t.im;
+    }
+    load_path(h, n, at);
+    derive_gains(n);
+}
+
+// The path harmonic n adapts with: the table at its frequency, plus what tracking learned
+// there. A correction is kept while the frequency moves by less than kCorrectionSpan (a
+// run-up walks it along); a jump (a gear change) starts the estimate again from the table.
+namespace {
+constexpr float kCorrectionSpan = 0.05f;
+}  // namespace
+
+void Controller::load_path(Harmonic& h, int n, const GridPosition& at) {
+    const int ns = cfg_.n_sensors;
+    const int na = cfg_.n_actuators;
     for (int s = 0; s < ns; ++s) {
         for (int a = 0; a < na; ++a) {
             const Complex v = path_.value(at, s, a);
-            h.hc[s][a] = v.re;
-            h.hs[s][a] = v.im;
+            h.tab_c[s][a] = v.re;
+            h.tab_s[s][a] = v.im;
         }
     }
+    if (tracking() && !(fabsf(h.f_hz - h.correction_hz) <= kCorrectionSpan * h.correction_hz)) {
+        clear_corrections(h);
+        path_tracker_.forget(n);
+        h.correction_hz = h.f_hz;
+    }
+    for (int s = 0; s < ns; ++s) {
+        for (int a = 0; a < na; ++a) {
+            h.hc[s][a] = h.tab_c[s][a] + h.corr_c[s][a];
+            h.hs[s][a] = h.tab_s[s][a] + h.corr_s[s][a];
+        }
+    }
+    if (tracking() && cfg_.algorithm == AVC_ALGO_PROJECTED) {
+        // The virtual sensor is not there in operation: its path turns and scales as the
+        // measured sensor's does, actuator by actuator (the same housing modes drift).
+        const int p = cfg_.projected_measured;
+        const int v = cfg_.projected_virtual;
+        for (int a = 0; a < na; ++a) {
+            const float tc = h.tab_c[p][a], ts = h.tab_s[p][a];
+            const float t2 = tc * tc + ts * ts;
+            if (!(t2 > 0.0f)) continue;
+            const float rc = (h.hc[p][a] * tc + h.hs[p][a] * ts) / t2;
+            const float rs = (h.hs[p][a] * tc - h.hc[p][a] * ts) / t2;
+            h.hc[v][a] = h.tab_c[v][a] * rc - h.tab_s[v][a] * rs;
+            h.hs[v][a] = h.tab_c[v][a] * rs + h.tab_s[v][a] * rc;
+        }
+    }
+}
+
+void Controller::clear_corrections(Harmonic& h) {
+    for (int s = 0; s < AVC_MAX_SENSORS; ++s) {
+        for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) h.corr_c[s][a] = h.corr_s[s][a] = 0.0f;
+    }
+    h.phase_error_deg = 0.0f;
+}
+
+// A finished tracking block of harmonic n: the estimate (in hc/hs of the tracked sensors)
+// becomes the correction on top of the table, and the gains follow it.
+void Controller::take_tracked_path(int n) {
+    Harmonic& h = harmonic_[n];
+    const uint32_t tracked = path_tracker_.tracked();
+    float dot_re = 0.0f;
+    float dot_im = 0.0f;
+    for (int s = 0; s < cfg_.n_sensors; ++s) {
+        if (!(tracked & bit(s))) continue;
+        for (int a = 0; a < cfg_.n_actuators; ++a) {
+            h.corr_c[s][a] = h.hc[s][a] - h.tab_c[s][a];
+            h.corr_s[s][a] = h.hs[s][a] - h.tab_s[s][a];
+            // conj(table) estimate
+            dot_re += h.tab_c[s][a] * h.hc[s][a] + h.tab_s[s][a] * h.hs[s][a];
+            dot_im += h.tab_c[s][a] * h.hs[s][a] - h.tab_s[s][a] * h.hc[s][a];
+        }
+    }
+    h.correction_hz = h.f_hz;
+    h.phase_error_deg = atan2f(dot_im, dot_re) * 57.2957795f;
+    const GridPosition at = path_.locate(h.f_hz);
+    load_path(h, n, at);
+    derive_gains(n);
+}
+
+void Controller::derive_gains(int n) {
+    Harmonic& h = harmonic_[n];
+    const int ns = cfg_.n_sensors;
+    const int na = cfg_.n_actuators;
+    const float fs = cfg_.fs_hz;
     float b[AVC_MAX_SENSORS];
     compute_weights(h, b);
     float a2[AVC_MAX_SENSORS];
@@ -554,9 +657,6 @@ void Controller::refresh_harmonic(int n) {
             }
             h.n_channels = sensor_usable(cfg_.projected_measured) ? 1 : 0;
             denominator = a2[v];
-            const Complex t = ratio_.value(ratio_at, 0, 0);
-            h.tc = t.re;
-            h.ts = t.im;
             break;
         }
         default:
@@ -802,6 +902,16 @@ void Controller::update_multiplications() {
             break;
     }
     multiplications_ = shared + per_harmonic * cfg_.n_harmonics;
+    // Tracking: the lock-in per sample (dither on the output is additions only), and the
+    // block's Kalman steps spread over the block.
+    if (tracking()) multiplications_ += path_tracker_.multiplications_per_sample(cfg_.n_harmonics);
+}
+
+// The sensors whose paths tracking estimates: those the update reads (the measured one
+// for projected error; the virtual sensor's path follows it).
+uint32_t Controller::tracked_sensors() const {
+    if (cfg_.algorithm == AVC_ALGO_PROJECTED) return bit(cfg_.projected_measured) & usable_mask_;
+    return objective_mask_;
 }
 
 void Controller::fail_sensor(int s) {
@@ -809,6 +919,7 @@ void Controller::fail_sensor(int s) {
     faults_ |= AVC_FAULT_SENSOR_FAILED;
     stuck_count_[s] = 0;
     refresh_all();
+    if (tracking()) path_tracker_.set_tracked(tracked_sensors());
     if (!has_error_signal()) begin_fade(AVC_FAULT_NO_ERROR_SENSOR);
 }
 
@@ -1117,7 +1228,16 @@ void Controller::step(const float* e, float* u, uint16_t* dac) {
     float ev = 0.0f;
     if (cfg_.algorithm == AVC_ALGO_PROJECTED) ev = predict_virtual(x, c, sn);
     update_levels(x, ev);
-    if (state_ == AVC_STATE_RUNNING && inputs_finite) {
+    const bool dither = tracking() && state_ == AVC_STATE_RUNNING;
+    if (dither && tracking_next_ < nh) {
+        // One harmonic of the finished block per sample: the estimate, then its gains.
+        const int n = tracking_next_++;
+        if (harmonic_[n].active && path_tracker_.update(n, harmonic_[n].hc, harmonic_[n].hs)) take_tracked_path(n);
+    }
+    // With tracking, adaptation waits for a first estimate: a table far off (150 degrees)
+    // would otherwise drive the wrong way from the first sample.
+    const bool warm = !tracking() || path_tracker_.blocks() >= kTrackingWarmupBlocks;
+    if (state_ == AVC_STATE_RUNNING && inputs_finite && warm) {
         adapt(x, c, sn, ev);
         limit_amplitude();
     }
@@ -1126,7 +1246,13 @@ void Controller::step(const float* e, float* u, uint16_t* dac) {
     bool state_finite = true;
     for (int a = 0; a < na; ++a) {
         float acc = 0.0f;
-        for (int n = 0; n < nh; ++n) acc += wc_[a][n] * c[n] + ws_[a][n] * sn[n];
+        if (dither) {
+            for (int n = 0; n < nh; ++n) {
+                acc += (wc_[a][n] + path_tracker_.dither_c(n, a)) * c[n] + (ws_[a][n] + path_tracker_.dither_s(n, a)) * sn[n];
+            }
+        } else {
+            for (int n = 0; n < nh; ++n) acc += wc_[a][n] * c[n] + ws_[a][n] * sn[n];
+        }
         if (output_gain_ != 1.0f) acc *= output_gain_;
         state_finite = state_finite && finite(acc);
         out[a] = acc;
@@ -1165,6 +1291,12 @@ void Controller::step(const float* e, float* u, uint16_t* dac) {
             state_ = AVC_STATE_FAULTED;
         }
     }
+    if (dither && state_ == AVC_STATE_RUNNING && inputs_finite) {
+        uint32_t active = 0;
+        for (int n = 0; n < nh; ++n) active |= harmonic_[n].active ? bit(n) : 0u;
+        const int only = cfg_.algorithm == AVC_ALGO_SWITCHED ? cfg_.switch_order[switch_position_] : -1;
+        if (path_tracker_.accumulate(x, c, sn, wc_, ws_, active, only)) tracking_next_ = 0;
+    }
     for (int n = 0; n < nh; ++n) harmonic_[n].phase.advance();
     if (cfg_.algorithm == AVC_ALGO_SWITCHED && state_ == AVC_STATE_RUNNING) {
         if (--switch_count_down_ == 0) switch_sensor();
@@ -1196,7 +1328,9 @@ void Controller::status(avc_status_t* out) const {
         if (harmonic_[n].active) out->active_harmonics |= bit(n);
         out->frequencies_hz[n] = harmonic_[n].f_hz;
         out->mu[n] = harmonic_[n].mu;
+        out->path_phase_error_deg[n] = harmonic_[n].phase_error_deg;
     }
+    out->tracking_blocks = configured_ && tracking() ? path_tracker_.blocks() : 0u;
     float now = 0.0f;
     float before = 0.0f;
     const uint32_t mask = objective_mask();

@@ -201,6 +201,10 @@ avc_config_t default_config() {
     c.level_average_s = 0.02f;
     c.guard_retake_fraction = 0.005f;
     c.step_normalisation = AVC_STEP_MATRIX;
+    c.path_tracking = AVC_TRACKING_OFF;
+    c.tracking_dither_v = 0.05f;
+    c.tracking_block_s = 0.1f;
+    c.tracking_memory_s = 2.0f;
     return c;
 }
 
@@ -260,6 +264,25 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
 
     if (c.step_normalisation != AVC_STEP_SCALAR && c.step_normalisation != AVC_STEP_MATRIX) {
         return r.fail(AVC_ERR_UNKNOWN_MODE, "step_normalisation");
+    }
+    if (c.path_tracking != AVC_TRACKING_OFF && c.path_tracking != AVC_TRACKING_ONLINE) {
+        return r.fail(AVC_ERR_UNKNOWN_MODE, "path_tracking");
+    }
+    if (c.path_tracking == AVC_TRACKING_ONLINE) {
+        // The dither is a small known excitation: at least 1 mV, at most a tenth of the
+        // drive's room above V_DC. A block holds at least 64 samples and a few periods of
+        // the lowest table frequency; the memory spans at least two blocks.
+        const float room = c.v_max - c.v_dc;
+        const float most_dither = 0.1f * (room > 0.0f ? room : 0.0f);
+        if ((code = check_range(r, c.tracking_dither_v, 1e-3f, most_dither > 1e-3f ? most_dither : 1e-3f,
+                                "tracking_dither_v"))) {
+            return code;
+        }
+        const float shortest_block = 64.0f * sample_s > 4.0f / table_lo ? 64.0f * sample_s : 4.0f / table_lo;
+        if ((code = check_range(r, c.tracking_block_s, shortest_block, 1.0f, "tracking_block_s"))) return code;
+        if ((code = check_range(r, c.tracking_memory_s, 2.0f * c.tracking_block_s, kMaxSeconds, "tracking_memory_s"))) {
+            return code;
+        }
     }
     if (c.weight_mode < AVC_WEIGHTS_EQUAL || c.weight_mode > AVC_WEIGHTS_GIVEN) {
         return r.fail(AVC_ERR_UNKNOWN_MODE, "weight_mode");

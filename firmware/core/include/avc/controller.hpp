@@ -14,6 +14,7 @@
 
 #include "avc/config.h"
 #include "avc/oscillator.hpp"
+#include "avc/path_tracker.hpp"
 #include "avc/transfer_table.hpp"
 
 namespace avc {
@@ -128,11 +129,25 @@ private:
         float mix[AVC_MAX_MIX_GROUPS][AVC_MAX_SENSORS];  // sigma_s b_s per group
         float tc, ts;   // transmissibility T_vp(f_n)
         float dc, di;   // tracked primary phasor at the measured sensor
+        // Path tracking: the table's value at f_n, and what tracking learned on top of it
+        // (kept while the frequency moves less than kCorrectionSpan from correction_hz).
+        float tab_c[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
+        float tab_s[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
+        float corr_c[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
+        float corr_s[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
+        float correction_hz;
+        float phase_error_deg;
     };
 
     void apply(const avc_config_t& cfg, const avc_table_t* secondary_path,
                const avc_table_t* transmissibility);
     void refresh_harmonic(int n);
+    void derive_gains(int n);
+    void load_path(Harmonic& h, int n, const GridPosition& at);
+    void clear_corrections(Harmonic& h);
+    void take_tracked_path(int n);
+    bool tracking() const { return cfg_.path_tracking == AVC_TRACKING_ONLINE; }
+    uint32_t tracked_sensors() const;
     void limit_step(Harmonic& h);
     void normalise_directions(Harmonic& h);
     void compute_loop_envelope();
@@ -223,6 +238,11 @@ private:
 
     // Projected.
     float tracker_alpha_;
+
+    // Online path tracking: the estimator, and the harmonic whose finished block is
+    // taken next (one per sample after a block ends; n_harmonics when none waits).
+    PathTracker path_tracker_;
+    int32_t tracking_next_ = 0;
 };
 
 }  // namespace avc
