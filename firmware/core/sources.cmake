@@ -4,6 +4,7 @@ set(AVC_CORE_DIR ${CMAKE_CURRENT_LIST_DIR})
 set(AVC_CORE_SOURCES
     ${AVC_CORE_DIR}/src/controller.cpp
     ${AVC_CORE_DIR}/src/path_tracker.cpp
+    ${AVC_CORE_DIR}/src/variable_step.cpp
     ${AVC_CORE_DIR}/src/validate.cpp)
 # Drivers, the sample loop and the device application: everything the board runs besides
 # the board layer, plus the board's portable bus-timing arithmetic (no Teensyduino).

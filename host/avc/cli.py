@@ -24,12 +24,16 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     from . import demo
 
-    results = demo.run_demo(Path(args.out), seconds=args.seconds, progress=not args.json)
+    results = demo.run_demo(Path(args.out), seconds=args.seconds, progress=not args.json, bench=args.bench)
     if args.json:
         print(json.dumps(results, indent=2, default=str))
     else:
         print("The study's controller case on the simulated demonstration gearbox: 3rd gear rig tones")
-        print("1958/2500/2936/4056 Hz, control at 2500 Hz, actuator at P10, firmware in the loop.\n")
+        print("1958/2500/2936/4056 Hz, control at 2500 Hz, actuator at P10, firmware in the loop.")
+        if args.bench:
+            print("As a bench sees it: the table from a simulated stepped-sine identification, more sensor and")
+            print("broadband noise, the modes 0.3 % lower and the actuator 10 % weaker than at identification.")
+        print()
         print(demo.format_results(results))
         print(f"\nreport: {args.out}/summary.html, results.json, plots")
     return 0
@@ -433,6 +437,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--out", default="reports/demo", help="report folder (default reports/demo)")
     demo.add_argument("--json", action="store_true", help="print the results as JSON")
+    demo.add_argument(
+        "--bench",
+        action="store_true",
+        help="the bench-realistic set: each case's table from a simulated stepped-sine identification, more "
+        "noise, a structure that changed since (adds about 2 minutes of identification)",
+    )
     demo.set_defaults(func=_cmd_demo)
 
     bench = sub.add_parser(

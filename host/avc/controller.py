@@ -63,6 +63,7 @@ _WEIGHT_MODES = {"equal": 0, "path": 1}
 _GUARD_MODES = {"objective": 0, "any-sensor": 1}
 _STEP_NORMALISATIONS = {"scalar": 0, "matrix": 1}
 _PATH_TRACKING = {"off": 0, "online": 1}
+_STEP_SIZES = {"fixed": 0, "variable": 1}
 
 # Core field name -> the ControllerConfig field a user sets.
 _PYTHON_FIELD = {
@@ -200,6 +201,10 @@ class ControllerConfig:
     tracking_dither_v: float | None = None
     tracking_block_s: float | None = None
     tracking_memory_s: float | None = None
+    # "variable": each harmonic's step scaled by how consistent its updates are, down to
+    # step_size_floor at the optimum (less coefficient noise); "fixed": the tau_s step.
+    step_size: str = "fixed"
+    step_size_floor: float | None = None
 
     def _meshes(self) -> list[str]:
         n = len(self.orders or ())
@@ -253,6 +258,7 @@ class ControllerConfig:
                 "v_max", "amp_gain", "dac_vref", "sensor_rail_low_v", "sensor_rail_high_v", "sensor_lsb_v",
                 "stuck_time_s", "guard_margin_db", "guard_time_s", "fade_time_s", "level_average_s",
                 "guard_retake_fraction", "tracking_dither_v", "tracking_block_s", "tracking_memory_s",
+                "step_size_floor",
             )
         }  # fmt: skip
         return cls(
@@ -279,6 +285,7 @@ class ControllerConfig:
             guard={v: k for k, v in _GUARD_MODES.items()}[int(c.guard_mode)],
             step_normalisation={v: k for k, v in _STEP_NORMALISATIONS.items()}[int(c.step_normalisation)],
             path_tracking={v: k for k, v in _PATH_TRACKING.items()}[int(c.path_tracking)],
+            step_size={v: k for k, v in _STEP_SIZES.items()}[int(c.step_size)],
             **scalars,
         )
 
@@ -339,6 +346,7 @@ class ControllerConfig:
             "tracking_dither_v": "tracking_dither_v",
             "tracking_block_s": "tracking_block_s",
             "tracking_memory_s": "tracking_memory_s",
+            "step_size_floor": "step_size_floor",
         }
         for name, c_name in scalars.items():
             value = getattr(self, name)
@@ -409,6 +417,9 @@ class ControllerConfig:
         if self.path_tracking not in _PATH_TRACKING:
             raise ConfigError(_code("UNKNOWN_MODE"), "path_tracking", None, f"use one of {sorted(_PATH_TRACKING)}")
         c.path_tracking = _PATH_TRACKING[self.path_tracking]
+        if self.step_size not in _STEP_SIZES:
+            raise ConfigError(_code("UNKNOWN_MODE"), "step_size", None, f"use one of {sorted(_STEP_SIZES)}")
+        c.step_size = _STEP_SIZES[self.step_size]
         return c
 
 
@@ -483,6 +494,8 @@ class ControllerStatus:
     # the blocks estimated since control started (0 without tracking).
     path_phase_error_deg: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     tracking_blocks: int = 0
+    # Variable step: the share of the step in use per harmonic (1 with the fixed step).
+    step_scale: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
 def _bits(mask: int) -> list[int]:
@@ -691,6 +704,7 @@ class Controller:
             output_gain=float(s.output_gain),
             path_phase_error_deg=np.array(list(s.path_phase_error_deg)[: self._nh], dtype=np.float64),
             tracking_blocks=int(s.tracking_blocks),
+            step_scale=np.array(list(s.step_scale)[: self._nh], dtype=np.float64),
         )
 
 

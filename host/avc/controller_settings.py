@@ -50,6 +50,8 @@ SCHEMA: dict[str, Spec] = {
     "guard": Text(("objective", "any-sensor")),
     "step_normalisation": Text(("matrix", "scalar")),
     "path_tracking": Text(("off", "online")),
+    "step_size": Text(("fixed", "variable")),
+    "step_size_floor": Num(0.01, 1.0),
     "tracking_dither_v": Num(1e-3, 10.0, "V"),
     "tracking_block_s": Num(1e-4, 1.0, "s"),
     "tracking_memory_s": Num(1e-4, 3600.0, "s"),
@@ -72,7 +74,7 @@ SCALARS = (
     "teeth", "rpm", "tau_s", "mu", "leakage", "switch_period_s", "projected_average_s", "guard_margin_db",
     "guard_time_s", "guard_retake_fraction", "fade_time_s", "level_average_s", "v_dc", "v_min", "v_max",
     "amp_gain", "dac_vref", "sensor_rail_low_v", "sensor_rail_high_v", "sensor_lsb_v", "stuck_time_s",
-    "tracking_dither_v", "tracking_block_s", "tracking_memory_s",
+    "tracking_dither_v", "tracking_block_s", "tracking_memory_s", "step_size_floor",
 )  # fmt: skip
 # Keys of the C struct that the section spells otherwise.
 FILE_KEY = {"fixed_hz": "harmonics_hz", "initial_rpm": "rpm", "initial_gear": "gear"}
@@ -135,6 +137,7 @@ def parse(
         "guard": body.get("guard", "objective"),
         "step_normalisation": body.get("step_normalisation", "matrix"),
         "path_tracking": body.get("path_tracking", "off"),
+        "step_size": body.get("step_size", "fixed"),
         "mix_signs": body.get("mix_signs", "auto"),
     }
     if settings["algorithm"] == "mimo":
@@ -212,6 +215,7 @@ def to_table(cfg: ControllerConfig, sensors: Sequence[str]) -> dict[str, Any]:
     out["guard"] = cfg.guard
     out["step_normalisation"] = cfg.step_normalisation
     out["path_tracking"] = cfg.path_tracking
+    out["step_size"] = cfg.step_size
     for key in SCALARS:
         if key in ("teeth", "rpm"):
             continue

@@ -5,6 +5,11 @@
 through the firmware; then all four tones at once, and two actuators (clutch-case P1
 plus transverse-case P10). Each case is reported next to the least-squares optimum of
 its own objective (docs/CONTROL.md section 7).
+
+With bench=True the same cases run as a bench would see them (docs/CONTROL.md section 9):
+the controller's table from the simulated stepped-sine identification instead of the
+exact path, more sensor and broadband noise, and the structure a little softer and the
+actuator a little weaker than when the table was measured.
 """
 
 from __future__ import annotations
@@ -16,7 +21,9 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from avc_sim.drift import Drift
 from avc_sim.excitation import Broadband, Excitation, Tones
+from avc_sim.identification import SteppedSine, identify
 from avc_sim.model import load_model
 from avc_sim.runner import MOUNTING_POINTS, Scenario, run
 
@@ -30,6 +37,14 @@ CONTROL_HZ = 2500.0
 CLUTCH = [0, 1, 2]  # MPF1-3
 TRANSVERSE = [3, 4, 5, 6]  # MPB1-4
 
+# The bench-realistic set (docs/CONTROL.md section 9): assumptions, not the study's figures.
+BENCH_BROADBAND_N_RMS = 0.05  # per bearing, white to Nyquist: five times the ideal set's
+BENCH_SENSOR_NOISE_V_RMS = 1e-3  # at the ADC input: three times the ideal chain's 0.3 mV
+# Since the identification the housing warmed up (every mode 0.3 % lower) and the stack
+# gives 10 % less force per volt (d33 falls with DC bias and temperature).
+BENCH_CHANGE = Drift(start_s=0.0, duration_s=1e-3, frequency_percent=-0.3, actuator_gain=0.9)
+BENCH_IDENTIFICATION = SteppedSine()  # the defaults of `avc identify`
+
 
 def base_scenario(seconds: float) -> Scenario:
     return Scenario(
@@ -41,6 +56,19 @@ def base_scenario(seconds: float) -> Scenario:
         excitation=Excitation(
             tones=Tones(freqs_hz=STUDY_TONES, force_n=(3.0, 3.0, 3.0, 3.0)), broadband=Broadband(0.01)
         ),
+    )
+
+
+def bench_scenario(ideal: Scenario) -> Scenario:
+    """The ideal case as a bench sees it: its table identified on the quiet structure, then
+    run with more noise on a structure that has changed since."""
+    _, table = identify(ideal, BENCH_IDENTIFICATION)
+    return replace(
+        ideal,
+        table=(BENCH_IDENTIFICATION.freqs_hz(), table),
+        excitation=replace(ideal.excitation, broadband=Broadband(BENCH_BROADBAND_N_RMS)),
+        chain=replace(ideal.chain, noise_v_rms=BENCH_SENSOR_NOISE_V_RMS),
+        drift=BENCH_CHANGE,
     )
 
 
@@ -106,11 +134,29 @@ def cases(seconds: float) -> list[tuple[str, Scenario, Any]]:
     ]
 
 
-def run_demo(out: Path, seconds: float = 2.5, progress: bool = True) -> dict[str, Any]:
+def bench_cases(seconds: float) -> list[tuple[str, Scenario, Any]]:
+    """The ideal cases on the bench, and SIMO path weights once more with path tracking.
+    The projected case's transmissibility comes from the bench's own open-loop recording."""
+    out = []
+    for name, ideal, ratio in cases(seconds):
+        scenario = bench_scenario(ideal)
+        if ratio is not None:
+            t_vp = transmissibility(replace(scenario, controller=None), measured=6, virtual=0)
+            ratio = (np.array([100.0, 9000.0]), np.array([t_vp, t_vp]))
+        out.append((name, scenario, ratio))
+        if name == "SIMO path weights":
+            assert scenario.controller is not None
+            tracked = replace(scenario, controller=replace(scenario.controller, path_tracking="online"))
+            out.append(("SIMO path weights, path tracking", tracked, None))
+    return out
+
+
+def run_demo(out: Path, seconds: float = 2.5, progress: bool = True, bench: bool = False) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     clear_previous(out)
     reports = []
-    for name, scenario, ratio in tqdm(cases(seconds), desc="cases", disable=not progress):
+    chosen = bench_cases(seconds) if bench else cases(seconds)
+    for name, scenario, ratio in tqdm(chosen, desc="cases", disable=not progress):
         result = run(scenario, transmissibility=ratio)
         case = evaluate(name, scenario, result)
         write_case(out, case, scenario, result)
@@ -119,8 +165,19 @@ def run_demo(out: Path, seconds: float = 2.5, progress: bool = True) -> dict[str
         "AVC demo: the study's 2500 Hz case on the simulated demonstration gearbox "
         "(3rd gear rig tones, actuator at P10, firmware in the loop)"
     )
-    write_report(out, 20000.0, reports, title, {"tones_hz": list(STUDY_TONES), "control_hz": CONTROL_HZ})
-    return {"fs_hz": 20000.0, "cases": reports}
+    settings: dict[str, Any] = {"tones_hz": list(STUDY_TONES), "control_hz": CONTROL_HZ}
+    if bench:
+        title += ", as a bench sees it: identified table, noise, a changed structure"
+        settings["bench"] = {
+            "table": "simulated stepped-sine identification (avc identify defaults: 1024 points 300-6000 Hz, "
+            "20 V, 0.1 s settle, 0.1 s measure), gearbox at rest",
+            "broadband_n_rms_per_bearing": BENCH_BROADBAND_N_RMS,
+            "sensor_noise_v_rms": BENCH_SENSOR_NOISE_V_RMS,
+            "modes_since_identification_percent": BENCH_CHANGE.frequency_percent,
+            "actuator_gain_since_identification": BENCH_CHANGE.actuator_gain,
+        }
+    write_report(out, 20000.0, reports, title, settings)
+    return {"fs_hz": 20000.0, "bench": bench, "cases": reports}
 
 
 def format_results(results: dict[str, Any]) -> str:

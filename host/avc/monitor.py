@@ -82,6 +82,7 @@ def snapshot(st: Any, config: Any) -> dict[str, Any]:
                 "mu": float(c.mu[n]),
                 # Path tracking: the estimate's phase against the table (0 without tracking).
                 "path_phase_error_deg": float(c.path_phase_error_deg[n]),
+                "step_scale": float(c.step_scale[n]),
                 "levels": levels,
             }
         )

@@ -59,6 +59,11 @@
 #define AVC_TRACKING_OFF 0
 #define AVC_TRACKING_ONLINE 1
 
+/* step_size: fixed (the normalised step) or variable: scaled per harmonic by how consistent
+ * its updates are, down to step_size_floor at the optimum (docs/CONTROL.md section 5). */
+#define AVC_STEP_SIZE_FIXED 0
+#define AVC_STEP_SIZE_VARIABLE 1
+
 /* guard_mode: which levels the divergence guard compares with their level before control */
 #define AVC_GUARD_OBJECTIVE_SUM 0
 #define AVC_GUARD_ANY_SENSOR 1
@@ -178,6 +183,8 @@ typedef struct {
     float tracking_dither_v;     /* dither amplitude per actuator and harmonic, volts */
     float tracking_block_s;      /* lock-in block: one estimate per harmonic per block */
     float tracking_memory_s;     /* time over which the path estimate averages */
+    int32_t step_size;           /* AVC_STEP_SIZE_* */
+    float step_size_floor;       /* variable step: the smallest share of the step */
 } avc_config_t;
 
 /* A complex transfer table over frequency. Values are laid out [point][row][column]
@@ -219,6 +226,7 @@ typedef struct {
      * arg sum conj(H_table) H_estimate over the tracked paths), and blocks since start */
     float path_phase_error_deg[AVC_MAX_HARMONICS];
     uint32_t tracking_blocks;
+    float step_scale[AVC_MAX_HARMONICS];        /* variable step: the share in use (1: fixed) */
 } avc_status_t;
 /* cffi:end */
 

@@ -68,6 +68,9 @@ class Scenario:
     bench_signals: SpeedSignals = field(default_factory=SpeedSignals)
     restart_s: tuple[float, ...] = ()  # clear faults and start again (avc control clear, start)
     drift: Drift | None = None  # the structure's slow change while it runs
+    # The controller's table as measured (freqs (F,), H (F, ns, na)), e.g. by the simulated
+    # stepped sine of avc_sim.identification; None: the plant's exact discrete path.
+    table: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -235,9 +238,14 @@ def run(
         if scenario.controller is not None and scenario.controller.orders is None
         else []
     )
-    freqs = table_grid(scenario.fs_hz, scenario.table_points, exact)
-    secondary = plant.secondary(freqs)
-    table = secondary * scenario.path_gain_error * np.exp(1j * np.deg2rad(scenario.path_phase_error_deg))
+    if scenario.table is not None:
+        freqs = np.asarray(scenario.table[0], dtype=float)
+        secondary = plant.secondary(freqs)
+        measured = np.asarray(scenario.table[1])
+    else:
+        freqs = table_grid(scenario.fs_hz, scenario.table_points, exact)
+        secondary = measured = plant.secondary(freqs)
+    table = measured * scenario.path_gain_error * np.exp(1j * np.deg2rad(scenario.path_phase_error_deg))
     t = np.arange(n) / scenario.fs_hz
     rpm = scenario.excitation.rpm.at(t).astype(np.float32) if scenario.excitation.mesh is not None else None
     index = {name: i for i, name in enumerate(scenario.sensors)}

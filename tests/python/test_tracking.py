@@ -53,7 +53,7 @@ def test_tracking_finds_the_rotation_of_a_table_150_degrees_off() -> None:
 def test_tracking_keeps_the_optimum_through_a_mode_that_drifts_across_the_tone(algorithm) -> None:
     # Every mode falls 2 % over 20 s (three times the rate of the robustness bench's case):
     # the 2513 Hz mode crosses the 2500 Hz tone and the paths turn by about 180 degrees.
-    # With the default 2 s memory, tracking ends within 1 dB of the least-squares optimum
+    # With the default 1 s memory, tracking ends within 1 dB of the least-squares optimum
     # for the plant as it is then; without it the guard trips.
     case = robustness.Case("drift", duration_s=24.0, drift=Drift(start_s=2.0, duration_s=20.0, frequency_percent=-2.0))
     twin = run(replace(robustness.scenario_of(case, algorithm, "off"), controller=None))

@@ -19,6 +19,7 @@ inline uint32_t bit(int i) { return 1u << i; }
 // Blocks of dither before a tracking controller adapts (docs/CONTROL.md section 8).
 constexpr uint32_t kTrackingWarmupBlocks = 4;
 constexpr float kTrackingGateS = 0.001f;  // each tracked sensor read in turn for this long
+constexpr int32_t kNoTrackingBlock = AVC_MAX_HARMONICS * AVC_MAX_SENSORS;  // no finished block waits
 
 uint32_t ceil_samples(float seconds, float fs) {
     const float n = ceilf(seconds * fs - 1e-3f);
@@ -160,7 +161,9 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
                                            ceil_samples(kTrackingGateS, fs)};
         path_tracker_.configure(cfg_.n_sensors, cfg_.n_actuators, cfg_.n_harmonics, tracked_sensors(), settings);
     }
-    tracking_next_ = cfg_.n_harmonics;
+    tracking_next_ = kNoTrackingBlock;
+    variable_ = cfg_.step_size == AVC_STEP_SIZE_VARIABLE;
+    if (variable_) variable_step_.configure(fs, cfg_.tau_s, cfg_.step_size_floor, cfg_.n_actuators, cfg_.n_harmonics);
     compute_loop_envelope();
     reset_coefficients();
     refresh_all();
@@ -285,7 +288,8 @@ void Controller::enable() {
     over_count_ = 0;
     output_gain_ = 0.0f;
     if (tracking()) path_tracker_.restart();
-    tracking_next_ = cfg_.n_harmonics;
+    if (variable_) variable_step_.restart();
+    tracking_next_ = kNoTrackingBlock;
     if (!has_error_signal()) {
         faults_ |= AVC_FAULT_NO_ERROR_SENSOR;
         state_ = AVC_STATE_FAULTED;
@@ -905,6 +909,9 @@ void Controller::update_multiplications() {
     // Tracking: the lock-in per sample (dither on the output is additions only), and the
     // block's Kalman steps spread over the block.
     if (tracking()) multiplications_ += path_tracker_.multiplications_per_sample(cfg_.n_harmonics);
+    if (cfg_.step_size == AVC_STEP_SIZE_VARIABLE) {
+        multiplications_ += variable_step_.multiplications_per_sample(cfg_.n_harmonics);
+    }
 }
 
 // The sensors whose paths tracking estimates: those the update reads (the measured one
@@ -1019,13 +1026,19 @@ void Controller::adapt(const float* e, const float* c, const float* s, float ev)
         if (cfg_.algorithm == AVC_ALGO_SWITCHED) {
             const int q = switch_position_;
             const float x = e[h.channel_sensor[q]];
+            float dc[AVC_MAX_ACTUATORS], ds[AVC_MAX_ACTUATORS];
             for (int a = 0; a < na; ++a) {
                 const float ec = x * h.kc[q][a];
                 const float es = x * h.ks[q][a];
+                dc[a] = ec * cn - es * sn;
+                ds[a] = es * cn + ec * sn;
+            }
+            const float v = variable_ ? variable_step_.scale(n, dc, ds) : 1.0f;
+            for (int a = 0; a < na; ++a) {
                 const float old_c = set_wc_[q][a][n];
                 const float old_s = set_ws_[q][a][n];
-                const float new_c = (leaky ? h.leak * old_c : old_c) - (ec * cn - es * sn);
-                const float new_s = (leaky ? h.leak * old_s : old_s) - (es * cn + ec * sn);
+                const float new_c = (leaky ? h.leak * old_c : old_c) - (variable_ ? v * dc[a] : dc[a]);
+                const float new_s = (leaky ? h.leak * old_s : old_s) - (variable_ ? v * ds[a] : ds[a]);
                 set_wc_[q][a][n] = new_c;
                 set_ws_[q][a][n] = new_s;
                 wc_[a][n] += new_c - old_c;
@@ -1054,6 +1067,27 @@ void Controller::adapt(const float* e, const float* c, const float* s, float ev)
                 for (int j = 0; j < channels; ++j) eps[j] = e[h.channel_sensor[j]];
                 break;
         }
+        if (!variable_) {
+            for (int a = 0; a < na; ++a) {
+                float ec = 0.0f;
+                float es = 0.0f;
+                for (int j = 0; j < channels; ++j) {
+                    ec += eps[j] * h.kc[j][a];
+                    es += eps[j] * h.ks[j][a];
+                }
+                float& wc = wc_[a][n];
+                float& ws = ws_[a][n];
+                if (leaky) {
+                    wc *= h.leak;
+                    ws *= h.leak;
+                }
+                wc -= ec * cn - es * sn;
+                ws -= es * cn + ec * sn;
+            }
+            continue;
+        }
+        // The variable step scales the whole harmonic's update by one share.
+        float dc[AVC_MAX_ACTUATORS], ds[AVC_MAX_ACTUATORS];
         for (int a = 0; a < na; ++a) {
             float ec = 0.0f;
             float es = 0.0f;
@@ -1061,14 +1095,19 @@ void Controller::adapt(const float* e, const float* c, const float* s, float ev)
                 ec += eps[j] * h.kc[j][a];
                 es += eps[j] * h.ks[j][a];
             }
+            dc[a] = ec * cn - es * sn;
+            ds[a] = es * cn + ec * sn;
+        }
+        const float v = variable_step_.scale(n, dc, ds);
+        for (int a = 0; a < na; ++a) {
             float& wc = wc_[a][n];
             float& ws = ws_[a][n];
             if (leaky) {
                 wc *= h.leak;
                 ws *= h.leak;
             }
-            wc -= ec * cn - es * sn;
-            ws -= es * cn + ec * sn;
+            wc -= v * dc[a];
+            ws -= v * ds[a];
         }
     }
 }
@@ -1229,10 +1268,16 @@ void Controller::step(const float* e, float* u, uint16_t* dac) {
     if (cfg_.algorithm == AVC_ALGO_PROJECTED) ev = predict_virtual(x, c, sn);
     update_levels(x, ev);
     const bool dither = tracking() && state_ == AVC_STATE_RUNNING;
-    if (dither && tracking_next_ < nh) {
-        // One harmonic of the finished block per sample: the estimate, then its gains.
-        const int n = tracking_next_++;
-        if (harmonic_[n].active && path_tracker_.update(n, harmonic_[n].hc, harmonic_[n].hs)) take_tracked_path(n);
+    const int tracked = path_tracker_.n_tracked();
+    if (dither && tracked > 0 && tracking_next_ < nh * tracked) {
+        // One (harmonic, sensor) filter of the finished block per sample; after a
+        // harmonic's last sensor, its gains follow the new paths.
+        const int n = tracking_next_ / tracked;
+        const int k = tracking_next_ % tracked;
+        ++tracking_next_;
+        Harmonic& h = harmonic_[n];
+        if (h.active) path_tracker_.update(n, k, h.hc, h.hs, fabsf(h.f_hz - h.correction_hz));
+        if (k == tracked - 1 && path_tracker_.finish(n) && h.active) take_tracked_path(n);
     }
     // With tracking, adaptation waits for a first estimate: a table far off (150 degrees)
     // would otherwise drive the wrong way from the first sample.
@@ -1329,6 +1374,7 @@ void Controller::status(avc_status_t* out) const {
         out->frequencies_hz[n] = harmonic_[n].f_hz;
         out->mu[n] = harmonic_[n].mu;
         out->path_phase_error_deg[n] = harmonic_[n].phase_error_deg;
+        out->step_scale[n] = variable_ ? variable_step_.last(n) : 1.0f;
     }
     out->tracking_blocks = configured_ && tracking() ? path_tracker_.blocks() : 0u;
     float now = 0.0f;

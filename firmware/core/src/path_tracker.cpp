@@ -1,15 +1,10 @@
 // Online secondary-path estimate: Hann-weighted block lock-in, then one Kalman step per
 // harmonic and block (docs/CONTROL.md section 8).
 //
-// Units: the filter works in units of the block phasors' noise variance R (R = 1), so
-// only ratios are set: the path's prior is worth one block of dither (variance 1 / d^2),
-// its random walk gives a memory of memory_blocks blocks (q = 1 / (N d)^2), and the
-// disturbance walks by one noise deviation per block (q = 1). A dither step's response is
-// then explained mostly by the path, not by a moved disturbance (with q = 100 the
-// disturbance took 99 % of it and a table 150 degrees off was not corrected before the
-// adaptation started). A disturbance that moves fast (a run-up through a resonance) leaks
-// into the path estimate; the path's memory bounds how much.
-// The block step runs in double: the coefficients can be 200 times the dither, and the
+// One small Kalman filter per (harmonic, sensor), in physical units: the noise from the
+// two half-blocks' spread, the path walking by 1 / N of itself per block, the disturbance
+// by one dither response per block plus a third of itself per hertz the harmonic moved.
+// The block step runs in double: the coefficients can be 400 times the dither, and the
 // covariance update subtracts numbers of that ratio squared.
 #include "avc/path_tracker.hpp"
 
@@ -18,8 +13,9 @@
 namespace avc {
 namespace {
 
-constexpr double kDisturbanceWalk = 1.0;
-constexpr double kDisturbancePrior = 1e8;
+constexpr double kNoiseAverage = 0.1;       // a block's weight in the noise estimate
+constexpr double kDisturbancePerHz = 0.3;   // the disturbance's change per hertz, of itself
+constexpr double kDisturbanceWalk = 1.0;    // and per block at a fixed tone, in dither responses
 constexpr float kHalfSqrt2 = 0.70710678f;
 constexpr float kSettleShare = 0.4f;  // of each block, unweighted while the structure settles
 
@@ -34,12 +30,12 @@ void PathTracker::configure(int n_sensors, int n_actuators, int n_harmonics, uin
     n_harmonics_ = n_harmonics;
     set_tracked(tracked);
     settings_ = settings;
-    const double d = settings.dither_v > 0.0f ? static_cast<double>(settings.dither_v) : 1.0;
-    const double n = settings.memory_blocks > 1.0f ? static_cast<double>(settings.memory_blocks) : 1.0;
-    q_path_ = 1.0 / (n * n * d * d);
-    p_path_0_ = 1.0 / (d * d);
+    memory_blocks_ = settings.memory_blocks > 1.0f ? static_cast<double>(settings.memory_blocks) : 1.0;
     settle_samples_ = static_cast<uint32_t>(kSettleShare * static_cast<float>(settings.block_samples));
-    window_.set_frequency(1.0, static_cast<double>(settings.block_samples - settle_samples_));
+    half_samples_ = settle_samples_ + (settings.block_samples - settle_samples_) / 2;
+    // Two Hann humps over the measure window: each half is a well-windowed lock-in of its
+    // own (a plain half of one Hann window would leak the double-frequency part into it).
+    window_.set_frequency(2.0, static_cast<double>(settings.block_samples - settle_samples_));
     for (int h = 0; h < AVC_MAX_HARMONICS; ++h) forget(h);
     restart();
 }
@@ -74,23 +70,15 @@ void PathTracker::restart() {
             sum_ec_[h][s] = sum_es_[h][s] = 0.0f;
         }
         for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) sum_wc_[h][a] = sum_ws_[h][a] = 0.0f;
-        // The disturbance is unknown again: a new run can start anywhere.
-        p_re_[h][kStates - 1][kStates - 1] = kDisturbancePrior;
-        for (int i = 0; i < kStates - 1; ++i) {
-            p_re_[h][i][kStates - 1] = p_im_[h][i][kStates - 1] = 0.0;
-            p_re_[h][kStates - 1][i] = p_im_[h][kStates - 1][i] = 0.0;
-        }
+        // The disturbance is unknown again (a new run can start anywhere): each filter
+        // starts from the controller's paths at its next block.
+        fresh_[h] = ~0u;
     }
     new_dither();
 }
 
 void PathTracker::forget(int n) {
-    for (int i = 0; i < kStates; ++i) {
-        for (int j = 0; j < kStates; ++j) p_re_[n][i][j] = p_im_[n][i][j] = 0.0;
-    }
-    for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) p_re_[n][a][a] = p_path_0_;
-    p_re_[n][kStates - 1][kStates - 1] = kDisturbancePrior;
-    for (int s = 0; s < AVC_MAX_SENSORS; ++s) d_re_[n][s] = d_im_[n][s] = 0.0;
+    fresh_[n] = ~0u;
     ready_ &= ~bit(n);
 }
 
@@ -111,8 +99,8 @@ void PathTracker::new_dither() {
 bool PathTracker::accumulate(const float* x, const float* c, const float* s, const float (*wc)[AVC_MAX_HARMONICS],
                              const float (*ws)[AVC_MAX_HARMONICS], uint32_t active, int only_sensor) {
     // The first part of a block lets the structure settle after the dither's step (a mode
-    // at 0.2 % damping and 2.5 kHz decays with 32 ms); a Hann window sin^2(pi k / M) =
-    // (1 - cos(2 pi k / M)) / 2 weighs the M samples after it.
+    // at 0.2 % damping and 2.5 kHz decays with 32 ms); two Hann windows
+    // (1 - cos(4 pi k / M)) / 2 weigh the M samples after it, one per half.
     float w = 0.0f;
     if (sample_in_block_ >= settle_samples_) {
         float wcos, wsin;
@@ -157,7 +145,19 @@ bool PathTracker::accumulate(const float* x, const float* c, const float* s, con
             sum_ws_[n][a] += w * (ws[a][n] + dither_s_[n][a]);
         }
     }
-    if (++sample_in_block_ < settings_.block_samples) return false;
+    ++sample_in_block_;
+    if (sample_in_block_ == half_samples_) {
+        // The first half of the measure window, kept (copies only): the two halves'
+        // difference gives the block's noise without a model (the tone is in both).
+        for (int n = 0; n < n_harmonics_; ++n) {
+            for (int k = 0; k < n_tracked_; ++k) {
+                half_ec_[n][k] = sum_ec_[n][k];
+                half_es_[n][k] = sum_es_[n][k];
+            }
+        }
+        for (int k = 0; k < n_tracked_; ++k) half_weight_[k] = sensor_weight_[k];
+    }
+    if (sample_in_block_ < settings_.block_samples) return false;
 
     // Block done: E = 2 <e e^{-j theta}>_w, W = <Uc>_w - j <Us>_w.
     const float scale = weight_sum_ > 0.0f ? 1.0f / weight_sum_ : 0.0f;
@@ -171,6 +171,16 @@ bool PathTracker::accumulate(const float* x, const float* c, const float* s, con
             const float sensor_scale = sensor_weight_[k] > 0.0f ? 1.0f / sensor_weight_[k] : 0.0f;
             e_re_[n][k] = 2.0f * sensor_scale * sum_ec_[n][k];
             e_im_[n][k] = -2.0f * sensor_scale * sum_es_[n][k];
+            // var(E) = |E1 - E2|^2 / 4: each half has half the weight (twice the variance).
+            const float w1 = half_weight_[k];
+            const float w2 = sensor_weight_[k] - w1;
+            if (w1 > 0.0f && w2 > 0.0f) {
+                const float dc = half_ec_[n][k] / w1 - (sum_ec_[n][k] - half_ec_[n][k]) / w2;
+                const float ds = half_es_[n][k] / w1 - (sum_es_[n][k] - half_es_[n][k]) / w2;
+                spread_[n][k] = (dc * dc + ds * ds);  // (2 dc)^2 / 4 per part
+            } else {
+                spread_[n][k] = -1.0f;
+            }
             sum_ec_[n][k] = sum_es_[n][k] = 0.0f;
         }
         for (int a = 0; a < n_actuators_; ++a) {
@@ -190,11 +200,12 @@ bool PathTracker::accumulate(const float* x, const float* c, const float* s, con
     return true;
 }
 
-bool PathTracker::update(int n, float (*hc)[AVC_MAX_ACTUATORS], float (*hs)[AVC_MAX_ACTUATORS]) {
-    if (!(ready_ & bit(n))) return false;
-    ready_ &= ~bit(n);
+bool PathTracker::update(int n, int k, float (*hc)[AVC_MAX_ACTUATORS], float (*hs)[AVC_MAX_ACTUATORS],
+                         float frequency_step_hz) {
+    if (!(ready_ & bit(n)) || k < 0 || k >= n_tracked_ || !(seen_ & bit(k))) return false;
     const int na = n_actuators_;
     const int m = na + 1;  // states: the paths of the actuators, then the disturbance
+    const int sensor = tracked_sensor_[k];
     double phi_re[kStates], phi_im[kStates];
     for (int a = 0; a < na; ++a) {
         phi_re[a] = w_re_[n][a];
@@ -202,83 +213,127 @@ bool PathTracker::update(int n, float (*hc)[AVC_MAX_ACTUATORS], float (*hs)[AVC_
     }
     phi_re[na] = 1.0;
     phi_im[na] = 0.0;
-
-    // Predicted covariance: the random walks of the paths and of the disturbance.
-    double pr[kStates][kStates] = {};
-    double pi[kStates][kStates] = {};
-    for (int i = 0; i < m; ++i) {
-        for (int j = 0; j < m; ++j) {
-            pr[i][j] = p_re_[n][i][j];
-            pi[i][j] = p_im_[n][i][j];
-        }
+    double x_re[kStates], x_im[kStates];
+    for (int a = 0; a < na; ++a) {
+        x_re[a] = hc[sensor][a];
+        x_im[a] = hs[sensor][a];
     }
-    for (int a = 0; a < na; ++a) pr[a][a] += q_path_;
-    pr[na][na] += kDisturbanceWalk;
+    x_re[na] = d_re_[n][k];
+    x_im[na] = d_im_[n][k];
+    const double e_re = e_re_[n][k];
+    const double e_im = e_im_[n][k];
+    const double e2 = e_re * e_re + e_im * e_im;
+    double path2 = 0.0;
+    for (int a = 0; a < na; ++a) path2 += x_re[a] * x_re[a] + x_im[a] * x_im[a];
+    // A path no smaller than a millionth of the row's, so that a zero in the table can move.
+    const double path_floor = 1e-6 * path2 + 1e-30;
 
-    // v = P phi*, S = phi^T v + 1 (real), gain K = v / S.
+    double (*pr)[kStates] = p_re_[n][k];
+    double (*pi)[kStates] = p_im_[n][k];
+    if (fresh_[n] & bit(k)) {
+        // First block: the disturbance is what the prior paths do not explain; the paths
+        // are uncertain by their own size; the noise starts 40 dB below the signal.
+        double r_re = e_re, r_im = e_im;
+        for (int a = 0; a < na; ++a) {
+            r_re -= x_re[a] * phi_re[a] - x_im[a] * phi_im[a];
+            r_im -= x_re[a] * phi_im[a] + x_im[a] * phi_re[a];
+        }
+        d_re_[n][k] = r_re;
+        d_im_[n][k] = r_im;
+        for (int i = 0; i < m; ++i) {
+            for (int j = 0; j < m; ++j) pr[i][j] = pi[i][j] = 0.0;
+        }
+        for (int a = 0; a < na; ++a) pr[a][a] = x_re[a] * x_re[a] + x_im[a] * x_im[a] + path_floor;
+        pr[na][na] = e2 + 1e-30;
+        noise_[n][k] = (spread_[n][k] > 0.0f ? static_cast<double>(spread_[n][k]) : 1e-4 * e2) + 1e-30;
+        fresh_[n] &= ~bit(k);
+        return true;
+    }
+
+    // Predicted covariance: each path walks by 1 / N of its size per block (N blocks of
+    // memory), the disturbance by kDisturbanceWalk of its own.
+    const double n_blocks = memory_blocks_;
+    for (int a = 0; a < na; ++a) {
+        pr[a][a] += (x_re[a] * x_re[a] + x_im[a] * x_im[a] + path_floor) / (n_blocks * n_blocks);
+    }
+    // The disturbance walks with the harmonic's frequency: still for a fixed tone, so that
+    // the dither's small response pins the paths down; through a run-up by up to a third
+    // of itself per hertz (a mode at 0.2 % damping and 2.5 kHz turns it by 180 degrees
+    // over its 10 Hz half-power band), and the paths then learn more slowly.
+    const double dither2 = static_cast<double>(settings_.dither_v) * static_cast<double>(settings_.dither_v);
+    const double d2 = x_re[na] * x_re[na] + x_im[na] * x_im[na];
+    const double moved = kDisturbancePerHz * static_cast<double>(frequency_step_hz);
+    pr[na][na] += moved * moved * d2 + kDisturbanceWalk * kDisturbanceWalk * path2 * dither2 + 1e-30;
+
+    // v = P phi*, S = phi^T v + R (real), gain K = v / S.
     double vr[kStates], vi[kStates];
     for (int i = 0; i < m; ++i) {
         vr[i] = vi[i] = 0.0;
         for (int j = 0; j < m; ++j) {
-            // P_ij conj(phi_j)
             vr[i] += pr[i][j] * phi_re[j] + pi[i][j] * phi_im[j];
             vi[i] += pi[i][j] * phi_re[j] - pr[i][j] * phi_im[j];
         }
     }
-    double s = 1.0;
-    for (int i = 0; i < m; ++i) s += phi_re[i] * vr[i] - phi_im[i] * vi[i];
-    const double inv_s = 1.0 / s;
+    double predicted = 0.0;
+    for (int i = 0; i < m; ++i) predicted += phi_re[i] * vr[i] - phi_im[i] * vi[i];
+    if (predicted < 0.0) predicted = 0.0;
+    const double noise = noise_[n][k];
+    const double inv_s = 1.0 / (predicted + noise);
 
-    for (int k = 0; k < n_tracked_; ++k) {
-        if (!(seen_ & bit(k))) continue;
-        const int sensor = tracked_sensor_[k];
-        // Innovation r = E - sum_a H W_a - D.
-        double r_re = static_cast<double>(e_re_[n][k]) - d_re_[n][sensor];
-        double r_im = static_cast<double>(e_im_[n][k]) - d_im_[n][sensor];
-        for (int a = 0; a < na; ++a) {
-            const double h_re = hc[sensor][a];
-            const double h_im = hs[sensor][a];
-            r_re -= h_re * phi_re[a] - h_im * phi_im[a];
-            r_im -= h_re * phi_im[a] + h_im * phi_re[a];
-        }
-        for (int a = 0; a < na; ++a) {
-            const double kr = vr[a] * inv_s, ki = vi[a] * inv_s;
-            hc[sensor][a] = static_cast<float>(static_cast<double>(hc[sensor][a]) + kr * r_re - ki * r_im);
-            hs[sensor][a] = static_cast<float>(static_cast<double>(hs[sensor][a]) + kr * r_im + ki * r_re);
-        }
-        const double kr = vr[na] * inv_s, ki = vi[na] * inv_s;
-        d_re_[n][sensor] += kr * r_re - ki * r_im;
-        d_im_[n][sensor] += kr * r_im + ki * r_re;
+    double r_re = e_re, r_im = e_im;
+    for (int i = 0; i < m; ++i) {
+        r_re -= x_re[i] * phi_re[i] - x_im[i] * phi_im[i];
+        r_im -= x_re[i] * phi_im[i] + x_im[i] * phi_re[i];
     }
+    for (int i = 0; i < m; ++i) {
+        const double kr = vr[i] * inv_s, ki = vi[i] * inv_s;
+        x_re[i] += kr * r_re - ki * r_im;
+        x_im[i] += kr * r_im + ki * r_re;
+    }
+    for (int a = 0; a < na; ++a) {
+        hc[sensor][a] = static_cast<float>(x_re[a]);
+        hs[sensor][a] = static_cast<float>(x_im[a]);
+    }
+    d_re_[n][k] = x_re[na];
+    d_im_[n][k] = x_im[na];
 
     // P = P - v v^H / S, kept Hermitian with a positive diagonal against rounding.
     for (int i = 0; i < m; ++i) {
         for (int j = i; j < m; ++j) {
-            // v_i conj(v_j)
             const double re = pr[i][j] - (vr[i] * vr[j] + vi[i] * vi[j]) * inv_s;
             const double im = pi[i][j] - (vi[i] * vr[j] - vr[i] * vi[j]) * inv_s;
             if (i == j) {
-                const double floor_value = 1e-9 * (i == na ? 1.0 : p_path_0_);
-                p_re_[n][i][i] = re > floor_value ? re : floor_value;
-                p_im_[n][i][i] = 0.0;
+                const double floor_value = 1e-12 * (i == na ? e2 : path2) + 1e-30;
+                pr[i][i] = re > floor_value ? re : floor_value;
+                pi[i][i] = 0.0;
             } else {
-                p_re_[n][i][j] = re;
-                p_im_[n][i][j] = im;
-                p_re_[n][j][i] = re;
-                p_im_[n][j][i] = -im;
+                pr[i][j] = re;
+                pi[i][j] = im;
+                pr[j][i] = re;
+                pi[j][i] = -im;
             }
         }
     }
+    // The block noise: the two halves' spread, averaged over blocks (a model error, which
+    // the innovation would carry, does not inflate it).
+    if (spread_[n][k] > 0.0f) noise_[n][k] = noise + kNoiseAverage * (static_cast<double>(spread_[n][k]) - noise);
     return true;
+}
+
+bool PathTracker::finish(int n) {
+    const bool was = (ready_ & bit(n)) != 0;
+    ready_ &= ~bit(n);
+    return was;
 }
 
 int32_t PathTracker::multiplications_per_sample(int active_harmonics) const {
     // Window 2, sensor weighting, per harmonic 2 for the one sensor read and 2 per actuator.
     const int sensors = n_tracked_ > 0 ? 1 : 0;
     const int per_sample = 2 + sensors + active_harmonics * (2 * sensors + 2 * n_actuators_);
-    // update(): P phi* 4 m^2, S 4 m, P update 3 m^2, per sensor 4 na + 4 (na + 1) + 2.
+    // update(), per harmonic and tracked sensor: the walks 4 na + 3, P phi* 4 m^2, S 2 m,
+    // innovation 4 m, state 6 m, P update 3 m^2, noise 4.
     const int m = n_actuators_ + 1;
-    const int per_block = active_harmonics * (7 * m * m + 4 * m + n_tracked_ * (8 * n_actuators_ + 6));
+    const int per_block = active_harmonics * n_tracked_ * (7 * m * m + 12 * m + 4 * n_actuators_ + 8);
     const int block = static_cast<int>(settings_.block_samples > 0 ? settings_.block_samples : 1);
     return per_sample + (per_block + block - 1) / block;
 }

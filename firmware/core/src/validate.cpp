@@ -204,7 +204,9 @@ avc_config_t default_config() {
     c.path_tracking = AVC_TRACKING_OFF;
     c.tracking_dither_v = 0.05f;
     c.tracking_block_s = 0.1f;
-    c.tracking_memory_s = 2.0f;
+    c.tracking_memory_s = 1.0f;
+    c.step_size = AVC_STEP_SIZE_FIXED;
+    c.step_size_floor = 0.05f;
     return c;
 }
 
@@ -283,6 +285,12 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
         if ((code = check_range(r, c.tracking_memory_s, 2.0f * c.tracking_block_s, kMaxSeconds, "tracking_memory_s"))) {
             return code;
         }
+    }
+    if (c.step_size != AVC_STEP_SIZE_FIXED && c.step_size != AVC_STEP_SIZE_VARIABLE) {
+        return r.fail(AVC_ERR_UNKNOWN_MODE, "step_size");
+    }
+    if (c.step_size == AVC_STEP_SIZE_VARIABLE) {
+        if ((code = check_range(r, c.step_size_floor, 0.01f, 1.0f, "step_size_floor"))) return code;
     }
     if (c.weight_mode < AVC_WEIGHTS_EQUAL || c.weight_mode > AVC_WEIGHTS_GIVEN) {
         return r.fail(AVC_ERR_UNKNOWN_MODE, "weight_mode");

@@ -15,6 +15,7 @@
 #include "avc/config.h"
 #include "avc/oscillator.hpp"
 #include "avc/path_tracker.hpp"
+#include "avc/variable_step.hpp"
 #include "avc/transfer_table.hpp"
 
 namespace avc {
@@ -239,10 +240,13 @@ private:
     // Projected.
     float tracker_alpha_;
 
-    // Online path tracking: the estimator, and the harmonic whose finished block is
-    // taken next (one per sample after a block ends; n_harmonics when none waits).
+    // Online path tracking: the estimator, and the (harmonic, sensor) filter of a finished
+    // block taken next (one per sample after a block ends, harmonic x sensors + sensor).
     PathTracker path_tracker_;
     int32_t tracking_next_ = 0;
+    // Variable step size (step_size = variable).
+    VariableStep variable_step_;
+    bool variable_ = false;
 };
 
 }  // namespace avc

@@ -1,17 +1,17 @@
 // Online estimate of the secondary path at each active harmonic while the controller
 // runs (docs/CONTROL.md section 8).
 //
-// Per block of samples, a Hann-weighted lock-in gives each tracked sensor's phasor E_s
-// and the mean coefficient phasor W_a the block drove (dither included). A Kalman filter
-// per harmonic estimates the path and the disturbance together from E_s = sum_a H_sa W_a
-// + D_s: the path as a slow random walk (its memory a setting), the disturbance as a fast
-// one (a run-up moves it from block to block). A small known dither on the coefficients,
-// new random signs every block, keeps the path identifiable once the coefficients have
-// converged and stand still. The regressor (W, 1) is the same for every sensor, so one
-// covariance of n_actuators + 1 states serves them all.
+// Per block of samples, two Hann-weighted lock-ins (one per half) give each tracked
+// sensor's phasor E_s, its noise from the halves' difference, and the mean coefficient
+// phasor W_a the block drove (dither included). A Kalman filter per harmonic and sensor
+// estimates the path and the disturbance together from E_s = sum_a H_sa W_a + D_s: the
+// path as a slow random walk (its memory a setting), the disturbance as a walk that
+// follows the harmonic's frequency. A small known dither on the coefficients, new random
+// signs every block, keeps the path identifiable once the coefficients have converged
+// and stand still.
 //
-// Fixed-size state, no heap. accumulate() runs per sample; update() once per harmonic
-// and block, spread by the caller over the samples after a block ends.
+// Fixed-size state, no heap. accumulate() runs per sample; update() once per harmonic,
+// sensor and block, spread by the caller over the samples after a block ends.
 #pragma once
 
 #include <stdint.h>
@@ -54,10 +54,16 @@ public:
     bool accumulate(const float* x, const float* c, const float* s, const float (*wc)[AVC_MAX_HARMONICS],
                     const float (*ws)[AVC_MAX_HARMONICS], uint32_t active, int only_sensor = -1);
 
-    // The Kalman step of harmonic n with the last block. hc/hs [sensor][actuator] hold
-    // the path the controller uses; the tracked rows receive the new estimate. Returns
-    // false when the block has nothing for n (it was not active all the block).
-    bool update(int n, float (*hc)[AVC_MAX_ACTUATORS], float (*hs)[AVC_MAX_ACTUATORS]);
+    // The Kalman step of harmonic n and tracked sensor k (0 .. n_tracked - 1) with the last
+    // block. hc/hs [sensor][actuator] hold the path the controller uses; that sensor's row
+    // receives the new estimate. Returns false when the block has nothing for them (the
+    // harmonic was not active all the block, or the sensor was not read).
+    // frequency_step_hz: how far the harmonic moved since its last block.
+    bool update(int n, int k, float (*hc)[AVC_MAX_ACTUATORS], float (*hs)[AVC_MAX_ACTUATORS],
+                float frequency_step_hz);
+    // Harmonic n's block is used up; true if it had one.
+    bool finish(int n);
+    int n_tracked() const { return n_tracked_; }
 
     uint32_t blocks() const { return blocks_; }
     uint32_t tracked() const { return tracked_; }
@@ -74,13 +80,13 @@ private:
     int n_tracked_ = 0;
     int tracked_sensor_[AVC_MAX_SENSORS] = {};
     PathTrackerSettings settings_{};
-    double q_path_ = 0.0;     // process noise of the path per block, in block-noise units
-    double p_path_0_ = 0.0;   // prior variance of the path: worth one block of dither
+    double memory_blocks_ = 1.0;
     uint32_t random_ = 0x9e3779b9u;
 
     PhaseAccumulator window_;
     uint32_t sample_in_block_ = 0;
     uint32_t settle_samples_ = 0;
+    uint32_t half_samples_ = 0;  // the measure window's middle
     int gate_index_ = 0;      // the tracked sensor read now
     uint32_t gate_count_ = 0;
     uint32_t blocks_ = 0;
@@ -97,17 +103,24 @@ private:
     float sum_es_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
     float sum_wc_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
     float sum_ws_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
+    float half_ec_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};  // the sums at the middle
+    float half_es_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
+    float half_weight_[AVC_MAX_SENSORS] = {};
+    float spread_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};   // |E1 - E2|^2 / 4, -1: none
     float e_re_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
     float e_im_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
     float w_re_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
     float w_im_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
 
-    // Per harmonic: the disturbance estimate per sensor and the shared covariance
-    // (Hermitian, states: the actuators' paths, then the disturbance).
+    // Per harmonic and tracked sensor: the disturbance estimate, the covariance (Hermitian;
+    // states: the actuators' paths, then the disturbance), the block noise variance, and
+    // whether the filter starts afresh at its next block.
     double d_re_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
     double d_im_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
-    double p_re_[AVC_MAX_HARMONICS][kStates][kStates] = {};
-    double p_im_[AVC_MAX_HARMONICS][kStates][kStates] = {};
+    double p_re_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS][kStates][kStates] = {};
+    double p_im_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS][kStates][kStates] = {};
+    double noise_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
+    uint32_t fresh_[AVC_MAX_HARMONICS] = {};
 };
 
 }  // namespace avc
