@@ -12,7 +12,8 @@ Nothing runs until the whole file has been checked and the controller configured
     [excitation]  tones_hz = [...], tone_force_n = 3.0 | [...]   (rig tones)
                   gear = 3, torque_nm = 100, rpm = 3000 | rpm_profile = "runup" | [[t, rpm], ...]
                   harmonics = [1, 2, 3], final_drive_harmonics = [1, 2], broadband_n_rms = 0.01, seed = 1,
-                  gear_changes = [[t_s, gear], ...]
+                  gear_changes = [[t_s, gear], ...], rpm_fluctuation_percent = 0.5 (RMS, of the speed),
+                  rpm_fluctuation_hz = 2 (its bandwidth)
     [speed]       the board's speed source and what the simulated bench sends it:
                   source = "host" (the exact rpm) | "tach" | "can", timeout_s, max_rate_rpm_s, tracking_s,
                   tach_pulses_per_rev, tach_glitch_fraction, tach_jitter_s, missing_teeth,
@@ -42,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from avc_sim.drift import Drift
-from avc_sim.excitation import Broadband, Excitation, GearMesh, RpmProfile, Tones, gear_at
+from avc_sim.excitation import Broadband, Excitation, FluctuatingRpm, GearMesh, RpmProfile, Tones, gear_at
 from avc_sim.model import ModalModel, ModelError, load_model
 from avc_sim.runner import MOUNTING_POINTS, Scenario, model_gearbox
 from avc_sim.speed import CanBench, SpeedSignals, Tachometer, bench_dbc
@@ -85,6 +86,9 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "broadband_n_rms": Num(0.0, 1000.0, "N"),
         "seed": Num(0, 2**31 - 1, integer=True),
         "gear_changes": ListOf(ListOf(Num(0.0, 600.0), 2, 2), 1, 20),
+        # The drive line's speed fluctuation: RMS share of the speed, below a bandwidth.
+        "rpm_fluctuation_percent": Num(0.0, 10.0, "% RMS"),
+        "rpm_fluctuation_hz": Num(0.1, 50.0, "Hz"),
     },
     "speed": {
         **SPEED_SCHEMA,
@@ -233,7 +237,7 @@ def load(path_or_name: str) -> LoadedScenario:
     if not 1 <= len(actuators) <= 2:
         raise fail("actuators", "positions", "1 or 2 actuators")
 
-    excitation, teeth = _excitation(raw.get("excitation", {}), model, fs, fail)
+    excitation, teeth = _excitation(raw.get("excitation", {}), model, fs, duration, fail)
     controller = _controller(
         raw.get("controller"), sensors, len(actuators), teeth, excitation, fs, model_gearbox(model), fail
     )
@@ -318,7 +322,9 @@ def _drift(body: dict[str, Any] | None, duration: float, fail: Any) -> Drift | N
     return drift
 
 
-def _excitation(body: dict[str, Any], model: ModalModel, fs: float, fail: Any) -> tuple[Excitation, int]:
+def _excitation(
+    body: dict[str, Any], model: ModalModel, fs: float, duration: float, fail: Any
+) -> tuple[Excitation, int]:
     gear = int(body.get("gear", 3))
     if not 1 <= gear <= len(model.gears.pinion_teeth):
         raise fail("excitation", "gear", f"must be 1..{len(model.gears.pinion_teeth)}")
@@ -371,6 +377,15 @@ def _excitation(body: dict[str, Any], model: ModalModel, fs: float, fail: Any) -
         changes.append((float(at), int(g)))
     if changes and mesh is None:
         raise fail("excitation", "gear_changes", "gear changes need a turning gearbox (rpm or rpm_profile)")
+    if "rpm_fluctuation_percent" in body or "rpm_fluctuation_hz" in body:
+        if mesh is None:
+            raise fail(
+                "excitation", "rpm_fluctuation_percent", "a fluctuation needs a turning gearbox (rpm or rpm_profile)"
+            )
+        rpm = FluctuatingRpm.of(
+            rpm, float(body.get("rpm_fluctuation_percent", 0.5)), float(body.get("rpm_fluctuation_hz", 2.0)),
+            int(body.get("seed", 1)) + 3, duration,
+        )  # fmt: skip
     exc = Excitation(
         mesh=mesh,
         rpm=rpm,

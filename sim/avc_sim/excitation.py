@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -103,6 +104,60 @@ class RpmProfile:
             )
         good = ok & np.isfinite(tau) & (tau >= 0)
         out[good] = times[i][good] + tau[good]
+        return out
+
+
+@dataclass(frozen=True)
+class FluctuatingRpm(RpmProfile):
+    """A profile with the speed fluctuation of a real drive line: rpm (1 + x(t)), x a smooth
+    random process of percent_rms RMS below bandwidth_hz (16 sines of random frequency and
+    phase), defined up to duration_s. The revolutions follow from its integral, so every
+    consumer (the mesh tones, the tachometer edges, the CAN frames, the controller's rpm)
+    sees the same shaft."""
+
+    percent_rms: float = 0.0
+    bandwidth_hz: float = 2.0
+    seed: int = 3
+    duration_s: float = 0.0
+
+    @staticmethod
+    def of(base: RpmProfile, percent_rms: float, bandwidth_hz: float, seed: int, duration_s: float) -> FluctuatingRpm:
+        return FluctuatingRpm(base.times_s, base.rpm, percent_rms, bandwidth_hz, seed, duration_s)
+
+    def _fluctuation(self, t: np.ndarray) -> np.ndarray:
+        rng = np.random.default_rng(self.seed)
+        freqs = rng.uniform(0.05 * self.bandwidth_hz, self.bandwidth_hz, 16)
+        phases = rng.uniform(0.0, 2.0 * np.pi, 16)
+        scale = self.percent_rms / 100.0 * np.sqrt(2.0 / 16)
+        return scale * np.sin(2.0 * np.pi * freqs[None, :] * np.asarray(t, dtype=float)[:, None] + phases).sum(axis=1)
+
+    @cached_property
+    def _grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """(t, revolutions) every millisecond over the run: the integral of the speed."""
+        t = np.arange(0.0, self.duration_s + 1.0, 1e-3)
+        base = RpmProfile(self.times_s, self.rpm)
+        rps = base.at(t) * (1.0 + self._fluctuation(t)) / 60.0
+        turned = np.concatenate([[0.0], np.cumsum(0.5 * (rps[1:] + rps[:-1]) * np.diff(t))])
+        return t, turned
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        return RpmProfile(self.times_s, self.rpm).at(t) * (1.0 + self._fluctuation(np.atleast_1d(t)).reshape(t.shape))
+
+    def revolutions(self, t: np.ndarray) -> np.ndarray:
+        return self.revolutions_at(t)
+
+    def revolutions_at(self, t: np.ndarray | float) -> np.ndarray:
+        grid, turned = self._grid
+        return np.interp(np.atleast_1d(np.asarray(t, dtype=float)), grid, turned)
+
+    def times_at_revolutions(self, revolutions: np.ndarray) -> np.ndarray:
+        grid, turned = self._grid
+        z = np.asarray(revolutions, dtype=float)
+        out = np.full(z.shape, np.nan)
+        rising = np.concatenate([[True], np.diff(turned) > 0])
+        inside = (z >= turned[0]) & (z <= turned[-1])
+        out[inside] = np.interp(z[inside], turned[rising], grid[rising])
         return out
 
 
