@@ -459,6 +459,9 @@ void Controller::refresh_harmonic(int n) {
         h.leak = 1.0f;
         return;
     }
+    // A harmonic that turns on starts its filters afresh (what they held is from before);
+    // the learnt correction stays while the frequency is within its span.
+    if (!h.active && tracking()) path_tracker_.forget(n);
     h.active = true;
     if (cfg_.algorithm == AVC_ALGO_PROJECTED) {
         const Complex t = ratio_.value(ratio_at, 0, 0);

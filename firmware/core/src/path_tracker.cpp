@@ -15,8 +15,10 @@ namespace {
 
 constexpr double kNoiseAverage = 0.1;       // a block's weight in the noise estimate
 constexpr double kDisturbancePerHz = 0.3;   // the disturbance's change per hertz, of itself
+constexpr double kInnovationGate = 9.0;     // (3 deviations)^2: beyond it a step of the disturbance
 constexpr double kDisturbanceWalk = 1.0;    // and per block at a fixed tone, in dither responses
 constexpr float kHalfSqrt2 = 0.70710678f;
+constexpr uint32_t kDitherSeed = 0x9e3779b9u;
 constexpr float kSettleShare = 0.4f;  // of each block, unweighted while the structure settles
 
 inline uint32_t bit(int i) { return 1u << i; }
@@ -69,11 +71,12 @@ void PathTracker::restart() {
         for (int s = 0; s < AVC_MAX_SENSORS; ++s) {
             sum_ec_[h][s] = sum_es_[h][s] = 0.0f;
         }
-        for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) sum_wc_[h][a] = sum_ws_[h][a] = 0.0f;
+        for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) sum_wc_[h][a] = sum_ws_[h][a] = 0.0;
         // The disturbance is unknown again (a new run can start anywhere): each filter
         // starts from the controller's paths at its next block.
         fresh_[h] = ~0u;
     }
+    random_ = kDitherSeed;  // the same dither sequence after every start
     new_dither();
 }
 
@@ -141,8 +144,11 @@ bool PathTracker::accumulate(const float* x, const float* c, const float* s, con
             sum_es_[n][k] += xw[k] * s[n];
         }
         for (int a = 0; a < n_actuators_; ++a) {
-            sum_wc_[n][a] += w * (wc[a][n] + dither_c_[n][a]);
-            sum_ws_[n][a] += w * (ws[a][n] + dither_s_[n][a]);
+            // In double: the coefficients can be 400 times the dither, whose share a float
+            // sum over a block would round away.
+            const double wd = w;
+            sum_wc_[n][a] += wd * (static_cast<double>(wc[a][n]) + static_cast<double>(dither_c_[n][a]));
+            sum_ws_[n][a] += wd * (static_cast<double>(ws[a][n]) + static_cast<double>(dither_s_[n][a]));
         }
     }
     ++sample_in_block_;
@@ -184,9 +190,9 @@ bool PathTracker::accumulate(const float* x, const float* c, const float* s, con
             sum_ec_[n][k] = sum_es_[n][k] = 0.0f;
         }
         for (int a = 0; a < n_actuators_; ++a) {
-            w_re_[n][a] = scale * sum_wc_[n][a];
-            w_im_[n][a] = -scale * sum_ws_[n][a];
-            sum_wc_[n][a] = sum_ws_[n][a] = 0.0f;
+            w_re_[n][a] = static_cast<double>(scale) * sum_wc_[n][a];
+            w_im_[n][a] = -static_cast<double>(scale) * sum_ws_[n][a];
+            sum_wc_[n][a] = sum_ws_[n][a] = 0.0;
         }
     }
     ready_ = active_all_ & (bit(n_harmonics_) - 1u);
@@ -218,8 +224,8 @@ bool PathTracker::update(int n, int k, float (*hc)[AVC_MAX_ACTUATORS], float (*h
         x_re[a] = hc[sensor][a];
         x_im[a] = hs[sensor][a];
     }
-    x_re[na] = d_re_[n][k];
-    x_im[na] = d_im_[n][k];
+    x_re[na] = d_re_[n][sensor];
+    x_im[na] = d_im_[n][sensor];
     const double e_re = e_re_[n][k];
     const double e_im = e_im_[n][k];
     const double e2 = e_re * e_re + e_im * e_im;
@@ -228,9 +234,9 @@ bool PathTracker::update(int n, int k, float (*hc)[AVC_MAX_ACTUATORS], float (*h
     // A path no smaller than a millionth of the row's, so that a zero in the table can move.
     const double path_floor = 1e-6 * path2 + 1e-30;
 
-    double (*pr)[kStates] = p_re_[n][k];
-    double (*pi)[kStates] = p_im_[n][k];
-    if (fresh_[n] & bit(k)) {
+    double (*pr)[kStates] = p_re_[n][sensor];
+    double (*pi)[kStates] = p_im_[n][sensor];
+    if (fresh_[n] & bit(sensor)) {
         // First block: the disturbance is what the prior paths do not explain; the paths
         // are uncertain by their own size; the noise starts 40 dB below the signal.
         double r_re = e_re, r_im = e_im;
@@ -238,15 +244,15 @@ bool PathTracker::update(int n, int k, float (*hc)[AVC_MAX_ACTUATORS], float (*h
             r_re -= x_re[a] * phi_re[a] - x_im[a] * phi_im[a];
             r_im -= x_re[a] * phi_im[a] + x_im[a] * phi_re[a];
         }
-        d_re_[n][k] = r_re;
-        d_im_[n][k] = r_im;
+        d_re_[n][sensor] = r_re;
+        d_im_[n][sensor] = r_im;
         for (int i = 0; i < m; ++i) {
             for (int j = 0; j < m; ++j) pr[i][j] = pi[i][j] = 0.0;
         }
         for (int a = 0; a < na; ++a) pr[a][a] = x_re[a] * x_re[a] + x_im[a] * x_im[a] + path_floor;
         pr[na][na] = e2 + 1e-30;
-        noise_[n][k] = (spread_[n][k] > 0.0f ? static_cast<double>(spread_[n][k]) : 1e-4 * e2) + 1e-30;
-        fresh_[n] &= ~bit(k);
+        noise_[n][sensor] = (spread_[n][k] > 0.0f ? static_cast<double>(spread_[n][k]) : 1e-4 * e2) + 1e-30;
+        fresh_[n] &= ~bit(sensor);
         return true;
     }
 
@@ -274,17 +280,37 @@ bool PathTracker::update(int n, int k, float (*hc)[AVC_MAX_ACTUATORS], float (*h
             vi[i] += pi[i][j] * phi_re[j] - pr[i][j] * phi_im[j];
         }
     }
-    double predicted = 0.0;
-    for (int i = 0; i < m; ++i) predicted += phi_re[i] * vr[i] - phi_im[i] * vi[i];
-    if (predicted < 0.0) predicted = 0.0;
-    const double noise = noise_[n][k];
-    const double inv_s = 1.0 / (predicted + noise);
-
     double r_re = e_re, r_im = e_im;
     for (int i = 0; i < m; ++i) {
         r_re -= x_re[i] * phi_re[i] - x_im[i] * phi_im[i];
         r_im -= x_re[i] * phi_im[i] + x_im[i] * phi_re[i];
     }
+    const double noise = noise_[n][sensor];
+    double predicted = 0.0;
+    for (int i = 0; i < m; ++i) predicted += phi_re[i] * vr[i] - phi_im[i] * vi[i];
+    if (predicted < 0.0) predicted = 0.0;
+    // An innovation far beyond what the filter expects (more than 3 deviations) is a step:
+    // of the disturbance (a load change) or of the paths (a mode passing the tone). Either
+    // may explain it: the disturbance's variance and the paths' grow by what each would
+    // need to explain it alone, and the blocks that follow, with their dither, tell which.
+    const double r2 = r_re * r_re + r_im * r_im;
+    if (r2 > kInnovationGate * (predicted + noise)) {
+        double w2 = 0.0;
+        for (int a = 0; a < na; ++a) w2 += phi_re[a] * phi_re[a] + phi_im[a] * phi_im[a];
+        const double path_add = w2 > 0.0 ? r2 / w2 : 0.0;
+        for (int a = 0; a < na; ++a) pr[a][a] += path_add;
+        pr[na][na] += r2;
+        for (int i = 0; i < m; ++i) {
+            vr[i] = vi[i] = 0.0;
+            for (int j = 0; j < m; ++j) {
+                vr[i] += pr[i][j] * phi_re[j] + pi[i][j] * phi_im[j];
+                vi[i] += pi[i][j] * phi_re[j] - pr[i][j] * phi_im[j];
+            }
+        }
+        predicted = 0.0;
+        for (int i = 0; i < m; ++i) predicted += phi_re[i] * vr[i] - phi_im[i] * vi[i];
+    }
+    const double inv_s = 1.0 / (predicted + noise);
     for (int i = 0; i < m; ++i) {
         const double kr = vr[i] * inv_s, ki = vi[i] * inv_s;
         x_re[i] += kr * r_re - ki * r_im;
@@ -294,8 +320,8 @@ bool PathTracker::update(int n, int k, float (*hc)[AVC_MAX_ACTUATORS], float (*h
         hc[sensor][a] = static_cast<float>(x_re[a]);
         hs[sensor][a] = static_cast<float>(x_im[a]);
     }
-    d_re_[n][k] = x_re[na];
-    d_im_[n][k] = x_im[na];
+    d_re_[n][sensor] = x_re[na];
+    d_im_[n][sensor] = x_im[na];
 
     // P = P - v v^H / S, kept Hermitian with a positive diagonal against rounding.
     for (int i = 0; i < m; ++i) {
@@ -316,7 +342,7 @@ bool PathTracker::update(int n, int k, float (*hc)[AVC_MAX_ACTUATORS], float (*h
     }
     // The block noise: the two halves' spread, averaged over blocks (a model error, which
     // the innovation would carry, does not inflate it).
-    if (spread_[n][k] > 0.0f) noise_[n][k] = noise + kNoiseAverage * (static_cast<double>(spread_[n][k]) - noise);
+    if (spread_[n][k] > 0.0f) noise_[n][sensor] = noise + kNoiseAverage * (static_cast<double>(spread_[n][k]) - noise);
     return true;
 }
 

@@ -272,15 +272,17 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
     }
     if (c.path_tracking == AVC_TRACKING_ONLINE) {
         // The dither is a small known excitation: at least 1 mV, at most a tenth of the
-        // drive's room above V_DC. A block holds at least 64 samples and a few periods of
-        // the lowest table frequency; the memory spans at least two blocks.
+        // drive's room above V_DC. A block holds at least 64 samples and 10 ms (each half
+        // of its measure window then spans 3 ms, several periods of any tone the loop
+        // controls above 1 kHz; a lower tone wants a longer block); the memory spans at
+        // least two blocks.
         const float room = c.v_max - c.v_dc;
         const float most_dither = 0.1f * (room > 0.0f ? room : 0.0f);
         if ((code = check_range(r, c.tracking_dither_v, 1e-3f, most_dither > 1e-3f ? most_dither : 1e-3f,
                                 "tracking_dither_v"))) {
             return code;
         }
-        const float shortest_block = 64.0f * sample_s > 4.0f / table_lo ? 64.0f * sample_s : 4.0f / table_lo;
+        const float shortest_block = 64.0f * sample_s > 0.01f ? 64.0f * sample_s : 0.01f;
         if ((code = check_range(r, c.tracking_block_s, shortest_block, 1.0f, "tracking_block_s"))) return code;
         if ((code = check_range(r, c.tracking_memory_s, 2.0f * c.tracking_block_s, kMaxSeconds, "tracking_memory_s"))) {
             return code;

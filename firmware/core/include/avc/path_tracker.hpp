@@ -35,12 +35,14 @@ public:
     // tracked: bit s for each sensor whose path is estimated.
     void configure(int n_sensors, int n_actuators, int n_harmonics, uint32_t tracked,
                    const PathTrackerSettings& settings);
-    // The tracked sensors changed (one failed): the others' estimates are kept.
+    // The tracked sensors changed (one failed): the others' filters are kept (they are
+    // held by sensor number); the block under way is not used.
     void set_tracked(uint32_t tracked);
     // A new run: blocks start again, the disturbances are unknown; the paths the
     // controller holds stay its prior.
     void restart();
-    // Forget harmonic n's covariance (its frequency jumped or it turned on).
+    // Harmonic n's filters start afresh at its next block (its frequency jumped, it turned
+    // on, a new table).
     void forget(int n);
 
     // The dither of harmonic n on actuator a in this block, in the (Uc, Us) form.
@@ -101,18 +103,19 @@ private:
     // Sums of this block, then the finished block's phasors.
     float sum_ec_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
     float sum_es_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
-    float sum_wc_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
-    float sum_ws_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
+    double sum_wc_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
+    double sum_ws_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
     float half_ec_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};  // the sums at the middle
     float half_es_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
     float half_weight_[AVC_MAX_SENSORS] = {};
     float spread_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};   // |E1 - E2|^2 / 4, -1: none
     float e_re_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
     float e_im_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};
-    float w_re_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
-    float w_im_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
+    double w_re_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
+    double w_im_[AVC_MAX_HARMONICS][AVC_MAX_ACTUATORS] = {};
 
-    // Per harmonic and tracked sensor: the disturbance estimate, the covariance (Hermitian;
+    // Per harmonic and sensor (by sensor number, so that a failed sensor leaves the others'
+    // filters where they are): the disturbance estimate, the covariance (Hermitian;
     // states: the actuators' paths, then the disturbance), the block noise variance, and
     // whether the filter starts afresh at its next block.
     double d_re_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS] = {};

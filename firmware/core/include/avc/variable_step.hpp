@@ -6,7 +6,7 @@
 // Per harmonic, the update dW (all actuators) is first averaged over kShortS (5 ms) to
 // remove its double-frequency part (e cos, e sin of a real tone), giving g; then
 // v = 2 |<g>|^2 / <|g|^2> over twice tau_s, clamped to [floor, 1]: a steady gradient
-// (ratio near 1) takes the full step, noise (ratio near 5 ms / (4 tau_s)) the floor.
+// (ratio near 1) takes the full step, noise (ratio about 5 ms / tau_s) the floor.
 #pragma once
 
 #include <stdint.h>
