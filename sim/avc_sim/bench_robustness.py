@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from avc.cases import harmonic_phases, objective_matrix, objective_optimum, phase_phasors
-from avc.controller import ControllerConfig, Fault
+from avc.controller import Controller, ControllerConfig, Fault
 
 from .drift import Drift
 from .excitation import Broadband, Excitation, Tones
@@ -109,6 +109,49 @@ def measure_case(case: Case, scenario: Scenario, result: SimResult, twin: SimRes
     }
 
 
+CONVERGENCE_TAUS = (3, 4, 6, 8, 12)
+CONVERGENCE_WINDOW_S = 0.02
+
+
+def convergence(step: str) -> dict[str, Any]:
+    """The two unequal actuators from rest, SIMO with path weights: the objective above its
+    optimum in a 20 ms window ending k tau_s after control on, and the share of the tau_s
+    step the core adapts with (status mu over 2 / (tau_s fs sum_s b_s A_s^2), below 1 where
+    the out-of-band loop bound cut it)."""
+    case = CASES[3]
+    base = scenario_of(case, "simo", "off")
+    assert base.controller is not None
+    scenario = replace(
+        base, duration_s=base.control_on_s + max(CONVERGENCE_TAUS) * TAU_S,
+        controller=replace(base.controller, step_normalisation=step),
+    )  # fmt: skip
+    cfg = scenario.controller
+    assert cfg is not None
+    result = run(scenario)
+    twin = run(replace(scenario, controller=None))
+    fs = result.fs_hz
+    n = result.sensor_volts.shape[0]
+    phase = harmonic_phases(scenario, n, [TONE_HZ])[:, 0]
+    h = path_at_end(scenario, result)
+    c = objective_matrix(cfg, h)
+    above = {}
+    for k in CONVERGENCE_TAUS:
+        stop = min(n, int(round((scenario.control_on_s + k * TAU_S) * fs)))
+        start = stop - int(CONVERGENCE_WINDOW_S * fs)
+        d = phase_phasors(twin.sensor_volts, phase, start, stop)
+        e = phase_phasors(result.sensor_volts, phase, start, stop)
+        final = float(np.sum(np.abs(c @ e) ** 2))
+        optimum = float(np.sum(np.abs(c @ objective_optimum(h, d, c)) ** 2))
+        above[str(k)] = round(10.0 * np.log10(final / optimum), 2)
+    a2 = np.sum(np.abs(h) ** 2, axis=1)
+    b = np.sqrt(a2) / np.sum(a2)  # path weights
+    nominal_mu = 2.0 / (TAU_S * fs * float(np.sum(b * a2)))
+    assert result.plant is not None
+    table = (result.table_freqs_hz, result.secondary)
+    mu = float(Controller(cfg, table, enabled=False).status.mu[0])
+    return {"step_normalisation": step, "above_optimum_db_at_tau": above, "step_share": round(mu / nominal_mu, 3)}
+
+
 def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str, Any]:
     out = []
     runs = len(cases) * len(ALGORITHMS) * 2
@@ -120,7 +163,8 @@ def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str,
                     scenario = scenario_of(case, algorithm, tracking)
                     out.append(measure_case(case, scenario, run(scenario), twin))
                     bar.update(1)
-    return {"tone_hz": TONE_HZ, "tau_s": TAU_S, "window_s": WINDOW_S, "cases": out}
+    steps = [convergence(step) for step in ("matrix", "scalar")]
+    return {"tone_hz": TONE_HZ, "tau_s": TAU_S, "window_s": WINDOW_S, "cases": out, "convergence": steps}
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -135,4 +179,11 @@ def format_report(report: dict[str, Any]) -> str:
             f"{c['name']:28s} {c['algorithm']:9s} {c['tracking']:8s} {c['final_db']:7.2f} {c['optimum_db']:8.2f} "
             f"{above:6.2f}  {', '.join(c['faults']) or '-'}"
         )
+    lines.append(
+        f"two unequal actuators from rest, SIMO path weights: the objective above its optimum in "
+        f"{CONVERGENCE_WINDOW_S * 1000:g} ms ending k tau_s after control on (dB), and the step share"
+    )
+    for c in report.get("convergence", []):
+        at = ", ".join(f"{k} tau {v:.2f}" for k, v in c["above_optimum_db_at_tau"].items())
+        lines.append(f"  {c['step_normalisation']:7s} {at}; step share {c['step_share']:.3f}")
     return "\n".join(lines)
