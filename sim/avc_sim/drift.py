@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .plant import ContinuousModal
+from .plant import ContinuousModal, zero_order_hold
 
 LEVELS = 41  # drift levels the primary response is computed at, interpolated between
 
@@ -54,18 +54,12 @@ class Drift:
         and their input vectors at level 0 (zero-order hold: beta = (lam - 1) / s V^-1 B)."""
         moved = self.evals(evals, level)
         lam = np.exp(moved / fs_hz)
-        hold0 = _hold(evals, fs_hz)
-        hold1 = _hold(moved, fs_hz)
+        hold0 = zero_order_hold(evals, fs_hz)
+        hold1 = zero_order_hold(moved, fs_hz)
         return lam, beta * (hold1 / hold0)[:, None] * self.gain(level)
 
     def response(self, response: ContinuousModal, level: float) -> ContinuousModal:
         return ContinuousModal(self.evals(response.evals, level), response.c, response.b)
-
-
-def _hold(evals: np.ndarray, fs_hz: float) -> np.ndarray:
-    t = 1.0 / fs_hz
-    small = np.abs(evals) * t < 1e-12
-    return np.where(small, t, (np.exp(evals * t) - 1.0) / np.where(small, 1.0, evals))
 
 
 def tone_response(

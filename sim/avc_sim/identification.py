@@ -17,18 +17,22 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from avc.identify import IdentifySettings
+
 from .excitation import Broadband, Excitation
 from .runner import Scenario, run
+
+_BOARD = IdentifySettings()  # what `avc identify` asks the board for
 
 
 @dataclass(frozen=True)
 class SteppedSine:
-    points: int = 1024
-    f_start_hz: float = 300.0
-    f_stop_hz: float = 6000.0
-    amplitude_v: float = 20.0
-    settle_s: float = 0.1
-    measure_s: float = 0.1
+    points: int = _BOARD.points
+    f_start_hz: float = _BOARD.f_start_hz
+    f_stop_hz: float = _BOARD.f_stop_hz
+    amplitude_v: float = _BOARD.amplitude_v
+    settle_s: float = _BOARD.settle_s
+    measure_s: float = _BOARD.measure_s
     background_n_rms: float = 0.002  # broadband force per bearing with the gearbox at rest
     seed: int = 11
 

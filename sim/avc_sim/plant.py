@@ -108,6 +108,14 @@ class DiscreteModal:
         return 0.5 * (pos + np.conj(neg))
 
 
+def zero_order_hold(evals: np.ndarray, fs_hz: float) -> np.ndarray:
+    """Integral of e^{s tau} over one sample, (e^{s T} - 1) / s (T for s = 0): the input gain
+    of a diagonal mode under the DAC's zero-order hold."""
+    t = 1.0 / fs_hz
+    lam = np.exp(evals * t)
+    return np.where(np.abs(evals) > 0, (lam - 1.0) / np.where(evals == 0, 1.0, evals), t)
+
+
 def discretise(ss: StateSpace, fs_hz: float, outputs: list[int] | None = None) -> DiscreteModal:
     """Exact zero-order-hold discretisation in modal coordinates."""
     evals, vecs = np.linalg.eig(ss.a)
@@ -115,7 +123,7 @@ def discretise(ss: StateSpace, fs_hz: float, outputs: list[int] | None = None) -
     t = 1.0 / fs_hz
     lam = np.exp(evals * t)
     # Exact ZOH for a diagonal system: integral of e^{s tau} over one sample.
-    hold = np.where(np.abs(evals) > 0, (lam - 1.0) / np.where(evals == 0, 1.0, evals), t)
+    hold = zero_order_hold(evals, fs_hz)
     beta = hold[:, None] * (vinv @ ss.b)
     c = (ss.c if outputs is None else ss.c[outputs]) @ vecs
     # Fold conjugate pairs: keep Im > 0 (twice their real part), and real modes once.

@@ -83,7 +83,7 @@ private:
     int tracked_sensor_[AVC_MAX_SENSORS] = {};
     PathTrackerSettings settings_{};
     double memory_blocks_ = 1.0;
-    uint32_t random_ = 0x9e3779b9u;
+    uint32_t random_ = 0;  // seeded by restart()
 
     PhaseAccumulator window_;
     uint32_t sample_in_block_ = 0;
