@@ -349,6 +349,70 @@ def test_at_low_speed_the_drive_stays_at_the_controlled_orders(model, algorithm)
     assert above < 0.05 * max(float(np.std(u)), 0.2), (above, float(np.std(u)))
 
 
+def exact_out_of_band_share(freqs, h, f0: float, tau: float, step: str) -> float:
+    """The step share that keeps g = ||H(f_i) M||_2 k(f_i, f0) / 2 <= 0.5 over the table's
+    points outside f0's band widened by ten adaptation bandwidths (docs/CONTROL.md section
+    5), with M built from the section's formulas for SIMO with path weights and the exact
+    spectral norm: an independent second computation of the core's step limit."""
+    i0 = int(np.argmin(np.abs(freqs - f0)))
+    h0 = h[i0]
+    a2 = np.sum(np.abs(h0) ** 2, axis=1)
+    b = np.sqrt(a2) / np.sum(a2)
+    k = (2.0 / (tau * FS * np.sum(b * a2))) * b[:, None] * np.conj(h0)  # row j: error j's gradient
+    if step == "matrix":
+        rates = 0.5 * sum(np.outer(k[j], h0[j]) for j in range(h0.shape[0]))
+        k = (np.linalg.inv(rates) / (tau * FS) @ k.T).T
+    width = (freqs[-1] - freqs[0]) / 64
+    lo = freqs[0] + min(int((f0 - freqs[0]) / width), 63) * width
+    guard = max(10.0 / (2.0 * np.pi * tau), 5.0)
+    out = (freqs <= lo - guard) | (freqs >= lo + width + guard)
+    w, w0 = 2.0 * np.pi * freqs[out] / FS, 2.0 * np.pi * f0 / FS
+    gain_away = 1.0 / np.abs(2.0 * np.sin((w - w0) / 2.0)) + 1.0 / np.abs(2.0 * np.sin((w + w0) / 2.0))
+    loop = np.einsum("isa,ja->isj", h[out], k)
+    g = 0.5 * float(np.max(np.linalg.norm(loop, ord=2, axis=(1, 2)) * gain_away))
+    return min(1.0, 0.5 / g)
+
+
+@pytest.mark.parametrize(
+    ("actuators", "f0", "step"),
+    [(("P10",), 400.0, "matrix"), (("P10",), 1200.0, "matrix"), (("P1", "P10"), 700.0, "matrix"),
+     (("P1", "P10"), 2500.0, "matrix"), (("P1", "P10"), 2500.0, "scalar")],
+)  # fmt: skip
+def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(model, actuators, f0, step) -> None:
+    # Safe: the core's share never exceeds the exact spectral-norm share. Tight: with one
+    # actuator it is that share; with two, its per-actuator bound (sum_a ||h_a|| ||m_a||)
+    # stays within 30 %: the matrix step's large gain on the weak actuator is not
+    # multiplied by the strong one's path (the product of norms gave 0.32 of 0.93 at 2500 Hz).
+    from avc.controller import Controller
+    from avc_sim.runner import table_grid
+
+    tau = 0.05
+    plant = build_plant(model, FS, MOUNTING_POINTS, actuators, None, None, None)
+    freqs = table_grid(FS, 1024, [f0])
+    h = plant.secondary(freqs)
+    cfg = ControllerConfig(
+        n_sensors=7, n_actuators=len(actuators), algorithm="simo", weights="path", fixed_hz=(f0,), tau_s=tau,
+        step_normalisation=step,
+    )  # fmt: skip
+    a2 = np.sum(np.abs(h[int(np.argmin(np.abs(freqs - f0)))]) ** 2, axis=1)
+    nominal_mu = 2.0 / (tau * FS * float(np.sum(np.sqrt(a2) / np.sum(a2) * a2)))
+    share = float(Controller(cfg, (freqs, h), enabled=False).status.mu[0]) / nominal_mu
+    exact = exact_out_of_band_share(freqs, h, f0, tau, step)
+    print(f"\n{actuators} {f0:g} Hz {step}: core share {share:.3f}, exact {exact:.3f}")
+    assert share <= exact * (1.0 + 1e-4)
+    assert share >= (0.999 if len(actuators) == 1 else 0.7) * exact
+
+
+def test_two_unequal_actuators_are_within_half_a_db_of_the_optimum_after_3_tau() -> None:
+    # The bench's own measurement: the objective in a 20 ms window ending 3 tau_s after
+    # control on, against the least-squares optimum of the same window.
+    from avc_sim.bench_robustness import convergence
+
+    report = convergence("matrix")
+    print(f"\nabove the optimum: {report['above_optimum_db_at_tau']}, step share {report['step_share']}")
+    assert report["above_optimum_db_at_tau"]["3"] < 0.5
+
+
 def test_two_unequal_actuators_converge_with_tau_in_every_direction(model) -> None:
     # P1 and P10 at 2500 Hz with path weights: the two directions of the SIMO update
     # differ about 50-fold in rate. 12 tau_s after control on, the matrix step sits at the

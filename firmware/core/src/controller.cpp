@@ -781,10 +781,11 @@ inline float update_gain(float si, float ci, float s0, float c0) {
 }  // namespace
 
 void Controller::compute_loop_envelope() {
-    for (int b = 0; b < kLoopBands; ++b) loop_envelope_[b] = 0.0f;
+    for (int b = 0; b < kLoopBands; ++b) loop_band_[b] = LoopBand{};
     const int32_t n = path_.points();
     if (n < 2) return;
     const float fs = cfg_.fs_hz;
+    const int na = cfg_.n_actuators;
     loop_band_lo_hz_ = path_.first_hz();
     loop_band_width_hz_ = (path_.last_hz() - path_.first_hz()) / static_cast<float>(kLoopBands);
     // Within ten adaptation bandwidths (1 / (2 pi tau)) of its tone the update is the
@@ -807,13 +808,23 @@ void Controller::compute_loop_envelope() {
     }
     for (int32_t i = 0; i < n; ++i) {
         const float fi = path_.frequency_hz(i);
+        // ||H|| over the sensors read (the largest single row for switched), and each
+        // actuator's column over the same sensors.
         float norm = 0.0f;
+        float column[AVC_MAX_ACTUATORS] = {};
         for (int s = 0; s < cfg_.n_sensors; ++s) {
             if (!(reads & bit(s))) continue;
-            const float row = path_.row_norm(i, s, cfg_.n_actuators);
+            const float row = path_.row_norm(i, s, na);
             norm = one_at_a_time ? (row > norm ? row : norm) : norm + row * row;
+            for (int a = 0; a < na; ++a) {
+                const float m = path_.magnitude_at(i, s, a);
+                column[a] = one_at_a_time ? (m > column[a] ? m : column[a]) : column[a] + m * m;
+            }
         }
-        if (!one_at_a_time) norm = sqrtf(norm);
+        if (!one_at_a_time) {
+            norm = sqrtf(norm);
+            for (int a = 0; a < na; ++a) column[a] = sqrtf(column[a]);
+        }
         if (!(norm > 0.0f)) continue;
         const float half_i = 0.5f * kTwoPi * fi / fs;
         const float si = sinf(half_i);
@@ -827,8 +838,46 @@ void Controller::compute_loop_envelope() {
             const float k_lo = update_gain(si, ci, edge_s[b], edge_c[b]);
             const float k_hi = update_gain(si, ci, edge_s[b + 1], edge_c[b + 1]);
             const float worst = k_lo > k_hi ? k_lo : k_hi;
-            const float bound = norm * worst;
-            if (bound > loop_envelope_[b]) loop_envelope_[b] = bound;
+            LoopBand& band = loop_band_[b];
+            // Keep the strongest points whole; a point that loses its place joins the rest.
+            float score = norm * worst;
+            float s_i = si, c_i = ci, norm_i = norm;
+            float column_i[AVC_MAX_ACTUATORS];
+            for (int a = 0; a < na; ++a) column_i[a] = column[a];
+            if (band.n_candidates < kLoopCandidates) {
+                const int c = band.n_candidates++;
+                band.candidate_s[c] = s_i;
+                band.candidate_c[c] = c_i;
+                band.candidate_norm[c] = norm_i;
+                band.candidate_score[c] = score;
+                for (int a = 0; a < na; ++a) band.candidate_column[c][a] = column_i[a];
+                continue;
+            }
+            int weakest = 0;
+            for (int c = 1; c < kLoopCandidates; ++c) {
+                if (band.candidate_score[c] < band.candidate_score[weakest]) weakest = c;
+            }
+            if (score > band.candidate_score[weakest]) {
+                const int c = weakest;
+                const float out_score = band.candidate_score[c];
+                const float out_norm = band.candidate_norm[c];
+                float out_column[AVC_MAX_ACTUATORS];
+                for (int a = 0; a < na; ++a) out_column[a] = band.candidate_column[c][a];
+                band.candidate_s[c] = s_i;
+                band.candidate_c[c] = c_i;
+                band.candidate_norm[c] = norm_i;
+                band.candidate_score[c] = score;
+                for (int a = 0; a < na; ++a) band.candidate_column[c][a] = column_i[a];
+                score = out_score;
+                norm_i = out_norm;
+                for (int a = 0; a < na; ++a) column_i[a] = out_column[a];
+            }
+            const float ratio = score / norm_i;  // k at the worst edge of the point that joins the rest
+            if (score > band.rest_norm) band.rest_norm = score;
+            for (int a = 0; a < na; ++a) {
+                const float bound = column_i[a] * ratio;
+                if (bound > band.rest_column[a]) band.rest_column[a] = bound;
+            }
         }
     }
 }
@@ -839,11 +888,17 @@ void Controller::limit_step(Harmonic& h) {
     int b = static_cast<int>((h.f_hz - loop_band_lo_hz_) / loop_band_width_hz_);
     if (b < 0) b = 0;
     if (b >= kLoopBands) b = kLoopBands - 1;
-    // ||M||_F: the gradient coefficients, times the norm of what each channel reads.
+    const LoopBand& band = loop_band_[b];
+    const int na = cfg_.n_actuators;
+    // Two bounds on ||H(w) M||, M the gradient coefficients times the norm of what each
+    // channel reads: ||H|| ||M||, and sum_a ||h_a|| ||m_a|| over the actuators' columns h_a
+    // and M's rows m_a (H M = sum_a h_a m_a). The second is far tighter when the matrix step
+    // gives a weak actuator a large gain: its path is weak out of band too. Take the smaller.
+    // Switched error adapts one list position at a time: its channels' largest gains.
+    const bool one_at_a_time = cfg_.algorithm == AVC_ALGO_SWITCHED;
     float m2 = 0.0f;
+    float row[AVC_MAX_ACTUATORS] = {};
     for (int j = 0; j < h.n_channels; ++j) {
-        float k2 = 0.0f;
-        for (int a = 0; a < cfg_.n_actuators; ++a) k2 += h.kc[j][a] * h.kc[j][a] + h.ks[j][a] * h.ks[j][a];
         float reads = 1.0f;
         if (cfg_.algorithm == AVC_ALGO_MIXED) {
             reads = 0.0f;
@@ -851,19 +906,47 @@ void Controller::limit_step(Harmonic& h) {
         } else if (cfg_.algorithm == AVC_ALGO_PROJECTED) {
             reads = h.tc * h.tc + h.ts * h.ts;
         }
-        if (cfg_.algorithm == AVC_ALGO_SWITCHED) {
-            if (k2 > m2) m2 = k2;  // one list position adapts at a time
+        float k2 = 0.0f;
+        for (int a = 0; a < na; ++a) {
+            const float ka2 = h.kc[j][a] * h.kc[j][a] + h.ks[j][a] * h.ks[j][a];
+            k2 += ka2;
+            if (one_at_a_time) {
+                if (ka2 > row[a]) row[a] = ka2;
+            } else {
+                row[a] += ka2 * reads;
+            }
+        }
+        if (one_at_a_time) {
+            if (k2 > m2) m2 = k2;
         } else {
             m2 += k2 * reads;
         }
     }
-    const float gain = 0.5f * sqrtf(m2) * loop_envelope_[b];
+    const float m = sqrtf(m2);
+    for (int a = 0; a < na; ++a) row[a] = sqrtf(row[a]);
+    // The band's other points at its worst edge; its strongest at this very frequency.
+    float product_gain = m * band.rest_norm;
+    float column_gain = 0.0f;
+    for (int a = 0; a < na; ++a) column_gain += row[a] * band.rest_column[a];
+    const float half_0 = 0.5f * kTwoPi * h.f_hz / cfg_.fs_hz;
+    const float s0 = sinf(half_0);
+    const float c0 = cosf(half_0);
+    for (int c = 0; c < band.n_candidates; ++c) {
+        const float k = update_gain(band.candidate_s[c], band.candidate_c[c], s0, c0);
+        const float product = m * band.candidate_norm[c] * k;
+        if (product > product_gain) product_gain = product;
+        float column = 0.0f;
+        for (int a = 0; a < na; ++a) column += row[a] * band.candidate_column[c][a];
+        column *= k;
+        if (column > column_gain) column_gain = column;
+    }
+    const float gain = 0.5f * (column_gain < product_gain ? column_gain : product_gain);
     if (!(gain > kMaxLoopGain)) return;
     const float scale = kMaxLoopGain / gain;
     h.step_limit = scale;
     h.mu *= scale;
     for (int j = 0; j < h.n_channels; ++j) {
-        for (int a = 0; a < cfg_.n_actuators; ++a) {
+        for (int a = 0; a < na; ++a) {
             h.kc[j][a] *= scale;
             h.ks[j][a] *= scale;
         }

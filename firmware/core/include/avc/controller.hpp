@@ -198,11 +198,25 @@ private:
     int32_t multiplications_;
 
     // Out-of-band loop bound of the secondary-path table (docs/CONTROL.md section 5), per
-    // band of harmonic frequencies: the largest ||H(f_i)||_F k(f_i, f) over the table's
-    // points f_i outside the band widened by the adaptation's own bandwidth, k the
-    // narrowband update's gain away from its tone. Computed when the table or tau changes.
+    // band of harmonic frequencies, over the table's points f_i outside the band widened by
+    // the adaptation's own bandwidth. The few points with the largest bound are kept whole
+    // (their half-angle and path norms) and evaluated at the harmonic's own frequency; the
+    // others are folded into an envelope at the band's worst edge: ||H(f_i)||_F k(f_i, f)
+    // and, per actuator column, ||H(f_i) e_a|| k(f_i, f), k the narrowband update's gain
+    // away from its tone. Computed when the table or tau changes.
     static constexpr int kLoopBands = 64;
-    float loop_envelope_[kLoopBands];
+    static constexpr int kLoopCandidates = 4;
+    struct LoopBand {
+        int n_candidates;
+        float candidate_s[kLoopCandidates];  // sin, cos of pi f_i / fs
+        float candidate_c[kLoopCandidates];
+        float candidate_norm[kLoopCandidates];  // ||H(f_i)|| over the sensors the update reads
+        float candidate_column[kLoopCandidates][AVC_MAX_ACTUATORS];
+        float candidate_score[kLoopCandidates];  // at the band's worst edge, for the ranking
+        float rest_norm;  // envelope of the other points, k at the band's worst edge
+        float rest_column[AVC_MAX_ACTUATORS];
+    };
+    LoopBand loop_band_[kLoopBands];
     float loop_band_lo_hz_ = 0.0f;
     float loop_band_width_hz_ = 0.0f;
 
