@@ -282,6 +282,7 @@ def _cmd_place_attenuation(args: argparse.Namespace) -> int:
     from .inputs import InputError, open_npz
     from .placement import report
     from .placement.attenuation import disagreements, singles_and_pairs
+    from .placement.mounting import Mounting
     from .placement.scores import single_scores
 
     frf = _placement_frf(args)
@@ -314,6 +315,8 @@ def _cmd_place_attenuation(args: argparse.Namespace) -> int:
                 "(at least 0.1 s and 20 periods of the lowest tone)"
             )
         disturbance = np.array([tone_phasors(volts, f, fs, min(int(0.1 * fs), stop // 2), stop) for f in tones])
+        mounting = None
+        source = f"as recorded before control in {args.recording} (with the actuators mounted there)"
     else:
         with open_npz(args.frf, "an FRF export with a primary path (avc plant export)") as z:
             if "primary" not in z:
@@ -323,7 +326,13 @@ def _cmd_place_attenuation(args: argparse.Namespace) -> int:
             prim_all = z.array("primary", ndim=2, complex_ok=True)
             if prim_all.shape != (freqs.size, len(names)):
                 raise z.fail("primary", f"shape {prim_all.shape} does not match ({freqs.size}, {len(names)})")
-        rows = [names.index(p) for p in frf.point_names]
+            rows = [names.index(p) for p in frf.point_names]
+            mounting = Mounting.from_npz(z, rows)
+        source = (
+            "each set mounted (its actuators' passive stiffness coupled to the exported bare housing)"
+            if mounting is not None
+            else f"bare housing: {args.frf} has no mounting data (export it again with avc plant export)"
+        )
         prim = prim_all[:, rows]
         disturbance = np.array(
             [
@@ -333,13 +342,15 @@ def _cmd_place_attenuation(args: argparse.Namespace) -> int:
             ]
         ).reshape(len(tones), -1)
         disturbance *= args.force
-    result = singles_and_pairs(frf, tones, disturbance, args.amplitude_limit)
+    result = singles_and_pairs(frf, tones, disturbance, args.amplitude_limit, mounting, args.force)
+    result["disturbance"] = source
     energy = [c["name"] for c in single_scores(frf, args.beta)["candidates"]]
     result["compare_with_energy"] = disagreements(energy, [r["set"][0] for r in result["singles"]])
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        print("singles by achievable attenuation (dB, sum over the mounting points):")
+        print(f"disturbance: {source}")
+        print("singles by achievable attenuation (dB re the structure without them, sum over the mounting points):")
         print(report.attenuation_table(result["singles"]))
         print("\npairs:")
         print(report.attenuation_table(result["pairs"], top=8))
@@ -547,7 +558,9 @@ def build_parser() -> argparse.ArgumentParser:
         "export",
         help="write secondary and primary FRFs as npz",
         description="Export the discrete-time secondary paths (every candidate to every sensor point, sensor volts "
-        "per actuator volt, coupled actuator) and the primary path of a gear as an npz file.",
+        "per actuator volt, coupled actuator) and the primary path of a gear as an npz file, with the bare "
+        "housing's receptances at the candidates and each actuator's passive stiffness, so that avc place "
+        "attenuation can judge every set on the structure with it mounted.",
     )
     export.add_argument("out", help="output .npz")
     export.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
@@ -595,7 +608,9 @@ def build_parser() -> argparse.ArgumentParser:
         "attenuation",
         help="rank by the least-squares optimum reduction",
         description="Rank candidates and pairs by the reduction the least-squares optimum "
-        "achieves at given tones, with the actuator voltage it needs.",
+        "achieves at given tones, with the actuator voltage it needs, each set judged on the structure "
+        "with it mounted (its actuators' passive stiffness changes the disturbance) when the export "
+        "carries the mounting data; the report's first line says which disturbance it used.",
     )
     _add_placement_options(att)
     att.add_argument("--tones", required=True, help="comma-separated tone frequencies in Hz")

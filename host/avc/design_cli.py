@@ -278,7 +278,8 @@ def _cmd_force(args: argparse.Namespace) -> int:
     result = force.requirement(model, op, points, cands, args.amplitude, tuple(args.band))
     force.plot(result, args.plot)
     if args.json:
-        print(_dump({k: v for k, v in result.items() if k not in ("required_n", "available_n", "freqs_hz")}))
+        arrays = ("required_n", "required_active_n", "available_n", "freqs_hz")
+        print(_dump({k: v for k, v in result.items() if k not in arrays}))
     else:
         print(force.format_report(result) + f"\nplot: {args.plot}")
     return 0

@@ -50,3 +50,21 @@ def rigid_base_force(
         xa, xb = np.linalg.solve(m, rhs)
         out[i] = zj * xb  # xg = 0
     return out
+
+
+def mount_stiffness(
+    freqs_hz: np.ndarray, ima: ImaParams = ImaParams(), joint: Joint = JOINTS["transverse"]
+) -> np.ndarray:
+    """Passive dynamic stiffness the mounted actuator (voltage held at zero) adds at its
+    point (N/m): the joint force on the housing is F = T V - Z x_g, with T the blocked
+    force per volt (rigid_base_force) and x_g the housing's displacement there. Mounting
+    it turns a bare receptance G into G (1 + Z G)^-1 at its point."""
+    w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)
+    out = np.empty(w.size, dtype=complex)
+    for i, wi in enumerate(w):
+        zp = ima.stack_stiffness_n_per_m + 1j * wi * ima.stack_damping_ns_per_m
+        zj = joint.stiffness_n_per_m + 1j * wi * joint.damping_ns_per_m
+        m = np.array([[-(wi**2) * ima.moving_mass_kg + zp, -zp], [-zp, -(wi**2) * ima.base_mass_kg + zp + zj]])
+        _, xb = np.linalg.solve(m, np.array([0.0, 1.0]) * zj)  # per metre of x_g
+        out[i] = -zj * (xb - 1.0)
+    return out

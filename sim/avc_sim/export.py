@@ -11,6 +11,15 @@ npz keys:
   primary         (F, P)          sensor volts per newton of gear-mesh force of `gear`
                                   (its bearing pattern, unit amplitude), bare housing
   gear            ()              gear of the primary path
+  primary_candidates (F, C)       metres per newton of the same mesh force at each candidate
+                                  point, bare housing
+  receptance_points_candidates (F, P, C)  sensor volts per newton of force at a candidate
+                                  point, bare housing
+  receptance_candidates (F, C, C) metres per newton between candidate points, bare housing
+  mount_stiffness (F, C)          N/m: the passive dynamic stiffness a candidate's actuator
+                                  (voltage at zero) adds at its point (the joint force on
+                                  the housing is T V - Z x); with these a set S mounted turns
+                                  the primary into d_P - R_PS Z (I + G_SS Z)^-1 d_S
   modes_freqs_hz, modes_damping   the model's modes
   timing          ()              the timing convention below, as text
 
@@ -27,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .actuator import JOINTS, mount_stiffness
 from .model import ModalModel
 from .plant import continuous_modal, coupled_state_space
 from .runner import build_plant
@@ -68,7 +78,13 @@ def export_frf(
     bare = coupled_state_space(model, [])
     response = continuous_modal(bare, model.indices(points), model.indices(model.bearings))
     pattern = model.gears.bearing_load[gear - 1]
-    primary = (response.frf(freqs) @ pattern) * (chain.volts_per_m * chain.response(freqs, fs_hz))[:, None]
+    volts_per_m = chain.volts_per_m * chain.response(freqs, fs_hz)
+    primary = (response.frf(freqs) @ pattern) * volts_per_m[:, None]
+    # What mounting a candidate set does to the primary (FRF-based coupling on the host).
+    primary_candidates = model.receptance(freqs, candidates, model.bearings) @ pattern
+    receptance_points = model.receptance(freqs, points, candidates) * volts_per_m[:, None, None]
+    receptance_candidates = model.receptance(freqs, candidates, candidates)
+    stiffness = np.stack([mount_stiffness(freqs, joint=JOINTS[model.housing(c)]) for c in candidates], axis=1)
     data = {
         "freqs_hz": freqs,
         "fs_hz": np.float64(fs_hz),
@@ -79,6 +95,10 @@ def export_frf(
         "secondary": secondary,
         "primary": primary,
         "gear": np.int64(gear),
+        "primary_candidates": primary_candidates,
+        "receptance_points_candidates": receptance_points,
+        "receptance_candidates": receptance_candidates,
+        "mount_stiffness": stiffness,
         "modes_freqs_hz": model.freqs_hz,
         "modes_damping": model.damping,
         "timing": np.array(TIMING),

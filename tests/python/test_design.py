@@ -290,6 +290,34 @@ def test_force_requirement_is_acceleration_over_accelerance() -> None:
     assert r["available_n"][k, 0] == pytest.approx(abs(joint_forces(model, np.array([f]), ["P10"])[0, 0, 0]) * 60.0)
 
 
+def test_the_voltage_drives_the_force_the_mounted_structure_needs() -> None:
+    # Independent: the voltage that cancels MPB1 on the plant with P10 mounted, from the
+    # coupled state space (the disturbance with P10 attached) and the impedance-coupled
+    # receptance per volt (plant.coupled_receptance); times the joint force per volt that
+    # is the force the margins must compare with the force available at the limit.
+    from avc_sim.excitation import GearMesh, _bearing_phases
+    from avc_sim.plant import continuous_modal, coupled_receptance, coupled_state_space, joint_forces
+
+    model = load_model(None)
+    op = force.OperatingRange(gear=3, torque_nm=100.0, rpm_lo=3000.0, rpm_hi=3000.0, rpm_step=1.0)
+    r = force.requirement(model, op, ["MPB1"], ["P10"], band_hz=(500.0, 5000.0))
+    f = np.array([3000.0 / 60.0 * model.gears.pinion_teeth[2]])
+    mesh = GearMesh(gear=3, torque_nm=100.0)
+    forces = (
+        mesh.force_ref_n
+        * mesh.bearing_pattern(model.gears.bearing_load[2])
+        * np.exp(1j * _bearing_phases(model, 1, 5)[0])
+    )
+    ss = coupled_state_space(model, ["P10"])
+    inputs = [ss.n_actuators + i for i in model.indices(model.bearings)]
+    mounted = continuous_modal(ss, model.indices(["MPB1"]), inputs).frf(f)[0, 0] @ forces
+    volts = -mounted / coupled_receptance(model, f, ["P10"], ["MPB1"])[0, 0, 0]
+    expected = abs(volts * joint_forces(model, f, ["P10"])[0, 0, 0])
+    k = int(np.argmin(np.abs(r["freqs_hz"] - f[0])))
+    assert r["required_active_n"][k, 0, 0] == pytest.approx(expected, rel=1e-9)
+    assert r["required_active_n"][k, 0, 0] != pytest.approx(r["required_n"][k, 0, 0], rel=1e-6)
+
+
 def test_force_requirement_command(tmp_path: Path) -> None:
     result = avc("force-requirement", "--candidates", "P9,P10", "--json", "--plot", str(tmp_path / "f.png"))
     assert result.returncode == 0, result.stderr

@@ -213,3 +213,108 @@ def test_place_commands_on_the_exported_gearbox(tmp_path) -> None:
     assert att.returncode == 0, att.stderr
     result = json.loads(att.stdout)
     assert len(result["singles"]) == 11 and "compare_with_energy" in result
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    from avc_sim import load_model
+    from avc_sim.export import export_frf
+
+    path = tmp_path_factory.mktemp("export") / "frf.npz"
+    export_frf(load_model(), path)
+    return path
+
+
+def coupled_primary(model, mounted: list[str], points: list[str], freqs: np.ndarray) -> np.ndarray:
+    """Sensor volts per newton of the 3rd gear's mesh force at the points, from the
+    simulator's coupled state space with `mounted` attached: the independent reference."""
+    from avc_sim.plant import continuous_modal, coupled_state_space
+    from avc_sim.sensor import SensorChain
+
+    ss = coupled_state_space(model, mounted)
+    inputs = [ss.n_actuators + i for i in model.indices(model.bearings)]  # after the voltages
+    response = continuous_modal(ss, model.indices(points), inputs).frf(freqs) @ model.gears.bearing_load[2]
+    chain = SensorChain()
+    return response * (chain.volts_per_m * chain.response(freqs, 20000.0))[:, None]
+
+
+def test_a_mounted_set_sees_the_disturbance_and_paths_of_the_coupled_plant(exported) -> None:
+    from avc.inputs import open_npz
+    from avc.placement.mounting import Mounting
+    from avc_sim import load_model
+    from avc_sim.runner import build_plant
+
+    model = load_model()
+    frf = FrfSet.load(exported)
+    with open_npz(exported, "an export") as z:
+        freqs = z.array("freqs_hz", ndim=1)
+        mounting = Mounting.from_npz(z, list(range(len(frf.point_names))))
+        bare = z.array("primary", ndim=2, complex_ok=True)
+    assert mounting is not None
+    k = [138, 322, 552, 897]  # 700, 1500, 2500 and 4000 Hz on the export's grid
+    tones = freqs[k]
+    names = list(frf.candidate_names)
+    for members in (("P11",), ("P1", "P11"), ("P2", "P10"), ("P4", "P5")):
+        idx = tuple(names.index(m) for m in members)
+        expected = coupled_primary(model, list(members), list(frf.point_names), tones)
+        got = mounting.disturbance(list(tones), bare[k], idx, 1.0)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+        # The paths of the set with all of it mounted: the exact discrete paths of that plant.
+        exact = build_plant(model, 20000.0, frf.point_names, members).secondary(tones)
+        paths = mounting.secondary(list(tones), frf.at(tones), idx)
+        error = np.abs(paths - exact).max(axis=(1, 2)) / np.abs(exact).max(axis=(1, 2))
+        # Below 3 kHz within 1 %; at 4 kHz the passive correction's own aliasing (the
+        # stack's 10.7 kHz mode) leaves up to 10 %, where the single columns were 2x off.
+        assert np.all(error[:3] < 0.01), (members, error)
+        assert error[3] < 0.1, (members, error)
+
+
+def test_place_attenuation_judges_each_candidate_on_the_structure_with_it_mounted(exported, tmp_path) -> None:
+    # At 1500 Hz the bare-housing disturbance made P11 need 172 V (infeasible at 60 V) and
+    # chose P2 at -4.5 dB; with P11 mounted its disturbance is 9.5 dB lower and the
+    # optimum needs 54 V for -17.8 dB re the structure without it.
+    import json
+    import subprocess
+    import sys
+
+    from avc.placement.mounting import KEYS as mounting_keys
+    from avc_sim import load_model
+    from avc_sim.runner import build_plant
+
+    def attenuation(path) -> dict:
+        out = subprocess.run(
+            [sys.executable, "-m", "avc.cli", "place", "attenuation", str(path), "--tones", "1500", "--json"],
+            capture_output=True, text=True, check=False,
+        )  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+    model = load_model()
+    points = [p for p in FrfSet.load(exported).point_names if p != "EOL"]
+    tone = np.array([1500.0])
+    d = 3.0 * coupled_primary(model, ["P11"], points, tone)[0]  # the default 3 N
+    bare = 3.0 * coupled_primary(model, [], points, tone)[0]
+    h = build_plant(model, 20000.0, tuple(points), ("P11",)).secondary(tone)[0]
+    u, *_ = np.linalg.lstsq(h, -d, rcond=None)
+    expected_db = 10 * np.log10(np.sum(np.abs(d + h @ u) ** 2) / np.sum(np.abs(bare) ** 2))
+
+    result = attenuation(exported)
+    assert result["disturbance"].startswith("each set mounted")
+    best = result["singles"][0]
+    assert best["set"] == ["P11"] and best["feasible"]
+    assert best["peak_volts"][0] == pytest.approx(float(np.abs(u[0])), rel=1e-6)
+    assert best["peak_volts"][0] == pytest.approx(54.0, abs=1.0)
+    assert best["reduction_at_limit_db"] == pytest.approx(expected_db, abs=1e-6)
+    assert best["reduction_at_limit_db"] == pytest.approx(-17.8, abs=0.1)
+    assert best["mounting_db"] == pytest.approx(-9.5, abs=0.1)
+
+    # An export without the mounting data: the bare housing, said so, and the old answer.
+    with np.load(exported) as z:
+        keep = {key: z[key] for key in z.files if key not in mounting_keys}
+    old = tmp_path / "old.npz"
+    np.savez(old, **keep)
+    result = attenuation(old)
+    assert result["disturbance"].startswith("bare housing")
+    by_set = {r["set"][0]: r for r in result["singles"]}
+    assert by_set["P11"]["peak_volts"][0] == pytest.approx(172.0, abs=1.0) and not by_set["P11"]["feasible"]
+    assert by_set["P2"]["reduction_at_limit_db"] == pytest.approx(-4.5, abs=0.1)

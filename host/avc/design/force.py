@@ -8,6 +8,13 @@ the bearings through the bare housing), A_ic = -w^2 H_ic the transfer acceleranc
 candidate c to point i. Evaluated along a speed range for every mesh harmonic, with the
 worst case over points and candidates, against what the actuator delivers: its force on
 the housing from the coupled IMA model (plant.joint_forces) at its amplitude limit.
+
+F_required is the joint force on the housing, the study's figure. Its voltage has to drive
+less or more than that: mounted, the actuator already pushes on the moving housing with
+its passive stiffness, F_passive = -Z d_c / (1 + Z G_cc) (d_c the primary displacement at
+its point, Z its dynamic stiffness, G_cc the bare receptance there; docs/TOOLS.md
+section 2). The margins compare the force at the limit with |F_required - F_passive|,
+the part the voltage must supply on the structure with the actuator mounted.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from avc_sim.actuator import JOINTS, mount_stiffness
 from avc_sim.excitation import GearMesh, mesh_orders
 from avc_sim.model import ModalModel
 from avc_sim.plant import joint_forces
@@ -62,19 +70,29 @@ def requirement(
     model.need("bearing", "the force requirement (the mesh forces act there)")
     if not points or not candidates:
         raise ValueError("the force requirement needs mounting points and actuator candidates")
-    prim = primary_acceleration(model, op, points)
+    prim = primary_acceleration(model, op, points + candidates)
     f = prim["freqs_hz"].ravel()
-    a = prim["accel"].reshape(f.size, len(points))
+    both = prim["accel"].reshape(f.size, len(points) + len(candidates))
     inside = (f >= band_hz[0]) & (f <= band_hz[1])
-    f, a = f[inside], a[inside]
+    f, both = f[inside], both[inside]
     order = np.argsort(f)
-    f, a = f[order], a[order]
-    accelerance = -((2 * np.pi * f) ** 2)[:, None, None] * model.receptance(f, points, candidates)  # (F, P, C)
-    required = np.abs(a[:, :, None] / accelerance)  # (F, P, C)
+    f, both = f[order], both[order]
+    a, a_c = both[:, : len(points)], both[:, len(points) :]
+    w2 = (2 * np.pi * f) ** 2
+    accelerance = -w2[:, None, None] * model.receptance(f, points, candidates)  # (F, P, C)
+    total = -a[:, :, None] / accelerance  # joint force that cancels point p, (F, P, C)
+    required = np.abs(total)
+    # The mounted actuator's passive push on the moving housing, which the voltage need not supply.
+    passive = np.empty((f.size, len(candidates)), dtype=complex)
+    for c, name in enumerate(candidates):
+        z = mount_stiffness(f, joint=JOINTS[model.housing(name)])
+        g_cc = model.receptance(f, [name], [name])[:, 0, 0]
+        passive[:, c] = -z * (a_c[:, c] / -w2) / (1.0 + z * g_cc)
+    active = np.abs(total - passive[:, None, :])
     available = np.empty((f.size, len(candidates)))
     for c, name in enumerate(candidates):
         available[:, c] = np.abs(joint_forces(model, f, [name])[:, 0, 0]) * amplitude_v
-    worst_point = required.max(axis=1)  # (F, C)
+    worst_point = active.max(axis=1)  # (F, C)
     per_candidate: list[dict[str, Any]] = []
     for c, name in enumerate(candidates):
         idx = int(np.argmax(worst_point[:, c]))
@@ -82,9 +100,10 @@ def requirement(
         per_candidate.append(
             {
                 "candidate": name,
-                "max_required_n": float(worst_point[idx, c]),
+                "max_required_n": float(required[:, :, c].max()),
+                "max_required_active_n": float(worst_point[idx, c]),
                 "at_hz": float(f[idx]),
-                "at_point": points[int(np.argmax(required[idx, :, c]))],
+                "at_point": points[int(np.argmax(active[idx, :, c]))],
                 "min_available_n": float(available[:, c].min()),
                 "worst_margin_db": float(margin_db.min()),
                 "share_of_band_short_percent": float(100 * np.mean(margin_db < 0)),
@@ -99,9 +118,11 @@ def requirement(
         "band_hz": band_hz,
         "freqs_hz": f,
         "required_n": required,
+        "required_active_n": active,
         "available_n": available,
         "per_candidate": per_candidate,
-        "worst_case_n": float(worst_point.max()),
+        "worst_case_n": float(required.max()),
+        "worst_case_active_n": float(worst_point.max()),
         "best_candidate": best["candidate"],
         "study_force_n": STUDY_FORCE_N,
     }
@@ -113,15 +134,19 @@ def format_report(r: dict[str, Any]) -> str:
         f"gear {op['gear']}, {op['torque_nm']:.0f} Nm, {op['rpm_lo']:.0f}-{op['rpm_hi']:.0f} rpm, mesh harmonics in "
         f"{r['band_hz'][0]:.0f}-{r['band_hz'][1]:.0f} Hz; actuator at {r['amplitude_v']:.0f} V amplitude"
     ]
-    lines.append("candidate  max required (N)  at Hz  at point  worst margin (dB)  band short (%)")
+    lines.append(
+        "candidate  max required (N)  by the voltage, mounted (N)  at Hz  at point  worst margin (dB)  band short (%)"
+    )
     for c in r["per_candidate"]:
         lines.append(
-            f"{c['candidate']:>9} {c['max_required_n']:>17.1f} {c['at_hz']:>6.0f} {c['at_point']:>9} "
-            f"{c['worst_margin_db']:>18.1f} {c['share_of_band_short_percent']:>15.1f}"
+            f"{c['candidate']:>9} {c['max_required_n']:>17.1f} {c['max_required_active_n']:>28.1f} "
+            f"{c['at_hz']:>6.0f} {c['at_point']:>9} {c['worst_margin_db']:>18.1f} "
+            f"{c['share_of_band_short_percent']:>15.1f}"
         )
     lines.append(
-        f"worst case over points and candidates: {r['worst_case_n']:.1f} N (study's design figure: "
-        f"{r['study_force_n']:.0f} N); best candidate: {r['best_candidate']}"
+        f"worst case over points and candidates: {r['worst_case_n']:.1f} N of joint force (study's design figure: "
+        f"{r['study_force_n']:.0f} N), {r['worst_case_active_n']:.1f} N of it from the voltage with the actuator "
+        f"mounted (the margins); best candidate: {r['best_candidate']}"
     )
     return "\n".join(lines)
 
@@ -135,12 +160,18 @@ def plot(r: dict[str, Any], path: str) -> None:
     fig, ax = plt.subplots(figsize=(8, 5))
     f = r["freqs_hz"]
     for c, name in enumerate(r["candidates"]):
-        line = ax.semilogy(f, r["required_n"][:, :, c].max(axis=1), lw=0.8, label=f"{name} required (worst point)")
+        line = ax.semilogy(
+            f, r["required_active_n"][:, :, c].max(axis=1), lw=0.8, label=f"{name} required (worst point)"
+        )
         ax.semilogy(f, r["available_n"][:, c], "--", lw=0.8, color=line[0].get_color())
     ax.axhline(r["study_force_n"], color="k", lw=0.8, ls=":", label="study: 100 N")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("force amplitude (N)")
-    ax.set_title("force to cancel the mesh harmonics (solid) and available at the voltage limit (dashed)")
+    ax.set_title(
+        "force the voltage must drive to cancel the mesh harmonics, actuator mounted (solid),\n"
+        "and available at the voltage limit (dashed)",
+        fontsize=9,
+    )
     ax.legend(fontsize=7)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()

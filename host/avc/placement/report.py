@@ -53,11 +53,11 @@ def pairs_table(r: dict[str, Any], top: int = 24) -> str:
 
 
 def attenuation_table(rows: list[dict[str, Any]], top: int = 12) -> str:
-    lines = [f"{'set':<14}{'reduction':>10}{'at limit':>10}{'peak V':>12}  feasible"]
+    lines = [f"{'set':<14}{'reduction':>10}{'at limit':>10}{'mounting':>10}{'peak V':>12}  feasible"]
     for r in rows[:top]:
         volts = "/".join(f"{v:.0f}" for v in r["peak_volts"])
         lines.append(
             f"{'+'.join(r['set']):<14}{r['reduction_db']:>10.1f}{r['reduction_at_limit_db']:>10.1f}"
-            f"{volts:>12}  {'yes' if r['feasible'] else 'no'}"
+            f"{r['mounting_db']:>10.1f}{volts:>12}  {'yes' if r['feasible'] else 'no'}"
         )
     return "\n".join(lines)
