@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -129,12 +130,27 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     cal.save(args.out)
     plot = args.plot or str(Path(args.out).with_suffix(".png"))
     cal_mod.plot(cal, args.runs, points, plot, args.segments)
+    for warning in cal.warnings:
+        print(f"avc: warning: {warning}", file=sys.stderr)
     if args.json:
-        print(_dump({"params": cal.params, "si_params": cal.si_params(), "fit_error": cal.fit_error, "plot": plot}))
+        print(
+            _dump(
+                {
+                    "params": cal.params,
+                    "si_params": cal.si_params(),
+                    "band_hz": cal.band_hz,
+                    "requested_band_hz": cal.requested_band_hz,
+                    "warnings": cal.warnings,
+                    "fit_error": cal.fit_error,
+                    "plot": plot,
+                }
+            )
+        )
     else:
         p = cal.params
         print("Vacc = Gs (s^3 + Lm s^2 + Mm s + Nm) / (s^2 + Pa s + Qa) Vmfc, s = j w / (2 pi 1 kHz):")
         print("  " + "  ".join(f"{k} {v:.5g}" for k, v in p.items()))
+        print(f"fitted band {cal.band_hz[0]:.0f}-{cal.band_hz[1]:.0f} Hz (the frequencies coherent enough)")
         worst = max(cal.fit_error, key=lambda e: e["rms_db"])
         print(
             f"fit error per run: {min(e['rms_db'] for e in cal.fit_error):.2f}-{worst['rms_db']:.2f} dB rms "
@@ -146,12 +162,21 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 def _cmd_apply(args: argparse.Namespace) -> int:
     from .design import calibration as cal_mod
     from .design.frf import load_recording
+    from .inputs import InputError
 
     cal = cal_mod.Calibration.load(args.calibration)
+    band = tuple(args.band) if args.band else cal.band_hz
+    if not band[0] < band[1]:
+        raise InputError(f"--band {band[0]:g} {band[1]:g}: the lower edge must be below the upper one")
+    if (band[0] < cal.band_hz[0] or band[1] > cal.band_hz[1]) and not args.extrapolate:
+        raise InputError(
+            f"--band {band[0]:g} {band[1]:g}: {args.calibration} was fitted in {cal.band_hz[0]:.0f}-"
+            f"{cal.band_hz[1]:.0f} Hz only; give --extrapolate to apply its model outside that band anyway"
+        )
     rec = load_recording(args.recording)
     names = args.channels.split(",") if args.channels else rec.sensors()
     volts = np.stack([rec.get(n) for n in names], axis=1)
-    acc = cal_mod.apply(cal, volts, rec.fs_hz)
+    acc = cal_mod.apply(cal, volts, rec.fs_hz, band)
     from .inputs import npz_path
 
     out = str(npz_path(args.out or Path(args.recording).with_suffix(".accel.npz")))
@@ -162,13 +187,15 @@ def _cmd_apply(args: argparse.Namespace) -> int:
         channel_names=np.array(names),
         acceleration_m_s2=acc.astype(np.float32),
         units="m/s^2",
+        band_hz=np.array(band),
         calibration=Path(args.calibration).read_text(),
     )
     levels = {n: float(20 * np.log10(r / 1e-6)) for n, r in zip(names, rms, strict=True)}
     print(
-        _dump({"out": out, "rms_db_re_1um_s2": levels})
+        _dump({"out": out, "band_hz": band, "rms_db_re_1um_s2": levels})
         if args.json
-        else f"wrote {out}: " + ", ".join(f"{n} {v:.1f} dB re 1 um/s^2" for n, v in levels.items())
+        else f"wrote {out} ({band[0]:.0f}-{band[1]:.0f} Hz, nothing outside): "
+        + ", ".join(f"{n} {v:.1f} dB re 1 um/s^2" for n, v in levels.items())
     )
     return 0
 
@@ -360,6 +387,16 @@ def register(sub: Any) -> None:
     app.add_argument("calibration")
     app.add_argument("recording")
     app.add_argument("--channels", help="MFC channels (default: every sensor)")
+    app.add_argument(
+        "--band",
+        type=number(0.0, 1e6, "Hz"),
+        nargs=2,
+        metavar=("LO", "HI"),
+        help="band to convert in Hz (default: the calibration's fitted band; content outside is removed)",
+    )
+    app.add_argument(
+        "--extrapolate", action="store_true", help="allow a --band beyond the fitted one (the model is unchecked there)"
+    )
     app.add_argument("--out", help="npz of accelerations (default: RECORDING.accel.npz)")
     app.add_argument("--json", action="store_true")
     app.set_defaults(func=_cmd_apply)

@@ -201,6 +201,65 @@ def test_calibrated_mfc_reproduces_the_mesh_lines_of_the_accelerometer(tmp_path:
     assert set(json.loads(applied.stdout)["rms_db_re_1um_s2"]) == {"MPB1", "MPF2"}
 
 
+def test_a_low_coherence_calibration_keeps_to_the_band_it_fitted(tmp_path: Path) -> None:
+    # White noise at 2 % of the MFC's RMS on the MFC channels: the coherence falls below
+    # 0.9 at the top of the requested 100-8000 Hz. The calibration must store and report
+    # the band it used (its edges: the coherent frequencies, by scipy.signal.coherence on
+    # the same segments), warn, and refuse to be applied beyond it unless asked.
+    from scipy import signal
+
+    from avc_sim.calibration import write_campaign
+
+    runs = write_campaign(
+        tmp_path / "camp", points=("MPB1", "MPF2"), gears=(1, 3), torques=(100.0,), seconds=6.0, progress=False
+    )
+    rng = np.random.default_rng(5)
+    coherent = []
+    for run in runs:
+        with np.load(run) as z:
+            data = dict(z)
+        v = data["sensor_volts"].astype(float)
+        data["sensor_volts"] = (v + 0.02 * v.std(axis=0) * rng.standard_normal(v.shape)).astype(np.float32)
+        np.savez(run, **data)
+        nperseg = 2 * (v.shape[0] // 33)
+        for k in range(v.shape[1]):
+            f, coh = signal.coherence(
+                data["sensor_volts"][:, k].astype(float), data["accel_volts"][:, k].astype(float), fs=20000.0,
+                nperseg=nperseg,
+            )  # fmt: skip
+            coherent.append(f[(f >= 100.0) & (f <= 8000.0) & (coh >= 0.9)])
+    edges = (min(c.min() for c in coherent), max(c.max() for c in coherent))
+    assert edges[1] < 7000.0  # the case: the top of the band is lost
+    out = tmp_path / "cal.json"
+    fitted = avc(
+        "calibrate", "mfc", *map(str, runs), "--band", "100", "8000", "--out", str(out), "--json",
+        "--plot", str(tmp_path / "cal.png"),
+    )  # fmt: skip
+    assert fitted.returncode == 0, fitted.stderr
+    report = json.loads(fitted.stdout)
+    assert report["band_hz"] == pytest.approx(edges)
+    assert report["requested_band_hz"] == [100.0, 8000.0]
+    assert "fitted only" in fitted.stderr and "fitted only" in report["warnings"][0]
+    assert calibration.Calibration.load(out).band_hz == pytest.approx(edges)
+    refused = avc("calibrate", "apply", str(out), str(runs[0]), "--band", "100", "8000")
+    assert refused.returncode == 2 and "--extrapolate" in refused.stderr, refused.stderr
+    assert len(refused.stderr.strip().splitlines()) == 1
+    asked = avc("calibrate", "apply", str(out), str(runs[0]), "--band", "100", "8000", "--extrapolate", "--json")
+    assert asked.returncode == 0, asked.stderr
+    assert json.loads(asked.stdout)["band_hz"] == [100.0, 8000.0]
+
+
+def test_unstable_fitted_poles_are_warned_about() -> None:
+    # A ratio whose denominator has its poles in the right half plane (Pa < 0), fitted
+    # exactly: the fit reproduces it, and the warning names it.
+    true = np.array([0.5, 3.0, 4.0, 2.0, -1.5, 3.0])
+    assert np.any(np.roots([1.0, true[4], true[5]]).real > 0)
+    warnings = calibration.fit_warnings(true, (300.0, 5000.0), (300.0, 5000.0), 0.9)
+    assert len(warnings) == 1 and "right half plane" in warnings[0]
+    stable = np.array([0.5, 3.0, 4.0, 2.0, 1.5, 3.0])
+    assert calibration.fit_warnings(stable, (300.0, 5000.0), (300.0, 5000.0), 0.9) == []
+
+
 # ---------------------------------------------------------------- damping update
 
 

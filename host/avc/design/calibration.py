@@ -22,7 +22,7 @@ sensitivity.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,9 +38,11 @@ PARAMS = ("Gs", "Lm", "Mm", "Nm", "Pa", "Qa")
 class Calibration:
     params: dict[str, float]  # in scaled s = j w / w0
     w0_rad_s: float
-    band_hz: tuple[float, float]
+    band_hz: tuple[float, float]  # the band the fit used: its lowest and highest coherent frequency
     sensitivity_v_per_ms2: float
     fit_error: list[dict[str, Any]]
+    requested_band_hz: tuple[float, float] | None = None  # the band asked for (None: the same)
+    warnings: list[str] = field(default_factory=list)
 
     def response(self, freqs_hz: np.ndarray) -> np.ndarray:
         return model_response(params_vector(self.params), np.asarray(freqs_hz, float), self.w0_rad_s)
@@ -88,12 +90,25 @@ class Calibration:
         fit_error = d.get("fit_error", [])
         if not isinstance(fit_error, list):
             raise InputError(f"{where}: fit_error: expected a list (one entry per fitted run), got {fit_error!r}")
+        warnings = d.get("warnings", [])
+        if not (isinstance(warnings, list) and all(isinstance(w, str) for w in warnings)):
+            raise InputError(f"{where}: warnings: expected a list of texts, got {warnings!r}")
+        requested = d.get("requested_band_hz")
+        if requested is not None:
+            if not (isinstance(requested, list) and len(requested) == 2):
+                raise InputError(f"{where}: 'requested_band_hz' must be [lo, hi] in Hz")
+            requested = (
+                json_number({"lo": requested[0]}, "lo", f"{where}: requested_band_hz", 0.0, 1e6),
+                json_number({"hi": requested[1]}, "hi", f"{where}: requested_band_hz", 0.0, 1e6),
+            )
         cal = Calibration(
             params,
             json_number(d, "w0_rad_s", where, 1e-3, 1e9),
             (lo, hi),
             json_number(d, "sensitivity_v_per_ms2", where, 1e-12, 1e6),
             fit_error,
+            requested,
+            warnings,
         )
         with np.errstate(all="ignore"):
             gain = np.abs(cal.response(np.geomspace(max(lo, 1e-3), hi, 64))) / cal.sensitivity_v_per_ms2
@@ -193,6 +208,8 @@ def calibrate(
         theta, _ = fit(np.concatenate(fs_all), np.concatenate(hs), np.concatenate(ws), w0)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise ValueError(f"the calibration fit failed on {', '.join(map(str, runs))}: {exc}") from None
+    used = (float(min(f.min() for f in fs_all)), float(max(f.max() for f in fs_all)))
+    warnings = fit_warnings(theta, band_hz, used, min_coherence)
     errors = []
     for (path, point), f, h in zip(tags, fs_all, hs, strict=True):
         ratio = model_response(theta, f, w0) / h
@@ -205,16 +222,57 @@ def calibrate(
                 "frequencies": int(f.size),
             }
         )
-    return Calibration(dict(zip(PARAMS, map(float, theta), strict=True)), w0, band_hz, sensitivity_v_per_ms2, errors)
+    return Calibration(
+        dict(zip(PARAMS, map(float, theta), strict=True)),
+        w0,
+        used,
+        sensitivity_v_per_ms2,
+        errors,
+        (float(band_hz[0]), float(band_hz[1])),
+        warnings,
+    )
 
 
-def apply(cal: Calibration, mfc_volts: np.ndarray, fs_hz: float) -> np.ndarray:
-    """Acceleration (m/s^2) from MFC volts, (n,) or (n, channels)."""
+def fit_warnings(
+    theta: np.ndarray, requested: tuple[float, float], used: tuple[float, float], min_coherence: float
+) -> list[str]:
+    """What a user must know before trusting the fit: a band narrower than asked for (the
+    coherence was too low at its ends), and poles of s^2 + Pa s + Qa in the right half
+    plane. On the j w axis such a pole has the magnitude of its stable mirror image and a
+    phase lead instead of a lag, so the fit takes it to match a phase lead of the MFC
+    channel over the accelerometer's; run as a recursive filter it would grow without
+    bound."""
+    out = []
+    lo, hi = requested
+    # Analysis bins are a few hertz apart: narrower by more than 5 % of the band counts.
+    if used[0] > lo + 0.05 * (hi - lo) or used[1] < hi - 0.05 * (hi - lo):
+        out.append(
+            f"fitted only {used[0]:.0f}-{used[1]:.0f} Hz of the requested {lo:.0f}-{hi:.0f} Hz "
+            f"(coherence below {min_coherence:g} elsewhere); the calibration is stored for and applied in "
+            f"{used[0]:.0f}-{used[1]:.0f} Hz"
+        )
+    poles = np.roots([1.0, theta[4], theta[5]])
+    if np.any(poles.real > 0):
+        out.append(
+            f"the fitted denominator s^2 + Pa s + Qa (Pa {theta[4]:.4g}, Qa {theta[5]:.4g}) has poles in the right "
+            "half plane: as a filter in time the model is unstable (avc calibrate apply works per frequency in the "
+            "fitted band and is not affected); a phase lag between the two channels' electronics or a band beyond "
+            "the model's reach does this"
+        )
+    return out
+
+
+def apply(
+    cal: Calibration, mfc_volts: np.ndarray, fs_hz: float, band_hz: tuple[float, float] | None = None
+) -> np.ndarray:
+    """Acceleration (m/s^2) from MFC volts, (n,) or (n, channels), in band_hz (default: the
+    fitted band; the caller decides whether a wider one may be extrapolated)."""
+    lo, hi = cal.band_hz if band_hz is None else band_hz
     x = np.asarray(mfc_volts, float)
     spectrum = np.fft.rfft(x, axis=0)
     f = np.fft.rfftfreq(x.shape[0], 1 / fs_hz)
     g = np.zeros(f.size, complex)
-    inside = (f >= cal.band_hz[0]) & (f <= cal.band_hz[1])
+    inside = (f >= lo) & (f <= hi)
     g[inside] = cal.response(f[inside])
     shape = (-1,) + (1,) * (x.ndim - 1)
     return np.fft.irfft(spectrum * g.reshape(shape), n=x.shape[0], axis=0) / cal.sensitivity_v_per_ms2
