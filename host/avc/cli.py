@@ -158,6 +158,26 @@ def _cmd_plant_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_plant_import(args: argparse.Namespace) -> int:
+    from avc_sim.model import load_model
+
+    from .plant_import import import_model
+
+    model = import_model(args.source, args.points, args.gears, args.damping, args.length_unit, args.name)
+    model.save(args.out)
+    check = load_model(args.out)  # the simulator's own reader: what every tool will see
+    kinds = ", ".join(
+        f"{len(check.names(k))} {k}" for k in ("sensor", "reference", "candidate", "bearing") if check.names(k)
+    )
+    print(
+        f"wrote {args.out}: {check.freqs_hz.size} modes {check.freqs_hz[0]:.1f}-{check.freqs_hz[-1]:.1f} Hz at "
+        f"{len(check.points)} points ({kinds})"
+    )
+    if check.description:
+        print(f"  {check.description}")
+    return 0
+
+
 def _cmd_plant_export(args: argparse.Namespace) -> int:
     from avc_sim.export import export_frf
     from avc_sim.model import load_model
@@ -569,6 +589,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     export.add_argument("--gear", type=integer(1, 10), default=3, help="gear of the primary path (default 3)")
     export.set_defaults(func=_cmd_plant_export)
+    imp = plant_sub.add_parser(
+        "import",
+        help="a modal model from a universal file (nodes, modes) or a modal table",
+        description="Build a modal-model JSON from a universal file (dataset 15 nodes, dataset 55 real normal "
+        "modes with frequencies, modal masses and damping; written by ANSYS, Nastran or modal-test software) or a "
+        "plain modal table (CSV: freq_hz, damping, one column per point, mass-normalised shapes), at the points "
+        "a points table names (CSV: name, kind, housing, and for a universal file node and direction). "
+        "docs/TOOLS.md section 2 says how to produce each.",
+    )
+    imp.add_argument("source", help="universal file (.uff, .unv) or modal table (.csv)")
+    imp.add_argument("--points", required=True, help="points table CSV: name,kind,housing[,node,direction][,x,y,z]")
+    imp.add_argument("--out", required=True, help="model JSON to write")
+    imp.add_argument("--gears", help="model JSON whose gears (teeth, bearing loads) to take (default: the demo's)")
+    imp.add_argument(
+        "--damping",
+        type=number(1e-5, 0.5),
+        default=0.01,
+        help="damping ratio for modes the file gives none (default 0.01)",
+    )
+    imp.add_argument("--length-unit", choices=("m", "mm", "in"), default="m", help="unit of the file's coordinates")
+    imp.add_argument("--name", help="model name (default: the file's stem)")
+    imp.set_defaults(func=_cmd_plant_import)
     show = plant_sub.add_parser(
         "show",
         help="summary and plots of a plant's modes and FRFs",

@@ -1,0 +1,263 @@
+"""`avc plant import`: a modal model from an FE package or a modal test, into the
+toolkit's modal-model JSON (docs/TOOLS.md section 2, "Importing a structure").
+
+Two sources:
+
+- a universal file (.uff/.unv) with nodes (dataset 15: node numbers and coordinates) and
+  real normal modes (dataset 55, analysis type 2: frequency, modal mass, viscous damping
+  ratio, and three translations per node), read with pyuff;
+- a plain modal table (.csv): a header `freq_hz,damping,<point>,<point>,...` and one row
+  per mode, the shapes already mass-normalised at the named points.
+
+A points table (.csv, header `name,kind,housing[,node,direction][,x,y,z]`) names the
+points the toolkit uses: their kind (sensor, reference, candidate, bearing), housing half,
+and for a universal file the node and the direction (x, y, z, -x, -y, -z) whose
+translation is the point's scalar (the surface normal the MFC, the actuator or the
+bearing force works along). Shapes become mass-normalised: a mode's values are divided by
+the square root of its modal mass when the file gives one.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from avc_sim.model import HOUSINGS, POINT_KINDS, Gears, ModalModel, Point, load_model
+
+from .inputs import InputError
+
+DIRECTIONS = {"x": (0, 1.0), "y": (1, 1.0), "z": (2, 1.0), "-x": (0, -1.0), "-y": (1, -1.0), "-z": (2, -1.0)}
+LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "in": 0.0254}
+
+
+@dataclass(frozen=True)
+class PointSpec:
+    name: str
+    kind: str
+    housing: str
+    node: int | None
+    direction: str | None
+    xyz_m: tuple[float, float, float] | None
+
+
+@dataclass(frozen=True)
+class Modes:
+    freqs_hz: np.ndarray  # (R,)
+    damping: np.ndarray  # (R,), nan where the file gives none
+    shapes: np.ndarray  # (R, P) mass-normalised, in the points table's order
+    xyz_m: list[tuple[float, float, float]]
+    notes: list[str]
+
+
+def read_points(path: str | Path) -> list[PointSpec]:
+    rows = _csv_rows(path, "a points table (name,kind,housing[,node,direction][,x,y,z])")
+    specs = []
+    for line, row in rows:
+        at = f"{path}: line {line}"
+        name = row.get("name", "").strip()
+        if not name:
+            raise InputError(f"{at}: 'name' is empty")
+        kind = row.get("kind", "").strip()
+        if kind not in POINT_KINDS:
+            raise InputError(f"{at}: kind {kind!r} is not one of {', '.join(POINT_KINDS)}")
+        housing = row.get("housing", "").strip() or "transverse"
+        if housing not in HOUSINGS:
+            raise InputError(f"{at}: housing {housing!r} is not one of {', '.join(HOUSINGS)}")
+        node = None
+        if (row.get("node") or "").strip():
+            try:
+                node = int(row["node"])
+            except ValueError:
+                raise InputError(f"{at}: node {row['node']!r} is not a node number") from None
+        direction = (row.get("direction") or "").strip().lower() or None
+        if direction is not None and direction not in DIRECTIONS:
+            raise InputError(f"{at}: direction {direction!r} is not one of {', '.join(DIRECTIONS)}")
+        xyz = None
+        if any((row.get(k) or "").strip() for k in "xyz"):
+            try:
+                xyz = (float(row["x"]), float(row["y"]), float(row["z"]))
+            except (KeyError, TypeError, ValueError):
+                raise InputError(f"{at}: x, y, z must be three numbers in metres") from None
+            if not all(np.isfinite(xyz)):
+                raise InputError(f"{at}: x, y, z must be finite")
+        specs.append(PointSpec(name, kind, housing, node, direction, xyz))
+    names = [s.name for s in specs]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise InputError(f"{path}: point names repeat: {', '.join(repeated)}")
+    return specs
+
+
+def _csv_rows(path: str | Path, what: str) -> list[tuple[int, dict[str, str]]]:
+    try:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file (expected {what})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot be read as text ({exc})") from None
+    reader = csv.DictReader(line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#"))
+    if not reader.fieldnames:
+        raise InputError(f"{path}: empty (expected {what})")
+    reader.fieldnames = [f.strip() for f in reader.fieldnames]
+    rows = [(reader.line_num, {k: (v if isinstance(v, str) else "") for k, v in row.items() if k}) for row in reader]
+    if not rows:
+        raise InputError(f"{path}: a header and no rows (expected {what})")
+    return rows
+
+
+def read_modal_table(path: str | Path, points: list[PointSpec]) -> Modes:
+    rows = _csv_rows(path, "a modal table (freq_hz,damping,<point>,...)")
+    header = list(rows[0][1].keys())
+    for key in ("freq_hz", "damping"):
+        if key not in header:
+            raise InputError(f"{path}: no column {key!r} (header: {', '.join(header)})")
+    missing = [p.name for p in points if p.name not in header]
+    if missing:
+        raise InputError(f"{path}: no column for the points {', '.join(missing)} of the points table")
+    freqs, damping, shapes = [], [], []
+    for line, row in rows:
+        try:
+            values = [float(row[k]) for k in ["freq_hz", "damping"] + [p.name for p in points]]
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: line {line}: every value must be a number") from None
+        freqs.append(values[0])
+        damping.append(values[1])
+        shapes.append(values[2:])
+    xyz = [p.xyz_m or (0.0, 0.0, 0.0) for p in points]
+    return Modes(np.array(freqs), np.array(damping), np.array(shapes), xyz, [])
+
+
+def read_universal(path: str | Path, points: list[PointSpec], length_unit: str = "m") -> Modes:
+    import pyuff
+
+    try:
+        sets = pyuff.UFF(str(path)).read_sets()
+    except Exception as exc:  # noqa: BLE001 - pyuff raises bare Exceptions for damaged files
+        raise InputError(f"{path}: not a readable universal file ({exc})") from None
+    sets = [sets] if isinstance(sets, dict) else list(sets)
+    nodes: dict[int, tuple[float, float, float]] = {}
+    for d in (d for d in sets if d.get("type") == 15):
+        scale = LENGTH_UNITS[length_unit]
+        for n, x, y, z in zip(d["node_nums"], d["x"], d["y"], d["z"], strict=True):
+            nodes[int(n)] = (float(x) * scale, float(y) * scale, float(z) * scale)
+    modes = [d for d in sets if d.get("type") == 55 and int(d.get("analysis_type", 0)) == 2]
+    if not modes:
+        kinds = sorted({f"{d.get('type')}" for d in sets})
+        raise InputError(
+            f"{path}: no real normal modes (dataset 55, analysis type 2); "
+            f"it holds datasets {', '.join(kinds) or 'none'}"
+        )
+    unplaced = [p.name for p in points if p.node is None or p.direction is None]
+    if unplaced:
+        raise InputError(
+            f"points table: {', '.join(unplaced)} need a node and a direction to be read from a universal file"
+        )
+    notes = []
+    freqs, damping, shapes = [], [], []
+    for k, d in enumerate(sorted(modes, key=lambda d: float(d.get("freq", 0.0)))):
+        where = f"{path}: mode {d.get('mode_n', k + 1)}"
+        node_index = {int(n): i for i, n in enumerate(d["node_nums"])}
+        row = []
+        for p in points:
+            assert p.node is not None and p.direction is not None
+            if p.node not in node_index:
+                raise InputError(f"{where}: no value at node {p.node} (point {p.name})")
+            axis, sign = DIRECTIONS[p.direction]
+            values = d.get(f"r{axis + 1}")
+            if values is None:
+                raise InputError(f"{where}: no {p.direction.lstrip('-')} translation (point {p.name})")
+            row.append(sign * float(np.real(values[node_index[p.node]])))
+        mass = float(d.get("modal_m") or 0.0)
+        if mass < 0 or not np.isfinite(mass):
+            raise InputError(f"{where}: modal mass {mass:g} kg must be positive")
+        if mass > 0:
+            row = [v / np.sqrt(mass) for v in row]
+        elif k == 0:
+            notes.append("the file gives no modal masses: its shapes are taken as mass-normalised")
+        freqs.append(float(d.get("freq", 0.0)))
+        zeta = float(d.get("modal_damp_vis") or 0.0)
+        damping.append(zeta if zeta > 0 else np.nan)
+        shapes.append(row)
+    missing_nodes = [p.name for p in points if p.node not in nodes]
+    if missing_nodes and any(p.xyz_m is None for p in points if p.name in missing_nodes):
+        notes.append(f"no coordinates (dataset 15) for {', '.join(missing_nodes)}: placed at the origin")
+    xyz = [p.xyz_m or nodes.get(p.node or -1, (0.0, 0.0, 0.0)) for p in points]
+    return Modes(np.array(freqs), np.array(damping), np.array(shapes), xyz, notes)
+
+
+def build_model(
+    source: str | Path,
+    modes: Modes,
+    points: list[PointSpec],
+    gears_from: str | Path | None,
+    default_damping: float,
+    name: str,
+) -> ModalModel:
+    notes = list(modes.notes)
+    if not modes.freqs_hz.size:
+        raise InputError(f"{source}: no modes")
+    bad = ~(np.isfinite(modes.freqs_hz) & (modes.freqs_hz > 0))
+    if np.any(bad):
+        raise InputError(
+            f"{source}: mode {int(np.argmax(bad)) + 1}: frequency {modes.freqs_hz[bad][0]:g} Hz is not positive"
+        )
+    damping = modes.damping.copy()
+    if np.any(np.isnan(damping)):
+        notes.append(f"{int(np.isnan(damping).sum())} modes without a damping ratio got --damping {default_damping:g}")
+        damping[np.isnan(damping)] = default_damping
+    if np.any(~(damping > 0) | ~(damping < 1)):
+        k = int(np.argmax(~(damping > 0) | ~(damping < 1)))
+        raise InputError(f"{source}: mode {k + 1}: damping ratio {damping[k]:g} is outside (0, 1)")
+    if not np.all(np.isfinite(modes.shapes)):
+        raise InputError(f"{source}: mode shapes must be finite numbers")
+    if not np.any(modes.shapes):
+        raise InputError(f"{source}: every mode shape is zero at the points of the points table")
+    n_bearings = sum(p.kind == "bearing" for p in points)
+    reference = load_model(gears_from)
+    if n_bearings == 0 and gears_from is None:
+        # A housing without its bearings named: no primary path, the rest of the tools work.
+        notes.append("no bearing points: the model has no primary path (placement and control tools still work)")
+        g = reference.gears
+        reference = replace(reference, gears=replace(g, bearing_load=np.zeros((g.bearing_load.shape[0], 0))))
+    if reference.gears.bearing_load.shape[1] != n_bearings:
+        raise InputError(
+            f"--gears {gears_from or '(the demonstration gearbox)'}: its bearing loads are for "
+            f"{reference.gears.bearing_load.shape[1]} bearings, the points table has {n_bearings}; give a model "
+            "whose gears match (the teeth and each gear's load at the bearings, in the points table's order)"
+        )
+    gears: Gears = reference.gears
+    if gears_from is None:
+        notes.append("gears (teeth and bearing loads) from the demonstration gearbox; give --gears for your own")
+    order = np.argsort(modes.freqs_hz)
+    model = ModalModel(
+        name=name,
+        points=[Point(p.name, p.kind, p.housing, xyz) for p, xyz in zip(points, modes.xyz_m, strict=True)],
+        freqs_hz=modes.freqs_hz[order],
+        damping=damping[order],
+        shapes=modes.shapes[order],
+        gears=gears,
+        description=f"imported from {Path(source).name} by avc plant import" + "".join(f"; {n}" for n in notes),
+    )
+    return model
+
+
+def import_model(
+    source: str | Path,
+    points_path: str | Path,
+    gears_from: str | Path | None = None,
+    default_damping: float = 0.01,
+    length_unit: str = "m",
+    name: str | None = None,
+) -> ModalModel:
+    points = read_points(points_path)
+    suffix = Path(source).suffix.lower()
+    if suffix in (".uff", ".unv"):
+        modes = read_universal(source, points, length_unit)
+    elif suffix == ".csv":
+        modes = read_modal_table(source, points)
+    else:
+        raise InputError(f"{source}: expected a universal file (.uff, .unv) or a modal table (.csv)")
+    return build_model(source, modes, points, gears_from, default_damping, name or Path(source).stem)

@@ -1,0 +1,148 @@
+"""`avc plant import` against the modal sum of the model that was written: a universal
+file written by pyuff (nodes, modes with modal masses and damping, shapes in three
+translations at nodes, points read along signed directions) and a plain modal table
+must give receptances equal to sum_r phi_j phi_k / (w_r^2 - w^2 + 2 j zeta_r w_r w) of
+the original numbers; bad files get one line naming the file and what was expected."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import pyuff
+
+from avc_sim import load_model
+
+DIRECTIONS = ("z", "-x", "y", "-z")
+
+
+def avc(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "avc.cli", *args], capture_output=True, text=True, check=False)
+
+
+def modal_sum(freqs_hz, damping, shapes, f, j: int, k: int) -> np.ndarray:
+    w = 2 * np.pi * f[:, None]
+    wr = 2 * np.pi * freqs_hz[None, :]
+    return np.sum(shapes[:, j] * shapes[:, k] / (wr**2 - w**2 + 2j * damping * wr * w), axis=1)
+
+
+@pytest.fixture(scope="module")
+def demo():
+    return load_model()
+
+
+def write_points(path: Path, demo, with_nodes: bool) -> None:
+    lines = ["name,kind,housing" + (",node,direction" if with_nodes else "")]
+    for i, p in enumerate(demo.points):
+        lines.append(f"{p.name},{p.kind},{p.housing}" + (f",{101 + i},{DIRECTIONS[i % 4]}" if with_nodes else ""))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_a_universal_file_of_nodes_and_modes_imports_to_the_same_receptances(tmp_path, demo) -> None:
+    rng = np.random.default_rng(11)
+    n_points = len(demo.points)
+    masses = rng.uniform(0.5, 3.0, demo.freqs_hz.size)  # kg: the file's shapes are not mass-normalised
+    uff_path = tmp_path / "housing.uff"
+    uff = pyuff.UFF(str(uff_path))
+    nodes = np.arange(101, 101 + n_points)
+    xyz_mm = rng.uniform(-300.0, 300.0, (n_points, 3))
+    uff.write_sets(
+        pyuff.prepare_15(node_nums=nodes, def_cs=[0] * n_points, disp_cs=[0] * n_points, color=[1] * n_points,
+                         x=xyz_mm[:, 0], y=xyz_mm[:, 1], z=xyz_mm[:, 2]),
+        mode="add",
+    )  # fmt: skip
+    for r in range(demo.freqs_hz.size):
+        translations = rng.standard_normal((3, n_points))  # the components the points do not read: noise
+        for i in range(n_points):
+            axis = "xyz".index(DIRECTIONS[i % 4][-1])
+            sign = -1.0 if DIRECTIONS[i % 4].startswith("-") else 1.0
+            translations[axis, i] = sign * demo.shapes[r, i] * np.sqrt(masses[r])
+        uff.write_sets(
+            pyuff.prepare_55(
+                model_type=1, id1="NONE", id2="NONE", id3="NONE", id4="NONE", id5="NONE", analysis_type=2,
+                data_ch=2, spec_data_type=8, data_type=2, n_data_per_node=3, node_nums=nodes,
+                r1=translations[0], r2=translations[1], r3=translations[2], load_case=1, mode_n=r + 1,
+                modal_m=float(masses[r]), freq=float(demo.freqs_hz[r]), modal_damp_vis=float(demo.damping[r]),
+                modal_damp_his=0.0,
+            ),
+            mode="add",
+        )  # fmt: skip
+    points = tmp_path / "points.csv"
+    write_points(points, demo, with_nodes=True)
+    out = tmp_path / "imported.json"
+    result = avc("plant", "import", str(uff_path), "--points", str(points), "--out", str(out), "--length-unit", "mm")
+    assert result.returncode == 0, result.stderr
+    imported = load_model(out)
+    # The universal file keeps 6 significant digits (E13.5): the expectation is the modal
+    # sum of the numbers as written, the shapes divided by the root of the modal masses.
+    stored = np.vectorize(lambda v: float(f"{v:.5e}"))
+    freqs, damping = stored(demo.freqs_hz), stored(demo.damping)
+    shapes = stored(demo.shapes * np.sqrt(masses)[:, None]) / np.sqrt(stored(masses))[:, None]
+    f = np.linspace(200.0, 8000.0, 400)
+    for j, k in ((0, 0), (1, 5), (n_points - 1, 3)):
+        expected = modal_sum(freqs, damping, shapes, f, j, k)
+        got = imported.receptance(f, [demo.points[j].name], [demo.points[k].name])[:, 0, 0]
+        np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-9 * np.abs(expected).max())
+        # and within the file's precision of the model it was written from
+        original = modal_sum(demo.freqs_hz, demo.damping, demo.shapes, f, j, k)
+        assert np.max(np.abs(got - original)) < 2e-3 * np.abs(original).max()
+    np.testing.assert_allclose(imported.points[2].xyz_m, xyz_mm[2] * 1e-3, atol=1e-6)  # E13.5 in mm
+    assert [p.kind for p in imported.points] == [p.kind for p in demo.points]
+    assert imported.gears.pinion_teeth == demo.gears.pinion_teeth
+
+
+def test_a_modal_table_imports_to_the_same_receptances(tmp_path, demo) -> None:
+    table = tmp_path / "modes.csv"
+    header = "freq_hz,damping," + ",".join(p.name for p in demo.points)
+    rows = [
+        f"{float(f)!r},{float(z)!r}," + ",".join(repr(float(v)) for v in demo.shapes[r])
+        for r, (f, z) in enumerate(zip(demo.freqs_hz, demo.damping, strict=True))
+    ]
+    table.write_text("\n".join([header, *rows]) + "\n")
+    points = tmp_path / "points.csv"
+    write_points(points, demo, with_nodes=False)
+    out = tmp_path / "imported.json"
+    result = avc("plant", "import", str(table), "--points", str(points), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    imported = load_model(out)
+    f = np.linspace(200.0, 8000.0, 400)
+    expected = modal_sum(demo.freqs_hz, demo.damping, demo.shapes, f, 2, 9)
+    got = imported.receptance(f, [demo.points[2].name], [demo.points[9].name])[:, 0, 0]
+    np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-9 * np.abs(expected).max())
+
+
+def test_bad_import_files_get_one_line(tmp_path, demo) -> None:
+    points = tmp_path / "points.csv"
+    write_points(points, demo, with_nodes=True)
+    out = tmp_path / "m.json"
+    nodes_only = tmp_path / "nodes.uff"
+    pyuff.UFF(str(nodes_only)).write_sets(
+        pyuff.prepare_15(
+            node_nums=[1, 2], def_cs=[0, 0], disp_cs=[0, 0], color=[1, 1], x=[0.0, 1.0], y=[0.0, 0.0], z=[0.0, 0.0]
+        ),
+        mode="add",
+    )
+    garbage = tmp_path / "garbage.uff"
+    garbage.write_text("    -1\n    55\nnot a dataset\n")
+    table = tmp_path / "modes.csv"
+    table.write_text("freq_hz,damping,MPF1\n100,0.01,0.5\n")
+    bad_points = tmp_path / "bad_points.csv"
+    bad_points.write_text("name,kind,housing\nMPF1,gauge,clutch\n")
+    cases = [
+        (nodes_only, points, "no real normal modes"),
+        (garbage, points, "it holds datasets none"),
+        (table, points, "no column for the points"),
+        (table, bad_points, "kind 'gauge' is not one of"),
+        (tmp_path / "missing.csv", points, "no such file"),
+        (tmp_path / "model.txt", points, "expected a universal file"),
+    ]
+    (tmp_path / "model.txt").write_text("x")
+    for source, pts, expected in cases:
+        result = avc("plant", "import", str(source), "--points", str(pts), "--out", str(out))
+        assert result.returncode == 2, (source, result.stderr)
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and expected in lines[0], (source, result.stderr)
+    assert not out.exists()
