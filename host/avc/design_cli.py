@@ -231,6 +231,76 @@ def _cmd_model_measure(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_model_correlate(args: argparse.Namespace) -> int:
+    from avc_sim.model import load_model
+
+    from .design import correlate
+    from .design.model_update import load_measurement
+    from .inputs import InputError
+
+    model = load_model(args.plant)
+    meas = load_measurement(args.measurement)
+    if meas.kind != "receptance":
+        raise InputError(f"{args.measurement}: a transmissibility; correlation needs receptances (force inputs)")
+    missing = [p for p in meas.outputs if p not in model.point_names]
+    if missing:
+        raise InputError(f"{args.measurement}: points {', '.join(missing)} are not in the model {model.name!r}")
+    result = correlate.correlate(model, meas, args.prominence, args.min_mac)
+    correlate.plot_mac(result, args.plot)
+    if args.json:
+        print(_dump({k: v for k, v in result.items() if k != "mac"} | {"plot": args.plot}))
+    else:
+        print(correlate.format_report(result) + f"\nplot: {args.plot}")
+    return 0
+
+
+def _joint_update(args: argparse.Namespace, model: Any) -> int:
+    from .design.joint_fit import fit_joint
+    from .inputs import InputError, csv_list, open_npz
+    from .placement.frfset import FrfSet
+
+    frf = FrfSet.load(args.measurement)
+    fs = args.fs
+    if fs is None and Path(args.measurement).suffix.lower() == ".npz":
+        with open_npz(args.measurement, "a secondary path (avc frf, avc plant export)") as z:
+            fs = z.scalar("fs_hz", 1000.0, 1e6, "Hz") if "fs_hz" in z else None
+    if fs is None:
+        raise InputError(f"{args.measurement}: no fs_hz: give the loop rate the path was measured at with --fs")
+    points = [p for p in frf.point_names if p in model.point_names]
+    unknown = [p for p in frf.point_names if p not in model.point_names]
+    if unknown:
+        raise InputError(f"{args.measurement}: points {', '.join(unknown)} are not in the model {model.name!r}")
+    candidates = csv_list(args.candidates, "--candidates") if args.candidates else list(frf.candidate_names)
+    for c in candidates:
+        if c not in frf.candidate_names or c not in model.candidates:
+            raise InputError(f"--candidates: {c} is not both a candidate of the model and measured in the file")
+    band = (frf.freqs_hz >= args.band[0]) & (frf.freqs_hz <= args.band[1]) & (frf.freqs_hz < 0.45 * fs)
+    if band.sum() < 4:
+        raise InputError(f"--band {args.band[0]:g} {args.band[1]:g}: fewer than 4 measured frequencies inside")
+    fits = []
+    for c in candidates:
+        measured = frf.secondary[np.ix_(band, list(range(len(points))), [frf.candidate_names.index(c)])][:, :, 0]
+        fits.append(fit_joint(model, frf.freqs_hz[band], measured, points, c, fs, progress=True))
+    out = args.out if args.out != "updated_plant.json" else "joints.json"
+    Path(out).write_text(json.dumps({"joints": fits}, indent=2))
+    if args.json:
+        print(_dump({"joints": fits, "out": out}))
+    else:
+        for r in fits:
+            i, f = r["initial"], r["fitted"]
+            print(
+                f"{r['candidate']} ({r['housing']}): "
+                f"kj {i['stiffness_n_per_m']:.3g} -> {f['stiffness_n_per_m']:.3g} N/m, "
+                f"cj {i['damping_ns_per_m']:.3g} -> {f['damping_ns_per_m']:.3g} N s/m; path error "
+                f"{r['rms_db']['before']:.2f} -> {r['rms_db']['after']:.2f} dB, "
+                f"{r['rms_deg']['before']:.1f} -> {r['rms_deg']['after']:.1f} deg rms"
+            )
+            for note in r["notes"]:
+                print(f"  {note}")
+        print(f"wrote {out}")
+    return 0
+
+
 def _cmd_model_update(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
@@ -239,6 +309,8 @@ def _cmd_model_update(args: argparse.Namespace) -> int:
     from .design.model_update import load_measurement, update_damping
 
     model = load_model(args.plant)
+    if args.joints:
+        return _joint_update(args, model)
     excitation = args.excitation.split(",") if args.excitation else model.bearings
     meas = load_measurement(args.measurement, excitation)
     result = update_damping(model, meas, args.min_sensitivity, progress=True)
@@ -414,6 +486,23 @@ def register(sub: Any) -> None:
     meas.add_argument("--seed", type=integer(0, 2**31 - 1), default=1)
     meas.add_argument("--out", default="measurement.npz")
     meas.set_defaults(func=_cmd_model_measure)
+    corr = msub.add_parser(
+        "correlate",
+        help="a model's modes against a test's: peak picking, MAC pairing, deviations",
+        description="Pick the test's modes from its receptances (peaks of the summed power, half-power "
+        "damping, quadrature shapes), pair them with the model's modes in the measured band by the modal "
+        "assurance criterion, and report each pair's frequency and damping deviation and MAC, with a MAC "
+        "matrix plot.",
+    )
+    corr.add_argument("measurement", help="receptances: `avc model measure` npz or a hammer test's UFF 58 file")
+    corr.add_argument("--plant", help="the model (default: the demo gearbox)")
+    corr.add_argument(
+        "--prominence", type=number(0.1, 100.0, "dB"), default=6.0, help="peak prominence in dB (default 6)"
+    )
+    corr.add_argument("--min-mac", type=number(0.0, 1.0), default=0.6, help="MAC from which a pair counts (0.6)")
+    corr.add_argument("--plot", default="mac.png", help="MAC matrix plot (default mac.png)")
+    corr.add_argument("--json", action="store_true")
+    corr.set_defaults(func=_cmd_model_correlate)
     upd = msub.add_parser(
         "update",
         help="identify modal damping by Levenberg-Marquardt and write an updated plant",
@@ -424,6 +513,24 @@ def register(sub: Any) -> None:
     upd.add_argument("--plant", help="the model to update (default: the demo gearbox)")
     upd.add_argument("--excitation", help="transmissibility: uncorrelated force points (default: the bearings)")
     upd.add_argument("--min-sensitivity", type=number(0.0, 1e6), default=0.5)
+    upd.add_argument(
+        "--joints",
+        action="store_true",
+        help="fit the actuator joints' stiffness and damping to a measured secondary path instead (the "
+        "measurement: avc frf or avc plant export npz, or UFF 58 of sensor volts per actuator volt)",
+    )
+    upd.add_argument("--candidates", help="--joints: the actuators to fit (default: every one in the file)")
+    upd.add_argument(
+        "--band",
+        type=number(0.0, 1e6, "Hz"),
+        nargs=2,
+        default=(300.0, 6000.0),
+        metavar=("LO", "HI"),
+        help="--joints: frequencies fitted in Hz (default 300 6000)",
+    )
+    upd.add_argument(
+        "--fs", type=number(1000.0, 1e6, "Hz"), help="--joints: loop rate of the path (default: the file's fs_hz)"
+    )
     upd.add_argument("--out", default="updated_plant.json")
     upd.add_argument("--plot", help="plot of the damping before and after (default: none)")
     upd.add_argument("--json", action="store_true")

@@ -22,7 +22,7 @@ from avc.controller import ControllerConfig, Gearbox
 from avc.native import ffi
 from avc.speed_source import SpeedSource
 
-from .actuator import ImaParams
+from .actuator import ImaParams, Joint
 from .drift import Drift
 from .excitation import Excitation, primary_displacement
 from .kernel import KernelPlant, KernelSession
@@ -106,10 +106,12 @@ def build_plant(
     chain: SensorChain | None = None,
     amplifier: Amplifier | None = None,
     ima: ImaParams | None = None,
+    joints: dict[str, Joint] | None = None,
 ) -> Plant:
+    """joints: the actuator joint per housing half (default actuator.JOINTS)."""
     chain = chain or SensorChain()
     amplifier = amplifier or Amplifier()
-    ss = coupled_state_space(model, list(actuators), ima or ImaParams())
+    ss = coupled_state_space(model, list(actuators), ima or ImaParams(), joints)
     outputs = model.indices(list(sensors))
     na = len(actuators)
     disc = discretise(ss, fs_hz, outputs)
