@@ -178,6 +178,21 @@ def _cmd_plant_import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_plant_couple(args: argparse.Namespace) -> int:
+    from avc_sim.model import load_model
+
+    from .plant_couple import couple_file
+
+    model = couple_file(args.assembly)
+    model.save(args.out)
+    check = load_model(args.out)
+    print(
+        f"wrote {args.out}: {check.freqs_hz.size} modes {check.freqs_hz[0]:.1f}-{check.freqs_hz[-1]:.1f} Hz at "
+        f"{len(check.points)} points; {check.description}"
+    )
+    return 0
+
+
 def _cmd_plant_export(args: argparse.Namespace) -> int:
     from avc_sim.export import export_frf
     from avc_sim.model import load_model
@@ -611,6 +626,16 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("--length-unit", choices=("m", "mm", "in"), default="m", help="unit of the file's coordinates")
     imp.add_argument("--name", help="model name (default: the file's stem)")
     imp.set_defaults(func=_cmd_plant_import)
+    couple = plant_sub.add_parser(
+        "couple",
+        help="join substructures (housing, gear train, frame) into one modal model",
+        description="Couple modal models at named points by springs and dampers (bearings, mounts) or rigid "
+        "ties (locked flanges), and to the ground, as an assembly TOML describes (docs/TOOLS.md section 2); "
+        "write the assembly's modes as one modal model that every tool takes as --plant.",
+    )
+    couple.add_argument("assembly", help="assembly TOML: [substructures] and [[connection]] tables")
+    couple.add_argument("--out", required=True, help="model JSON to write")
+    couple.set_defaults(func=_cmd_plant_couple)
     show = plant_sub.add_parser(
         "show",
         help="summary and plots of a plant's modes and FRFs",

@@ -1,0 +1,182 @@
+"""Substructure coupling against the direct assembly of the same spring-mass system: a
+3-mass "gear train" and a 4-mass "housing", each reduced to its own modes, joined by a
+spring-damper (a bearing), a rigid tie (a locked flange) and tied to the ground rigidly
+and through a mount; the coupled receptances by FRF-based substructuring and by the
+modal-coordinate assembly must equal those of the physical mass, damping and stiffness
+matrices written out directly."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import linalg
+
+from avc_sim import load_model
+from avc_sim.model import ModalModel, Point
+from avc_sim.substructure import Connection, assemble, couple_frf
+
+ALPHA, BETA = 3.0, 2e-5  # Rayleigh damping of both substructures: C = alpha M + beta K
+
+
+def chain(masses: list[float], springs: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Masses in a line; springs[0] to the ground at the first mass, then between neighbours."""
+    n = len(masses)
+    k = np.zeros((n, n))
+    k[0, 0] += springs[0]
+    for i in range(1, n):
+        s = springs[i]
+        k[i - 1, i - 1] += s
+        k[i, i] += s
+        k[i - 1, i] -= s
+        k[i, i - 1] -= s
+    return np.diag(masses), k
+
+
+def as_modal(name: str, m: np.ndarray, k: np.ndarray, beta: float) -> ModalModel:
+    evals, vecs = linalg.eigh(k, m)  # mass-normalised
+    wr = np.sqrt(evals)
+    zeta = ALPHA / (2 * wr) + beta * wr / 2
+    gears = load_model().gears
+    points = [Point(f"m{i + 1}", "sensor", "clutch", (0.0, 0.0, 0.0)) for i in range(m.shape[0])]
+    return ModalModel(name, points, wr / (2 * np.pi), zeta, vecs.T, replace(gears, bearing_load=np.zeros((7, 0))))
+
+
+TRAIN = chain([1.0, 2.0, 1.5], [4e6, 2e6, 3e6])
+HOUSING = chain([3.0, 1.0, 2.0, 0.5], [1e7, 5e6, 8e6, 2e6])
+
+
+def direct(beta: float, joint_damping: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, int]]:
+    """The whole system written out: DOFs A1 A2 A3 B1 B2 B3 B4, then A2 = B4 merged and B1
+    removed (grounded)."""
+    (ma, ka), (mb, kb) = TRAIN, HOUSING
+    m = linalg.block_diag(ma, mb)
+    k = linalg.block_diag(ka, kb)
+    c = ALPHA * m + beta * k
+    a3, b2, b3 = 2, 4, 5
+
+    def spring(i: int, j: int | None, value: float, target: np.ndarray) -> None:
+        target[i, i] += value
+        if j is not None:
+            target[j, j] += value
+            target[i, j] -= value
+            target[j, i] -= value
+
+    spring(a3, b2, 5e5, k)  # the bearing A3-B2
+    spring(a3, b2, joint_damping, c)
+    spring(b3, None, 1e6, k)  # a mount B3-ground
+    spring(b3, None, 40.0, c)
+    # A2 = B4 (rigid): q = T x with x = (A1, A2, A3, B1, B2, B3); B1 = 0: drop it.
+    t = np.zeros((7, 6))
+    for full, reduced in ((0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5), (6, 1)):
+        t[full, reduced] = 1.0
+    t = np.delete(t, 3, axis=1)
+    index = {"T:m1": 0, "T:m2": 1, "T:m3": 2, "H:m2": 3, "H:m3": 4, "H:m4": 1}
+    return t.T @ m @ t, t.T @ c @ t, t.T @ k @ t, index
+
+
+def subs(beta: float) -> dict[str, ModalModel]:
+    return {"T": as_modal("train", *TRAIN, beta), "H": as_modal("housing", *HOUSING, beta)}
+
+
+def connections(joint_damping: float) -> list[Connection]:
+    return [
+        Connection("T:m3", "H:m2", 5e5, joint_damping),
+        Connection("T:m2", "H:m4"),  # rigid
+        Connection("H:m1"),  # rigid to the ground
+        Connection("H:m3", None, 1e6, 40.0),
+    ]
+
+
+def direct_receptance(freqs, beta, joint_damping, outputs, inputs) -> np.ndarray:
+    m, c, k, index = direct(beta, joint_damping)
+    out = np.empty((freqs.size, len(outputs), len(inputs)), dtype=complex)
+    for i, f in enumerate(freqs):
+        w = 2 * np.pi * f
+        h = np.linalg.inv(k - w**2 * m + 1j * w * c)
+        out[i] = h[np.ix_([index[o] for o in outputs], [index[p] for p in inputs])]
+    return out
+
+
+OUTPUTS = ["H:m2", "H:m3", "T:m1", "H:m4"]
+INPUTS = ["T:m1", "T:m3", "H:m3"]
+
+
+def test_frf_based_and_modal_assembly_equal_the_direct_assembly() -> None:
+    freqs = np.geomspace(5.0, 2000.0, 300)
+    expected = direct_receptance(freqs, BETA, 30.0, OUTPUTS, INPUTS)
+    scale = np.abs(expected).max()
+    fbs = couple_frf(freqs, subs(BETA), connections(30.0), OUTPUTS, INPUTS)
+    np.testing.assert_allclose(fbs, expected, rtol=1e-8, atol=1e-10 * scale)
+    system = assemble(subs(BETA), connections(30.0))
+    np.testing.assert_allclose(system.receptance(freqs, OUTPUTS, INPUTS), expected, rtol=1e-8, atol=1e-10 * scale)
+    # The rigid tie makes its two ends one point.
+    np.testing.assert_allclose(
+        system.receptance(freqs, ["T:m2"], INPUTS), system.receptance(freqs, ["H:m4"], INPUTS), rtol=1e-9
+    )
+
+
+def test_the_assembly_as_a_modal_model_is_exact_for_proportional_damping() -> None:
+    # Mass-proportional damping everywhere (beta 0, no joint damper): the assembly's
+    # damping stays proportional and its modal model is exact.
+    freqs = np.geomspace(5.0, 2000.0, 300)
+    conns = [Connection("T:m3", "H:m2", 5e5), Connection("T:m2", "H:m4"), Connection("H:m1"),
+             Connection("H:m3", None, 1e6, 0.0)]  # fmt: skip
+    system = assemble(subs(0.0), conns)
+    points = [Point(n, "sensor", "clutch", (0.0, 0.0, 0.0)) for n in OUTPUTS]
+    model = system.modal_model("assembly", points, replace(load_model().gears, bearing_load=np.zeros((7, 0))))
+    m, c, k, index = direct(0.0, 0.0)
+    c = c - 40.0 * np.diag([0, 0, 0, 0, 1.0])  # no mount damper in this case
+    expected = np.empty((freqs.size, len(OUTPUTS), 1), dtype=complex)
+    for i, f in enumerate(freqs):
+        w = 2 * np.pi * f
+        expected[i] = np.linalg.inv(k - w**2 * m + 1j * w * c)[np.ix_([index[o] for o in OUTPUTS], [index["H:m3"]])]
+    got = model.receptance(freqs, OUTPUTS, ["H:m3"])
+    np.testing.assert_allclose(got, expected, rtol=1e-7, atol=1e-10 * np.abs(expected).max())
+    assert model.freqs_hz.size == 5  # 7 masses, one tie, one point grounded
+
+
+def test_bad_connections_are_named() -> None:
+    with pytest.raises(ValueError, match="expected SUB:POINT"):
+        couple_frf(np.array([10.0]), subs(BETA), [Connection("X:m1")], ["T:m1"], ["T:m1"])
+    with pytest.raises(ValueError, match="no point 'm9'"):
+        assemble(subs(BETA), [Connection("T:m9", "H:m1")])
+
+
+def test_plant_couple_writes_the_assembly_as_a_model(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    for name, model in subs(0.0).items():
+        model.save(tmp_path / f"{name}.json")
+    (tmp_path / "assembly.toml").write_text(
+        'name = "two chains"\n[substructures]\nT = "T.json"\nH = "H.json"\n'
+        '[[connection]]\na = "T:m3"\nb = "H:m2"\nstiffness_n_per_m = 5e5\n'
+        '[[connection]]\na = "T:m2"\nb = "H:m4"\n'
+        '[[connection]]\na = "H:m1"\n'
+        '[[connection]]\na = "H:m3"\nstiffness_n_per_m = 1e6\n'
+    )  # fmt: skip
+    out = tmp_path / "assembly.json"
+    run = subprocess.run(
+        [sys.executable, "-m", "avc.cli", "plant", "couple", str(tmp_path / "assembly.toml"), "--out", str(out)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    model = load_model(out)
+    freqs = np.geomspace(5.0, 2000.0, 200)
+    m, c, k, index = direct(0.0, 0.0)
+    c = c - 40.0 * np.diag([0, 0, 0, 0, 1.0])
+    expected = np.array(
+        [np.linalg.inv(k - (2 * np.pi * f) ** 2 * m + 2j * np.pi * f * c)[index["H:m3"], index["T:m1"]] for f in freqs]
+    )
+    # The names two substructures share become SUB.POINT.
+    got = model.receptance(freqs, ["H.m3"], ["T.m1"])[:, 0, 0]
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-8 * np.abs(expected).max())  # JSON keeps 8 digits
+
+    (tmp_path / "bad.toml").write_text('[substructures]\nT = "T.json"\n[[connection]]\na = "T:m1"\nspring = 3\n')
+    bad = subprocess.run(
+        [sys.executable, "-m", "avc.cli", "plant", "couple", str(tmp_path / "bad.toml"), "--out", str(out)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert bad.returncode == 2 and "unknown key 'spring'" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
