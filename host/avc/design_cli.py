@@ -114,8 +114,9 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     gears = [gear_of(model, g, "--gears") for g in csv_list(args.gears, "--gears", int, 1, 10)]
     torques = csv_list(args.torques, "--torques", float, 1.0, 5000.0)
     files = write_campaign(
-        Path(args.out), args.plant, tuple(points), tuple(gears), tuple(torques), args.seconds, progress=not args.json
-    )
+        Path(args.out), args.plant, tuple(points), tuple(gears), tuple(torques), args.seconds,
+        progress=not args.json, separate_fs_hz=args.separate,
+    )  # fmt: skip
     print(_dump([str(f) for f in files]) if args.json else f"wrote {len(files)} runs to {args.out}")
     return 0
 
@@ -124,12 +125,24 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .design import calibration as cal_mod
 
     points = args.points.split(",")
-    cal = cal_mod.calibrate(
-        args.runs, points, tuple(args.band), args.segments, sensitivity_v_per_ms2=args.accel_sensitivity
-    )
-    cal.save(args.out)
     plot = args.plot or str(Path(args.out).with_suffix(".png"))
-    cal_mod.plot(cal, args.runs, points, plot, args.segments)
+    if args.accel_runs:
+        from avc_sim.model import load_model
+
+        from .design import calibration_separate
+
+        cal = calibration_separate.calibrate_separate(
+            args.runs, args.accel_runs, points, load_model(args.plant), tuple(args.band),
+            sensitivity_v_per_ms2=args.accel_sensitivity,
+        )  # fmt: skip
+        cal.save(args.out)
+        calibration_separate.plot(cal, plot)
+    else:
+        cal = cal_mod.calibrate(
+            args.runs, points, tuple(args.band), args.segments, sensitivity_v_per_ms2=args.accel_sensitivity
+        )
+        cal.save(args.out)
+        cal_mod.plot(cal, args.runs, points, plot, args.segments)
     for warning in cal.warnings:
         print(f"avc: warning: {warning}", file=sys.stderr)
     if args.json:
@@ -141,6 +154,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                     "band_hz": cal.band_hz,
                     "requested_band_hz": cal.requested_band_hz,
                     "warnings": cal.warnings,
+                    "phase": cal.phase,
                     "fit_error": cal.fit_error,
                     "plot": plot,
                 }
@@ -434,6 +448,12 @@ def register(sub: Any) -> None:
     camp.add_argument("--gears", default="1,2,3")
     camp.add_argument("--torques", default="50,100,150,200")
     camp.add_argument("--seconds", type=number(0.5, 3600.0, "s"), default=20.0, help="per run-up, 1000 to 5000 rpm")
+    camp.add_argument(
+        "--separate",
+        type=number(1000.0, 1e6, "Hz"),
+        metavar="ACC_FS",
+        help="record the accelerometer apart at this rate (e.g. 25600): mfc_* and acc_* runs, each with its rpm",
+    )
     camp.add_argument("--json", action="store_true")
     camp.set_defaults(func=_cmd_campaign)
     mfc = csub.add_parser(
@@ -442,7 +462,16 @@ def register(sub: Any) -> None:
         description="Linear least squares, Sanathanan-Koerner iterations and Levenberg-Marquardt "
         "refinement of Vacc = Gs (s^3 + Lm s^2 + Mm s + Nm) / (s^2 + Pa s + Qa) Vmfc.",
     )
-    mfc.add_argument("runs", nargs="+", help="recordings with MFC channels and acc:POINT accelerometer channels")
+    mfc.add_argument(
+        "runs", nargs="+", help="recordings with MFC channels and acc:POINT accelerometer channels (or MFC only)"
+    )
+    mfc.add_argument(
+        "--accel-runs",
+        nargs="+",
+        help="the accelerometer recorded apart (own files, own rate): matched to the MFC runs by gear and "
+        "torque_nm, compared on the mesh orders along each file's rpm; magnitude only",
+    )
+    mfc.add_argument("--plant", help="--accel-runs: the model whose tooth counts give the orders (default: demo)")
     mfc.add_argument("--points", default="MPB1,MPF2")
     mfc.add_argument("--band", type=number(0.0, 1e6, "Hz"), nargs=2, default=(300.0, 5000.0), metavar=("LO", "HI"))
     mfc.add_argument("--segments", type=integer(2, 4096), default=32)

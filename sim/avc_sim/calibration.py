@@ -83,15 +83,24 @@ def write_campaign(
     seconds: float = 20.0,
     fs_hz: float = 20000.0,
     progress: bool = True,
+    separate_fs_hz: float | None = None,
 ) -> list[Path]:
     """One npz per run (gear x torque), in the simulator's recording layout plus
-    accel_volts: sensor_names, sensor_volts (MFC), accel_volts, fs_hz, gear, torque_nm."""
+    accel_volts: sensor_names, sensor_volts (MFC), accel_volts, fs_hz, gear, torque_nm.
+
+    separate_fs_hz: the accelerometer recorded apart instead, on a second system at that
+    rate (the same gearbox and run-up, its own electrical noise and samples): MFC runs
+    mfc_g*_t*.npz at fs_hz and accelerometer runs acc_g*_t*.npz (an `avc record`-style
+    channel layout), each with its own rpm channel."""
     m = load_model(model) if not isinstance(model, ModalModel) else model
     out.mkdir(parents=True, exist_ok=True)
-    files = []
+    files: list[Path] = []
     runs = [(g, t) for g in gears for t in torques]
     accel = Accelerometer()
     for k, (gear, torque) in enumerate(tqdm(runs, disable=not progress, desc="campaign")):
+        if separate_fs_hz is not None:
+            files += write_separate_run(out, m, points, gear, torque, seconds, fs_hz, separate_fs_hz, 10 + k, accel)
+            continue
         data = campaign_run(m, points, gear, torque, seconds, fs_hz, seed=10 + k, accel=accel)
         path = out / f"run_g{gear}_t{int(torque)}.npz"
         np.savez_compressed(
@@ -108,3 +117,39 @@ def write_campaign(
         )
         files.append(path)
     return files
+
+
+def write_separate_run(
+    out: Path,
+    model: ModalModel,
+    points: tuple[str, ...],
+    gear: int,
+    torque: float,
+    seconds: float,
+    mfc_fs_hz: float,
+    acc_fs_hz: float,
+    seed: int,
+    accel: Accelerometer,
+) -> list[Path]:
+    """The same run-up recorded twice: the MFC at mfc_fs_hz, the accelerometer at acc_fs_hz."""
+    rpm_range = (1000.0, 5000.0)
+    mfc = campaign_run(model, points, gear, torque, seconds, mfc_fs_hz, rpm_range, seed=seed, accel=accel)["mfc"]
+    acc = campaign_run(model, points, gear, torque, seconds, acc_fs_hz, rpm_range, seed=seed, accel=accel)["acc"]
+
+    def rpm(n: int, fs: float) -> np.ndarray:
+        return (rpm_range[0] + (rpm_range[1] - rpm_range[0]) * np.arange(n) / fs / seconds).astype(np.float32)
+
+    mfc_path = out / f"mfc_g{gear}_t{int(torque)}.npz"
+    np.savez_compressed(
+        mfc_path, fs_hz=mfc_fs_hz, sensor_names=np.array(points), sensor_volts=mfc,
+        rpm=rpm(mfc.shape[0], mfc_fs_hz), gear=gear, torque_nm=torque,
+    )  # fmt: skip
+    acc_path = out / f"acc_g{gear}_t{int(torque)}.npz"
+    names = [f"acc:{p}" for p in points] + ["rpm"]
+    np.savez_compressed(
+        acc_path, fs_hz=acc_fs_hz, channel_names=np.array(names),
+        volts=np.column_stack([acc, rpm(acc.shape[0], acc_fs_hz)]).astype(np.float32),
+        units=np.array(["V (accelerometer)"] * len(points) + ["1/min"]), gear=gear, torque_nm=torque,
+        accel_sensitivity_v_per_ms2=accel.sensitivity_v_per_ms2,
+    )  # fmt: skip
+    return [mfc_path, acc_path]

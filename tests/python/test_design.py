@@ -249,15 +249,64 @@ def test_a_low_coherence_calibration_keeps_to_the_band_it_fitted(tmp_path: Path)
     assert json.loads(asked.stdout)["band_hz"] == [100.0, 8000.0]
 
 
+def test_separately_recorded_runs_calibrate_the_mfc_level(tmp_path: Path) -> None:
+    # The MFC at 20 kHz and the accelerometer apart at 25.6 kHz, the same run-ups (gears 1
+    # and 3): the order-tracked magnitude ratio, fitted with the minimum-phase model, must
+    # match the simulator's true ratio (accelerometer response over MFC chain, known in
+    # closed form) and convert an unseen steady run's mesh lines to the accelerometer's
+    # levels.
+    from avc_sim.calibration import Accelerometer, campaign_run
+    from avc_sim.sensor import SensorChain
+
+    camp = tmp_path / "camp"
+    made = avc(
+        "calibrate", "campaign", "--out", str(camp), "--gears", "1,3", "--torques", "100", "--seconds", "6",
+        "--separate", "25600",
+    )  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    out = tmp_path / "cal.json"
+    fitted = avc(
+        "calibrate", "mfc", *sorted(map(str, camp.glob("mfc_*.npz"))), "--accel-runs",
+        *sorted(map(str, camp.glob("acc_*.npz"))), "--out", str(out), "--json", "--plot", str(tmp_path / "c.png"),
+    )  # fmt: skip
+    assert fitted.returncode == 0, fitted.stderr
+    report = json.loads(fitted.stdout)
+    assert report["phase"] == "minimum phase (separate runs)"
+    assert any("separate runs" in w for w in report["warnings"])
+    cal = calibration.Calibration.load(out)
+    f = np.geomspace(cal.band_hz[0], cal.band_hz[1], 60)
+    chain = SensorChain()
+    true = Accelerometer().response(f) / (chain.volts_per_m * chain.response(f, 20000.0))
+    error_db = 20 * np.log10(np.abs(cal.response(f)) / np.abs(true))
+    print(
+        f"\nseparate runs: |G| within {np.abs(error_db).max():.2f} dB over {cal.band_hz[0]:.0f}-{cal.band_hz[1]:.0f} Hz"
+    )
+    assert np.abs(error_db).max() < 0.5
+    model = load_model(None)
+    steady = campaign_run(model, ("MPB1", "MPF2"), 1, 150.0, 3.0, rpm=(3000.0, 3000.0), seed=77)
+    acc_ref = steady["acc"] / Accelerometer().sensitivity_v_per_ms2
+    acc_mfc = calibration.apply(cal, steady["mfc"], 20000.0)
+    t = np.arange(acc_ref.shape[0]) / 20000.0
+    gmf = 3000.0 / 60.0 * model.gears.pinion_teeth[0]
+    for h in (1, 2, 3):
+        e = np.exp(-2j * np.pi * h * gmf * t)[:, None]
+        ratio_db = 20 * np.log10(np.abs((acc_mfc * e).mean(0)) / np.abs((acc_ref * e).mean(0)))
+        assert np.all(np.abs(ratio_db) < 1.0), (h, ratio_db)
+    # A run without its counterpart: one line naming the operating point.
+    lonely = avc("calibrate", "mfc", str(camp / "mfc_g1_t100.npz"), "--accel-runs", str(camp / "acc_g3_t100.npz"))
+    assert lonely.returncode == 2 and "no accelerometer run at gear 1" in lonely.stderr
+    assert len(lonely.stderr.strip().splitlines()) == 1
+
+
 def test_unstable_fitted_poles_are_warned_about() -> None:
     # A ratio whose denominator has its poles in the right half plane (Pa < 0), fitted
     # exactly: the fit reproduces it, and the warning names it.
     true = np.array([0.5, 3.0, 4.0, 2.0, -1.5, 3.0])
     assert np.any(np.roots([1.0, true[4], true[5]]).real > 0)
-    warnings = calibration.fit_warnings(true, (300.0, 5000.0), (300.0, 5000.0), 0.9)
+    warnings = calibration.fit_warnings(true, (300.0, 5000.0), (300.0, 5000.0), "coherence below 0.9")
     assert len(warnings) == 1 and "right half plane" in warnings[0]
     stable = np.array([0.5, 3.0, 4.0, 2.0, 1.5, 3.0])
-    assert calibration.fit_warnings(stable, (300.0, 5000.0), (300.0, 5000.0), 0.9) == []
+    assert calibration.fit_warnings(stable, (300.0, 5000.0), (300.0, 5000.0), "coherence below 0.9") == []
 
 
 # ---------------------------------------------------------------- damping update

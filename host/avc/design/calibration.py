@@ -32,6 +32,7 @@ from scipy import optimize
 from .frf import estimate, load_recording
 
 PARAMS = ("Gs", "Lm", "Mm", "Nm", "Pa", "Qa")
+PHASES = ("measured", "minimum phase (separate runs)")
 
 
 @dataclass
@@ -43,6 +44,7 @@ class Calibration:
     fit_error: list[dict[str, Any]]
     requested_band_hz: tuple[float, float] | None = None  # the band asked for (None: the same)
     warnings: list[str] = field(default_factory=list)
+    phase: str = "measured"  # "measured" (cross-spectra) or "minimum phase (separate runs)"
 
     def response(self, freqs_hz: np.ndarray) -> np.ndarray:
         return model_response(params_vector(self.params), np.asarray(freqs_hz, float), self.w0_rad_s)
@@ -101,6 +103,9 @@ class Calibration:
                 json_number({"lo": requested[0]}, "lo", f"{where}: requested_band_hz", 0.0, 1e6),
                 json_number({"hi": requested[1]}, "hi", f"{where}: requested_band_hz", 0.0, 1e6),
             )
+        phase = d.get("phase", "measured")
+        if phase not in PHASES:
+            raise InputError(f"{where}: phase: {phase!r} is not one of {', '.join(map(repr, PHASES))}")
         cal = Calibration(
             params,
             json_number(d, "w0_rad_s", where, 1e-3, 1e9),
@@ -109,6 +114,7 @@ class Calibration:
             fit_error,
             requested,
             warnings,
+            phase,
         )
         with np.errstate(all="ignore"):
             gain = np.abs(cal.response(np.geomspace(max(lo, 1e-3), hi, 64))) / cal.sensitivity_v_per_ms2
@@ -209,7 +215,7 @@ def calibrate(
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise ValueError(f"the calibration fit failed on {', '.join(map(str, runs))}: {exc}") from None
     used = (float(min(f.min() for f in fs_all)), float(max(f.max() for f in fs_all)))
-    warnings = fit_warnings(theta, band_hz, used, min_coherence)
+    warnings = fit_warnings(theta, band_hz, used, f"coherence below {min_coherence:g}")
     errors = []
     for (path, point), f, h in zip(tags, fs_all, hs, strict=True):
         ratio = model_response(theta, f, w0) / h
@@ -234,7 +240,7 @@ def calibrate(
 
 
 def fit_warnings(
-    theta: np.ndarray, requested: tuple[float, float], used: tuple[float, float], min_coherence: float
+    theta: np.ndarray, requested: tuple[float, float], used: tuple[float, float], why_narrower: str
 ) -> list[str]:
     """What a user must know before trusting the fit: a band narrower than asked for (the
     coherence was too low at its ends), and poles of s^2 + Pa s + Qa in the right half
@@ -248,7 +254,7 @@ def fit_warnings(
     if used[0] > lo + 0.05 * (hi - lo) or used[1] < hi - 0.05 * (hi - lo):
         out.append(
             f"fitted only {used[0]:.0f}-{used[1]:.0f} Hz of the requested {lo:.0f}-{hi:.0f} Hz "
-            f"(coherence below {min_coherence:g} elsewhere); the calibration is stored for and applied in "
+            f"({why_narrower} elsewhere); the calibration is stored for and applied in "
             f"{used[0]:.0f}-{used[1]:.0f} Hz"
         )
     poles = np.roots([1.0, theta[4], theta[5]])
