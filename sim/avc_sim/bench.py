@@ -3,7 +3,8 @@
 Default case: demonstration gearbox, 8 sensors (7 mounting points and EOL), one actuator
 at P10, SIMO on the study's 4 tones, 20 kHz, the firmware in the loop through its
 drivers and the virtual chips. Reports the closed loop alone (the per-sample kernel) and
-end to end (plant build and disturbance synthesis included); best of the repeats.
+end to end (plant build and disturbance synthesis included): the first run builds the
+plant, the later ones take it from the plant cache.
 """
 
 from __future__ import annotations
@@ -29,15 +30,25 @@ def default_scenario(seconds: float) -> Scenario:
 
 
 def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
+    """The first repeat builds the plant (cold); the others find it in the plant cache
+    (warm, as every run after the first of one set-up does). Best of the repeats for the
+    closed loop; end to end cold from the first repeat, warm the best of the others."""
     best: dict[str, float] = {}
     counters: dict[str, int] = {}
-    for _ in range(repeats):
+    cold: dict[str, float] = {}
+    warm: dict[str, float] = {}
+    for k in range(repeats):
         result = run(default_scenario(seconds))
         t = result.timing_s
         total = t["plant_s"] + t["primary_s"] + t["closed_loop_s"]
+        if k == 0:
+            cold = {**t, "total_s": total}
+        elif not warm or total < warm["total_s"]:
+            warm = {**t, "total_s": total}
         if not best or t["closed_loop_s"] < best["closed_loop_s"]:
             best = {**t, "total_s": total}
             counters = result.counters
+    warm = warm or cold
     return {
         "simulated_s": seconds,
         "fs_hz": 20000.0,
@@ -45,15 +56,18 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
         "actuators": 1,
         "harmonics": len(TONES),
         "realtime_factor": seconds / best["closed_loop_s"],
-        "end_to_end_realtime_factor": seconds / best["total_s"],
+        "end_to_end_realtime_factor": seconds / warm["total_s"],
+        "end_to_end_cold_realtime_factor": seconds / cold["total_s"],
         "closed_loop_us_per_sample": best["closed_loop_s"] / (seconds * 20000.0) * 1e6,
         "timing_s": best,
+        "end_to_end_s": {"cold": cold, "warm": warm},
         "chip_counters": counters,
     }
 
 
 def format_report(r: dict[str, Any]) -> str:
     t = r["timing_s"]
+    w, c0 = r["end_to_end_s"]["warm"], r["end_to_end_s"]["cold"]
     c = r["chip_counters"]
     return "\n".join(
         [
@@ -61,8 +75,10 @@ def format_report(r: dict[str, Any]) -> str:
             f"{r['fs_hz'] / 1000:.0f} kHz, {r['simulated_s']:.0f} s simulated",
             f"  closed loop    {t['closed_loop_s']:.3f} s  -> {r['realtime_factor']:.0f}x real time "
             f"({r['closed_loop_us_per_sample']:.2f} us per sample)",
-            f"  end to end     {t['total_s']:.3f} s  -> {r['end_to_end_realtime_factor']:.0f}x real time "
-            f"(plant {t['plant_s']:.3f} s, disturbance {t['primary_s']:.3f} s)",
+            f"  end to end     {w['total_s']:.3f} s  -> {r['end_to_end_realtime_factor']:.0f}x real time "
+            f"(plant {w['plant_s']:.3f} s from the cache, disturbance {w['primary_s']:.3f} s)",
+            f"  first run      {c0['total_s']:.3f} s  -> {r['end_to_end_cold_realtime_factor']:.0f}x real time "
+            f"(plant {c0['plant_s']:.3f} s built, disturbance {c0['primary_s']:.3f} s)",
             f"  chips: {c['adc_frames']} ADC frames, {c['adc_protocol_errors']} protocol errors, "
             f"{c['adc_id_errors']} ID errors, {c['dac_latches']} DAC latches",
         ]

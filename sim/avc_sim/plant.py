@@ -10,7 +10,7 @@ exact for any stiffness (the 3e10 N/m joint included) and cheap per sample.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -116,10 +116,20 @@ def zero_order_hold(evals: np.ndarray, fs_hz: float) -> np.ndarray:
     return np.where(np.abs(evals) > 0, (lam - 1.0) / np.where(evals == 0, 1.0, evals), t)
 
 
-def discretise(ss: StateSpace, fs_hz: float, outputs: list[int] | None = None) -> DiscreteModal:
-    """Exact zero-order-hold discretisation in modal coordinates."""
+Eigen = tuple[np.ndarray, np.ndarray, np.ndarray]  # eigenvalues, eigenvectors and their inverse
+
+
+def eigen(ss: StateSpace) -> Eigen:
+    """The coupled system's eigendecomposition, once for every form built from it."""
     evals, vecs = np.linalg.eig(ss.a)
-    vinv = np.linalg.inv(vecs)
+    return evals, vecs, np.linalg.inv(vecs)
+
+
+def discretise(
+    ss: StateSpace, fs_hz: float, outputs: list[int] | None = None, decomposed: Eigen | None = None
+) -> DiscreteModal:
+    """Exact zero-order-hold discretisation in modal coordinates."""
+    evals, vecs, vinv = decomposed or eigen(ss)
     t = 1.0 / fs_hz
     lam = np.exp(evals * t)
     # Exact ZOH for a diagonal system: integral of e^{s tau} over one sample.
@@ -199,19 +209,30 @@ class ContinuousModal:
     c: np.ndarray  # (n_outputs, n)
     b: np.ndarray  # (n, n_inputs)
 
+    _last: tuple[bytes, np.ndarray] | None = field(default=None, repr=False, compare=False)
+
     def frf(self, freqs_hz: np.ndarray, chunk: int = 4096) -> np.ndarray:
-        """(n_freqs, n_outputs, n_inputs), as a sum of residues / (j w - s): one matmul."""
+        """(n_freqs, n_outputs, n_inputs), as a sum of residues / (j w - s): one matmul.
+        The last grid's answer is kept (read-only): the broadband noise of every run on a
+        cached plant asks for the same one."""
         freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+        key = freqs.tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
         n_out, n_in = self.c.shape[0], self.b.shape[1]
         residues = (self.c.T[:, :, None] * self.b[:, None, :]).reshape(self.evals.size, n_out * n_in)
         out = np.empty((freqs.size, n_out * n_in), dtype=complex)
         for start in range(0, freqs.size, chunk):
             jw = 2j * np.pi * freqs[start : start + chunk]
             out[start : start + chunk] = (1.0 / (jw[:, None] - self.evals[None, :])) @ residues
-        return out.reshape(freqs.size, n_out, n_in)
+        result = out.reshape(freqs.size, n_out, n_in)
+        result.flags.writeable = False
+        self._last = (key, result)
+        return result
 
 
-def continuous_modal(ss: StateSpace, outputs: list[int], inputs: list[int]) -> ContinuousModal:
-    evals, vecs = np.linalg.eig(ss.a)
-    vinv = np.linalg.inv(vecs)
+def continuous_modal(
+    ss: StateSpace, outputs: list[int], inputs: list[int], decomposed: Eigen | None = None
+) -> ContinuousModal:
+    evals, vecs, vinv = decomposed or eigen(ss)
     return ContinuousModal(evals, ss.c[outputs] @ vecs, vinv @ ss.b[:, inputs])

@@ -10,12 +10,15 @@ first shows in the sensor reading at k + 1.
 
 from __future__ import annotations
 
+import hashlib
 import time
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from avc.controller import ControllerConfig, Gearbox
@@ -27,7 +30,7 @@ from .drift import Drift
 from .excitation import Excitation, primary_displacement
 from .kernel import KernelPlant, KernelSession
 from .model import ModalModel, load_model
-from .plant import DiscreteModal, continuous_modal, coupled_state_space, discretise
+from .plant import DiscreteModal, continuous_modal, coupled_state_space, discretise, eigen
 from .sensor import SensorChain
 from .speed import SpeedSignals
 
@@ -98,6 +101,25 @@ class Plant:
         return mech * (self.chain.volts_per_m * self.chain.response(freqs_hz, self.fs_hz))[:, None, None]
 
 
+PLANT_CACHE_SIZE = 8
+_plant_cache: OrderedDict[tuple[Any, ...], Plant] = OrderedDict()
+
+
+def clear_plant_cache() -> None:
+    _plant_cache.clear()
+
+
+def model_fingerprint(model: ModalModel) -> str:
+    """A digest of everything a plant is built from in a model: modes, shapes, points."""
+    digest = hashlib.sha256()
+    for array in (model.freqs_hz, model.damping, model.shapes):
+        a = np.ascontiguousarray(array, dtype=np.float64)
+        digest.update(str(a.shape).encode())
+        digest.update(a.tobytes())
+    digest.update(repr([(p.name, p.kind, p.housing) for p in model.points]).encode())
+    return digest.hexdigest()
+
+
 def build_plant(
     model: ModalModel,
     fs_hz: float,
@@ -108,16 +130,46 @@ def build_plant(
     ima: ImaParams | None = None,
     joints: dict[str, Joint] | None = None,
 ) -> Plant:
-    """joints: the actuator joint per housing half (default actuator.JOINTS)."""
+    """joints: the actuator joint per housing half (default actuator.JOINTS). Plants are
+    kept by content (the model's modes, shapes and points, the rate, the sensors and
+    actuators, chain, amplifier, actuator and joints), so that runs of one set-up (the
+    demonstration's cases, a bench's repeats) decompose the coupled system once. A plant
+    is not changed after it is built (a drift works on copies), so sharing it is safe."""
     chain = chain or SensorChain()
     amplifier = amplifier or Amplifier()
+    key = (
+        model_fingerprint(model), float(fs_hz), tuple(sensors), tuple(actuators), repr(chain), repr(amplifier),
+        repr(ima or ImaParams()), repr(sorted((joints or {}).items())),
+    )  # fmt: skip
+    cached = _plant_cache.get(key)
+    if cached is not None:
+        _plant_cache.move_to_end(key)
+        return replace(cached, model=model)
+    plant = _build_plant(model, fs_hz, tuple(sensors), tuple(actuators), chain, amplifier, ima, joints)
+    _plant_cache[key] = plant
+    while len(_plant_cache) > PLANT_CACHE_SIZE:
+        _plant_cache.popitem(last=False)
+    return plant
+
+
+def _build_plant(
+    model: ModalModel,
+    fs_hz: float,
+    sensors: tuple[str, ...],
+    actuators: tuple[str, ...],
+    chain: SensorChain,
+    amplifier: Amplifier,
+    ima: ImaParams | None,
+    joints: dict[str, Joint] | None,
+) -> Plant:
     ss = coupled_state_space(model, list(actuators), ima or ImaParams(), joints)
     outputs = model.indices(list(sensors))
     na = len(actuators)
-    disc = discretise(ss, fs_hz, outputs)
+    decomposed = eigen(ss)
+    disc = discretise(ss, fs_hz, outputs, decomposed)
     disc.beta = disc.beta[:, :na]  # the kernel's inputs are the actuator voltages
     bearing_inputs = [na + i for i in model.indices(model.bearings)]
-    primary = continuous_modal(ss, outputs, bearing_inputs)
+    primary = continuous_modal(ss, outputs, bearing_inputs, decomposed)
     kernel = KernelPlant(
         lam=disc.lam,
         beta=disc.beta,
@@ -277,8 +329,12 @@ def run(
     starts = _boundaries(scenario, n, chunk)
     fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
     t2 = time.perf_counter()
-    with tqdm(total=n, unit="sample", unit_scale=True, disable=not progress,
-              desc="closed loop" if scenario.controller is not None else "open loop") as bar:  # fmt: skip
+    # The loop is one thread of C; BLAS threads left spinning by the synthesis before it
+    # would take the other cores from it (measured: 40 % of the loop's time on 2 cores).
+    with threadpool_limits(limits=1, user_api="blas"), tqdm(
+        total=n, unit="sample", unit_scale=True, disable=not progress,
+        desc="closed loop" if scenario.controller is not None else "open loop",
+    ) as bar:  # fmt: skip
         for start, stop in zip(starts, starts[1:] + [n], strict=True):
             if start in gear_changes:
                 session.set_gear(gear_changes[start])  # the host's post (CAN brings its own)

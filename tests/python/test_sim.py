@@ -288,6 +288,7 @@ def test_primary_path_depends_on_gear_and_load_and_the_secondary_does_not(model)
     from avc_sim.excitation import primary_displacement
 
     plant = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
+    secondary_before = plant.secondary(TEST_FREQS)
 
     def shape(gear: int, torque: float) -> np.ndarray:
         exc = Excitation(
@@ -304,9 +305,31 @@ def test_primary_path_depends_on_gear_and_load_and_the_secondary_does_not(model)
     assert np.linalg.norm(shape(3, 300.0) - base * np.vdot(base, shape(3, 300.0))) > 0.05  # load
     other_gear = shape(4, 100.0)
     assert np.linalg.norm(other_gear - base * np.vdot(base, other_gear)) > 0.05  # gear
-    # The secondary path is the plant's alone: built twice for two operating points, identical.
-    again = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
-    np.testing.assert_array_equal(plant.secondary(TEST_FREQS), again.secondary(TEST_FREQS))
+    # The secondary path is the plant's alone: synthesising the primary at other operating
+    # points leaves it as it was.
+    np.testing.assert_array_equal(plant.secondary(TEST_FREQS), secondary_before)
+
+
+def test_the_plant_cache_keys_on_content(model) -> None:
+    from avc_sim.runner import clear_plant_cache
+
+    first = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
+    assert build_plant(model, FS, MOUNTING_POINTS, ("P10",)).kernel is first.kernel  # cached
+    clear_plant_cache()
+    fresh = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
+    assert fresh.kernel is not first.kernel
+    np.testing.assert_allclose(fresh.secondary(TEST_FREQS), first.secondary(TEST_FREQS), rtol=1e-12)
+    # Another damping, rate, actuator or sensor set is another plant.
+    softer = replace(model, damping=model.damping * 2.0)
+    for other in (
+        build_plant(softer, FS, MOUNTING_POINTS, ("P10",)),
+        build_plant(model, 2 * FS, MOUNTING_POINTS, ("P10",)),
+        build_plant(model, FS, MOUNTING_POINTS, ("P9",)),
+        build_plant(model, FS, MOUNTING_POINTS[:3], ("P10",)),
+    ):
+        assert other.kernel is not first.kernel and other.kernel is not fresh.kernel
+    changed = build_plant(softer, FS, MOUNTING_POINTS, ("P10",)).secondary(TEST_FREQS)
+    assert np.abs(changed - fresh.secondary(TEST_FREQS)).max() > 1e-3 * np.abs(changed).max()
 
 
 def test_two_actuators_reach_the_least_squares_optimum(model) -> None:
