@@ -20,6 +20,10 @@ from .native.builder import NativeBuildError, repo_root
 
 CPU_HZ = 600_000_000
 RATES_HZ = (20000, 50000, 100000)
+# The board timing model's assumption: one cycle per instruction. The M7 dual-issues some
+# pairs (fewer cycles) and waits on a cache or bus miss (more); code and data in TCM, as
+# the board links the sample path, keep it near one. Not measured on silicon.
+CYCLES_PER_INSTRUCTION = 1.0
 
 
 def build_image(root: Path) -> Path:
@@ -65,9 +69,28 @@ def run_image(image: Path, timeout_s: float = 120.0) -> list[dict[str, Any]]:
     return lines
 
 
-def report(lines: list[dict[str, Any]]) -> dict[str, Any]:
+def bus_ns_per_sample() -> float:
+    """The time the sample interrupt waits for its buses: 8 ADC frames, 2 DAC frames and
+    the LDAC pulse at the board's SCK and data-sheet delays (avc bench spi), all of it
+    while the driver polls (nothing overlaps the computation yet)."""
+    from . import bench_spi
+
+    spi = bench_spi.run()
+    return float(spi["adc_bus_ns_per_sample_8ch"] + spi["dac_bus_ns_per_sample"])
+
+
+def board_share(isr_instructions: float, peer_instructions: float, bus_ns: float, fs_hz: float) -> float:
+    """Share of the sample period the interrupt takes on the board (a model, not a
+    measurement): its own instructions at CYCLES_PER_INSTRUCTION (the emulation's replay
+    peer, which stands in for the chips, taken out) plus the bus time it waits."""
+    cpu_ns = (isr_instructions - peer_instructions) * CYCLES_PER_INSTRUCTION / CPU_HZ * 1e9
+    return (cpu_ns + bus_ns) * fs_hz / 1e9
+
+
+def report(lines: list[dict[str, Any]], bus_ns: float | None = None) -> dict[str, Any]:
     calibration = next(line for line in lines if "calibration" in line)
     per_tick = calibration["instructions"] / calibration["ticks"]
+    bus = bus_ns_per_sample() if bus_ns is None else bus_ns
     configs = []
     for line in lines:
         if "name" not in line:
@@ -85,10 +108,20 @@ def report(lines: list[dict[str, Any]]) -> dict[str, Any]:
                 "spi_peer_instructions_per_sample": round(line["peer_ticks"] * per_tick / n, 1),
                 "multiplications_per_sample": line["multiplications_per_sample"],
                 "budget_share": {str(fs): round(isr / (CPU_HZ / fs), 4) for fs in RATES_HZ},
+                "board_share": {
+                    str(fs): round(board_share(isr, line["peer_ticks"] * per_tick / n, bus, fs), 4) for fs in RATES_HZ
+                },
                 "ok": bool(line["ok"]),
             }
         )
-    return {"cpu_hz": CPU_HZ, "instructions_per_tick": per_tick, "configs": configs}
+    return {
+        "cpu_hz": CPU_HZ,
+        "instructions_per_tick": per_tick,
+        "cycles_per_instruction_assumed": CYCLES_PER_INSTRUCTION,
+        "bus_ns_per_sample": round(bus, 1),
+        "bus_overlapped_ns_per_sample": 0.0,
+        "configs": configs,
+    }
 
 
 def run() -> dict[str, Any]:
@@ -113,4 +146,14 @@ def format_table(rep: dict[str, Any]) -> str:
     lines.append("controller: Controller::step alone; isr: SampleLoop::on_sample (8 ADC frames, controller,")
     lines.append("DAC words + LDAC, ring push), including the replay peer's share shown as peer; max: the slowest")
     lines.append("single interrupt. -can: orders of the gear's mesh, the speed tracked from 100 Hz CAN frames.")
+    lines.append("")
+    lines.append(
+        f"board timing model: the interrupt's instructions (peer out) at {rep['cycles_per_instruction_assumed']:g} "
+        f"cycle each plus {rep['bus_ns_per_sample'] / 1000:.2f} us of bus it polls for (none overlapped), as a "
+        "share of the sample period"
+    )
+    head = f"{'config':<15}" + "".join(f"{f'@{fs // 1000}k':>8}" for fs in RATES_HZ)
+    lines += [head, "-" * len(head)]
+    for c in rep["configs"]:
+        lines.append(f"{c['name']:<15}" + "".join(f"{100 * c['board_share'][str(fs)]:>7.1f}%" for fs in RATES_HZ))
     return "\n".join(lines)

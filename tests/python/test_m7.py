@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 
 def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
     result = subprocess.run(
@@ -49,3 +51,22 @@ def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
         configs["simo-7x4x2"]["controller_instructions_per_sample"]
         > configs["siso-1"]["controller_instructions_per_sample"]
     )
+    # The board timing model: the interrupt's own instructions (the chips' replay peer
+    # taken out) at one cycle each on a 600 MHz core, plus the bus time it polls for, from
+    # the data-sheet edge times `avc bench spi` gives (8 ADC frames, 2 DAC frames, LDAC).
+    spi = json.loads(
+        subprocess.run(
+            [sys.executable, "-m", "avc.cli", "bench", "spi", "--json"], capture_output=True, text=True, check=True
+        ).stdout
+    )
+    adc, dac = spi["buses"]
+    bus_ns = 8 * adc["frame_ns"] + 2 * dac["frame_ns"]
+    bus_ns += dac["settings"]["ldac_setup_ns"] + dac["settings"]["ldac_pulse_ns"]
+    assert report["bus_ns_per_sample"] == pytest.approx(bus_ns, abs=0.1)
+    for c in configs.values():
+        cpu_ns = (c["isr_instructions_per_sample"] - c["spi_peer_instructions_per_sample"]) / 0.6
+        for fs in ("20000", "50000", "100000"):
+            expected = (cpu_ns + bus_ns) * float(fs) * 1e-9
+            assert c["board_share"][fs] == pytest.approx(expected, abs=2e-4), (c["name"], fs)
+    simo = configs["simo-7x4x2"]["board_share"]
+    print(f"simo-7x4x2 board share: {simo} (bus {bus_ns / 1000:.2f} us per sample, polled)")
