@@ -209,16 +209,16 @@ class ContinuousModal:
     c: np.ndarray  # (n_outputs, n)
     b: np.ndarray  # (n, n_inputs)
 
-    _last: tuple[bytes, np.ndarray] | None = field(default=None, repr=False, compare=False)
+    _kept: dict[bytes, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     def frf(self, freqs_hz: np.ndarray, chunk: int = 4096) -> np.ndarray:
         """(n_freqs, n_outputs, n_inputs), as a sum of residues / (j w - s): one matmul.
-        The last grid's answer is kept (read-only): the broadband noise of every run on a
-        cached plant asks for the same one."""
+        The answers for the last few large grids are kept (read-only): the broadband noise
+        of every run on a cached plant asks for the same one."""
         freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
         key = freqs.tobytes()
-        if self._last is not None and self._last[0] == key:
-            return self._last[1]
+        if key in self._kept:
+            return self._kept[key]
         n_out, n_in = self.c.shape[0], self.b.shape[1]
         residues = (self.c.T[:, :, None] * self.b[:, None, :]).reshape(self.evals.size, n_out * n_in)
         out = np.empty((freqs.size, n_out * n_in), dtype=complex)
@@ -226,8 +226,11 @@ class ContinuousModal:
             jw = 2j * np.pi * freqs[start : start + chunk]
             out[start : start + chunk] = (1.0 / (jw[:, None] - self.evals[None, :])) @ residues
         result = out.reshape(freqs.size, n_out, n_in)
-        result.flags.writeable = False
-        self._last = (key, result)
+        if freqs.size >= 256:  # small grids (a tone's two points) cost less than looking them up
+            result.flags.writeable = False
+            self._kept[key] = result
+            while len(self._kept) > 4:
+                self._kept.pop(next(iter(self._kept)))
         return result
 
 

@@ -330,7 +330,7 @@ def run(
     fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
     t2 = time.perf_counter()
     # The loop is one thread of C; BLAS threads left spinning by the synthesis before it
-    # would take the other cores from it (measured: 40 % of the loop's time on 2 cores).
+    # would compete with it for the cores.
     with threadpool_limits(limits=1, user_api="blas"), tqdm(
         total=n, unit="sample", unit_scale=True, disable=not progress,
         desc="closed loop" if scenario.controller is not None else "open loop",
