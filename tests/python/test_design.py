@@ -278,6 +278,9 @@ def test_separately_recorded_runs_calibrate_the_mfc_level(tmp_path: Path) -> Non
     chain = SensorChain()
     true = Accelerometer().response(f) / (chain.volts_per_m * chain.response(f, 20000.0))
     error_db = 20 * np.log10(np.abs(cal.response(f)) / np.abs(true))
+    # The phase is the minimum-phase one, not measured: printed, not asserted.
+    phase_error = np.degrees(np.abs(np.angle(cal.response(f) / true))).max()
+    print(f"\nseparate runs: the assumed phase is up to {phase_error:.0f} degrees from the true one")
     print(
         f"\nseparate runs: |G| within {np.abs(error_db).max():.2f} dB over {cal.band_hz[0]:.0f}-{cal.band_hz[1]:.0f} Hz"
     )

@@ -137,6 +137,20 @@ def test_the_assembly_as_a_modal_model_is_exact_for_proportional_damping() -> No
     assert model.freqs_hz.size == 5  # 7 masses, one tie, one point grounded
 
 
+def test_a_joint_damper_makes_the_modal_model_an_approximation() -> None:
+    # With a bearing damper the assembly's damping is not proportional: the modal model
+    # keeps diag(Phi^T C Phi) and drops the cross terms. Measured against the direct
+    # assembly, the error is small but not zero (docs/TOOLS.md states the figure).
+    freqs = np.geomspace(5.0, 2000.0, 300)
+    system = assemble(subs(BETA), connections(30.0))
+    points = [Point(n, "sensor", "clutch", (0.0, 0.0, 0.0)) for n in OUTPUTS]
+    model = system.modal_model("assembly", points, replace(load_model().gears, bearing_load=np.zeros((7, 0))))
+    expected = direct_receptance(freqs, BETA, 30.0, OUTPUTS, INPUTS[:1])
+    error = np.abs(model.receptance(freqs, OUTPUTS, INPUTS[:1]) - expected).max() / np.abs(expected).max()
+    print(f"\nmodal model with a 30 N s/m bearing damper: {100 * error:.2f} % of the peak receptance off")
+    assert 1e-5 < error < 0.01
+
+
 def test_bad_connections_are_named() -> None:
     with pytest.raises(ValueError, match="expected SUB:POINT"):
         couple_frf(np.array([10.0]), subs(BETA), [Connection("X:m1")], ["T:m1"], ["T:m1"])
