@@ -163,7 +163,7 @@ def _cmd_plant_import(args: argparse.Namespace) -> int:
 
     from .plant_import import import_model
 
-    model = import_model(args.source, args.points, args.gears, args.damping, args.length_unit, args.name)
+    model = import_model(args.source, args.points, args.gears, args.damping, args.units, args.name)
     model.save(args.out)
     check = load_model(args.out)  # the simulator's own reader: what every tool will see
     kinds = ", ".join(
@@ -623,7 +623,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.01,
         help="damping ratio for modes the file gives none (default 0.01)",
     )
-    imp.add_argument("--length-unit", choices=("m", "mm", "in"), default="m", help="unit of the file's coordinates")
+    imp.add_argument(
+        "--units",
+        choices=("m-kg-s", "mm-t-s", "mm-kg-s"),
+        default="m-kg-s",
+        help="the source's unit system (shapes and coordinates); FE models are often mm-t-s (default m-kg-s)",
+    )
     imp.add_argument("--name", help="model name (default: the file's stem)")
     imp.set_defaults(func=_cmd_plant_import)
     couple = plant_sub.add_parser(

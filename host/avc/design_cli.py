@@ -164,7 +164,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         p = cal.params
         print("Vacc = Gs (s^3 + Lm s^2 + Mm s + Nm) / (s^2 + Pa s + Qa) Vmfc, s = j w / (2 pi 1 kHz):")
         print("  " + "  ".join(f"{k} {v:.5g}" for k, v in p.items()))
-        print(f"fitted band {cal.band_hz[0]:.0f}-{cal.band_hz[1]:.0f} Hz (the frequencies coherent enough)")
+        basis = "the mesh orders clear in both runs" if args.accel_runs else "the frequencies coherent enough"
+        print(f"fitted band {cal.band_hz[0]:.1f}-{cal.band_hz[1]:.1f} Hz ({basis})")
         worst = max(cal.fit_error, key=lambda e: e["rms_db"])
         print(
             f"fit error per run: {min(e['rms_db'] for e in cal.fit_error):.2f}-{worst['rms_db']:.2f} dB rms "
@@ -182,10 +183,12 @@ def _cmd_apply(args: argparse.Namespace) -> int:
     band = tuple(args.band) if args.band else cal.band_hz
     if not band[0] < band[1]:
         raise InputError(f"--band {band[0]:g} {band[1]:g}: the lower edge must be below the upper one")
-    if (band[0] < cal.band_hz[0] or band[1] > cal.band_hz[1]) and not args.extrapolate:
+    slack = 1e-6 * cal.band_hz[1]  # the edges as printed to 0.1 Hz and typed back count as inside
+    outside = band[0] < cal.band_hz[0] - max(slack, 0.05) or band[1] > cal.band_hz[1] + max(slack, 0.05)
+    if outside and not args.extrapolate:
         raise InputError(
-            f"--band {band[0]:g} {band[1]:g}: {args.calibration} was fitted in {cal.band_hz[0]:.0f}-"
-            f"{cal.band_hz[1]:.0f} Hz only; give --extrapolate to apply its model outside that band anyway"
+            f"--band {band[0]:g} {band[1]:g}: {args.calibration} was fitted in {cal.band_hz[0]:.1f}-"
+            f"{cal.band_hz[1]:.1f} Hz only; give --extrapolate to apply its model outside that band anyway"
         )
     rec = load_recording(args.recording)
     names = args.channels.split(",") if args.channels else rec.sensors()
@@ -288,14 +291,15 @@ def _joint_update(args: argparse.Namespace, model: Any) -> int:
     for c in candidates:
         if c not in frf.candidate_names or c not in model.candidates:
             raise InputError(f"--candidates: {c} is not both a candidate of the model and measured in the file")
-    band = (frf.freqs_hz >= args.band[0]) & (frf.freqs_hz <= args.band[1]) & (frf.freqs_hz < 0.45 * fs)
+    lo, hi = args.band or (300.0, 6000.0)
+    band = (frf.freqs_hz >= lo) & (frf.freqs_hz <= hi) & (frf.freqs_hz < 0.45 * fs)
     if band.sum() < 4:
-        raise InputError(f"--band {args.band[0]:g} {args.band[1]:g}: fewer than 4 measured frequencies inside")
+        raise InputError(f"--band {lo:g} {hi:g}: fewer than 4 measured frequencies inside (below 0.45 fs)")
     fits = []
     for c in candidates:
         measured = frf.secondary[np.ix_(band, list(range(len(points))), [frf.candidate_names.index(c)])][:, :, 0]
         fits.append(fit_joint(model, frf.freqs_hz[band], measured, points, c, fs, progress=True))
-    out = args.out if args.out != "updated_plant.json" else "joints.json"
+    out = args.out or "joints.json"
     Path(out).write_text(json.dumps({"joints": fits}, indent=2))
     if args.json:
         print(_dump({"joints": fits, "out": out}))
@@ -325,11 +329,17 @@ def _cmd_model_update(args: argparse.Namespace) -> int:
     model = load_model(args.plant)
     if args.joints:
         return _joint_update(args, model)
+    from .inputs import InputError
+
+    for option, value in (("--band", args.band), ("--candidates", args.candidates), ("--fs", args.fs)):
+        if value is not None:
+            raise InputError(f"{option} is a --joints setting; the damping update does not take it")
     excitation = args.excitation.split(",") if args.excitation else model.bearings
     meas = load_measurement(args.measurement, excitation)
     result = update_damping(model, meas, args.min_sensitivity, progress=True)
     updated = replace(model, damping=result["damping"])
-    Path(args.out).write_text(json.dumps(updated.to_json(), indent=1))
+    out = args.out or "updated_plant.json"
+    Path(out).write_text(json.dumps(updated.to_json(), indent=1))
     if args.plot:
         _plot_damping(result, args.plot)
     if args.json:
@@ -337,7 +347,7 @@ def _cmd_model_update(args: argparse.Namespace) -> int:
     else:
         print(
             f"{len(result['identified'])} identifiable modes in {result['groups']} groups; "
-            f"cost {result['cost_before']:.4g} -> {result['cost_after']:.4g}; wrote {args.out}"
+            f"cost {result['cost_before']:.4g} -> {result['cost_after']:.4g}; wrote {out}"
         )
         for r in result["identified"][:12]:
             print(f"  mode {r['mode']:>3} {r['freq_hz']:8.1f} Hz: zeta {r['initial']:.5f} -> {r['updated']:.5f}")
@@ -553,14 +563,13 @@ def register(sub: Any) -> None:
         "--band",
         type=number(0.0, 1e6, "Hz"),
         nargs=2,
-        default=(300.0, 6000.0),
         metavar=("LO", "HI"),
         help="--joints: frequencies fitted in Hz (default 300 6000)",
     )
     upd.add_argument(
         "--fs", type=number(1000.0, 1e6, "Hz"), help="--joints: loop rate of the path (default: the file's fs_hz)"
     )
-    upd.add_argument("--out", default="updated_plant.json")
+    upd.add_argument("--out", help="output (default updated_plant.json; with --joints joints.json)")
     upd.add_argument("--plot", help="plot of the damping before and after (default: none)")
     upd.add_argument("--json", action="store_true")
     upd.set_defaults(func=_cmd_model_update)

@@ -14,7 +14,8 @@ points the toolkit uses: their kind (sensor, reference, candidate, bearing), hou
 and for a universal file the node and the direction (x, y, z, -x, -y, -z) whose
 translation is the point's scalar (the surface normal the MFC, the actuator or the
 bearing force works along). Shapes become mass-normalised: a mode's values are divided by
-the square root of its modal mass when the file gives one.
+the square root of its modal mass when the file gives one; then into SI from the file's
+unit system (--units: m-kg-s, mm-t-s, mm-kg-s; nodes from dataset 15 or 2411).
 """
 
 from __future__ import annotations
@@ -30,7 +31,12 @@ from avc_sim.model import HOUSINGS, POINT_KINDS, Gears, ModalModel, Point, load_
 from .inputs import InputError
 
 DIRECTIONS = {"x": (0, 1.0), "y": (1, 1.0), "z": (2, 1.0), "-x": (0, -1.0), "-y": (1, -1.0), "-z": (2, -1.0)}
-LENGTH_UNITS = {"m": 1.0, "mm": 1e-3, "in": 0.0254}
+# The file's unit system: (metres per length unit, kilograms per mass unit). FE models are
+# often built in mm, t, s (ANSYS, Nastran) or mm, kg, s. A mass-normalised shape
+# (phi^T M phi = 1) is in 1 / sqrt(mass unit) whatever the length unit (a mode shape is a
+# ratio of displacements), so it becomes SI by 1 / sqrt(kg per mass unit); the
+# coordinates by the length unit.
+UNIT_SYSTEMS = {"m-kg-s": (1.0, 1.0), "mm-t-s": (1e-3, 1e3), "mm-kg-s": (1e-3, 1.0)}
 
 
 @dataclass(frozen=True)
@@ -98,11 +104,21 @@ def _csv_rows(path: str | Path, what: str) -> list[tuple[int, dict[str, str]]]:
         raise InputError(f"{path}: no such file (expected {what})") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot be read as text ({exc})") from None
-    reader = csv.DictReader(line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#"))
-    if not reader.fieldnames:
+    lines = text.splitlines()
+    # The header is the first line that is neither empty nor a # comment; line numbers in
+    # messages count from the file's first line.
+    start = next((i for i, line in enumerate(lines) if line.strip() and not line.lstrip().startswith("#")), None)
+    if start is None:
         raise InputError(f"{path}: empty (expected {what})")
+    reader = csv.DictReader(lines[start:])
+    assert reader.fieldnames is not None
     reader.fieldnames = [f.strip() for f in reader.fieldnames]
-    rows = [(reader.line_num, {k: (v if isinstance(v, str) else "") for k, v in row.items() if k}) for row in reader]
+    rows = []
+    for row in reader:
+        values = [v for v in row.values() if isinstance(v, str)]
+        if not any(v.strip() for v in values) or values[0].lstrip().startswith("#"):
+            continue
+        rows.append((start + reader.line_num, {k: (v if isinstance(v, str) else "") for k, v in row.items() if k}))
     if not rows:
         raise InputError(f"{path}: a header and no rows (expected {what})")
     return rows
@@ -130,7 +146,7 @@ def read_modal_table(path: str | Path, points: list[PointSpec]) -> Modes:
     return Modes(np.array(freqs), np.array(damping), np.array(shapes), xyz, [])
 
 
-def read_universal(path: str | Path, points: list[PointSpec], length_unit: str = "m") -> Modes:
+def read_universal(path: str | Path, points: list[PointSpec], units: str = "m-kg-s") -> Modes:
     import pyuff
 
     try:
@@ -139,8 +155,10 @@ def read_universal(path: str | Path, points: list[PointSpec], length_unit: str =
         raise InputError(f"{path}: not a readable universal file ({exc})") from None
     sets = [sets] if isinstance(sets, dict) else list(sets)
     nodes: dict[int, tuple[float, float, float]] = {}
-    for d in (d for d in sets if d.get("type") == 15):
-        scale = LENGTH_UNITS[length_unit]
+    length, mass = UNIT_SYSTEMS[units]
+    shape_scale = 1.0 / np.sqrt(mass)
+    for d in (d for d in sets if d.get("type") in (15, 2411)):  # nodes, single or double precision
+        scale = length
         for n, x, y, z in zip(d["node_nums"], d["x"], d["y"], d["z"], strict=True):
             nodes[int(n)] = (float(x) * scale, float(y) * scale, float(z) * scale)
     modes = [d for d in sets if d.get("type") == 55 and int(d.get("analysis_type", 0)) == 2]
@@ -169,12 +187,13 @@ def read_universal(path: str | Path, points: list[PointSpec], length_unit: str =
             values = d.get(f"r{axis + 1}")
             if values is None:
                 raise InputError(f"{where}: no {p.direction.lstrip('-')} translation (point {p.name})")
-            row.append(sign * float(np.real(values[node_index[p.node]])))
-        mass = float(d.get("modal_m") or 0.0)
-        if mass < 0 or not np.isfinite(mass):
-            raise InputError(f"{where}: modal mass {mass:g} kg must be positive")
-        if mass > 0:
-            row = [v / np.sqrt(mass) for v in row]
+            row.append(sign * float(np.real(values[node_index[p.node]])) * shape_scale)
+        modal_mass = float(d.get("modal_m") or 0.0)
+        if modal_mass < 0 or not np.isfinite(modal_mass):
+            raise InputError(f"{where}: modal mass {modal_mass:g} must be positive")
+        if modal_mass > 0:
+            # In the file's own units: shape / sqrt(modal mass) is already mass-normalised there.
+            row = [v / np.sqrt(modal_mass) for v in row]
         elif k == 0:
             notes.append("the file gives no modal masses: its shapes are taken as mass-normalised")
         freqs.append(float(d.get("freq", 0.0)))
@@ -249,15 +268,19 @@ def import_model(
     points_path: str | Path,
     gears_from: str | Path | None = None,
     default_damping: float = 0.01,
-    length_unit: str = "m",
+    units: str = "m-kg-s",
     name: str | None = None,
 ) -> ModalModel:
     points = read_points(points_path)
     suffix = Path(source).suffix.lower()
     if suffix in (".uff", ".unv"):
-        modes = read_universal(source, points, length_unit)
+        modes = read_universal(source, points, units)
     elif suffix == ".csv":
         modes = read_modal_table(source, points)
+        if units != "m-kg-s":
+            length, mass = UNIT_SYSTEMS[units]
+            xyz = [(x * length, y * length, z * length) for x, y, z in modes.xyz_m]
+            modes = Modes(modes.freqs_hz, modes.damping, modes.shapes / np.sqrt(mass), xyz, modes.notes)
     else:
         raise InputError(f"{source}: expected a universal file (.uff, .unv) or a modal table (.csv)")
     return build_model(source, modes, points, gears_from, default_damping, name or Path(source).stem)

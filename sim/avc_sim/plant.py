@@ -209,7 +209,7 @@ class ContinuousModal:
     c: np.ndarray  # (n_outputs, n)
     b: np.ndarray  # (n, n_inputs)
 
-    _kept: dict[bytes, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
+    _kept: dict[bytes, np.ndarray] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def frf(self, freqs_hz: np.ndarray, chunk: int = 4096) -> np.ndarray:
         """(n_freqs, n_outputs, n_inputs), as a sum of residues / (j w - s): one matmul.
@@ -218,6 +218,7 @@ class ContinuousModal:
         freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
         key = freqs.tobytes()
         if key in self._kept:
+            self._kept[key] = self._kept.pop(key)  # most recently used last
             return self._kept[key]
         n_out, n_in = self.c.shape[0], self.b.shape[1]
         residues = (self.c.T[:, :, None] * self.b[:, None, :]).reshape(self.evals.size, n_out * n_in)

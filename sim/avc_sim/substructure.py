@@ -115,7 +115,7 @@ class CoupledSystem:
         """The assembly as a modal model at the given points (their names "SUB:POINT"
         or plain names that appear once), for every tool that takes --plant."""
         evals, vecs = linalg.eigh(self.k, self.m)  # mass-normalised: V^T M V = I
-        keep = evals > 0
+        keep = evals > 1e-9 * np.abs(evals).max()  # a substructure given rigid-body (0 Hz) modes
         if not np.all(keep):
             raise ModelError(f"{name}: the assembly has {int((~keep).sum())} rigid-body modes; tie it to the ground")
         wr = np.sqrt(evals)

@@ -92,7 +92,7 @@ def test_the_joint_fit_recovers_a_known_joint_from_its_path(truth, tmp_path) -> 
     r = fit_joint(truth, f, h, points, "P1", 20000.0)
     assert r["fitted"]["stiffness_n_per_m"] == pytest.approx(joint.stiffness_n_per_m, rel=0.01)
     assert r["fitted"]["damping_ns_per_m"] == pytest.approx(joint.damping_ns_per_m, rel=0.03)
-    assert r["rms_db"]["before"] > 3.0 and r["rms_db"]["after"] < 0.2  # 1 % noise is 0.09 dB rms
+    assert r["rms_db"]["before"] > 3.0 and r["rms_db"]["after"] < 0.2  # 1 % complex noise is 0.06 dB rms
     assert not r["notes"]
 
     # The command on an FRF file in the export layout.

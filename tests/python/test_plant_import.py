@@ -59,7 +59,8 @@ def test_a_universal_file_of_nodes_and_modes_imports_to_the_same_receptances(tmp
         for i in range(n_points):
             axis = "xyz".index(DIRECTIONS[i % 4][-1])
             sign = -1.0 if DIRECTIONS[i % 4].startswith("-") else 1.0
-            translations[axis, i] = sign * demo.shapes[r, i] * np.sqrt(masses[r])
+            # mm, t, s: a mass-normalised shape in 1/sqrt(t) is sqrt(1000) times the one in 1/sqrt(kg)
+            translations[axis, i] = sign * demo.shapes[r, i] * np.sqrt(1e3) * np.sqrt(masses[r])
         uff.write_sets(
             pyuff.prepare_55(
                 model_type=1, id1="NONE", id2="NONE", id3="NONE", id4="NONE", id5="NONE", analysis_type=2,
@@ -73,14 +74,15 @@ def test_a_universal_file_of_nodes_and_modes_imports_to_the_same_receptances(tmp
     points = tmp_path / "points.csv"
     write_points(points, demo, with_nodes=True)
     out = tmp_path / "imported.json"
-    result = avc("plant", "import", str(uff_path), "--points", str(points), "--out", str(out), "--length-unit", "mm")
+    result = avc("plant", "import", str(uff_path), "--points", str(points), "--out", str(out), "--units", "mm-t-s")
     assert result.returncode == 0, result.stderr
     imported = load_model(out)
     # The universal file keeps 6 significant digits (E13.5): the expectation is the modal
-    # sum of the numbers as written, the shapes divided by the root of the modal masses.
+    # sum of the numbers as written, the shapes divided by the root of the modal masses and
+    # turned from 1/sqrt(t) into 1/sqrt(kg) (the file is in mm, t, s; its modal masses in t).
     stored = np.vectorize(lambda v: float(f"{v:.5e}"))
     freqs, damping = stored(demo.freqs_hz), stored(demo.damping)
-    shapes = stored(demo.shapes * np.sqrt(masses)[:, None]) / np.sqrt(stored(masses))[:, None]
+    shapes = stored(demo.shapes * np.sqrt(1e3) * np.sqrt(masses)[:, None]) / np.sqrt(1e3 * stored(masses))[:, None]
     f = np.linspace(200.0, 8000.0, 400)
     for j, k in ((0, 0), (1, 5), (n_points - 1, 3)):
         expected = modal_sum(freqs, damping, shapes, f, j, k)

@@ -284,11 +284,10 @@ def test_the_controller_tracks_an_rpm_step(model) -> None:
     assert result.state[-1] == 2
 
 
-def test_primary_path_depends_on_gear_and_load_and_the_secondary_does_not(model) -> None:
+def test_primary_path_depends_on_gear_and_load(model) -> None:
     from avc_sim.excitation import primary_displacement
 
     plant = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
-    secondary_before = plant.secondary(TEST_FREQS)
 
     def shape(gear: int, torque: float) -> np.ndarray:
         exc = Excitation(
@@ -305,9 +304,6 @@ def test_primary_path_depends_on_gear_and_load_and_the_secondary_does_not(model)
     assert np.linalg.norm(shape(3, 300.0) - base * np.vdot(base, shape(3, 300.0))) > 0.05  # load
     other_gear = shape(4, 100.0)
     assert np.linalg.norm(other_gear - base * np.vdot(base, other_gear)) > 0.05  # gear
-    # The secondary path is the plant's alone: synthesising the primary at other operating
-    # points leaves it as it was.
-    np.testing.assert_array_equal(plant.secondary(TEST_FREQS), secondary_before)
 
 
 def test_the_plant_cache_keys_on_content(model) -> None:

@@ -922,9 +922,29 @@ void Controller::limit_step(Harmonic& h) {
             m2 += k2 * reads;
         }
     }
+    if (cfg_.algorithm == AVC_ALGO_MIXED) {
+        // Groups may share sensors: M's row a is sum_j k_ja mix_j, not a sum of orthogonal
+        // parts, so it is formed exactly (at most 4 groups x 8 sensors).
+        m2 = 0.0f;
+        for (int a = 0; a < na; ++a) {
+            float r2 = 0.0f;
+            for (int s = 0; s < cfg_.n_sensors; ++s) {
+                float re = 0.0f, im = 0.0f;
+                for (int j = 0; j < h.n_channels; ++j) {
+                    re += h.kc[j][a] * h.mix[j][s];
+                    im += h.ks[j][a] * h.mix[j][s];
+                }
+                r2 += re * re + im * im;
+            }
+            row[a] = r2;
+            m2 += r2;
+        }
+    }
     const float m = sqrtf(m2);
     for (int a = 0; a < na; ++a) row[a] = sqrtf(row[a]);
     // The band's other points at its worst edge; its strongest at this very frequency.
+    // (At the frequency of the last refresh: on a run-up a harmonic's gains are refreshed
+    // one harmonic per speed update, so the limit lags the tone by that much.)
     float product_gain = m * band.rest_norm;
     float column_gain = 0.0f;
     for (int a = 0; a < na; ++a) column_gain += row[a] * band.rest_column[a];

@@ -177,6 +177,11 @@ def calibrate_separate(
             sensitivity_v_per_ms2 = z.scalar("accel_sensitivity_v_per_ms2", 1e-9, 1e6, "V/(m/s^2)")
     freqs, mags, errors_in = [], [], []
     for m, a in pairs:
+        if m.gear > len(model.gears.pinion_teeth):
+            raise ValueError(
+                f"{m.path}: gear {m.gear}, but the model {model.name!r} has {len(model.gears.pinion_teeth)} gears "
+                "(give --plant with the gearbox the runs were made on)"
+            )
         teeth = model.gears.pinion_teeth[m.gear - 1]
         for point in points:
             f, r = ratio_points(m, a, point, teeth, band_hz)

@@ -135,7 +135,10 @@ def format_report(r: dict[str, Any]) -> str:
         f"{r['band_hz'][0]:.0f}-{r['band_hz'][1]:.0f} Hz; actuator at {r['amplitude_v']:.0f} V amplitude"
     ]
     lines.append(
-        "candidate  max required (N)  by the voltage, mounted (N)  at Hz  at point  worst margin (dB)  band short (%)"
+        "candidate  max required (N)  by the voltage, mounted (N)  at Hz  at point  worst margin (dB)  band short (%)",
+    )
+    lines.append(
+        "  (max required: the joint force anywhere in the band; at Hz, at point: where the voltage's force peaks)"
     )
     for c in r["per_candidate"]:
         lines.append(
