@@ -90,6 +90,7 @@ def test_the_joint_fit_recovers_a_known_joint_from_its_path(truth, tmp_path) -> 
     rng = np.random.default_rng(1)
     h = h * (1 + 0.01 * (rng.standard_normal(h.shape) + 1j * rng.standard_normal(h.shape)) / np.sqrt(2))
     r = fit_joint(truth, f, h, points, "P1", 20000.0)
+    print(f"\njoint fit: {r['fitted']}, path error {r['rms_db']['before']:.2f} -> {r['rms_db']['after']:.2f} dB rms")
     assert r["fitted"]["stiffness_n_per_m"] == pytest.approx(joint.stiffness_n_per_m, rel=0.01)
     assert r["fitted"]["damping_ns_per_m"] == pytest.approx(joint.damping_ns_per_m, rel=0.03)
     assert r["rms_db"]["before"] > 3.0 and r["rms_db"]["after"] < 0.2  # 1 % complex noise is 0.06 dB rms

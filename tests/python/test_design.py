@@ -237,6 +237,7 @@ def test_a_low_coherence_calibration_keeps_to_the_band_it_fitted(tmp_path: Path)
     )  # fmt: skip
     assert fitted.returncode == 0, fitted.stderr
     report = json.loads(fitted.stdout)
+    print(f"\nrequested 100-8000 Hz, fitted {report['band_hz'][0]:.0f}-{report['band_hz'][1]:.0f} Hz")
     assert report["band_hz"] == pytest.approx(edges)
     assert report["requested_band_hz"] == [100.0, 8000.0]
     assert "fitted only" in fitted.stderr and "fitted only" in report["warnings"][0]
