@@ -255,6 +255,11 @@ class Server:
         for m, _ in wanted:
             mask |= m
         decimation = math.gcd(*[d for _, d in wanted]) if wanted else 1
+        if wanted and self.stream_now[0]:
+            # While the stream runs its decimation may fall but never rise: a coarser one
+            # would start the board's ticks on another phase, and a client still recording
+            # (its samples anchored to the old phase) would get none of them.
+            decimation = math.gcd(decimation, self.stream_now[1])
         if (mask, decimation) != self.stream_now:
             self.stream_now = (mask, decimation)
             self._board_write(C["AVC_KIND_REQUEST"], C["AVC_CMD_STREAM"],

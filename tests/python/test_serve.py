@@ -57,7 +57,7 @@ def test_avc_serve_shares_the_board_between_a_monitor_and_two_recordings(vboard,
                     "--port",
                     vboard.port,
                     "--seconds",
-                    "1",  # the time limit (3 x seconds + 5 s) then allows a board 8x slower than real time
+                    "2",  # the limit (3 x seconds + 5 s) tolerates a board 5.5x slower than real time
                     "--channels",
                     channels,
                     "--decimation",
@@ -85,7 +85,7 @@ def test_avc_serve_shares_the_board_between_a_monitor_and_two_recordings(vboard,
     assert len(snaps) == 5 and all(s["speed"]["rpm"] == 3000.0 and s["speed"]["gear"] == 3 for s in snaps)
     with np.load(a) as za, np.load(b) as zb:
         ta, tb = za["tick"], zb["tick"]
-        assert ta.size == 20000 and tb.size == 5000
+        assert ta.size == 2 * 20000 and tb.size == 2 * 5000
         assert np.all(np.diff(ta) == 1) and np.all(np.diff(tb) == 4)
         assert list(za["channel_names"]) == ["adc0", "adc1", "adc2", "adc3"]
         assert list(zb["channel_names"]) == ["adc2", "adc3", "adc4", "adc5", "adc6", "adc7", "dac0"]
