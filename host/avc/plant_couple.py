@@ -23,14 +23,13 @@ that two substructures share becomes SUB.POINT), with its kind and housing.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
 from avc_sim.model import ModalModel, ModelError, Point, load_model
 from avc_sim.substructure import Connection, assemble
 
-from .inputs import InputError
+from .inputs import InputError, json_number
 
 try:
     import tomllib
@@ -41,14 +40,8 @@ CONNECTION_KEYS = {"a", "b", "stiffness_n_per_m", "damping_ns_per_m"}
 
 
 def _number(body: dict[str, Any], key: str, where: str, lo: float, hi: float) -> float | None:
-    if key not in body:
-        return None
-    value = body[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{where}: {key} must be a number, got {value!r}")
-    if not lo <= value <= hi:
-        raise InputError(f"{where}: {key} = {value:g} is outside {lo:g} .. {hi:g}")
-    return float(value)
+    """body[key] within lo .. hi, or None when the key is not given."""
+    return json_number(body, key, where, lo, hi) if key in body else None
 
 
 def couple_file(path: str | Path) -> ModalModel:

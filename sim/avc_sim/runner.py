@@ -144,11 +144,11 @@ def build_plant(
     cached = _plant_cache.get(key)
     if cached is not None:
         _plant_cache.move_to_end(key)
-        # The caller's own model, chain and amplifier objects: changing them later cannot
-        # reach the cached plant its key describes.
-        return replace(cached, model=model, chain=replace(chain), amplifier=replace(amplifier))
+        # The caller's own model and amplifier (the one mutable part): changing them later
+        # cannot reach the cached plant its key describes. The chain is frozen.
+        return replace(cached, model=model, amplifier=replace(amplifier))
     plant = _build_plant(model, fs_hz, tuple(sensors), tuple(actuators), chain, amplifier, ima, joints)
-    _plant_cache[key] = replace(plant, chain=replace(chain), amplifier=replace(amplifier))
+    _plant_cache[key] = replace(plant, amplifier=replace(amplifier))
     while len(_plant_cache) > PLANT_CACHE_SIZE:
         _plant_cache.popitem(last=False)
     return plant

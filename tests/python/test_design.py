@@ -175,15 +175,11 @@ def test_calibration_fit_recovers_known_parameters() -> None:
     assert err(stages["sk"]) <= err(stages["levy"])
 
 
-def test_calibrated_mfc_reproduces_the_mesh_lines_of_the_accelerometer(tmp_path: Path) -> None:
-    from avc_sim.calibration import Accelerometer, campaign_run, write_campaign
+def assert_mesh_lines_match_the_accelerometer(cal) -> None:  # noqa: ANN001
+    """A steady run no calibration has seen (1st gear at 3000 rpm: GMF 600 Hz and its
+    harmonics): the calibrated MFC's mesh lines within 1 dB of the accelerometer's."""
+    from avc_sim.calibration import Accelerometer, campaign_run
 
-    runs = write_campaign(
-        tmp_path / "camp", points=("MPB1", "MPF2"), gears=(1, 3), torques=(100.0,), seconds=6.0, progress=False
-    )
-    cal = calibration.calibrate(runs, ["MPB1", "MPF2"])
-    assert max(e["rms_db"] for e in cal.fit_error) < 1.0
-    # A steady run the calibration has not seen: 1st gear at 3000 rpm, GMF 600 Hz and harmonics.
     model = load_model(None)
     steady = campaign_run(model, ("MPB1", "MPF2"), 1, 150.0, 3.0, rpm=(3000.0, 3000.0), seed=77)
     acc_ref = steady["acc"] / Accelerometer().sensitivity_v_per_ms2
@@ -195,6 +191,17 @@ def test_calibrated_mfc_reproduces_the_mesh_lines_of_the_accelerometer(tmp_path:
         ratio_db = 20 * np.log10(np.abs((acc_mfc * e).mean(0)) / np.abs((acc_ref * e).mean(0)))
         print(f"\nGMF harmonic {h} ({h * gmf:.0f} Hz): calibrated MFC - accelerometer = {ratio_db.round(3)} dB")
         assert np.all(np.abs(ratio_db) < 1.0), (h, ratio_db)
+
+
+def test_calibrated_mfc_reproduces_the_mesh_lines_of_the_accelerometer(tmp_path: Path) -> None:
+    from avc_sim.calibration import write_campaign
+
+    runs = write_campaign(
+        tmp_path / "camp", points=("MPB1", "MPF2"), gears=(1, 3), torques=(100.0,), seconds=6.0, progress=False
+    )
+    cal = calibration.calibrate(runs, ["MPB1", "MPF2"])
+    assert max(e["rms_db"] for e in cal.fit_error) < 1.0
+    assert_mesh_lines_match_the_accelerometer(cal)
     cal.save(tmp_path / "cal.json")
     applied = avc("calibrate", "apply", str(tmp_path / "cal.json"), str(runs[0]), "--json")
     assert applied.returncode == 0, applied.stderr
@@ -256,7 +263,7 @@ def test_separately_recorded_runs_calibrate_the_mfc_level(tmp_path: Path) -> Non
     # match the simulator's true ratio (accelerometer response over MFC chain, known in
     # closed form) and convert an unseen steady run's mesh lines to the accelerometer's
     # levels.
-    from avc_sim.calibration import Accelerometer, campaign_run
+    from avc_sim.calibration import Accelerometer
     from avc_sim.sensor import SensorChain
 
     camp = tmp_path / "camp"
@@ -286,16 +293,7 @@ def test_separately_recorded_runs_calibrate_the_mfc_level(tmp_path: Path) -> Non
         f"\nseparate runs: |G| within {np.abs(error_db).max():.2f} dB over {cal.band_hz[0]:.0f}-{cal.band_hz[1]:.0f} Hz"
     )
     assert np.abs(error_db).max() < 0.5
-    model = load_model(None)
-    steady = campaign_run(model, ("MPB1", "MPF2"), 1, 150.0, 3.0, rpm=(3000.0, 3000.0), seed=77)
-    acc_ref = steady["acc"] / Accelerometer().sensitivity_v_per_ms2
-    acc_mfc = calibration.apply(cal, steady["mfc"], 20000.0)
-    t = np.arange(acc_ref.shape[0]) / 20000.0
-    gmf = 3000.0 / 60.0 * model.gears.pinion_teeth[0]
-    for h in (1, 2, 3):
-        e = np.exp(-2j * np.pi * h * gmf * t)[:, None]
-        ratio_db = 20 * np.log10(np.abs((acc_mfc * e).mean(0)) / np.abs((acc_ref * e).mean(0)))
-        assert np.all(np.abs(ratio_db) < 1.0), (h, ratio_db)
+    assert_mesh_lines_match_the_accelerometer(cal)
     # A run without its counterpart: one line naming the operating point.
     lonely = avc("calibrate", "mfc", str(camp / "mfc_g1_t100.npz"), "--accel-runs", str(camp / "acc_g3_t100.npz"))
     assert lonely.returncode == 2 and "no accelerometer run at gear 1" in lonely.stderr

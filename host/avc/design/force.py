@@ -84,14 +84,13 @@ def requirement(
     required = np.abs(total)
     # The mounted actuator's passive push on the moving housing, which the voltage need not supply.
     passive = np.empty((f.size, len(candidates)), dtype=complex)
+    available = np.empty((f.size, len(candidates)))
     for c, name in enumerate(candidates):
         z = mount_stiffness(f, joint=JOINTS[model.housing(name)])
         g_cc = model.receptance(f, [name], [name])[:, 0, 0]
         passive[:, c] = -z * (a_c[:, c] / -w2) / (1.0 + z * g_cc)
-    active = np.abs(total - passive[:, None, :])
-    available = np.empty((f.size, len(candidates)))
-    for c, name in enumerate(candidates):
         available[:, c] = np.abs(joint_forces(model, f, [name])[:, 0, 0]) * amplitude_v
+    active = np.abs(total - passive[:, None, :])
     worst_point = active.max(axis=1)  # (F, C)
     per_candidate: list[dict[str, Any]] = []
     for c, name in enumerate(candidates):
