@@ -513,6 +513,7 @@ def test_one_percent_damaged_bytes_cost_only_the_damaged_frames(vboard) -> None:
             board.set_config(_simo_config(board, grid))
             board.set_rpm(3000.0, gear=3)
             board.control("start")
+            before = board.status()
             # Small stream frames so some survive; a 2 KB frame rarely would at 1 %.
             board.stream(0x0003, 1, max_samples=4)
             link.enabled = True
@@ -532,12 +533,22 @@ def test_one_percent_damaged_bytes_cost_only_the_damaged_frames(vboard) -> None:
     finally:
         link.close()
     assert answers > 5
-    # Every frame the link damaged is missing on the host, and nothing else is.
+    # Every frame the link damaged is missing on the host. The only others missing are the
+    # board's own: stream or event frames it dropped for want of transmit room (a loaded
+    # machine reads the port late), and answers that waited for room and came after later
+    # frames. Each of those consumed a sequence number, so the host saw the gap.
     assert len(link.lost_frames) > 50
-    assert sorted(board.counters.missing) == link.lost_seqs()
+    lost = set(link.lost_seqs())
+    missing = set(board.counters.missing)
+    assert lost <= missing
+    board_dropped = st2.link.tx_dropped_frames - before.link.tx_dropped_frames
+    board_deferred = st2.link.tx_deferred_answers - before.link.tx_deferred_answers
+    assert board_dropped <= len(missing - lost) <= board_dropped + board_deferred, (
+        sorted(missing - lost), board_dropped, board_deferred)  # fmt: skip
     print(
         f"\nlink at 1 %: {link.damaged_down} bytes damaged board->host, {len(link.lost_seqs())} frames spoiled, "
-        f"{board.counters.seq_gaps} missing on the host (the same sequence numbers), {board.counters.frames} good; "
+        f"{board.counters.seq_gaps} missing on the host ({len(missing - lost)} of them dropped or deferred by the "
+        f"board: {board_dropped} dropped, {board_deferred} deferred), {board.counters.frames} good; "
         f"{link.damaged_up} bytes damaged host->board, {after.link.rx_crc_errors + after.link.rx_cobs_errors} "
         f"counted by the board; {answers} request pairs answered, {board.counters.retries} retries"
     )
