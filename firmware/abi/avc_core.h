@@ -99,7 +99,8 @@ typedef struct {
     uint32_t ldac_setup_ns;        /* MCP4922 bus: the driver's wait from CS rise to LDAC fall */
     uint32_t ldac_pulse_ns;        /* and its LDAC low time */
     uint32_t sample_path_cpu_ns;   /* the sample path's own time beside the buses (no controller) */
-    float highest_rate_8ch_hz;     /* the board refuses faster rates (8 channels) */
+    float highest_rate_8ch_hz;     /* the board refuses faster rates (8 channels, polled buses) */
+    float highest_pipelined_rate_8ch_hz; /* the same with bus_pipeline */
 } avc_bus_timing_t;
 void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out);
 

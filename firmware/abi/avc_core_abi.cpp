@@ -146,6 +146,7 @@ extern "C" void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out) {
     out->ldac_pulse_ns = bus == 0 ? 0u : avc::Mcp4922::kLdacPulseNs;
     out->sample_path_cpu_ns = avc::board::kSamplePathCpuNs;
     out->highest_rate_8ch_hz = static_cast<float>(avc::board::highest_sample_rate_hz(8));
+    out->highest_pipelined_rate_8ch_hz = static_cast<float>(avc::board::highest_pipelined_rate_hz(8));
 }
 
 extern "C" int32_t avc_can_signal_decode(const avc_can_signal_t* signal, const uint8_t* data, uint8_t dlc,

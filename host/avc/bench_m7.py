@@ -70,9 +70,11 @@ def run_image(image: Path, timeout_s: float = 120.0) -> list[dict[str, Any]]:
 
 
 def bus_ns_per_sample() -> float:
-    """The time the sample interrupt waits for its buses: 8 ADC frames, 2 DAC frames and
-    the LDAC pulse at the board's SCK and data-sheet delays (avc bench spi), all of it
-    while the driver polls (nothing overlaps the computation yet)."""
+    """The time the polled sample interrupt waits for its buses: 8 ADC frames, 2 DAC
+    frames and the LDAC pulse at the board's SCK and data-sheet delays (avc bench spi).
+    With bus_pipeline none of it is waited for: the frames run while the interrupt
+    computes, and the LDAC low time overlaps the collection of the ADC words (the
+    emulated interrupt's own instructions include that)."""
     from . import bench_spi
 
     spi = bench_spi.run()
@@ -82,7 +84,8 @@ def bus_ns_per_sample() -> float:
 def board_share(isr_instructions: float, peer_instructions: float, bus_ns: float, fs_hz: float) -> float:
     """Share of the sample period the interrupt takes on the board (a model, not a
     measurement): its own instructions at CYCLES_PER_INSTRUCTION (the emulation's replay
-    peer, which stands in for the chips, taken out) plus the bus time it waits."""
+    peer, which stands in for the chips, taken out) plus the bus time it waits (0 for a
+    pipelined configuration)."""
     cpu_ns = (isr_instructions - peer_instructions) * CYCLES_PER_INSTRUCTION / CPU_HZ * 1e9
     return (cpu_ns + bus_ns) * fs_hz / 1e9
 
@@ -96,6 +99,8 @@ def report(lines: list[dict[str, Any]], bus_ns: float | None = None) -> dict[str
         if "name" not in line:
             continue
         n = line["samples"]
+        pipelined = bool(line.get("pipelined", 0))
+        waited_ns = 0.0 if pipelined else bus
         controller = (line["controller_ticks"] - line["baseline_ticks"]) * per_tick / n
         isr = line["isr_ticks"] * per_tick / n
         configs.append(
@@ -108,8 +113,11 @@ def report(lines: list[dict[str, Any]], bus_ns: float | None = None) -> dict[str
                 "spi_peer_instructions_per_sample": round(line["peer_ticks"] * per_tick / n, 1),
                 "multiplications_per_sample": line["multiplications_per_sample"],
                 "budget_share": {str(fs): round(isr / (CPU_HZ / fs), 4) for fs in RATES_HZ},
+                "pipelined": pipelined,
+                "bus_waited_ns_per_sample": round(waited_ns, 1),
                 "board_share": {
-                    str(fs): round(board_share(isr, line["peer_ticks"] * per_tick / n, bus, fs), 4) for fs in RATES_HZ
+                    str(fs): round(board_share(isr, line["peer_ticks"] * per_tick / n, waited_ns, fs), 4)
+                    for fs in RATES_HZ
                 },
                 "ok": bool(line["ok"]),
             }
@@ -119,7 +127,6 @@ def report(lines: list[dict[str, Any]], bus_ns: float | None = None) -> dict[str
         "instructions_per_tick": per_tick,
         "cycles_per_instruction_assumed": CYCLES_PER_INSTRUCTION,
         "bus_ns_per_sample": round(bus, 1),
-        "bus_overlapped_ns_per_sample": 0.0,
         "configs": configs,
     }
 
@@ -132,14 +139,14 @@ def run() -> dict[str, Any]:
 
 
 def format_table(rep: dict[str, Any]) -> str:
-    head = f"{'config':<15}{'controller':>11}{'isr':>8}{'max':>7}{'peer':>6}" + "".join(
+    head = f"{'config':<22}{'controller':>11}{'isr':>8}{'max':>7}{'peer':>6}" + "".join(
         f"{f'@{fs // 1000}k':>8}" for fs in RATES_HZ
     )
     lines = ["instructions per sample on the emulated Cortex-M7; share of a 600 MHz budget", head, "-" * len(head)]
     for c in rep["configs"]:
         shares = "".join(f"{100 * c['budget_share'][str(fs)]:>7.1f}%" for fs in RATES_HZ)
         lines.append(
-            f"{c['name']:<15}{c['controller_instructions_per_sample']:>11.0f}"
+            f"{c['name']:<22}{c['controller_instructions_per_sample']:>11.0f}"
             f"{c['isr_instructions_per_sample']:>8.0f}{c['isr_max_instructions']:>7.0f}"
             f"{c['spi_peer_instructions_per_sample']:>6.0f}{shares}"
         )
@@ -149,11 +156,11 @@ def format_table(rep: dict[str, Any]) -> str:
     lines.append("")
     lines.append(
         f"board timing model: the interrupt's instructions (peer out) at {rep['cycles_per_instruction_assumed']:g} "
-        f"cycle each plus {rep['bus_ns_per_sample'] / 1000:.2f} us of bus it polls for (none overlapped), as a "
-        "share of the sample period"
+        f"cycle each plus {rep['bus_ns_per_sample'] / 1000:.2f} us of bus it polls for (-pipelined: none, the "
+        "frames run while it computes), as a share of the sample period"
     )
-    head = f"{'config':<15}" + "".join(f"{f'@{fs // 1000}k':>8}" for fs in RATES_HZ)
+    head = f"{'config':<22}" + "".join(f"{f'@{fs // 1000}k':>8}" for fs in RATES_HZ)
     lines += [head, "-" * len(head)]
     for c in rep["configs"]:
-        lines.append(f"{c['name']:<15}" + "".join(f"{100 * c['board_share'][str(fs)]:>7.1f}%" for fs in RATES_HZ))
+        lines.append(f"{c['name']:<22}" + "".join(f"{100 * c['board_share'][str(fs)]:>7.1f}%" for fs in RATES_HZ))
     return "\n".join(lines)

@@ -51,6 +51,7 @@ def board_timing(bus: int) -> tuple[dict[str, Any], Edges]:
         "ldac_pulse_ns": int(t.ldac_pulse_ns),
         "sample_path_cpu_ns": int(t.sample_path_cpu_ns),
         "highest_rate_8ch_hz": float(t.highest_rate_8ch_hz),
+        "highest_pipelined_rate_8ch_hz": float(t.highest_pipelined_rate_8ch_hz),
     }
     edges = Edges(
         int(t.mode),
@@ -149,6 +150,9 @@ def run() -> dict[str, Any]:
         "board_refuses_above_hz": dac_settings["highest_rate_8ch_hz"],
         "highest_pit_rate_8ch_hz": highest_pit_rate(1e9 / (eight + dac_time + cpu)),
         "ad7928_limit_8ch_hz": 125000.0,
+        # bus_pipeline: the interrupt waits for no frame; one sample's ADC burst only has to
+        # be off the wire before the next interrupt.
+        "pipelined_board_refuses_above_hz": dac_settings["highest_pipelined_rate_8ch_hz"],
     }
 
 
@@ -182,5 +186,10 @@ def format_table(report: dict[str, Any]) -> str:
         f"(the board refuses above {report['board_refuses_above_hz'] / 1000:.2f} kHz; the fastest whole rate the "
         f"24 MHz PIT makes below it is {report['highest_pit_rate_8ch_hz'] / 1000:.0f} kHz; the AD7928's 1 MSPS "
         f"alone would allow {report['ad7928_limit_8ch_hz'] / 1000:.0f} kHz)"
+    )
+    lines.append(
+        f"pipelined buses (bus_pipeline): the frames overlap the computation, nothing is waited for; the board "
+        f"refuses above {report['pipelined_board_refuses_above_hz'] / 1000:.2f} kHz (8 ADC frames and 1 us for the "
+        "interrupt's start within a period)"
     )
     return "\n".join(lines)

@@ -38,7 +38,7 @@ from .controller import ConfigError, ControllerConfig, Gearbox, NativeTable, rai
 from .inputs import InputError
 from .link.protocol import C, to_dict
 from .native import ffi, lib
-from .schema import ListOf, Num, Spec, Table, Text, check
+from .schema import Flag, ListOf, Num, Spec, Table, Text, check
 from .speed_source import SOURCES, dbc_signal, load_dbc
 from .speed_source import SPEED_SCHEMA as BENCH_SPEED_SCHEMA
 
@@ -75,6 +75,9 @@ BOARD_SCHEMA: dict[str, Spec] = {
     "adc_vref_v": Num(0.5, 5.0, "V"),
     "bias_v": Num(0.0, 5.0, "V"),
     "bias_time_s": Num(0.01, 3600.0, "s"),
+    # The SPI frames overlap the computation: two samples more loop latency (the table
+    # must hold it: identify again), up to the ADC frames' rate instead of the polled limit.
+    "bus_pipeline": Flag(),
     "log_block_samples": Num(1, 64, integer=True),
     "log_sync_blocks": Num(1, 100000, integer=True),
     "sensors": ListOf(Text(), 1, 8),
@@ -208,7 +211,7 @@ def _board(board: dict[str, Any], msg: Any, path: Path) -> None:
             for i, ch in enumerate(value):
                 msg.board.sensor_channel[i] = int(ch)
         elif key not in NAMED:
-            setattr(msg.board, key, value)
+            setattr(msg.board, key, int(value) if isinstance(value, bool) else value)
     b = msg.board
     for key in ("sensors", "actuators"):
         for i, name in enumerate(board.get(key, [])):
@@ -409,6 +412,7 @@ def to_tables(config: Any) -> dict[str, Any]:
         key: _num(getattr(b, key)) for key in BOARD_SCHEMA if key not in NAMED and key != "sensor_channel"
     }
     board["sensor_channel"] = [int(b.sensor_channel[s]) for s in range(n)]
+    board["bus_pipeline"] = bool(b.bus_pipeline)
     if any(b.sensor_info[s].name[0] != b"\0" for s in range(n)):
         board["sensors"] = sensor_names(b)
     board["sensor_unit"] = [ffi.string(b.sensor_info[s].unit).decode() for s in range(n)]

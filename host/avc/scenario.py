@@ -51,8 +51,8 @@ from avc_sim.speed import CanBench, SpeedSignals, Tachometer, bench_dbc
 from . import controller_settings
 from .controller import ConfigError, Controller, ControllerConfig
 from .inputs import InputError
-from .native import constants
-from .schema import ListOf, Num, OneOf, Spec, Table, Text, check
+from .native import constants, ffi, lib
+from .schema import Flag, ListOf, Num, OneOf, Spec, Table, Text, check
 from .speed_source import SPEED_SCHEMA, SpeedSource, dbc_signal, load_dbc
 
 if sys.version_info >= (3, 11):
@@ -70,7 +70,7 @@ NAME = Text()
 NAMES = ListOf(NAME, 1, 8)
 FORCE = Num(0.0, 10000.0, "N")
 SCHEMA: dict[str, dict[str, Spec]] = {
-    "plant": {"file": Text(), "fs_hz": Num(5000.0, 200000.0, "Hz")},
+    "plant": {"file": Text(), "fs_hz": Num(5000.0, 200000.0, "Hz"), "bus_pipeline": Flag()},
     "run": {"duration_s": Num(1e-3, 600.0, "s"), "control_on_s": SECONDS, "restart_s": ListOf(SECONDS, 1, 20)},
     "sensors": {"names": NAMES},
     "actuators": {"positions": ListOf(NAME, 1, 2)},
@@ -212,6 +212,11 @@ def load(path_or_name: str) -> LoadedScenario:
     fs = float(get("plant", "fs_hz", 20000.0))
     if not 5000.0 <= fs <= 200000.0:
         raise fail("plant", "fs_hz", f"{fs} Hz is outside 5000-200000 Hz")
+    pipelined = bool(get("plant", "bus_pipeline", False))
+    highest = highest_board_rate_hz(pipelined)
+    if fs > highest:
+        how = "with pipelined buses" if pipelined else "with polled buses (bus_pipeline = true goes higher)"
+        raise fail("plant", "fs_hz", f"{fs:g} Hz: the board runs 8 channels at most at {int(highest)} Hz {how}")
     duration = float(get("run", "duration_s", 2.0))
     control_on = float(get("run", "control_on_s", 0.3))
     if not 0.0 < duration <= 600.0:
@@ -291,6 +296,7 @@ def load(path_or_name: str) -> LoadedScenario:
         bench_signals=bench,
         restart_s=restarts,
         drift=_drift(raw.get("drift"), duration, fail),
+        bus_pipeline=pipelined,
     )
     if controller is not None:
         _check_controller(scenario, fail)
@@ -320,6 +326,13 @@ def _drift(body: dict[str, Any] | None, duration: float, fail: Any) -> Drift | N
     if not drift.moves_modes and drift.actuator_gain == 1.0:
         raise fail("drift", None, "nothing drifts: give frequency_percent, damping_percent or actuator_gain")
     return drift
+
+
+def highest_board_rate_hz(pipelined: bool) -> float:
+    """The board's own limit for 8 channels (its validator refuses faster rates)."""
+    t = ffi.new("avc_bus_timing_t *")
+    lib.avc_board_bus_timing(0, t)
+    return float(t.highest_pipelined_rate_8ch_hz if pipelined else t.highest_rate_8ch_hz)
 
 
 def _excitation(

@@ -34,6 +34,14 @@ class Text:
 
 
 @dataclass(frozen=True)
+class Flag:
+    """true or false (TOML booleans only: 1 and "yes" are refused)."""
+
+    def describe(self) -> str:
+        return "true or false"
+
+
+@dataclass(frozen=True)
 class ListOf:
     item: Spec
     min_len: int = 0
@@ -66,7 +74,7 @@ class OneOf:
         return " or ".join(o.describe() for o in self.options)
 
 
-Spec = Num | Text | ListOf | Table | OneOf
+Spec = Num | Text | Flag | ListOf | Table | OneOf
 
 
 def check(value: Any, spec: Spec) -> str | None:
@@ -86,6 +94,8 @@ def check(value: Any, spec: Spec) -> str | None:
         if spec.whole and value != round(value):
             return f"expected {spec.describe()}, got {value!r}"
         return None
+    if isinstance(spec, Flag):
+        return None if isinstance(value, bool) else f"expected {spec.describe()}, got {value!r}"
     if isinstance(spec, Text):
         if not isinstance(value, str):
             return f"expected {spec.describe()}, got {type(value).__name__} {value!r}"

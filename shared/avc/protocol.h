@@ -170,6 +170,10 @@ typedef struct {
     float volts_per_unit;                /* sensitivity at the ADC pin, V per unit; 0: volts */
 } avc_channel_info_t;
 
+/* Samples of loop latency bus_pipeline adds: a step computes on the previous sample's ADC
+ * frames, and its DAC words are latched at the next tick. */
+#define AVC_PIPELINE_DELAY_SAMPLES 2
+
 /* Board settings beside the controller's: rates, the channel map, the gearbox and where
  * the speed comes from. */
 typedef struct {
@@ -177,7 +181,9 @@ typedef struct {
     uint8_t adc_channels;                /* AD7928 channels converted per sample, 1..8 */
     uint8_t n_sensors;                   /* sensors in use, 1..AVC_MAX_SENSORS */
     uint8_t sensor_channel[AVC_MAX_SENSORS]; /* ADC channel of sensor s */
-    uint8_t reserved[2];
+    uint8_t bus_pipeline;                /* 1: SPI frames overlap the computation
+                                            (AVC_PIPELINE_DELAY_SAMPLES more loop latency); 0: polled */
+    uint8_t reserved[1];
     float adc_vref_v;                    /* code 4096 = adc_vref_v */
     float bias_v;                        /* conditioning bias, starting estimate */
     float bias_time_s;                   /* bias tracker time constant */

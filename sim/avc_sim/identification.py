@@ -88,7 +88,7 @@ def _key(scenario: Scenario, settings: SteppedSine) -> str:
     model_id = getattr(model, "source_digest", None) or repr(model if isinstance(model, str) else id(model))
     text = json.dumps(
         [model_id, scenario.fs_hz, scenario.sensors, scenario.actuators, repr(scenario.chain), repr(scenario.amplifier),
-         repr(scenario.ima), asdict(settings)],
+         repr(scenario.ima), scenario.bus_pipeline, asdict(settings)],
         default=str,
     )  # fmt: skip
     return hashlib.sha256(text.encode()).hexdigest()

@@ -51,8 +51,9 @@ class KernelPlant:
     adc_channel: list[int]
 
 
-def plant_struct(plant: KernelPlant, keep: list[Any]) -> Any:
-    """The kernel's avc_sim_plant_t over arrays kept alive in keep."""
+def plant_struct(plant: KernelPlant, keep: list[Any], bus_pipeline: bool = False) -> Any:
+    """The kernel's avc_sim_plant_t over arrays kept alive in keep; bus_pipeline: the
+    board's pipelined buses (their latency included)."""
     ns, na = plant.c.shape[0], plant.beta.shape[1]
     p = ffi.new("avc_sim_plant_t *")
     p.n_modes, p.n_sensors, p.n_actuators = plant.lam.size, ns, na
@@ -78,6 +79,7 @@ def plant_struct(plant: KernelPlant, keep: list[Any]) -> Any:
     )
     for i, ch in enumerate(plant.adc_channel):
         p.adc_channel[i] = ch
+    p.bus_pipeline = int(bus_pipeline)
     keep.append(p)
     return p
 
@@ -187,10 +189,11 @@ class KernelSession:
         enable_sample: int = 0,
         sensor_faults: dict[int, tuple[str, int]] | None = None,
         actuator_dead: dict[int, int] | None = None,
+        bus_pipeline: bool = False,
     ) -> None:
         self.ns, self.na = plant.c.shape[0], plant.beta.shape[1]
         self._keep: list[Any] = []
-        p = plant_struct(plant, self._keep)
+        p = plant_struct(plant, self._keep, bus_pipeline)
         faults = faults_struct(sensor_faults, actuator_dead)
         self._storage = ffi.new("uint64_t[]", (int(sim_lib.avc_sim_size()) + 7) // 8)
         self._ptr = ffi.cast("avc_sim_t *", self._storage)

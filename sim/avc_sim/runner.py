@@ -22,7 +22,7 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from avc.controller import ControllerConfig, Gearbox
-from avc.native import ffi
+from avc.native import constants, ffi
 from avc.speed_source import SpeedSource
 
 from .actuator import ImaParams, Joint
@@ -74,6 +74,9 @@ class Scenario:
     # The controller's table as measured (freqs (F,), H (F, ns, na)), e.g. by the simulated
     # stepped sine of avc_sim.identification; None: the plant's exact discrete path.
     table: tuple[np.ndarray, np.ndarray] | None = None
+    # The board's pipelined buses (board setting bus_pipeline): two samples more latency in
+    # the loop, and in the exact table.
+    bus_pipeline: bool = False
 
 
 @dataclass
@@ -90,15 +93,23 @@ class Plant:
     primary_response: Any  # ContinuousModal: bearing forces -> sensor displacement
     discrete: Any  # DiscreteModal: actuator volts -> sensor displacement
 
-    def secondary(self, freqs_hz: np.ndarray, drift: Drift | None = None, at_s: float = 0.0) -> np.ndarray:
+    def secondary(
+        self, freqs_hz: np.ndarray, drift: Drift | None = None, at_s: float = 0.0, bus_pipeline: bool = False
+    ) -> np.ndarray:
         """Exact discrete secondary path in sensor volts per actuator volt, (F, ns, na); with
-        a drift, the path as it is at at_s."""
+        a drift, the path as it is at at_s; with the board's pipelined buses, their
+        AVC_PIPELINE_DELAY_SAMPLES of latency included (the path the controller sees)."""
         disc = self.discrete
         if drift is not None and disc.evals is not None:
             lam, beta = drift.discrete(disc.evals, disc.beta, self.fs_hz, float(drift.progress(at_s)))
             disc = DiscreteModal(lam, beta, disc.c, self.fs_hz, disc.evals)
-        mech = disc.frf(freqs_hz)
-        return mech * (self.chain.volts_per_m * self.chain.response(freqs_hz, self.fs_hz))[:, None, None]
+        freqs = np.asarray(freqs_hz, dtype=float)
+        mech = disc.frf(freqs)
+        volts = mech * (self.chain.volts_per_m * self.chain.response(freqs, self.fs_hz))[:, None, None]
+        if bus_pipeline:
+            delay = constants()["AVC_PIPELINE_DELAY_SAMPLES"]
+            volts = volts * np.exp(-2j * np.pi * freqs * delay / self.fs_hz)[:, None, None]
+        return volts
 
 
 PLANT_CACHE_SIZE = 8
@@ -296,11 +307,11 @@ def run(
     )
     if scenario.table is not None:
         freqs = np.asarray(scenario.table[0], dtype=float)
-        secondary = plant.secondary(freqs)
+        secondary = plant.secondary(freqs, bus_pipeline=scenario.bus_pipeline)
         measured = np.asarray(scenario.table[1])
     else:
         freqs = table_grid(scenario.fs_hz, scenario.table_points, exact)
-        secondary = measured = plant.secondary(freqs)
+        secondary = measured = plant.secondary(freqs, bus_pipeline=scenario.bus_pipeline)
     table = measured * scenario.path_gain_error * np.exp(1j * np.deg2rad(scenario.path_phase_error_deg))
     t = np.arange(n) / scenario.fs_hz
     rpm = scenario.excitation.rpm.at(t).astype(np.float32) if scenario.excitation.mesh is not None else None
@@ -315,6 +326,7 @@ def run(
         enable_sample=int(scenario.control_on_s * scenario.fs_hz),
         sensor_faults=faults,
         actuator_dead=dead,
+        bus_pipeline=scenario.bus_pipeline,
     )
     drift = scenario.drift
     if drift is not None:

@@ -50,6 +50,8 @@ typedef struct {
     float amp_max_v;
     float operating_v;      /* actuator DC the plant is linearised around (V_DC) */
     int32_t adc_channel[AVC_MAX_SENSORS]; /* ADC channel of each sensor */
+    int32_t bus_pipeline;   /* 1: the board's pipelined buses (AVC_PIPELINE_DELAY_SAMPLES more
+                               latency; an open-loop drive is latched a sample later too) */
 } avc_sim_plant_t;
 
 typedef struct {

@@ -35,6 +35,7 @@ struct avc_sim {
     bool own_speed_source = false;  // the tracker follows edges or frames; rpm[] is ignored
     float last_rpm = -1.0f;
     int32_t rpm_hold = 0;
+    uint16_t pending_drive[AVC_MAX_ACTUATORS] = {0, 0};  // pipelined open loop: latched next sample
 };
 
 namespace {
@@ -147,7 +148,14 @@ bool sample_once(avc_sim* s, const float* primary_row, const float* drive_row, b
             if (c > 4095.0f) c = 4095.0f;
             codes[a] = static_cast<uint16_t>(c);
         }
-        s->board.dac.write(codes[0], codes[1]);
+        if (p.bus_pipeline) {
+            // As the pipelined board drives: the words of this sample latched at the next.
+            s->board.dac.write(s->pending_drive[0], s->pending_drive[1]);
+            s->pending_drive[0] = codes[0];
+            s->pending_drive[1] = codes[1];
+        } else {
+            s->board.dac.write(codes[0], codes[1]);
+        }
     }
     bool got = false;
     if (drain) {
@@ -236,12 +244,14 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
     lc.bias_v = plant->bias_v;
     lc.n_sensors = static_cast<uint8_t>(s->ns);
     for (int k = 0; k < s->ns; ++k) lc.sensor_channel[k] = static_cast<uint8_t>(plant->adc_channel[k]);
+    lc.pipelined = plant->bus_pipeline != 0;
     s->board.start(lc);
     s->enable_sample = enable_sample;
     if (!s->closed_loop) {
         // Open loop: hold the operating point until a drive sample arrives.
         const uint16_t code = static_cast<uint16_t>(plant->operating_v / plant->amp_gain / plant->dac_vref_v * 4096.0f + 0.5f);
         s->board.dac.write(code, code);
+        s->pending_drive[0] = s->pending_drive[1] = code;
     }
     if (err != nullptr) *err = avc::make_error(AVC_OK, nullptr);
     return AVC_OK;

@@ -51,3 +51,38 @@ def test_a_controller_on_the_identified_table_reaches_the_optimum() -> None:
     power = lambda key: 10 * np.log10(sum(10 ** (p[key] / 10) for p in case["points"].values()))  # noqa: E731
     assert power("after_db") - power("optimum_db") < 1.0
     assert power("before_db") - power("optimum_db") > 2.0  # there is something to gain
+
+
+def test_with_pipelined_buses_the_identification_sees_two_samples_more_latency() -> None:
+    # The board's pipelined buses latch a step's DAC words a sample later and hand it the
+    # previous sample's ADC frames: the measured path is the polled one times e^{-j w 2 T}.
+    scenario = Scenario(model=load_model(), actuators=("P10",), bus_pipeline=True)
+    freqs, h = identify(scenario, SWEEP)
+    plant = build_plant(scenario.model, 20000.0, scenario.sensors, scenario.actuators)
+    polled = plant.secondary(freqs)
+    turn = np.exp(-2j * np.pi * freqs * 2 / 20000.0)[:, None, None]  # two samples, written out here
+    ratio = h / (polled * turn)
+    assert np.median(np.abs(np.abs(ratio) - 1.0)) < 0.01
+    assert np.median(np.abs(np.angle(ratio, deg=True))) < 1.0
+    assert np.allclose(plant.secondary(freqs, bus_pipeline=True), polled * turn)
+    # Against the polled path the phase is off by 36 degrees per kilohertz at 20 kHz.
+    off = np.median(np.angle(h / polled, deg=True), axis=(1, 2))
+    assert np.all(np.abs(off - np.angle(turn[:, 0, 0], deg=True)) < 2.0)
+
+
+def test_a_pipelined_board_needs_the_latency_in_its_table() -> None:
+    base = Scenario(
+        model=load_model(), duration_s=2.0, control_on_s=0.3, actuators=("P10",), bus_pipeline=True,
+        excitation=Excitation(tones=Tones(freqs_hz=(3300.0,), force_n=(3.0,))),
+        controller=ControllerConfig(n_sensors=7, algorithm="simo", weights="path", fixed_hz=(3300.0,), tau_s=0.1),
+    )  # fmt: skip
+    power = lambda case, key: 10 * np.log10(sum(10 ** (p[key] / 10) for p in case["points"].values()))  # noqa: E731
+    right = evaluate("pipelined", base, run(base))  # the exact table with the two samples in it
+    assert power(right, "after_db") - power(right, "optimum_db") < 0.5
+    # The polled table is 119 degrees off at 3300 Hz (2 x 3300 / 20000 of a turn), past the
+    # 90 degrees within which the update still descends: the guard fades the controller out.
+    freqs = np.linspace(2000.0, 4000.0, 64)
+    polled = build_plant(base.model, 20000.0, base.sensors, base.actuators).secondary(freqs)
+    wrong = evaluate("polled table", replace(base, table=(freqs, polled)), run(replace(base, table=(freqs, polled))))
+    assert power(wrong, "after_db") - power(wrong, "optimum_db") > 3.0
+    assert power(right, "before_db") - power(right, "optimum_db") > 3.0  # there was as much to gain

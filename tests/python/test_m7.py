@@ -26,6 +26,7 @@ def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
     assert set(configs) == {
         "siso-1", "simo-7x4x2", "switched-7", "mixed-7", "projected-7", "simo-7x4x2-can",
         "siso-1-track", "simo-7x4x2-track", "switched-7-track",
+        "siso-1-pipelined", "simo-7x4x2-pipelined", "switched-7-pipelined",
     }  # fmt: skip
     for c in configs.values():
         assert c["ok"], c["name"]
@@ -65,8 +66,20 @@ def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
     assert report["bus_ns_per_sample"] == pytest.approx(bus_ns, abs=0.1)
     for c in configs.values():
         cpu_ns = (c["isr_instructions_per_sample"] - c["spi_peer_instructions_per_sample"]) / 0.6
+        waited_ns = 0.0 if c["name"].endswith("-pipelined") else bus_ns  # pipelined: the frames overlap
+        assert c["pipelined"] == c["name"].endswith("-pipelined")
         for fs in ("20000", "50000", "100000"):
-            expected = (cpu_ns + bus_ns) * float(fs) * 1e-9
+            expected = (cpu_ns + waited_ns) * float(fs) * 1e-9
             assert c["board_share"][fs] == pytest.approx(expected, abs=2e-4), (c["name"], fs)
     simo = configs["simo-7x4x2"]["board_share"]
     print(f"simo-7x4x2 board share: {simo} (bus {bus_ns / 1000:.2f} us per sample, polled)")
+    piped = configs["simo-7x4x2-pipelined"]
+    print(f"simo-7x4x2-pipelined board share: {piped['board_share']} ({piped['isr_instructions_per_sample']} "
+          "instructions per sample, no bus waited for)")  # fmt: skip
+    # Pipelined, the interrupt does what the polled one does without the waits: within a
+    # few percent of its instructions (the FIFO reads and the split latch), and at 100 kHz
+    # it fits in the period where the polled one cannot.
+    for name in ("siso-1", "simo-7x4x2", "switched-7"):
+        polled_isr = configs[name]["isr_instructions_per_sample"]
+        assert configs[name + "-pipelined"]["isr_instructions_per_sample"] < 1.05 * polled_isr
+        assert configs[name]["board_share"]["100000"] > 1.0 > configs[name + "-pipelined"]["board_share"]["100000"]

@@ -133,12 +133,22 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
         return bad(range_error("fs_hz", 1000.0f, 1.0e6f / static_cast<float>(b.adc_channels),
                                "Hz: the AD7928 converts at most 1 MSPS over all channels"));
     }
-    // The polling buses: the frames, the DAC words and the sample path's own time must
-    // fit in one period (the controller's time comes on top; late_samples shows it).
-    const float highest = static_cast<float>(board::highest_sample_rate_hz(b.adc_channels));
-    if (b.fs_hz > highest) {
-        return bad(range_error("fs_hz", 1000.0f, floorf(highest),
-                               "Hz: the ADC frames, DAC words and sample path take longer than one period"));
+    if (b.bus_pipeline > 1) return bad(range_error("bus_pipeline", 0.0f, 1.0f, "0: polled, 1: pipelined"));
+    if (b.bus_pipeline) {
+        // Pipelined: one sample's ADC burst must be off the wire before the next interrupt.
+        const float highest = static_cast<float>(board::highest_pipelined_rate_hz(b.adc_channels));
+        if (b.fs_hz > highest) {
+            return bad(range_error("fs_hz", 1000.0f, floorf(highest),
+                                   "Hz pipelined: one sample's ADC frames and the interrupt's start fill it"));
+        }
+    } else {
+        // The polling buses: the frames, the DAC words and the sample path's own time must
+        // fit in one period (the controller's time comes on top; late_samples shows it).
+        const float highest = static_cast<float>(board::highest_sample_rate_hz(b.adc_channels));
+        if (b.fs_hz > highest) {
+            return bad(range_error("fs_hz", 1000.0f, floorf(highest),
+                                   "Hz polled: frames and sample path fill a period; bus_pipeline = 1 overlaps"));
+        }
     }
     if (b.n_sensors < 1 || b.n_sensors > AVC_MAX_SENSORS) {
         return bad(range_error("n_sensors", 1.0f, static_cast<float>(AVC_MAX_SENSORS)));
@@ -206,6 +216,7 @@ SampleLoopConfig sample_loop_config(const avc_board_config_t& b) {
     c.adc_vref_v = b.adc_vref_v;
     c.bias_v = b.bias_v;
     c.bias_time_s = b.bias_time_s;
+    c.pipelined = b.bus_pipeline != 0;
     return c;
 }
 

@@ -86,12 +86,27 @@ void SampleLoop::shut_output() {
 // Every DAC write of the sample path: none while a bus fault is latched.
 bool SampleLoop::write_dac(uint16_t code0, uint16_t code1) {
     if (status_.bus_fault) return false;
-    if (dac_->write(code0, code1)) {
+    if (cfg_.pipelined ? dac_->queue(code0, code1) : dac_->write(code0, code1)) {
         output_shut_ = false;
         return true;
     }
     fail_bus();
     return false;
+}
+
+// The pipelined buses' part of a sample: latch what the previous sample queued, take the
+// frames it started, start this sample's. The first sample (and the one after a failed
+// bus) reads at once instead.
+uint32_t SampleLoop::exchange_pipelined(uint16_t* codes) {
+    bool ldac_low = false;
+    if (dac_->queued()) {
+        ldac_low = dac_->latch_begin();
+        if (!ldac_low) fail_bus();
+    }
+    const uint32_t bad = adc_->in_flight() ? adc_->collect(codes) : adc_->read(codes);
+    if (!(bad & Ad7928::kBusFailed)) adc_->start();
+    if (ldac_low) dac_->latch_end();  // tLD counted from the latch, the ADC work in between
+    return bad;
 }
 
 void SampleLoop::on_sample(uint32_t tick) {
@@ -107,7 +122,7 @@ void SampleLoop::on_sample(uint32_t tick) {
 
     SampleRecord record{};
     record.tick = tick;
-    const uint32_t bad = adc_->read(record.adc);
+    const uint32_t bad = cfg_.pipelined ? exchange_pipelined(record.adc) : adc_->read(record.adc);
     record.bad_channels = static_cast<uint8_t>(bad);
     if (bad != 0) ++status_.flagged_samples;
     if (bad & Ad7928::kBusFailed) fail_bus();

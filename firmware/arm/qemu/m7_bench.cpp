@@ -55,10 +55,27 @@ public:
         for (uint32_t i = 0; i < frames; ++i) in[i] = src[i];
         return true;
     }
+    // The FIFO form: the words are taken at the start (as the LPSPI's receive FIFO fills on
+    // its own) and read out at the finish.
+    bool start16(uint8_t, const uint16_t*, uint32_t frames, bool) override {
+        queued_ = frames;
+        transfer16(0, nullptr, held_, frames);
+        return true;
+    }
+    bool finish16(uint16_t* in) override {
+        const uint32_t frames = queued_;
+        queued_ = 0;
+        if (in != nullptr) {
+            for (uint32_t i = 0; i < frames; ++i) in[i] = held_[i];
+        }
+        return frames != 0;
+    }
 
 private:
     uint16_t frames_[kBufferSamples][8] = {};
     int position_ = 0;
+    uint16_t held_[8] = {};
+    uint32_t queued_ = 0;
 };
 
 // Takes DAC words like the data register of a write-only SPI bus.
@@ -68,7 +85,17 @@ public:
         for (uint32_t i = 0; i < frames; ++i) last_ = out[i];
         return true;
     }
+    bool start16(uint8_t, const uint16_t* out, uint32_t frames, bool) override {
+        queued_ = frames;
+        return transfer16(0, out, nullptr, frames);
+    }
+    bool finish16(uint16_t*) override {
+        const bool ok = queued_ != 0;
+        queued_ = 0;
+        return ok;
+    }
     volatile uint16_t last_ = 0;
+    uint32_t queued_ = 0;
 };
 
 class Pin final : public avc::hal::DigitalOut {
@@ -128,6 +155,7 @@ struct Case {
     int harmonics;
     bool can_speed = false;  // orders of the gear's mesh, the speed tracked from CAN frames
     bool tracking = false;   // online path tracking (short blocks: several fall in the run)
+    bool pipelined = false;  // the FIFO bus form: frames overlap the computation
 };
 
 constexpr Case kCases[] = {
@@ -140,6 +168,9 @@ constexpr Case kCases[] = {
     {"siso-1-track", AVC_ALGO_SISO, 1, 1, 1, false, true},
     {"simo-7x4x2-track", AVC_ALGO_SIMO, 7, 2, 4, false, true},
     {"switched-7-track", AVC_ALGO_SWITCHED, 7, 1, 1, false, true},
+    {"siso-1-pipelined", AVC_ALGO_SISO, 1, 1, 1, false, false, true},
+    {"simo-7x4x2-pipelined", AVC_ALGO_SIMO, 7, 2, 4, false, false, true},
+    {"switched-7-pipelined", AVC_ALGO_SWITCHED, 7, 1, 1, false, false, true},
 };
 
 constexpr int kTablePoints = 64;
@@ -307,8 +338,13 @@ int main() {
         configure(c);
         g_adc.init(g_adc_bus, 0, 8, avc::Ad7928Addressing::kExplicit);
         g_dac.init(g_dac_bus, 0, g_ldac, g_clock, false);
+        // The interrupts run back to back here, not a period apart as on the board: the
+        // wait from the queueing to the latch (2 us on the board, passed long before the
+        // next tick) would be spun in the emulation and counted as the interrupt's.
+        g_dac.set_queue_to_latch_ps(0);
         avc::SampleLoopConfig lc;
         lc.fs_hz = kFs;
+        lc.pipelined = c.pipelined;
         g_loop.init(lc, g_adc, g_dac, g_controller, g_clock, g_queue);
         g_loop.attach_speed(nullptr);
         if (c.can_speed) {
@@ -354,8 +390,15 @@ int main() {
         const uint16_t frames_out[8] = {};
         t0 = systick();
         for (uint32_t k = 0; k < kSamples; ++k) {
-            g_adc_bus.transfer16(0, frames_out, frames_in, 8);
-            g_dac_bus.transfer16(0, frames_out, nullptr, 2);
+            if (c.pipelined) {
+                g_adc_bus.start16(0, frames_out, 8, true);
+                g_adc_bus.finish16(frames_in);
+                g_dac_bus.start16(0, frames_out, 2, false);
+                g_dac_bus.finish16(nullptr);
+            } else {
+                g_adc_bus.transfer16(0, frames_out, frames_in, 8);
+                g_dac_bus.transfer16(0, frames_out, nullptr, 2);
+            }
         }
         const uint32_t peer_ticks = ticks_between(t0, systick());
         g_controller.status(&st);
@@ -375,6 +418,11 @@ int main() {
         print_field("isr_max_ticks", slowest);
         print_field("peer_ticks", peer_ticks);
         print_field("multiplications_per_sample", static_cast<uint64_t>(g_controller.multiplications_per_sample()));
+        print_field("pipelined", c.pipelined ? 1u : 0u);
+        print_field("state", static_cast<uint64_t>(st.state));
+        print_field("faults", static_cast<uint64_t>(st.faults));
+        print_field("flagged", ls.flagged_samples);
+        print_field("missed", ls.missed_ticks);
         print_field("ok", controller_ok && loop_ok ? 1u : 0u, true);
     }
     return failures == 0 ? 0 : 1;

@@ -32,10 +32,28 @@ inline uint64_t sample_bus_time_ps(uint32_t adc_channels) {
 // m7`: isr minus controller), 1.5 us at 600 MHz and one instruction per cycle.
 constexpr uint32_t kSamplePathCpuNs = 1500;
 
-// The highest sample rate the board can run at all, before any controller's own time:
-// above it every sample overruns its period.
+// The highest sample rate the board can run at all with the polling buses, before any
+// controller's own time: above it every sample overruns its period.
 inline double highest_sample_rate_hz(uint32_t adc_channels) {
     return 1.0e12 / static_cast<double>(sample_bus_time_ps(adc_channels) + kSamplePathCpuNs * 1000ull);
+}
+
+// Pipelined buses: the interrupt waits for no frame, but this sample's ADC burst, started
+// after the latch and the collection of the previous one, must be off the wire before the
+// next interrupt collects it. The start is bounded by the interrupt's entry, the LDAC
+// latch and the reading of 8 FIFO words: 1 us allowed (under 0.4 us of it is the 110 ns
+// LDAC low time and register access at the IPG bus; the rest is margin for a main-loop
+// critical section delaying the interrupt).
+constexpr uint32_t kPipelineStartNs = 1000;
+
+inline double highest_pipelined_rate_hz(uint32_t adc_channels) {
+    return 1.0e12 / static_cast<double>(adc_channels * hal::frame_period_ps(adc_bus_timing().frame) +
+                                        kPipelineStartNs * 1000ull);
+}
+
+// From queueing the two DAC words to the earliest LDAC fall: their frames and tLS.
+inline uint64_t dac_queue_to_latch_ps() {
+    return 2u * hal::frame_period_ps(dac_bus_timing().frame) + Mcp4922::kLdacSetupNs * 1000u;
 }
 
 }  // namespace board

@@ -31,6 +31,7 @@ bool LpspiBus::wait_until_done(uint32_t start, uint32_t budget) {
 }
 
 bool LpspiBus::transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) {
+    if (queued_frames_ != 0 && !finish16(nullptr)) return false;  // a queued transfer ends first
     const uint32_t start = clock_->cycles();
     const uint32_t budget = budget_fixed_ + frames * budget_per_frame_;
     // One command for the burst: 16-bit frames, chip select pulsed per frame.
@@ -53,15 +54,59 @@ bool LpspiBus::transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in
     }
     if (ok) ok = wait_until_done(start, budget);
     if (!ok) {
-        // Stalled, or only slow: start no further frame, let the one on the wire end (a
-        // bounded wait), then drop the words it and the earlier ones left, so the next
-        // transfer never reads this one's words as its own.
-        regs_->CR = kCrMen | kCrRtf;
-        const uint32_t drain_start = clock_->cycles();
-        while ((regs_->SR & kSrMbf) && clock_->cycles() - drain_start <= budget_fixed_ + budget_per_frame_) {
+        flush_after_stall();
+        return false;
+    }
+    frames_ += frames;
+    return true;
+}
+
+void LpspiBus::flush_after_stall() {
+    // Stalled, or only slow: start no further frame, let the one on the wire end (a
+    // bounded wait), then drop the words it and the earlier ones left, so the next
+    // transfer never reads this one's words as its own.
+    regs_->CR = kCrMen | kCrRtf;
+    const uint32_t drain_start = clock_->cycles();
+    while ((regs_->SR & kSrMbf) && clock_->cycles() - drain_start <= budget_fixed_ + budget_per_frame_) {
+    }
+    regs_->CR = kCrMen | kCrRrf;
+    ++timeouts_;
+}
+
+bool LpspiBus::start16(uint8_t chip_select, const uint16_t* out, uint32_t frames, bool read) {
+    if (queued_frames_ != 0 || frames == 0 || frames > kMaxQueuedFrames) return false;
+    queued_start_ = clock_->cycles();
+    queued_frames_ = frames;
+    queued_read_ = read;
+    // The command first: it takes one transmit FIFO entry, so 15 words fit behind it.
+    regs_->TCR = tcr_base_ | tcr_pcs(chip_select) | tcr_framesz(16) | (read ? 0u : kTcrRxmsk);
+    for (uint32_t i = 0; i < frames; ++i) regs_->TDR = out[i];
+    return true;
+}
+
+bool LpspiBus::finish16(uint16_t* in) {
+    const uint32_t frames = queued_frames_;
+    if (frames == 0) return false;
+    queued_frames_ = 0;
+    // The budget counts from start16: normally the frames ended long ago and nothing waits.
+    const uint32_t budget = budget_fixed_ + frames * budget_per_frame_;
+    bool ok = true;
+    if (queued_read_) {
+        for (uint32_t received = 0; ok && received < frames; ++received) {
+            while (regs_->RSR & kRsrRxEmpty) {
+                if (clock_->cycles() - queued_start_ > budget) {
+                    ok = false;
+                    break;
+                }
+            }
+            if (!ok) break;
+            const uint16_t word = static_cast<uint16_t>(regs_->RDR);
+            if (in != nullptr) in[received] = word;
         }
-        regs_->CR = kCrMen | kCrRrf;
-        ++timeouts_;
+    }
+    if (ok) ok = wait_until_done(queued_start_, budget);
+    if (!ok) {
+        flush_after_stall();
         return false;
     }
     frames_ += frames;

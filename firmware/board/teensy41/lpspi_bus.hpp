@@ -63,6 +63,7 @@ constexpr uint32_t kTcrCpha = 1u << 30;
 constexpr uint32_t tcr_prescale(uint32_t p) { return (p & 7u) << 27; }
 constexpr uint32_t tcr_pcs(uint32_t n) { return (n & 3u) << 24; }
 constexpr uint32_t tcr_framesz(uint32_t bits) { return (bits - 1u) & 0xFFFu; }
+constexpr uint32_t kTcrRxmsk = 1u << 19;  // LPSPI_TCR_RXMSK: received words are not stored
 constexpr uint32_t kRsrRxEmpty = 1u << 1;
 
 class LpspiBus final : public hal::SpiBus {
@@ -71,11 +72,17 @@ public:
     // disabled while CCR changes, as the reference manual requires); clock bounds waits.
     void init(uintptr_t base, const LpspiTiming& timing, hal::Clock& clock);
     bool transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) override;
+    // The FIFO form: the command and up to 15 words into the 16-entry transmit FIFO
+    // (FSL_FEATURE_LPSPI_FIFO_SIZE 16 on the RT1062), the results into the 16-entry receive
+    // FIFO (or none with RXMSK when read is false); the module sends them on its own.
+    bool start16(uint8_t chip_select, const uint16_t* out, uint32_t frames, bool read) override;
+    bool finish16(uint16_t* in) override;
     uint32_t frames() const { return frames_; }
     uint32_t timeouts() const { return timeouts_; }
 
 private:
     bool wait_until_done(uint32_t start, uint32_t budget);
+    void flush_after_stall();
     // Frames kept in flight: below the 16-word FIFOs, leaving room for the TCR command.
     static constexpr uint32_t kInFlight = 8;
     LpspiRegisters* regs_ = nullptr;
@@ -85,6 +92,11 @@ private:
     uint32_t budget_fixed_ = 0;      // cycles: 2 us for FIFO latency and an interrupt above us
     uint32_t frames_ = 0;
     uint32_t timeouts_ = 0;
+    // The transfer start16 left in flight: its start (cycles), frames, and whether its
+    // words come back.
+    uint32_t queued_start_ = 0;
+    uint32_t queued_frames_ = 0;
+    bool queued_read_ = false;
 };
 
 // The Cortex-M7 DWT cycle counter; cpu_hz is F_CPU_ACTUAL (the board's real clock).

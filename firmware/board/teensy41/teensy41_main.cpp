@@ -184,6 +184,7 @@ void setup() {
     dac_bus.init(kLpspi3Base, dac_timing, cycle_clock);
     adc.init(adc_bus, adc_pcs, kAdcChannels, avc::Ad7928Addressing::kExplicit);
     dac.init(dac_bus, dac_pcs, ldac, cycle_clock, kDacBuffered);
+    dac.set_queue_to_latch_ps(dac_queue_to_latch_ps());
     sd_store.begin();  // without a card the log commands answer AVC_LINK_ERR_FILE
     start_timebase_and_tachometer();
     prepare_can();

@@ -9,6 +9,7 @@ bool Ad7928::init(hal::SpiBus& bus, uint8_t chip_select, uint8_t channels, Ad792
     mode_ = mode;
     id_errors_ = 0;
     bus_timeouts_ = 0;
+    in_flight_ = false;  // a burst still queued is ended by the bus's next transfer16
     const uint16_t dummy[2] = {0xFFFFu, 0xFFFFu};
     bool ok = bus_->transfer16(chip_select_, dummy, nullptr, 2);
     // Explicit: address channel 0 first. Sequencer: ADD = last channel of 0..n-1.
@@ -22,12 +23,13 @@ bool Ad7928::init(hal::SpiBus& bus, uint8_t chip_select, uint8_t channels, Ad792
     return ok;
 }
 
-uint32_t Ad7928::read(uint16_t* codes) {
-    if (!bus_->transfer16(chip_select_, out_, in_, channels_)) {
-        ++bus_timeouts_;
-        for (int j = 0; j < channels_; ++j) codes[j] = 0;
-        return kBusFailed | ((1u << channels_) - 1u);
-    }
+uint32_t Ad7928::fail(uint16_t* codes) {
+    ++bus_timeouts_;
+    for (int j = 0; j < channels_; ++j) codes[j] = 0;
+    return kBusFailed | ((1u << channels_) - 1u);
+}
+
+uint32_t Ad7928::decode(uint16_t* codes) {
     frames_ += channels_;
     uint32_t bad = 0;
     for (int j = 0; j < channels_; ++j) {
@@ -40,6 +42,27 @@ uint32_t Ad7928::read(uint16_t* codes) {
         }
     }
     return bad;
+}
+
+uint32_t Ad7928::read(uint16_t* codes) {
+    if (in_flight_) {
+        in_flight_ = false;  // a queued burst ends unread: this read replaces it
+        if (!bus_->finish16(nullptr)) return fail(codes);
+    }
+    if (!bus_->transfer16(chip_select_, out_, in_, channels_)) return fail(codes);
+    return decode(codes);
+}
+
+bool Ad7928::start() {
+    in_flight_ = bus_->start16(chip_select_, out_, channels_, true);
+    return in_flight_;
+}
+
+uint32_t Ad7928::collect(uint16_t* codes) {
+    const bool queued = in_flight_;
+    in_flight_ = false;
+    if (!queued || !bus_->finish16(in_)) return fail(codes);
+    return decode(codes);
 }
 
 }  // namespace avc

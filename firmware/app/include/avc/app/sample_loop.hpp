@@ -41,7 +41,19 @@ struct SampleLoopConfig {
     float adc_vref_v = 2.5f;                     // REFIN: code 4095 = vref (RANGE = 1)
     float bias_v = 1.65f;                        // starting estimate of the conditioning bias
     float bias_time_s = 2.0f;                    // bias tracker time constant
+    // Pipelined buses: the interrupt latches the DAC words the previous sample queued,
+    // collects the ADC frames the previous sample started, starts this sample's frames
+    // and computes on the previous sample's data while they are on the wire; its DAC words
+    // are queued and latched at the next tick. Nothing waits for a bus, and both outputs
+    // change exactly at the tick, at the price of two samples more loop latency
+    // (kPipelineDelaySamples): the controller's table must hold them (an identification
+    // on the board does). Off: the interrupt reads, computes, writes and latches in one go.
+    bool pipelined = false;
 };
+
+// Samples of loop latency the pipelined buses add: the ADC data a step uses is one sample
+// old, and the words it computes are latched one sample later.
+constexpr int32_t kPipelineDelaySamples = AVC_PIPELINE_DELAY_SAMPLES;
 
 struct SampleLoopStatus {
     uint64_t samples;
@@ -133,6 +145,7 @@ private:
     void latch_bus_fault();
     void shut_output();
     bool write_dac(uint16_t code0, uint16_t code1);
+    uint32_t exchange_pipelined(uint16_t* codes);
     SampleLoopStatus status_{};
     std::atomic<uint32_t> sequence_{0};
     float bias_[AVC_MAX_SENSORS] = {};

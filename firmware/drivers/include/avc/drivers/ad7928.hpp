@@ -67,6 +67,13 @@ public:
     // One sample of every channel: codes[channel]; returns the mask of channels whose
     // result frame carried the wrong channel ID or a set leading bit (data not to be used).
     uint32_t read(uint16_t* codes);
+    // The same in two halves for a pipelined sample loop: start() queues the frames and
+    // returns (the conversions run on the bus meanwhile); collect() takes their results, as
+    // read() returns them. False from start(): the bus took nothing (collect then flags
+    // every channel with kBusFailed).
+    bool start();
+    uint32_t collect(uint16_t* codes);
+    bool in_flight() const { return in_flight_; }
     // Mask returned by read() when the bus itself failed (a stalled transfer): every
     // channel flagged, plus this bit.
     static constexpr uint32_t kBusFailed = 1u << 31;
@@ -86,6 +93,9 @@ private:
     uint32_t id_errors_ = 0;
     uint32_t bus_timeouts_ = 0;
     uint32_t frames_ = 0;
+    bool in_flight_ = false;
+    uint32_t decode(uint16_t* codes);
+    uint32_t fail(uint16_t* codes);
 };
 
 }  // namespace avc

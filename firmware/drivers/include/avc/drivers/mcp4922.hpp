@@ -52,6 +52,21 @@ public:
     bool write(uint16_t code_a, uint16_t code_b);
     // Shutdown words for both channels (outputs go high-impedance), latched.
     bool shutdown();
+    // The same in parts for a pipelined sample loop: queue() puts both words on the bus
+    // and returns; latch_begin() (normally a sample later) waits for them if they are still
+    // on the wire, keeps tLS from their last CS rise (timed on the clock from the queueing,
+    // since the bus does not say when CS rose) and pulls LDAC low; latch_end() keeps LDAC
+    // low for tLD and raises it, so the caller's work in between counts towards tLD.
+    // False from either of the first two: the bus failed and nothing is latched.
+    bool queue(uint16_t code_a, uint16_t code_b);
+    bool latch_begin();
+    void latch_end();
+    bool queued() const { return queued_; }
+    // The bus time of the two words and tLS, from the queueing (ps): set by the board from
+    // its bus setting.
+    void set_queue_to_latch_ps(uint64_t ps) {
+        queue_to_latch_cycles_ = static_cast<uint32_t>(ps * (clock_->cycles_per_second() / 1000000u) / 1000000u) + 1u;
+    }
     uint32_t words() const { return words_; }
     uint32_t bus_timeouts() const { return bus_timeouts_; }
 
@@ -64,6 +79,12 @@ private:
     bool buffered_ = false;
     uint32_t words_ = 0;
     uint32_t bus_timeouts_ = 0;
+    bool queued_ = false;
+    uint32_t queued_at_ = 0;
+    uint32_t ldac_low_at_ = 0;
+    uint32_t queue_to_latch_cycles_ = 0;
+    uint32_t pulse_cycles_ = 0;
+    void wait_since(uint32_t since, uint32_t cycles);
 };
 
 }  // namespace avc

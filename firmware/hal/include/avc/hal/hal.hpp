@@ -16,9 +16,18 @@ namespace hal {
 // what follows (the MCP4922's LDAC) from that edge. It never waits without bound: false
 // means a frame did not complete within its time budget (a stalled bus); the bus is then
 // reset and in[] holds no data.
+//
+// The same frames in two halves, so the caller computes while they are on the wire:
+// start16 queues at most kMaxQueuedFrames frames (the LPSPI's 16-entry FIFOs, one entry
+// for the command) and returns at once; finish16 waits (bounded, as transfer16) until the
+// last chip select has risen and reads their words into in (null: discarded). One transfer
+// is in flight per bus; transfer16 must not be called between the two halves.
 class SpiBus {
 public:
+    static constexpr uint32_t kMaxQueuedFrames = 15;
     virtual bool transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) = 0;
+    virtual bool start16(uint8_t chip_select, const uint16_t* out, uint32_t frames, bool read) = 0;
+    virtual bool finish16(uint16_t* in) = 0;
 
 protected:
     ~SpiBus() = default;

@@ -43,6 +43,7 @@ struct VirtualBoard {
         for (int ch = 0; ch < 8; ++ch) adc_chip.set_input(ch, idle_input_v);
         adc.init(adc_bus, 0, adc_channels, Ad7928Addressing::kExplicit);
         dac.init(dac_bus, 0, ldac, clock, false);
+        dac.set_queue_to_latch_ps(board::dac_queue_to_latch_ps());
         controller.init();
     }
 

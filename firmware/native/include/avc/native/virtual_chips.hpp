@@ -369,15 +369,59 @@ public:
     void set_stalled(bool stalled) { stalled_ = stalled; }
 
     bool transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) override {
-        const uint64_t length = hal::frame_length_ps(timing_);
+        if (queued_frames_ != 0 && !finish16(nullptr)) return false;
         if (stalled_) {
             time_->advance_ps(hal::transfer_budget_ps(timing_, frames));
             ++timeouts_;
             return false;
         }
+        send(chip_select, out, in, frames);
+        time_->advance_to_ps(last_cs_rise_ps_);  // the CPU polls until the last CS rise
+        frames_ += frames;
+        return true;
+    }
+
+    // The FIFO form: the frames go on the wire from now on, as the LPSPI sends a queued
+    // burst, while the CPU (virtual time) goes on; finish16 waits only for what is left.
+    bool start16(uint8_t chip_select, const uint16_t* out, uint32_t frames, bool read) override {
+        if (queued_frames_ != 0 || frames == 0 || frames > kMaxQueuedFrames) return false;
+        queued_frames_ = frames;
+        queued_start_ps_ = time_->now_ps();
+        if (stalled_) return true;  // nothing moves; finish16 times out
+        send(chip_select, out, read ? queued_in_ : nullptr, frames);
+        return true;
+    }
+    bool finish16(uint16_t* in) override {
+        const uint32_t frames = queued_frames_;
+        if (frames == 0) return false;
+        queued_frames_ = 0;
+        if (stalled_) {
+            time_->advance_to_ps(queued_start_ps_ + hal::transfer_budget_ps(timing_, frames));
+            ++timeouts_;
+            return false;
+        }
+        if (time_->now_ps() < last_cs_rise_ps_) waited_ps_ += last_cs_rise_ps_ - time_->now_ps();
+        time_->advance_to_ps(last_cs_rise_ps_);
+        if (in != nullptr) {
+            for (uint32_t i = 0; i < frames; ++i) in[i] = queued_in_[i];
+        }
+        frames_ += frames;
+        return true;
+    }
+    uint32_t frames() const { return frames_; }
+    uint32_t timeouts() const { return timeouts_; }
+    // Virtual time finish16 spent waiting for queued frames (the CPU time not overlapped).
+    uint64_t waited_ps() const { return waited_ps_; }
+
+private:
+    // Each frame starts at the later of now and the previous chip select's rise plus the
+    // minimum CS high time, and lasts as the setting says.
+    void send(uint8_t chip_select, const uint16_t* out, uint16_t* in, uint32_t frames) {
+        const uint64_t length = hal::frame_length_ps(timing_);
         SpiPeer* peer = peers_[chip_select % kMaxChipSelects];
+        uint64_t at = time_->now_ps();
         for (uint32_t i = 0; i < frames; ++i) {
-            uint64_t start = time_->now_ps();
+            uint64_t start = at;
             if (have_previous_ && start < last_cs_rise_ps_ + timing_.min_cs_high_ps) {
                 start = last_cs_rise_ps_ + timing_.min_cs_high_ps;
             }
@@ -386,15 +430,10 @@ public:
             if (in != nullptr) in[i] = v;
             have_previous_ = true;
             last_cs_rise_ps_ = f.cs_rise_ps;
-            time_->advance_to_ps(f.cs_rise_ps);
+            at = f.cs_rise_ps;
         }
-        frames_ += frames;
-        return true;
     }
-    uint32_t frames() const { return frames_; }
-    uint32_t timeouts() const { return timeouts_; }
 
-private:
     VirtualTime* time_;
     hal::SpiFrameTiming timing_;
     uint32_t master_setup_ps_;
@@ -404,6 +443,10 @@ private:
     uint64_t last_cs_rise_ps_ = 0;
     uint32_t frames_ = 0;
     uint32_t timeouts_ = 0;
+    uint32_t queued_frames_ = 0;
+    uint64_t queued_start_ps_ = 0;
+    uint16_t queued_in_[kMaxQueuedFrames] = {};
+    uint64_t waited_ps_ = 0;
 };
 
 // The LDAC wire from an MCU pin to the DAC model, stamped with virtual time.
