@@ -1152,11 +1152,23 @@ void Controller::adapt(const float* e, const float* c, const float* s, float ev)
             }
             continue;
         }
-        // Error channels of this harmonic.
-        float eps[AVC_MAX_SENSORS];
-        int channels = h.n_channels;
-        switch (cfg_.algorithm) {
-            case AVC_ALGO_MIXED:
+        // The gradient of this harmonic, both actuators in one pass over its channels
+        // (kc, ks hold zeros past n_actuators): E_a = sum_j eps_j K_ja.
+        float ec[AVC_MAX_ACTUATORS] = {0.0f, 0.0f};
+        float es[AVC_MAX_ACTUATORS] = {0.0f, 0.0f};
+        const int channels = h.n_channels;
+        if (cfg_.algorithm == AVC_ALGO_SISO || cfg_.algorithm == AVC_ALGO_SIMO) {
+            // Channel j reads its sensor directly: no gathered copy.
+            for (int j = 0; j < channels; ++j) {
+                const float x = e[h.channel_sensor[j]];
+                ec[0] += x * h.kc[j][0];
+                es[0] += x * h.ks[j][0];
+                ec[1] += x * h.kc[j][1];
+                es[1] += x * h.ks[j][1];
+            }
+        } else {
+            float eps[AVC_MAX_SENSORS];
+            if (cfg_.algorithm == AVC_ALGO_MIXED) {
                 for (int g = 0; g < channels; ++g) {
                     float m = 0.0f;
                     for (int k = 0; k < mix_size_[g]; ++k) {
@@ -1165,46 +1177,23 @@ void Controller::adapt(const float* e, const float* c, const float* s, float ev)
                     }
                     eps[g] = m;
                 }
-                break;
-            case AVC_ALGO_PROJECTED:
+            } else {  // projected: the virtual sensor
                 eps[0] = ev;
-                break;
-            default:
-                for (int j = 0; j < channels; ++j) eps[j] = e[h.channel_sensor[j]];
-                break;
-        }
-        if (!variable_) {
-            for (int a = 0; a < na; ++a) {
-                float ec = 0.0f;
-                float es = 0.0f;
-                for (int j = 0; j < channels; ++j) {
-                    ec += eps[j] * h.kc[j][a];
-                    es += eps[j] * h.ks[j][a];
-                }
-                float& wc = wc_[a][n];
-                float& ws = ws_[a][n];
-                if (leaky) {
-                    wc *= h.leak;
-                    ws *= h.leak;
-                }
-                wc -= ec * cn - es * sn;
-                ws -= es * cn + ec * sn;
             }
-            continue;
+            for (int j = 0; j < channels; ++j) {
+                ec[0] += eps[j] * h.kc[j][0];
+                es[0] += eps[j] * h.ks[j][0];
+                ec[1] += eps[j] * h.kc[j][1];
+                es[1] += eps[j] * h.ks[j][1];
+            }
         }
-        // The variable step scales the whole harmonic's update by one share.
         float dc[AVC_MAX_ACTUATORS], ds[AVC_MAX_ACTUATORS];
         for (int a = 0; a < na; ++a) {
-            float ec = 0.0f;
-            float es = 0.0f;
-            for (int j = 0; j < channels; ++j) {
-                ec += eps[j] * h.kc[j][a];
-                es += eps[j] * h.ks[j][a];
-            }
-            dc[a] = ec * cn - es * sn;
-            ds[a] = es * cn + ec * sn;
+            dc[a] = ec[a] * cn - es[a] * sn;
+            ds[a] = es[a] * cn + ec[a] * sn;
         }
-        const float v = variable_step_.scale(n, dc, ds);
+        // The variable step scales the whole harmonic's update by one share.
+        const float v = variable_ ? variable_step_.scale(n, dc, ds) : 1.0f;
         for (int a = 0; a < na; ++a) {
             float& wc = wc_[a][n];
             float& ws = ws_[a][n];
