@@ -3,7 +3,7 @@
 The controller here is the firmware's own C++ core, loaded as a native library.
 """
 
-from .controller import (
+from .binding import (
     Algorithm,
     ConfigError,
     Controller,

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .controller import Controller, ControllerConfig
+from .binding import Controller, ControllerConfig
 
 FS_HZ = 20000.0
 # Per-sample multiplications for the study's own implementation (as the study reports them), where

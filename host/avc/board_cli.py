@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .binding import IdentifySettings
 from .cli_types import integer, number
 from .inputs import InputError
 from .native import constants
@@ -241,7 +242,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         if not target.parent.is_dir():
             raise InputError(f"{target}: the folder {target.parent} does not exist")
 
-    settings = identify.IdentifySettings(
+    settings = IdentifySettings(
         actuator=args.actuator,
         n_actuators=args.n_actuators,
         points=args.points,

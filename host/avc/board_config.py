@@ -33,14 +33,13 @@ from typing import Any
 import numpy as np
 
 from . import controller_settings
+from .binding import SOURCES, ConfigError, ControllerConfig, Gearbox, NativeTable, dbc_signal, load_dbc, raise_for_code
+from .binding import SPEED_SCHEMA as BENCH_SPEED_SCHEMA
 from .channels import is_channel_name
-from .controller import ConfigError, ControllerConfig, Gearbox, NativeTable, raise_for_code
 from .inputs import InputError
 from .link.protocol import C, to_dict
 from .native import ffi, lib
 from .schema import Flag, ListOf, Num, Spec, Table, Text, check
-from .speed_source import SOURCES, dbc_signal, load_dbc
-from .speed_source import SPEED_SCHEMA as BENCH_SPEED_SCHEMA
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -16,7 +16,7 @@ from avc_sim.model import ModalModel, load_model
 from avc_sim.runner import Plant, Scenario, SimResult, build_plant, run
 
 from . import controller_settings
-from .controller import Algorithm, ControllerConfig, _algorithm
+from .binding import Algorithm, ControllerConfig, algorithm_code
 from .levels import accel_db, convergence_time, objective_optimum, power_sum_db
 from .order_tracks import AccelScale, order_frequencies, track
 
@@ -25,7 +25,7 @@ def objective_matrix(cfg: ControllerConfig, h: np.ndarray) -> np.ndarray:
     """C with the case's objective = ||C e||^2 at one frequency; h: (ns, na) paths there."""
     ns = h.shape[0]
     a = np.sqrt((np.abs(h) ** 2).sum(axis=1))
-    algorithm = Algorithm(_algorithm(cfg.algorithm))
+    algorithm = Algorithm(algorithm_code(cfg.algorithm))
 
     def weights(members: list[int]) -> np.ndarray:
         if isinstance(cfg.weights, str) and cfg.weights == "path":

@@ -80,7 +80,7 @@ def _cmd_bench_speed(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench_robustness(args: argparse.Namespace) -> int:
-    from avc_sim import bench_robustness
+    from . import bench_robustness
 
     report = bench_robustness.measure(progress=not args.json)
     print(json.dumps(report, indent=2) if args.json else bench_robustness.format_report(report))
@@ -746,8 +746,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from avc_sim.model import ModelError
 
+    from .binding import ConfigError
     from .board_config import BoardConfigError
-    from .controller import ConfigError
     from .inputs import InputError
     from .link import BoardError
     from .logs import LogFormatError

@@ -15,7 +15,7 @@ import difflib
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from .controller import ControllerConfig, Gearbox
+from .binding import ControllerConfig, Gearbox
 from .native import constants
 from .schema import ListOf, Num, OneOf, Spec, Text, check
 

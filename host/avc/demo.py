@@ -27,8 +27,8 @@ from avc_sim.identification import SteppedSine, identify
 from avc_sim.model import load_model
 from avc_sim.runner import MOUNTING_POINTS, Scenario, run
 
+from .binding import ControllerConfig
 from .cases import evaluate
-from .controller import ControllerConfig
 from .levels import tone_phasors
 from .report import case_table, clear_previous, write_case, write_report
 

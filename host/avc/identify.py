@@ -4,13 +4,13 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
+from .binding import IdentifySettings
 from .link import Board, BoardError
 from .link.protocol import C
 
@@ -18,20 +18,6 @@ TIMING = (
     "H: board stepped-sine result, drive u[k] = A cos(theta_k) in amplifier volts around v_dc to the sensor "
     "volts the controller reads at the same sample (bias removed); the controller's own convention"
 )
-
-
-@dataclass
-class IdentifySettings:
-    actuator: int = 0
-    n_actuators: int = 1
-    points: int = 1024  # the table's maximum: 0.29 % apart from 300 to 6000 Hz
-    f_start_hz: float = 300.0
-    f_stop_hz: float = 6000.0
-    log_spacing: bool = True
-    amplitude_v: float = 20.0
-    settle_s: float = 0.1  # lightly damped modes (0.5 % at 1 kHz) need ~30 ms per e-fold
-    measure_s: float = 0.1
-    apply: bool = False
 
 
 def run(board: Board, settings: IdentifySettings, progress: bool = True) -> tuple[np.ndarray, np.ndarray]:

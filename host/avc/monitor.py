@@ -15,8 +15,8 @@ import sys
 import time
 from typing import Any, TextIO
 
+from .binding import Fault, State
 from .board_config import actuator_names, sensor_names, sensor_units
-from .controller import Fault, State
 from .link import Board
 
 SOURCES = {0: "host", 1: "tachometer", 2: "CAN"}

@@ -49,11 +49,10 @@ from avc_sim.runner import MOUNTING_POINTS, Scenario, model_gearbox
 from avc_sim.speed import CanBench, SpeedSignals, Tachometer, bench_dbc
 
 from . import controller_settings
-from .controller import ConfigError, Controller, ControllerConfig
+from .binding import SPEED_SCHEMA, ConfigError, Controller, ControllerConfig, SpeedSource, dbc_signal, load_dbc
 from .inputs import InputError
 from .native import constants, ffi, lib
 from .schema import Flag, ListOf, Num, OneOf, Spec, Table, Text, check
-from .speed_source import SPEED_SCHEMA, SpeedSource, dbc_signal, load_dbc
 
 if sys.version_info >= (3, 11):
     import tomllib

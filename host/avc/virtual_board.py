@@ -32,8 +32,8 @@ from avc_sim.model import load_model
 from avc_sim.runner import MOUNTING_POINTS, build_plant, model_gearbox
 from avc_sim.speed import BenchProfile, SpeedSignals, Tachometer, bench_dbc
 
+from .binding import bench_source
 from .native import ffi, lib
-from .speed_source import bench_source
 
 
 @dataclass

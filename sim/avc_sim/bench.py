@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from avc.controller import ControllerConfig
+from avc.binding import ControllerConfig
 
 from .excitation import Excitation, Tones
 from .runner import MOUNTING_POINTS, Scenario, run

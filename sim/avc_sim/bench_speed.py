@@ -29,8 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from avc.controller import ControllerConfig, Fault
-from avc.speed_source import bench_source
+from avc.binding import ControllerConfig, Fault, bench_source
 
 from .excitation import Excitation, GearMesh, RpmProfile, gear_at
 from .model import load_model

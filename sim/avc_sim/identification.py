@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from avc.identify import IdentifySettings
+from avc.binding import IdentifySettings
 
 from .excitation import Broadband, Excitation
 from .runner import Scenario, run

@@ -7,9 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from avc.controller import ConfigError, ControllerConfig, Gearbox, NativeTable, raise_for_code
+from avc.binding import ConfigError, ControllerConfig, Gearbox, NativeTable, SpeedSource, raise_for_code
 from avc.native import ffi, lib, sim_lib
-from avc.speed_source import SpeedSource
 
 SENSOR_FAULTS = {"stuck-low": 1, "stuck-high": 2, "disconnected": 3}
 

@@ -21,9 +21,8 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from avc.controller import ControllerConfig, Gearbox
+from avc.binding import ControllerConfig, Gearbox, SpeedSource
 from avc.native import constants, ffi
-from avc.speed_source import SpeedSource
 
 from .actuator import ImaParams, Joint
 from .drift import Drift
@@ -385,7 +384,7 @@ def run(
             for start, p in zip(starts, pieces, strict=True)
         ]
     )
-    from avc.controller import Controller
+    from avc.binding import Controller
 
     mults = 0
     if scenario.controller is not None:

@@ -439,7 +439,7 @@ def test_force_requirement_command(tmp_path: Path) -> None:
 def test_frf_from_a_board_log(tmp_path: Path) -> None:
     """A virtual board logs while its on-board identification sweeps the actuator; the
     converted log goes through `avc frf` like any recording."""
-    from avc.identify import IdentifySettings
+    from avc.binding import IdentifySettings
     from avc.identify import run as run_identification
     from avc.link import Board
     from avc.virtual_board import VirtualBoardOptions, serving

@@ -19,6 +19,7 @@ import serial
 from cobs import cobs
 from vboard_helpers import FaultyLink, VirtualBoardProcess
 
+from avc.binding import IdentifySettings
 from avc.link import Board, BoardError
 from avc.link import protocol as proto
 from avc.link.protocol import C
@@ -363,7 +364,7 @@ def test_an_identification_the_host_gives_up_on_stops_on_the_board(vboard, monke
         raise KeyboardInterrupt
 
     with Board(vboard.port) as board:
-        settings = identify.IdentifySettings(points=50, settle_s=0.5, measure_s=0.5)
+        settings = IdentifySettings(points=50, settle_s=0.5, measure_s=0.5)
         monkeypatch.setattr(identify.time, "sleep", interrupted)
         with pytest.raises(KeyboardInterrupt):
             identify.run(board, settings, progress=False)

@@ -402,7 +402,7 @@ def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(mode
     # actuator it is that share; with two, its per-actuator bound (sum_a ||h_a|| ||m_a||)
     # stays within 30 %: the matrix step's large gain on the weak actuator is not
     # multiplied by the strong one's path (the product of norms gave 0.32 of 0.93 at 2500 Hz).
-    from avc.controller import Controller
+    from avc.binding import Controller
     from avc_sim.runner import table_grid
 
     tau = 0.05
@@ -425,7 +425,7 @@ def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(mode
 def test_two_unequal_actuators_are_within_half_a_db_of_the_optimum_after_3_tau() -> None:
     # The bench's own measurement: the objective in a 20 ms window ending 3 tau_s after
     # control on, against the least-squares optimum of the same window.
-    from avc_sim.bench_robustness import convergence
+    from avc.bench_robustness import convergence
 
     report = convergence("matrix")
     print(f"\nabove the optimum: {report['above_optimum_db_at_tau']}, step share {report['step_share']}")

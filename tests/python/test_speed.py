@@ -14,10 +14,10 @@ import cantools
 import numpy as np
 import pytest
 
+from avc.binding import dbc_signal, load_dbc
 from avc.inputs import InputError
 from avc.link import Board, BoardError
 from avc.native import ffi, lib
-from avc.speed_source import dbc_signal, load_dbc
 from avc_sim.excitation import Excitation, GearMesh, RpmProfile
 from avc_sim.speed import CanBench, SpeedSignals, Tachometer, bench_dbc
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from avc import ControllerConfig
-from avc.controller import ConfigError, Controller, Fault
-from avc_sim import bench_robustness as robustness
+from avc import bench_robustness as robustness
+from avc.binding import ConfigError, Controller, Fault
 from avc_sim.drift import Drift
 from avc_sim.runner import run
 

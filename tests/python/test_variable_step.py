@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from avc import ControllerConfig
-from avc.controller import ConfigError, Controller
+from avc.binding import ConfigError, Controller
 
 FS = 20000.0
 F_TONE = 2500.0

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .inputs import InputError
-from .schema import Num, OneOf, Spec, Text
+from ..inputs import InputError
+from ..schema import Num, OneOf, Spec, Text
 
 # The [speed] keys a bench file and a scenario share: the board's own settings. A bench
 # file adds the inline CAN layouts, a scenario the simulated bench's signals.

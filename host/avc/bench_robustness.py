@@ -23,13 +23,14 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from avc.cases import harmonic_phases, objective_matrix, objective_optimum, phase_phasors
-from avc.controller import Controller, ControllerConfig, Fault
+from avc_sim.drift import Drift
+from avc_sim.excitation import Broadband, Excitation, Tones
+from avc_sim.model import load_model
+from avc_sim.runner import Scenario, SimResult, run
 
-from .drift import Drift
-from .excitation import Broadband, Excitation, Tones
-from .model import load_model
-from .runner import Scenario, SimResult, run
+from .binding import Controller, ControllerConfig, Fault
+from .cases import harmonic_phases, objective_matrix, phase_phasors
+from .levels import objective_optimum
 
 TONE_HZ = 2500.0
 TAU_S = 0.05

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .native import constants, ffi, lib
+from ..native import constants, ffi, lib
 
 __all__ = [
     "Algorithm",
@@ -300,7 +300,7 @@ class ControllerConfig:
         lib.avc_default_config(c)
         c.n_sensors = _as_int(self.n_sensors, "n_sensors")
         c.n_actuators = _as_int(self.n_actuators, "n_actuators")
-        c.algorithm = _algorithm(self.algorithm)
+        c.algorithm = algorithm_code(self.algorithm)
         if self.orders is not None:
             c.reference_mode = 0
             _fill(c.orders, self.orders, "orders")
@@ -427,7 +427,7 @@ def _code(name: str) -> int:
     return constants()[f"AVC_ERR_{name}"]
 
 
-def _algorithm(value: Algorithm | str) -> int:
+def algorithm_code(value: Algorithm | str) -> int:
     if isinstance(value, str):
         try:
             return int(Algorithm[value.upper().replace("-", "_")])
