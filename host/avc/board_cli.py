@@ -182,7 +182,11 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
     )
     ratio = board_config.load_table(args.transmissibility) if args.transmissibility else None
     with _board(args) as board:
-        msg = board_config.load(args.file, board.get_config(), out=sys.stderr)
+        running = board.get_config()
+        was_pipelined = bool(running.board.bus_pipeline)
+        msg = board_config.load(args.file, running, out=sys.stderr)
+        pipelined = bool(msg.board.bus_pipeline)
+        _check_table_latency(args.secondary, pipelined, was_pipelined, bool(running.flags))
         for table in (args.secondary, args.transmissibility):
             rate = board_config.table_rate(table) if table else None
             if rate is not None and abs(rate - msg.board.fs_hz) > 1e-3:
@@ -205,6 +209,31 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
             return 2
     print("board settings applied (the controller as it was)" if board_only else "configuration applied")
     return 0
+
+
+def _check_table_latency(table: str | None, pipelined: bool, was_pipelined: bool, configured: bool) -> None:
+    """A table holds the loop latency it was measured with: two samples more with the
+    pipelined buses. A table file says which (files without the key were measured polled);
+    without a table, the board's own must have been measured the way it will run."""
+    from . import board_config
+    from .inputs import InputError
+
+    def name(flag: bool) -> str:
+        return "true" if flag else "false"
+
+    if table is not None:
+        measured = board_config.table_pipeline(table)
+        if measured != pipelined:
+            raise InputError(
+                f"{table}: measured with bus_pipeline = {name(measured)}, the board will run with "
+                f"{name(pipelined)}: two samples of loop latency apart, its phase would be wrong "
+                "(identify again with this setting)"
+            )
+    elif configured and pipelined != was_pipelined:
+        raise InputError(
+            f"bus_pipeline: {name(was_pipelined)} -> {name(pipelined)} moves the loop latency under the board's "
+            "table: give --secondary with a table measured with the new setting"
+        )
 
 
 def _names(text: str | None) -> list[str] | None:
@@ -259,7 +288,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         cfg = board.get_config()
         channels = list(cfg.board.sensor_channel)[: cfg.board.n_sensors]
         sensors, actuators = board_config.sensor_names(cfg.board), board_config.actuator_names(cfg.board)
-        identify.save(args.out, freqs, h, float(cfg.board.fs_hz), channels, sensors, actuators)
+        identify.save(
+            args.out, freqs, h, float(cfg.board.fs_hz), channels, sensors, actuators, bool(cfg.board.bus_pipeline)
+        )
     plot = str(plot_path)
     identify.plot(plot, freqs, h, sensors, actuators)
     summary = {"out": args.out, "plot": plot, "points": int(freqs.size), "shape": list(h.shape)}

@@ -512,6 +512,15 @@ def load_table(
     return freqs[keep].astype(float), picked
 
 
+def table_pipeline(path: str | Path) -> bool:
+    """Whether a table was measured with the board's pipelined buses (key bus_pipeline;
+    files without it come from polled boards or tools that predate the setting)."""
+    from .inputs import open_npz
+
+    with open_npz(path, "a table") as z:
+        return bool(z.scalar("bus_pipeline", 0, 1)) if "bus_pipeline" in z else False
+
+
 def table_rate(path: str | Path) -> float | None:
     """The sample rate a table was measured at (its loop delay is in its phase), if it says."""
     from .inputs import open_npz

@@ -202,7 +202,9 @@ def _cmd_plant_export(args: argparse.Namespace) -> int:
     model = load_model(args.plant)
     from .inputs import npz_path
 
-    data = export_frf(model, args.out, fs_hz=args.fs, gear=gear_of(model, args.gear), progress=True)
+    data = export_frf(
+        model, args.out, fs_hz=args.fs, gear=gear_of(model, args.gear), progress=True, bus_pipeline=args.bus_pipeline
+    )
     print(
         f"wrote {npz_path(args.out)}: secondary {data['secondary'].shape} (freqs, points, candidates), "
         f"primary {data['primary'].shape}, {data['freqs_hz'][0]:.0f}-{data['freqs_hz'][-1]:.0f} Hz"
@@ -603,6 +605,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--fs", type=number(5000.0, 200000.0, "Hz"), default=20000.0, help="loop rate in Hz (default 20000)"
     )
     export.add_argument("--gear", type=integer(1, 10), default=3, help="gear of the primary path (default 3)")
+    export.add_argument(
+        "--bus-pipeline",
+        action="store_true",
+        help="the secondary path as a board with bus_pipeline = true sees it (two samples more loop latency)",
+    )
     export.set_defaults(func=_cmd_plant_export)
     imp = plant_sub.add_parser(
         "import",

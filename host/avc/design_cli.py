@@ -41,6 +41,7 @@ def _cmd_conditioning(args: argparse.Namespace) -> int:
 
 
 def _cmd_frf(args: argparse.Namespace) -> int:
+    from .board_config import table_pipeline
     from .design import frf
 
     if args.stepped:
@@ -54,6 +55,7 @@ def _cmd_frf(args: argparse.Namespace) -> int:
             [f"actuator{a}" for a in range(h.shape[2])],
             h=h,
             coherence=np.full(h.shape, np.nan),
+            bus_pipeline=table_pipeline(args.stepped),
         )
         title = f"stepped sine ({args.stepped})"
     else:
@@ -71,8 +73,9 @@ def _cmd_frf(args: argparse.Namespace) -> int:
         est = frf.estimate(x, ys, rec.fs_hz, args.segments, args.estimator)
         extra = {"reference": args.reference, "transmissibility": est.h} if args.reference else {}
         path = frf.write_npz(
-            args.out, est, rec.fs_hz, outputs, [x_name], housing=frf.model_housing(outputs + [x_name]), extra=extra
-        )
+            args.out, est, rec.fs_hz, outputs, [x_name], housing=frf.model_housing(outputs + [x_name]), extra=extra,
+            bus_pipeline=rec.bus_pipeline,
+        )  # fmt: skip
         title = ("transmissibility to " if args.reference else "FRF from ") + x_name
     if Path(args.out).suffix.lower() in (".uff", ".unv"):
         # The universal file instead of the npz: the same FRFs (and coherence) as type 58.

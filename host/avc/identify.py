@@ -92,11 +92,13 @@ def save(
     sensor_channel: list[int],
     sensor_names: list[str] | None = None,
     actuator_names: list[str] | None = None,
+    bus_pipeline: bool = False,
 ) -> None:
     arrays: dict[str, Any] = {
         "freqs_hz": freqs_hz,
         "H": h,
         "fs_hz": fs_hz,
+        "bus_pipeline": np.bool_(bus_pipeline),  # its loop latency: 2 samples more when true
         "sensor_channel": np.array(sensor_channel),
         "timing": TIMING,
     }

@@ -84,6 +84,7 @@ def record(
             path,
             fs_hz=fs / decimation,
             board_fs_hz=fs,
+            bus_pipeline=np.bool_(config.board.bus_pipeline),  # adc columns converted a tick before their dac
             decimation=decimation,
             tick=ticks,
             time_s=ticks / fs,

@@ -26,7 +26,8 @@ npz keys:
 Timing convention of `secondary`: the discrete-time path the controller sees, from the
 actuator voltage commanded at sample k (held by the DAC until k + 1) to the sensor
 volts the ADC reads at sample k + 1 and later: zero-order hold, amplifier, actuator
-coupled to the housing, sensor chain, one sample of loop latency. A tone
+coupled to the housing, sensor chain, one sample of loop latency (three with
+bus_pipeline, which the file records). A tone
 u[k] = Re(U e^{j w k T}) gives sensor[k] = Re(secondary(w) U e^{j w k T}).
 """
 
@@ -45,7 +46,7 @@ from .sensor import SensorChain
 TIMING = (
     "secondary: actuator volts commanded at sample k (zero-order hold) to ADC sensor volts, "
     "u[k] = Re(U e^{jwkT}) -> y[k] = Re(H U e^{jwkT}); includes DAC hold, amplifier, coupled actuator, "
-    "sensor chain and one sample of loop latency"
+    "sensor chain and one sample of loop latency (three with the board's pipelined buses: key bus_pipeline)"
 )
 
 
@@ -61,8 +62,10 @@ def export_frf(
     gear: int = 3,
     chain: SensorChain | None = None,
     progress: bool = False,
+    bus_pipeline: bool = False,
 ) -> dict[str, np.ndarray]:
-    """progress: a tqdm bar over the candidates (each a coupled plant of its own), on stderr."""
+    """progress: a tqdm bar over the candidates (each a coupled plant of its own), on stderr.
+    bus_pipeline: the path as a board with pipelined buses sees it (two samples more)."""
     from tqdm import tqdm
 
     chain = chain or SensorChain()
@@ -74,7 +77,7 @@ def export_frf(
     secondary = np.empty((freqs.size, len(points), len(candidates)), dtype=complex)
     for c, name in enumerate(tqdm(candidates, desc="plant export", unit="candidate", disable=not progress)):
         plant = build_plant(model, fs_hz, tuple(points), (name,), chain)
-        secondary[:, :, c] = plant.secondary(freqs)[:, :, 0]
+        secondary[:, :, c] = plant.secondary(freqs, bus_pipeline=bus_pipeline)[:, :, 0]
     bare = coupled_state_space(model, [])
     response = continuous_modal(bare, model.indices(points), model.indices(model.bearings))
     pattern = model.gears.bearing_load[gear - 1]
@@ -88,6 +91,7 @@ def export_frf(
     data = {
         "freqs_hz": freqs,
         "fs_hz": np.float64(fs_hz),
+        "bus_pipeline": np.bool_(bus_pipeline),
         "point_names": np.array(points),
         "point_housing": np.array([model.housing(p) for p in points]),
         "candidate_names": np.array(candidates),

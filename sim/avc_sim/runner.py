@@ -5,7 +5,10 @@ own drivers and word-level chips, power amplifier, actuator.
 Timing convention (also of the exported secondary path): ``actuator_volts[k]`` is the
 amplifier output the controller set at sample k (held until k + 1, the DAC's zero-order
 hold), ``sensor_volts[k]`` what the ADC read at sample k, bias removed. A command at k
-first shows in the sensor reading at k + 1.
+first shows in the sensor reading at k + 1. With the board's pipelined buses
+(``bus_pipeline``) both are in the step's terms, as the board's records are:
+``sensor_volts[k]`` the data step k used (converted at k - 1), ``actuator_volts[k]`` what
+step k commanded (on the pins from k + 1); a command at k then shows at k + 3.
 """
 
 from __future__ import annotations
@@ -256,12 +259,14 @@ class SimResult:
     # At the coefficient times: the rpm, gear and frequencies the controller followed.
     operating: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
     speed_status: dict[str, float] = field(default_factory=dict)
+    bus_pipeline: bool = False
 
     def save_npz(self, path: str | Path) -> None:
         op = self.operating
         np.savez_compressed(
             path,
             fs_hz=self.fs_hz,
+            bus_pipeline=np.bool_(self.bus_pipeline),
             rpm=op[:, 0] if op.size else np.zeros(0, np.float32),
             gear=op[:, 1].astype(np.uint8) if op.size else np.zeros(0, np.uint8),
             frequencies_hz=op[:, 2:] if op.size else np.zeros((0, 0), np.float32),
@@ -411,6 +416,7 @@ def run(
         fault_log=fault_log,
         operating=joined["operating"],
         speed_status=_speed_status(session) if own_source and scenario.controller is not None else {},
+        bus_pipeline=scenario.bus_pipeline,
     )
 
 

@@ -51,7 +51,7 @@ typedef struct {
     float operating_v;      /* actuator DC the plant is linearised around (V_DC) */
     int32_t adc_channel[AVC_MAX_SENSORS]; /* ADC channel of each sensor */
     int32_t bus_pipeline;   /* 1: the board's pipelined buses (AVC_PIPELINE_DELAY_SAMPLES more
-                               latency; an open-loop drive is latched a sample later too) */
+                               latency); actuator_v is then what each step commanded */
 } avc_sim_plant_t;
 
 typedef struct {

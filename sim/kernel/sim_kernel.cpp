@@ -35,7 +35,6 @@ struct avc_sim {
     bool own_speed_source = false;  // the tracker follows edges or frames; rpm[] is ignored
     float last_rpm = -1.0f;
     int32_t rpm_hold = 0;
-    uint16_t pending_drive[AVC_MAX_ACTUATORS] = {0, 0};  // pipelined open loop: latched next sample
 };
 
 namespace {
@@ -139,8 +138,9 @@ bool sample_once(avc_sim* s, const float* primary_row, const float* drive_row, b
         if (v > p.adc_vref_v) v = p.adc_vref_v;
         s->board.adc_chip.set_input(p.adc_channel[j], v);
     }
-    s->board.sample(static_cast<uint64_t>(t));
     if (drive_row != nullptr) {
+        // The drive goes the firmware's own way: the sample loop's hold codes, written (and,
+        // with pipelined buses, latched a sample later) by the interrupt like any output.
         uint16_t codes[2] = {0, 0};
         for (int32_t a = 0; a < s->na; ++a) {
             float c = (p.operating_v + drive_row[a]) / p.amp_gain / p.dac_vref_v * 4096.0f + 0.5f;
@@ -148,15 +148,9 @@ bool sample_once(avc_sim* s, const float* primary_row, const float* drive_row, b
             if (c > 4095.0f) c = 4095.0f;
             codes[a] = static_cast<uint16_t>(c);
         }
-        if (p.bus_pipeline) {
-            // As the pipelined board drives: the words of this sample latched at the next.
-            s->board.dac.write(s->pending_drive[0], s->pending_drive[1]);
-            s->pending_drive[0] = codes[0];
-            s->pending_drive[1] = codes[1];
-        } else {
-            s->board.dac.write(codes[0], codes[1]);
-        }
+        s->board.loop.request_hold(codes[0], codes[1]);
     }
+    s->board.sample(static_cast<uint64_t>(t));
     bool got = false;
     if (drain) {
         while (s->board.queue.pop(*record)) got = true;
@@ -171,6 +165,16 @@ bool sample_once(avc_sim* s, const float* primary_row, const float* drive_row, b
         const bool dead = s->faults.actuator_dead_sample[a] >= 0 && t >= s->faults.actuator_dead_sample[a];
         u[a] = dead ? 0.0 : static_cast<double>(v - p.operating_v);
         if (actuator_row != nullptr) actuator_row[a] = v - p.operating_v;
+    }
+    if (p.bus_pipeline && got && actuator_row != nullptr) {
+        // Pipelined: what the step commanded (the record's DAC codes, as the board's records
+        // pair them with the data the step used), not what is on the pins (a sample older).
+        for (int32_t a = 0; a < s->na; ++a) {
+            float v = p.amp_gain * static_cast<float>(record->dac[a]) / 4096.0f * p.dac_vref_v;
+            if (v < p.amp_min_v) v = p.amp_min_v;
+            if (v > p.amp_max_v) v = p.amp_max_v;
+            actuator_row[a] = v - p.operating_v;
+        }
     }
     advance_plant(s, u);
     ++s->sample;
@@ -251,7 +255,6 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
         // Open loop: hold the operating point until a drive sample arrives.
         const uint16_t code = static_cast<uint16_t>(plant->operating_v / plant->amp_gain / plant->dac_vref_v * 4096.0f + 0.5f);
         s->board.dac.write(code, code);
-        s->pending_drive[0] = s->pending_drive[1] = code;
     }
     if (err != nullptr) *err = avc::make_error(AVC_OK, nullptr);
     return AVC_OK;

@@ -34,7 +34,9 @@ def test_a_board_file_runs_100_khz_only_with_the_pipelined_buses(tmp_path: Path)
     assert load(again, _running()).board.bus_pipeline == 1
     bad = tmp_path / "polled.toml"
     bad.write_text("[board]\nfs_hz = 100000\nadc_channels = 8\n")
-    with pytest.raises(BoardConfigError, match=r"\[board\] fs_hz: .*bus_pipeline = 1 overlaps .allowed 1000 .. 85251."):
+    with pytest.raises(
+        BoardConfigError, match=r"\[board\] fs_hz: .*bus_pipeline = true overlaps .allowed 1000 .. 85251."
+    ):
         load(bad, _running())
     for value in ("1", '"yes"'):
         bad.write_text(f"[board]\nbus_pipeline = {value}\n")
@@ -53,3 +55,48 @@ def test_a_scenario_follows_the_board_limits(tmp_path: Path) -> None:
     path.write_text("[plant]\nfs_hz = 100000\n[run]\nduration_s = 0.1\ncontrol_on_s = 0.05\n")
     with pytest.raises(ScenarioError, match=r"\[plant\] fs_hz: 100000 Hz: .*85251 Hz with polled buses"):
         load_scenario(str(path))
+
+
+def test_a_table_carries_its_loop_latency_and_the_board_refuses_the_other(tmp_path: Path) -> None:
+    import numpy as np
+
+    from avc import identify
+    from avc.board_cli import _check_table_latency
+    from avc.inputs import InputError
+
+    freqs = np.linspace(500.0, 5000.0, 8)
+    h = np.ones((8, 1, 1), complex)
+    piped, polled, old = tmp_path / "piped.npz", tmp_path / "polled.npz", tmp_path / "old.npz"
+    identify.save(piped, freqs, h, 20000.0, [0], bus_pipeline=True)
+    identify.save(polled, freqs, h, 20000.0, [0])
+    np.savez(old, freqs_hz=freqs, H=h, fs_hz=20000.0)  # a table from before the setting: polled
+    _check_table_latency(str(piped), True, False, True)
+    _check_table_latency(str(polled), False, True, True)
+    _check_table_latency(str(old), False, False, True)
+    with pytest.raises(
+        InputError, match=r"piped.npz: measured with bus_pipeline = true, the board will run with false"
+    ):
+        _check_table_latency(str(piped), False, False, False)
+    with pytest.raises(InputError, match=r"old.npz: measured with bus_pipeline = false, .* with true"):
+        _check_table_latency(str(old), True, True, False)
+    # No table: the board's own may not change its latency under a configured controller.
+    with pytest.raises(InputError, match=r"bus_pipeline: false -> true moves the loop latency .*--secondary"):
+        _check_table_latency(None, True, False, True)
+    _check_table_latency(None, True, False, False)  # nothing configured: nothing to keep right
+
+
+def test_the_plant_export_gives_the_pipelined_path_and_says_so(tmp_path: Path) -> None:
+    import numpy as np
+
+    from avc.board_config import table_pipeline
+    from avc_sim.export import export_frf
+    from avc_sim.model import load_model
+
+    freqs = np.array([700.0, 2500.0, 4100.0])
+    model = load_model()
+    polled = export_frf(model, tmp_path / "polled.npz", freqs_hz=freqs)
+    piped = export_frf(model, tmp_path / "piped.npz", freqs_hz=freqs, bus_pipeline=True)
+    turn = np.exp(-2j * np.pi * freqs * 2 / 20000.0)[:, None, None]
+    assert np.allclose(piped["secondary"], polled["secondary"] * turn)
+    assert np.array_equal(piped["primary"], polled["primary"])  # the primary path has no loop in it
+    assert table_pipeline(tmp_path / "piped.npz") and not table_pipeline(tmp_path / "polled.npz")

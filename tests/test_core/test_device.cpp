@@ -454,3 +454,30 @@ TEST(Device, ATableWithAMissingChunkIsNeverUsed) {
 }
 
 }  // namespace
+
+TEST(Device, BusPipelineCannotMoveTheLoopDelayUnderAConfiguredTable) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    stage_path(*rig, 7);
+    avc_msg_config_t m = good_config(7);
+    uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    // Board settings alone, the controller kept: refused, the running board unchanged.
+    m.flags = AVC_SET_CONFIG_BOARD_ONLY;
+    m.board.bus_pipeline = 1;
+    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    const auto got = answers_to(*rig, s);
+    ASSERT_EQ(got.size(), 1u);
+    EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_STATE);
+    const avc_msg_config_error_t e = error_of(got[0]);
+    EXPECT_STREQ(e.field, "board.bus_pipeline");
+    EXPECT_EQ(rig->device.board_config().bus_pipeline, 0);
+    // With the configuration (and so a table chosen for it) it is taken.
+    m.flags = 0;
+    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    EXPECT_EQ(rig->device.board_config().bus_pipeline, 1);
+}

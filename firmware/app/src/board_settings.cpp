@@ -133,7 +133,7 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
         return bad(range_error("fs_hz", 1000.0f, 1.0e6f / static_cast<float>(b.adc_channels),
                                "Hz: the AD7928 converts at most 1 MSPS over all channels"));
     }
-    if (b.bus_pipeline > 1) return bad(range_error("bus_pipeline", 0.0f, 1.0f, "0: polled, 1: pipelined"));
+    if (b.bus_pipeline > 1) return bad(range_error("bus_pipeline", 0.0f, 1.0f, "0: polled (false), 1: pipelined (true)"));
     if (b.bus_pipeline) {
         // Pipelined: one sample's ADC burst must be off the wire before the next interrupt.
         const float highest = static_cast<float>(board::highest_pipelined_rate_hz(b.adc_channels));
@@ -147,7 +147,7 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
         const float highest = static_cast<float>(board::highest_sample_rate_hz(b.adc_channels));
         if (b.fs_hz > highest) {
             return bad(range_error("fs_hz", 1000.0f, floorf(highest),
-                                   "Hz polled: frames and sample path fill a period; bus_pipeline = 1 overlaps"));
+                                   "Hz polled: frames and sample path fill it; bus_pipeline = true overlaps"));
         }
     }
     if (b.n_sensors < 1 || b.n_sensors > AVC_MAX_SENSORS) {

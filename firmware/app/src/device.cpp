@@ -196,6 +196,14 @@ void Device::cmd_set_config(const Frame& f) {
                          in_section(field_error("gearbox", "differs from the controller's: send its configuration too"),
                                     "board"));
         }
+        if (p_.controller->configured() && m.board.bus_pipeline != board_.bus_pipeline) {
+            // Two samples of loop latency more or less under the same table: its phase
+            // would be wrong by 2 w T at every harmonic.
+            return error(f, AVC_LINK_ERR_STATE,
+                         in_section(field_error("bus_pipeline", "moves the configured table's loop delay: send it "
+                                                                "with a table measured so"),
+                                    "board"));
+        }
         if (p_.controller->configured() && running.n_sensors > m.board.n_sensors) {
             return error(f, AVC_LINK_ERR_RANGE,
                          in_section(range_error("n_sensors", static_cast<float>(running.n_sensors),

@@ -2,7 +2,8 @@
 // the device application (protocol, stream, SD log). Needs Teensyduino (PlatformIO env
 // teensy41); everything it calls is built and tested natively. Code runs from ITCM and
 // data sits in DTCM by Teensyduino's default, which is where the sample path and the
-// controller state must be; the staged tables (2 x 132 KB) go to OCRAM (DMAMEM).
+// controller state must be; the staged tables (2 x 132 KB), the log buffer and the link's
+// transmit ring go to OCRAM (DMAMEM).
 #include <Arduino.h>
 #include <SPI.h>
 
@@ -75,7 +76,10 @@ DMAMEM avc::ScalarTable staged_transmissibility;
 // 128 KB of log buffer: 240 ms of 20 kHz data at about 27 B per sample with block
 // overhead (docs/ARCHITECTURE.md, design arithmetic, not measured on a card).
 DMAMEM uint8_t log_buffer[1u << 17] __attribute__((aligned(32)));
-uint8_t tx_buffer[1u << 15];
+// The link's transmit ring is the main loop's only: OCRAM too, so that DTCM keeps room
+// for the stack (DTCM holds data, bss and the stack in the banks ITCM leaves; with 4 ITCM
+// banks that is 384 KB, and the main loop's deepest request path needs about 10 KB).
+DMAMEM uint8_t tx_buffer[1u << 15];
 
 // A wiring error in board_config.h: say so on USB serial for ever, drive nothing.
 [[noreturn]] void halt(const char* what) {

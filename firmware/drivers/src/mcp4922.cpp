@@ -42,6 +42,14 @@ bool Mcp4922::send_and_latch(const uint16_t* words) {
 }
 
 bool Mcp4922::queue(uint16_t code_a, uint16_t code_b) {
+    if (queued_) {
+        queued_ = false;  // words never latched: these replace them (the bus ends them first)
+        if (!bus_->finish16(nullptr)) {
+            ++bus_timeouts_;
+            return false;
+        }
+        words_ += 2;
+    }
     const uint16_t words[2] = {command(0, code_a, buffered_, true), command(1, code_b, buffered_, true)};
     queued_at_ = clock_->cycles();
     queued_ = bus_->start16(chip_select_, words, 2, false);

@@ -35,6 +35,7 @@ class Recording:
     channels: dict[str, np.ndarray]
     units: dict[str, str] = field(default_factory=dict)
     source: str = ""
+    bus_pipeline: bool = False  # recorded with the board's pipelined buses (2 samples more latency)
 
     def sensors(self) -> list[str]:
         """The sensor channels: volts as the controller sees them (ADC, bias removed)."""
@@ -56,6 +57,7 @@ def load_recording(path: str | Path) -> Recording:
     with open_npz(path, "a recording: a simulator timeseries.npz, an avc record file or a converted log") as z:
         keys = z.keys
         fs = z.scalar("fs_hz", 1.0, 1e7, "Hz")
+        pipelined = bool(z.scalar("bus_pipeline", 0, 1)) if "bus_pipeline" in keys else False
         ch: dict[str, np.ndarray] = {}
         units: dict[str, str] = {}
 
@@ -113,7 +115,7 @@ def load_recording(path: str | Path) -> Recording:
                 units[name] = unit_names[i]
         else:
             raise z.fail(None, f"not a recording this tool knows (keys: {', '.join(sorted(keys))})")
-    return Recording(fs, ch, units, str(path))
+    return Recording(fs, ch, units, str(path), pipelined)
 
 
 @dataclass
@@ -166,8 +168,10 @@ def write_npz(
     coherence: np.ndarray | None = None,
     housing: dict[str, str] | None = None,
     extra: dict[str, Any] | None = None,
+    bus_pipeline: bool = False,
 ) -> Path:
-    """h: (F, P, C); by default the estimate's single input."""
+    """h: (F, P, C); by default the estimate's single input. bus_pipeline: the recording's
+    buses were pipelined (its command-to-sensor paths hold two samples more)."""
     h = est.h[:, :, None] if h is None else h
     coh = est.coherence[:, :, None] if coherence is None else coherence
     housing = housing or {}
@@ -175,6 +179,7 @@ def write_npz(
         path,
         freqs_hz=est.freqs_hz,
         fs_hz=fs_hz,
+        bus_pipeline=np.bool_(bus_pipeline),
         point_names=np.array(outputs),
         point_housing=np.array([housing.get(p, "transverse") for p in outputs]),
         candidate_names=np.array(inputs),
