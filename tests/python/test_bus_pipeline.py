@@ -100,3 +100,28 @@ def test_the_plant_export_gives_the_pipelined_path_and_says_so(tmp_path: Path) -
     assert np.allclose(piped["secondary"], polled["secondary"] * turn)
     assert np.array_equal(piped["primary"], polled["primary"])  # the primary path has no loop in it
     assert table_pipeline(tmp_path / "piped.npz") and not table_pipeline(tmp_path / "polled.npz")
+
+
+def test_a_pipelined_board_controls_at_100_khz(tmp_path: Path) -> None:
+    import numpy as np
+
+    from avc.cases import evaluate
+    from avc_sim.runner import run
+
+    path = tmp_path / "fast.toml"
+    path.write_text(
+        "[plant]\nfs_hz = 100000\nbus_pipeline = true\n[run]\nduration_s = 1.0\ncontrol_on_s = 0.2\n"
+        '[excitation]\ntones_hz = [2500]\n[controller]\nalgorithm = "simo"\nweights = "path"\n'
+        "harmonics_hz = [2500]\ntau_s = 0.05\n"
+    )
+    scenario = load_scenario(str(path)).scenario
+    result = run(scenario)
+    case = evaluate("100 kHz pipelined", scenario, result)
+    power = lambda key: 10 * np.log10(sum(10 ** (p[key] / 10) for p in case["points"].values()))  # noqa: E731
+    print(
+        f"\n100 kHz, 8 channels, pipelined: objective sum {power('before_db'):.1f} -> {power('after_db'):.1f} dB "
+        f"(optimum {power('optimum_db'):.1f}); timing violations {result.counters['timing_violations']}"
+    )
+    assert power("after_db") - power("optimum_db") < 0.5
+    assert power("before_db") - power("optimum_db") > 2.0  # there was something to gain
+    assert result.counters["timing_violations"] == 0 and result.counters["bus_timeouts"] == 0
