@@ -429,8 +429,18 @@ def _cmd_virtual_board(args: argparse.Namespace) -> int:
                 profile = load_profile(args.profile, n_gears)
             except ProfileError as exc:
                 raise InputError(str(exc)) from None
+    from .scenario import highest_board_rate_hz
+
+    highest = highest_board_rate_hz(args.bus_pipeline)
+    if args.fs > highest:
+        hint = "" if args.bus_pipeline else "; --bus-pipeline (two samples more loop latency) goes higher"
+        raise InputError(
+            f"--fs {args.fs:g}: the board runs 8 channels at most at {int(highest)} Hz with "
+            f"{'pipelined' if args.bus_pipeline else 'polled'} buses{hint}"
+        )
     options = VirtualBoardOptions(
         log_dir=Path(args.log_dir),
+        bus_pipeline=args.bus_pipeline,
         model=args.plant,
         serial=args.serial,
         realtime=not args.fast,
@@ -704,6 +714,12 @@ def register(sub: Any) -> None:
         type=number(5000.0, 200000.0, "Hz"),
         default=20000.0,
         help="sample rate (the plant is built for it; default 20000)",
+    )
+    vb.add_argument(
+        "--bus-pipeline",
+        action="store_true",
+        help="start with the board setting bus_pipeline = true: the SPI frames overlap the computation, "
+        "rates up to 109 kHz, two samples more loop latency",
     )
     vb.add_argument(
         "--speed",

@@ -52,6 +52,7 @@ class VirtualBoardOptions:
     speed: str = "host"  # the board's speed source at start: host, tach or can
     profile: BenchProfile | None = None  # what the bench does (tach, can); default: the run-up
     tach_pulses_per_rev: float = 1.0
+    bus_pipeline: bool = False  # the board's pipelined buses from the start (rates above 85 kHz)
 
 
 class VirtualBoard:
@@ -71,6 +72,7 @@ class VirtualBoard:
         self.exc = self.profile.excitation(options.torque_nm) if options.speed != "host" else None
         self.signals = SpeedSignals(tachometer=Tachometer(pulses_per_rev=options.tach_pulses_per_rev))
         board = default_board()
+        board.bus_pipeline = int(options.bus_pipeline)
         model_gearbox(model).fill(board.gearbox)
         # The simulated points by name, as a bench file would give them.
         board.n_sensors = len(options.sensors)

@@ -125,3 +125,21 @@ def test_a_pipelined_board_controls_at_100_khz(tmp_path: Path) -> None:
     assert power("after_db") - power("optimum_db") < 0.5
     assert power("before_db") - power("optimum_db") > 2.0  # there was something to gain
     assert result.counters["timing_violations"] == 0 and result.counters["bus_timeouts"] == 0
+
+
+def test_the_virtual_board_starts_at_100_khz_only_pipelined(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    command = [sys.executable, "-m", "avc.cli", "virtual-board", "--fs", "100000", "--log-dir", str(tmp_path / "sd")]
+    refused = subprocess.run([*command, "--seconds", "0.01"], capture_output=True, text=True, timeout=120, check=False)
+    assert refused.returncode == 2
+    assert refused.stderr.strip().splitlines() == [
+        "avc: error: --fs 100000: the board runs 8 channels at most at 85251 Hz with polled buses; --bus-pipeline "
+        "(two samples more loop latency) goes higher"
+    ]
+    ran = subprocess.run(
+        [*command, "--bus-pipeline", "--seconds", "0.05", "--fast"], capture_output=True, text=True, timeout=120,
+        check=False,
+    )  # fmt: skip
+    assert ran.returncode == 0, ran.stderr
