@@ -172,8 +172,15 @@ TEST(PipelinedBus, TheLpspiQueuesTheCommandAndWordsAndMasksReceptionForTheDac) {
     EXPECT_EQ(regs.TCR & 0xFFFu, 15u);     // 16-bit frames
     EXPECT_EQ(regs.TDR, 0xB456u);          // the last word written
     EXPECT_FALSE(bus.start16(1, words, 2, false));  // one transfer in flight
-    regs.SR = 0;                           // idle: the frames ended
-    EXPECT_TRUE(bus.finish16(nullptr));
+    regs.SR = 0;                           // MBF clear, but two words still wait in the FIFO:
+    regs.FSR = 2;                          // not done yet (the module has not taken them)
+    clock.set_step(100);
+    EXPECT_FALSE(bus.finish16(nullptr));   // ... and it never does: a stall, within the budget
+    EXPECT_EQ(bus.timeouts(), 1u);
+    clock.set_step(0);
+    regs.FSR = 0;
+    ASSERT_TRUE(bus.start16(1, words, 2, false));
+    EXPECT_TRUE(bus.finish16(nullptr));    // FIFO empty and MBF clear: the frames ended
     EXPECT_EQ(bus.frames(), 2u);
     EXPECT_FALSE(bus.finish16(nullptr));   // nothing in flight any more
     EXPECT_FALSE(bus.start16(0, words, 16, true));  // more than the FIFO holds beside the command

@@ -104,6 +104,14 @@ bool LpspiBus::finish16(uint16_t* in) {
             if (in != nullptr) in[received] = word;
         }
     }
+    if (ok && !queued_read_) {
+        // Write-only: no received word says the frames ran, and MBF may still read clear
+        // just after the queueing, before the module has taken the command. An empty
+        // transmit FIFO first (FSR TXCOUNT), then MBF.
+        while (ok && (regs_->FSR & kFsrTxCountMask) != 0) {
+            if (clock_->cycles() - queued_start_ > budget) ok = false;
+        }
+    }
     if (ok) ok = wait_until_done(queued_start_, budget);
     if (!ok) {
         flush_after_stall();

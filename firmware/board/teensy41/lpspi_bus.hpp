@@ -65,6 +65,7 @@ constexpr uint32_t tcr_pcs(uint32_t n) { return (n & 3u) << 24; }
 constexpr uint32_t tcr_framesz(uint32_t bits) { return (bits - 1u) & 0xFFFu; }
 constexpr uint32_t kTcrRxmsk = 1u << 19;  // LPSPI_TCR_RXMSK: received words are not stored
 constexpr uint32_t kRsrRxEmpty = 1u << 1;
+constexpr uint32_t kFsrTxCountMask = 0x1Fu;  // LPSPI_FSR_TXCOUNT: words in the transmit FIFO
 
 class LpspiBus final : public hal::SpiBus {
 public:
