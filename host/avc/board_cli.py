@@ -186,7 +186,7 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
         was_pipelined = bool(running.board.bus_pipeline)
         msg = board_config.load(args.file, running, out=sys.stderr)
         pipelined = bool(msg.board.bus_pipeline)
-        _check_table_latency(args.secondary, pipelined, was_pipelined, bool(running.flags))
+        _check_table_latency(args.file, args.secondary, pipelined, was_pipelined, bool(running.flags))
         for table in (args.secondary, args.transmissibility):
             rate = board_config.table_rate(table) if table else None
             if rate is not None and abs(rate - msg.board.fs_hz) > 1e-3:
@@ -198,7 +198,7 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
                 )
         try:
             if secondary is not None:
-                board.write_table(C["AVC_TABLE_SECONDARY"], *secondary)
+                board.write_table(C["AVC_TABLE_SECONDARY"], *secondary, pipelined=pipelined)
             if ratio is not None:
                 board.write_table(C["AVC_TABLE_TRANSMISSIBILITY"], ratio[0], ratio[1].reshape(-1, 1, 1))
             board_only = "controller" not in board_config.sections(args.file) and secondary is None
@@ -211,7 +211,7 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_table_latency(table: str | None, pipelined: bool, was_pipelined: bool, configured: bool) -> None:
+def _check_table_latency(file: str, table: str | None, pipelined: bool, was_pipelined: bool, configured: bool) -> None:
     """A table holds the loop latency it was measured with: two samples more with the
     pipelined buses. A table file says which (files without the key were measured polled);
     without a table, the board's own must have been measured the way it will run."""
@@ -231,8 +231,8 @@ def _check_table_latency(table: str | None, pipelined: bool, was_pipelined: bool
             )
     elif configured and pipelined != was_pipelined:
         raise InputError(
-            f"bus_pipeline: {name(was_pipelined)} -> {name(pipelined)} moves the loop latency under the board's "
-            "table: give --secondary with a table measured with the new setting"
+            f"{file}: [board] bus_pipeline: {name(was_pipelined)} -> {name(pipelined)} moves the loop latency "
+            "under the board's table: give --secondary with a table measured with the new setting"
         )
 
 

@@ -518,7 +518,12 @@ def table_pipeline(path: str | Path) -> bool:
     from .inputs import open_npz
 
     with open_npz(path, "a table") as z:
-        return bool(z.scalar("bus_pipeline", 0, 1)) if "bus_pipeline" in z else False
+        if "bus_pipeline" not in z:
+            return False
+        value = z.scalar("bus_pipeline", 0, 1)
+        if value not in (0.0, 1.0):
+            raise z.fail("bus_pipeline", f"expected true or false (1 or 0), got {value:g}")
+        return value == 1.0
 
 
 def table_rate(path: str | Path) -> float | None:

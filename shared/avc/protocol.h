@@ -235,7 +235,8 @@ typedef struct {
     uint8_t table;                       /* AVC_TABLE_* */
     uint8_t rows;
     uint8_t cols;
-    uint8_t reserved;
+    uint8_t pipelined;                   /* secondary path: 1 if measured with bus_pipeline (its
+                                            loop latency); the board refuses it under the other */
     uint16_t n_points;                   /* size of the whole table */
     uint16_t first_point;                /* this chunk */
     uint16_t count;

@@ -145,9 +145,9 @@ avc_msg_config_error_t error_of(const Answer& a) {
 }
 
 // A 1 x 1 secondary path of two points, staged.
-void stage_path(Rig& rig, uint8_t rows = 1) {
+void stage_path(Rig& rig, uint8_t rows = 1, uint8_t pipelined = 0) {
     uint8_t payload[AVC_LINK_MAX_PAYLOAD];
-    const avc_msg_table_chunk_t c{AVC_TABLE_SECONDARY, rows, 1, 0, 2, 0, 2, 0};
+    const avc_msg_table_chunk_t c{AVC_TABLE_SECONDARY, rows, 1, pipelined, 2, 0, 2, 0};
     memcpy(payload, &c, sizeof(c));
     float* v = reinterpret_cast<float*>(payload + sizeof(c));
     const float freqs[2] = {100.0f, 8000.0f};
@@ -474,10 +474,30 @@ TEST(Device, BusPipelineCannotMoveTheLoopDelayUnderAConfiguredTable) {
     const avc_msg_config_error_t e = error_of(got[0]);
     EXPECT_STREQ(e.field, "board.bus_pipeline");
     EXPECT_EQ(rig->device.board_config().bus_pipeline, 0);
-    // With the configuration (and so a table chosen for it) it is taken.
+    // With the configuration and a table measured that way it is taken.
+    stage_path(*rig, 7, 1);
     m.flags = 0;
     s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
     rig->run(2);
     EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
     EXPECT_EQ(rig->device.board_config().bus_pipeline, 1);
+}
+
+TEST(Device, AStagedTableMeasuredWithTheOtherBusPipelineIsRefused) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    stage_path(*rig, 7);  // staged as measured polled (the chunk's pipelined flag 0)
+    avc_msg_config_t m = good_config(7);
+    m.board.bus_pipeline = 1;
+    uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    auto got = answers_to(*rig, s);
+    ASSERT_EQ(got.size(), 1u);
+    EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_RANGE);
+    EXPECT_STREQ(error_of(got[0]).field, "secondary_path");
+    EXPECT_EQ(rig->device.board_config().bus_pipeline, 0);  // nothing applied
+    m.board.bus_pipeline = 0;
+    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
 }

@@ -139,7 +139,7 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
         const float highest = static_cast<float>(board::highest_pipelined_rate_hz(b.adc_channels));
         if (b.fs_hz > highest) {
             return bad(range_error("fs_hz", 1000.0f, floorf(highest),
-                                   "Hz pipelined: one sample's ADC frames and the interrupt's start fill it"));
+                                   "pipelined: one sample's ADC frames and the interrupt's start fill a period"));
         }
     } else {
         // The polling buses: the frames, the DAC words and the sample path's own time must
@@ -147,7 +147,7 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
         const float highest = static_cast<float>(board::highest_sample_rate_hz(b.adc_channels));
         if (b.fs_hz > highest) {
             return bad(range_error("fs_hz", 1000.0f, floorf(highest),
-                                   "Hz polled: frames and sample path fill it; bus_pipeline = true overlaps"));
+                                   "polled: frames and sample path fill a period; bus_pipeline = true overlaps"));
         }
     }
     if (b.n_sensors < 1 || b.n_sensors > AVC_MAX_SENSORS) {

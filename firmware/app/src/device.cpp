@@ -235,6 +235,11 @@ void Device::cmd_set_config(const Frame& f) {
                                      "the staged table is incomplete: some of its points never arrived"));
         }
         const PathTable& sec = tables_.secondary();
+        if (sec.n_points > 0 && staged_pipelined_ != (m.board.bus_pipeline != 0)) {
+            return error(f, AVC_LINK_ERR_RANGE,
+                         field_error("secondary_path", "staged table measured with the other bus_pipeline "
+                                                       "(2 samples of latency)"));
+        }
         if (sec.n_points > 0 && (sec.rows != m.controller.n_sensors || sec.cols != m.controller.n_actuators)) {
             return error(f, AVC_LINK_ERR_RANGE,
                          field_error("secondary_path", "staged table's rows x cols differ from n_sensors x n_actuators"));
@@ -313,6 +318,7 @@ void Device::cmd_table_write(const Frame& f) {
     }
     DeviceError e;
     if (!tables_.write(c, f.payload + sizeof(c), &e)) return error(f, AVC_LINK_ERR_RANGE, in_section(e, "table"));
+    if (c.table == AVC_TABLE_SECONDARY) staged_pipelined_ = c.pipelined != 0;
     ok(f);
 }
 
@@ -434,6 +440,7 @@ void Device::cmd_ident_start(const Frame& f) {
     const uint8_t code = p_.identifier->start(m, board_.n_sensors, board_.fs_hz, tables_.secondary(), &e);
     if (code != AVC_LINK_OK) return error(f, code, e);
     tables_.mark_secondary_complete();
+    staged_pipelined_ = board_.bus_pipeline != 0;  // measured through the buses as they run now
     ident_apply_ = m.apply != 0;
     ident_apply_result_ = 0;
     last_ident_state_ = AVC_IDENT_RUNNING;

@@ -266,8 +266,10 @@ class Board:
         )
         self.request(C["AVC_CMD_SET_CONFIG"], bytes(ffi.buffer(config)), timeout_s=timeout_s)
 
-    def write_table(self, table: int, freqs_hz: np.ndarray, values: np.ndarray) -> None:
-        """values complex (n_points, rows, cols): staged on the board until SET_CONFIG."""
+    def write_table(self, table: int, freqs_hz: np.ndarray, values: np.ndarray, pipelined: bool = False) -> None:
+        """values complex (n_points, rows, cols): staged on the board until SET_CONFIG.
+        pipelined: the table was measured with bus_pipeline (the board refuses it under the
+        other setting)."""
         freqs = np.asarray(freqs_hz, dtype=np.float32)
         h = np.asarray(values, dtype=np.complex64)
         if h.ndim != 3 or h.shape[0] != freqs.size:
@@ -277,8 +279,9 @@ class Board:
         for first in range(0, n, step):
             count = min(step, n - first)
             head = proto.pack(
-                "avc_msg_table_chunk_t", table=table, rows=rows, cols=cols, n_points=n, first_point=first, count=count
-            )
+                "avc_msg_table_chunk_t", table=table, rows=rows, cols=cols, pipelined=int(pipelined), n_points=n,
+                first_point=first, count=count,
+            )  # fmt: skip
             body = np.empty((count, 1 + 2 * rows * cols), dtype=np.float32)
             body[:, 0] = freqs[first : first + count]
             cells = h[first : first + count].reshape(count, rows * cols)

@@ -83,13 +83,16 @@ def to_npz(log: LogFile, path: str | Path) -> Path:
     extra = per_sample_block_values(log)
     coefficients, coefficient_shape = block_coefficients(log)
     sensor_volts = None
+    pipelined = False
     if log.header is not None:
         board = log.header["board"]
+        pipelined = bool(board.get("bus_pipeline", 0))  # adc converted a tick before its record's dac
         channels = board["sensor_channel"][: board["n_sensors"]]
         sensor_volts = (adc[:, channels].astype(np.float32) + 0.5) * adc_vpc
     np.savez_compressed(
         path,
         fs_hz=fs,
+        bus_pipeline=np.bool_(pipelined),
         sample=samples,
         time_s=samples / fs,
         adc_codes=adc,

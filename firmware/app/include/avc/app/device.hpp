@@ -158,6 +158,7 @@ private:
     HarmonicMeter meter_;
     uint8_t last_ident_state_ = AVC_IDENT_IDLE;
     bool ident_apply_ = false;
+    bool staged_pipelined_ = false;  // the staged secondary table was measured with bus_pipeline
     int16_t ident_apply_result_ = 0;
     uint32_t logs_opened_ = 0;
 
