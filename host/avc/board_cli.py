@@ -182,11 +182,10 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
     )
     ratio = board_config.load_table(args.transmissibility) if args.transmissibility else None
     with _board(args) as board:
-        running = board.get_config()
-        was_pipelined = bool(running.board.bus_pipeline)
-        msg = board_config.load(args.file, running, out=sys.stderr)
+        msg = board_config.load(args.file, board.get_config(), out=sys.stderr)
         pipelined = bool(msg.board.bus_pipeline)
-        _check_table_latency(args.file, args.secondary, pipelined, was_pipelined, bool(running.flags))
+        if args.secondary:
+            _check_table_latency(args.secondary, pipelined)
         for table in (args.secondary, args.transmissibility):
             rate = board_config.table_rate(table) if table else None
             if rate is not None and abs(rate - msg.board.fs_hz) > 1e-3:
@@ -211,28 +210,21 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_table_latency(file: str, table: str | None, pipelined: bool, was_pipelined: bool, configured: bool) -> None:
+def _check_table_latency(table: str, pipelined: bool) -> None:
     """A table holds the loop latency it was measured with: two samples more with the
-    pipelined buses. A table file says which (files without the key were measured polled);
-    without a table, the board's own must have been measured the way it will run."""
+    pipelined buses. A table file says which (files without the key were measured polled).
+    The board's own staged table is the board's to check: it refuses one measured the other
+    way, and a board-only change under a configured controller."""
     from . import board_config
     from .inputs import InputError
 
-    def name(flag: bool) -> str:
-        return "true" if flag else "false"
-
-    if table is not None:
-        measured = board_config.table_pipeline(table)
-        if measured != pipelined:
-            raise InputError(
-                f"{table}: measured with bus_pipeline = {name(measured)}, the board will run with "
-                f"{name(pipelined)}: two samples of loop latency apart, its phase would be wrong "
-                "(identify again with this setting)"
-            )
-    elif configured and pipelined != was_pipelined:
+    measured = board_config.table_pipeline(table)
+    if measured != pipelined:
+        name = {True: "true", False: "false"}
         raise InputError(
-            f"{file}: [board] bus_pipeline: {name(was_pipelined)} -> {name(pipelined)} moves the loop latency "
-            "under the board's table: give --secondary with a table measured with the new setting"
+            f"{table}: measured with bus_pipeline = {name[measured]}, the board will run with "
+            f"{name[pipelined]}: two samples of loop latency apart, its phase would be wrong "
+            "(identify again with this setting)"
         )
 
 

@@ -109,12 +109,12 @@ class Plant:
         mech = disc.frf(freqs)
         volts = mech * (self.chain.volts_per_m * self.chain.response(freqs, self.fs_hz))[:, None, None]
         if bus_pipeline:
-            delay = constants()["AVC_PIPELINE_DELAY_SAMPLES"]
-            volts = volts * np.exp(-2j * np.pi * freqs * delay / self.fs_hz)[:, None, None]
+            volts = volts * np.exp(-2j * np.pi * freqs * PIPELINE_DELAY_SAMPLES / self.fs_hz)[:, None, None]
         return volts
 
 
 PLANT_CACHE_SIZE = 8
+PIPELINE_DELAY_SAMPLES = constants()["AVC_PIPELINE_DELAY_SAMPLES"]  # the board's pipelined buses
 _plant_cache: OrderedDict[tuple[Any, ...], Plant] = OrderedDict()
 
 

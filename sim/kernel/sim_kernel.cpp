@@ -118,6 +118,12 @@ void advance_plant(avc_sim* s, const double* u) {
     }
 }
 
+// The power amplifier's output for a DAC voltage, clipped to its supply.
+float amplifier_v(const avc_sim_plant_t& p, float dac_v) {
+    const float v = p.amp_gain * dac_v;
+    return v < p.amp_min_v ? p.amp_min_v : (v > p.amp_max_v ? p.amp_max_v : v);
+}
+
 // One sample period: sensor voltages into the ADC model, the firmware's sample loop,
 // the amplifier and the plant. drain: pop the ring here (batch runs); the virtual board
 // leaves the ring to its main loop (the device code), as on the board.
@@ -158,10 +164,9 @@ bool sample_once(avc_sim* s, const float* primary_row, const float* drive_row, b
     // The amplifier drives the actuators from the DAC outputs (held until the next sample).
     double u[AVC_MAX_ACTUATORS] = {0.0, 0.0};
     for (int32_t a = 0; a < s->na; ++a) {
-        float v = p.amp_gain * s->board.dac_chip.output_v(a);
-        if (v < p.amp_min_v || v > p.amp_max_v) ++s->counters.amp_clipped_samples;
-        if (v < p.amp_min_v) v = p.amp_min_v;
-        if (v > p.amp_max_v) v = p.amp_max_v;
+        const float dac_v = s->board.dac_chip.output_v(a);
+        const float v = amplifier_v(p, dac_v);
+        if (p.amp_gain * dac_v != v) ++s->counters.amp_clipped_samples;
         const bool dead = s->faults.actuator_dead_sample[a] >= 0 && t >= s->faults.actuator_dead_sample[a];
         u[a] = dead ? 0.0 : static_cast<double>(v - p.operating_v);
         if (actuator_row != nullptr) actuator_row[a] = v - p.operating_v;
@@ -170,10 +175,8 @@ bool sample_once(avc_sim* s, const float* primary_row, const float* drive_row, b
         // Pipelined: what the step commanded (the record's DAC codes, as the board's records
         // pair them with the data the step used), not what is on the pins (a sample older).
         for (int32_t a = 0; a < s->na; ++a) {
-            float v = p.amp_gain * static_cast<float>(record->dac[a]) / 4096.0f * p.dac_vref_v;
-            if (v < p.amp_min_v) v = p.amp_min_v;
-            if (v > p.amp_max_v) v = p.amp_max_v;
-            actuator_row[a] = v - p.operating_v;
+            const float dac_v = static_cast<float>(record->dac[a]) / 4096.0f * p.dac_vref_v;  // gain 1x
+            actuator_row[a] = amplifier_v(p, dac_v) - p.operating_v;
         }
     }
     advance_plant(s, u);

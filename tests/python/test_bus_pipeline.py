@@ -70,25 +70,20 @@ def test_a_table_carries_its_loop_latency_and_the_board_refuses_the_other(tmp_pa
     identify.save(piped, freqs, h, 20000.0, [0], bus_pipeline=True)
     identify.save(polled, freqs, h, 20000.0, [0])
     np.savez(old, freqs_hz=freqs, H=h, fs_hz=20000.0)  # a table from before the setting: polled
-    _check_table_latency("bench.toml", str(piped), True, False, True)
-    _check_table_latency("bench.toml", str(polled), False, True, True)
-    _check_table_latency("bench.toml", str(old), False, False, True)
+    _check_table_latency(str(piped), True)
+    _check_table_latency(str(polled), False)
+    _check_table_latency(str(old), False)
     with pytest.raises(
         InputError, match=r"piped.npz: measured with bus_pipeline = true, the board will run with false"
     ):
-        _check_table_latency("bench.toml", str(piped), False, False, False)
+        _check_table_latency(str(piped), False)
     with pytest.raises(InputError, match=r"old.npz: measured with bus_pipeline = false, .* with true"):
-        _check_table_latency("bench.toml", str(old), True, True, False)
-    # No table: the board's own may not change its latency under a configured controller.
-    with pytest.raises(
-        InputError, match=r"bench.toml: \[board\] bus_pipeline: false -> true moves the loop latency .*--secondary"
-    ):
-        _check_table_latency("bench.toml", None, True, False, True)
-    _check_table_latency("bench.toml", None, True, False, False)  # nothing configured: nothing to keep right
+        _check_table_latency(str(old), True)
+    # The board's own staged table is checked on the board (ctest Device.AStagedTable...).
     odd = tmp_path / "odd.npz"
     np.savez(odd, freqs_hz=freqs, H=h, fs_hz=20000.0, bus_pipeline=0.5)
     with pytest.raises(InputError, match=r"odd.npz: key 'bus_pipeline': expected true or false \(1 or 0\), got 0.5"):
-        _check_table_latency("bench.toml", str(odd), True, False, False)
+        _check_table_latency(str(odd), True)
 
 
 def test_the_plant_export_gives_the_pipelined_path_and_says_so(tmp_path: Path) -> None:

@@ -41,17 +41,21 @@ bool LpspiBus::transfer16(uint8_t chip_select, const uint16_t* out, uint16_t* in
     bool ok = true;
     while (ok && received < frames) {
         while (sent < frames && sent - received < kInFlight) regs_->TDR = out[sent++];
-        while (regs_->RSR & kRsrRxEmpty) {
-            if (clock_->cycles() - start > budget) {
-                ok = false;
-                break;
-            }
-        }
-        if (!ok) break;
-        const uint16_t word = static_cast<uint16_t>(regs_->RDR);
-        if (in != nullptr) in[received] = word;
-        ++received;
+        ok = receive(in, received++, start, budget);
     }
+    return complete(ok, frames, start, budget);
+}
+
+bool LpspiBus::receive(uint16_t* in, uint32_t index, uint32_t start, uint32_t budget) {
+    while (regs_->RSR & kRsrRxEmpty) {
+        if (clock_->cycles() - start > budget) return false;
+    }
+    const uint16_t word = static_cast<uint16_t>(regs_->RDR);
+    if (in != nullptr) in[index] = word;
+    return true;
+}
+
+bool LpspiBus::complete(bool ok, uint32_t frames, uint32_t start, uint32_t budget) {
     if (ok) ok = wait_until_done(start, budget);
     if (!ok) {
         flush_after_stall();
@@ -92,19 +96,8 @@ bool LpspiBus::finish16(uint16_t* in) {
     const uint32_t budget = budget_fixed_ + frames * budget_per_frame_;
     bool ok = true;
     if (queued_read_) {
-        for (uint32_t received = 0; ok && received < frames; ++received) {
-            while (regs_->RSR & kRsrRxEmpty) {
-                if (clock_->cycles() - queued_start_ > budget) {
-                    ok = false;
-                    break;
-                }
-            }
-            if (!ok) break;
-            const uint16_t word = static_cast<uint16_t>(regs_->RDR);
-            if (in != nullptr) in[received] = word;
-        }
-    }
-    if (ok && !queued_read_) {
+        for (uint32_t received = 0; ok && received < frames; ++received) ok = receive(in, received, queued_start_, budget);
+    } else {
         // Write-only: no received word says the frames ran, and MBF may still read clear
         // just after the queueing, before the module has taken the command. An empty
         // transmit FIFO first (FSR TXCOUNT), then MBF.
@@ -112,13 +105,7 @@ bool LpspiBus::finish16(uint16_t* in) {
             if (clock_->cycles() - queued_start_ > budget) ok = false;
         }
     }
-    if (ok) ok = wait_until_done(queued_start_, budget);
-    if (!ok) {
-        flush_after_stall();
-        return false;
-    }
-    frames_ += frames;
-    return true;
+    return complete(ok, frames, queued_start_, budget);
 }
 
 void DwtClock::init(uint32_t cpu_hz) {

@@ -83,6 +83,10 @@ public:
 
 private:
     bool wait_until_done(uint32_t start, uint32_t budget);
+    // One received word into in[index] (in may be null); false past the budget.
+    bool receive(uint16_t* in, uint32_t index, uint32_t start, uint32_t budget);
+    // The end of every transfer: the module idle, or the stall flushed and counted.
+    bool complete(bool ok, uint32_t frames, uint32_t start, uint32_t budget);
     void flush_after_stall();
     // Frames kept in flight: below the 16-word FIFOs, leaving room for the TCR command.
     static constexpr uint32_t kInFlight = 8;

@@ -20,14 +20,7 @@ bool Mcp4922::init(hal::SpiBus& bus, uint8_t chip_select, hal::DigitalOut& ldac,
 }
 
 bool Mcp4922::send_and_latch(const uint16_t* words) {
-    if (queued_) {
-        queued_ = false;  // queued words are overwritten by these before any latch
-        if (!bus_->finish16(nullptr)) {
-            ++bus_timeouts_;
-            return false;
-        }
-        words_ += 2;
-    }
+    if (!end_queued()) return false;  // queued words are overwritten by these before any latch
     // transfer16 returns after CS has risen, so the LDAC setup counts from there.
     if (!bus_->transfer16(chip_select_, words, nullptr, 2)) {
         ++bus_timeouts_;
@@ -42,14 +35,7 @@ bool Mcp4922::send_and_latch(const uint16_t* words) {
 }
 
 bool Mcp4922::queue(uint16_t code_a, uint16_t code_b) {
-    if (queued_) {
-        queued_ = false;  // words never latched: these replace them (the bus ends them first)
-        if (!bus_->finish16(nullptr)) {
-            ++bus_timeouts_;
-            return false;
-        }
-        words_ += 2;
-    }
+    if (!end_queued()) return false;  // words never latched: these replace them
     const uint16_t words[2] = {command(0, code_a, buffered_, true), command(1, code_b, buffered_, true)};
     queued_at_ = clock_->cycles();
     queued_ = bus_->start16(chip_select_, words, 2, false);
@@ -57,14 +43,19 @@ bool Mcp4922::queue(uint16_t code_a, uint16_t code_b) {
     return queued_;
 }
 
-bool Mcp4922::latch_begin() {
-    if (!queued_) return false;
+bool Mcp4922::end_queued() {
+    if (!queued_) return true;
     queued_ = false;
     if (!bus_->finish16(nullptr)) {
         ++bus_timeouts_;
         return false;
     }
     words_ += 2;
+    return true;
+}
+
+bool Mcp4922::latch_begin() {
+    if (!queued_ || !end_queued()) return false;
     // tLS from the last CS rise: the words' bus time plus tLS since the queueing (normally
     // a sample period ago: no wait).
     wait_since(queued_at_, queue_to_latch_cycles_);

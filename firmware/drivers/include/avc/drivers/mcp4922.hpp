@@ -85,6 +85,8 @@ private:
     uint32_t queue_to_latch_cycles_ = 0;
     uint32_t pulse_cycles_ = 0;
     void wait_since(uint32_t since, uint32_t cycles);
+    // Words still queued end on the bus (counted); false: the bus failed.
+    bool end_queued();
 };
 
 }  // namespace avc
