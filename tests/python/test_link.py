@@ -515,12 +515,15 @@ def test_one_percent_damaged_bytes_cost_only_the_damaged_frames(vboard) -> None:
             board.set_rpm(3000.0, gear=3)
             board.control("start")
             before = board.status()
-            # Small stream frames so some survive; a 2 KB frame rarely would at 1 %.
-            board.stream(0x0003, 1, max_samples=4)
+            # Small stream frames so some survive; a 2 KB frame rarely would at 1 %. Every 10th
+            # sample, so the run stays under the 65536 frames after which sequence numbers wrap.
+            board.stream(0x0003, 10, max_samples=4)
             link.enabled = True
-            t_end = time.monotonic() + 8.0
+            # At least 8 s and 20 answered pairs: a loaded machine answers more slowly (retries
+            # after deferred answers), and the count, not the time, is what the test needs.
+            t_start = time.monotonic()
             answers = 0
-            while time.monotonic() < t_end:
+            while (time.monotonic() < t_start + 8.0 or answers < 20) and time.monotonic() < t_start + 100.0:
                 board.set_rpm(3000.0, gear=3)  # requests keep working, with retries
                 assert board.identify()["board"] == "virtual-teensy41"
                 answers += 1
@@ -533,7 +536,7 @@ def test_one_percent_damaged_bytes_cost_only_the_damaged_frames(vboard) -> None:
             assert board.counters.retries == retries_before
     finally:
         link.close()
-    assert answers > 5
+    assert answers >= 20, f"{answers} request pairs answered in 100 s"
     # Every frame the link damaged is missing on the host. The only others missing are the
     # board's own: stream or event frames it dropped for want of transmit room (a loaded
     # machine reads the port late), and answers that waited for room and came after later
@@ -544,6 +547,7 @@ def test_one_percent_damaged_bytes_cost_only_the_damaged_frames(vboard) -> None:
     assert lost <= missing
     board_dropped = st2.link.tx_dropped_frames - before.link.tx_dropped_frames
     board_deferred = st2.link.tx_deferred_answers - before.link.tx_deferred_answers
+    assert link.frame_index + board_dropped < 0x10000, "sequence numbers wrapped: the sets would not count"
     assert board_dropped <= len(missing - lost) <= board_dropped + board_deferred, (
         sorted(missing - lost), board_dropped, board_deferred)  # fmt: skip
     print(
