@@ -147,7 +147,12 @@ extern "C" void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out) {
     out->sample_path_cpu_ns = avc::board::kSamplePathCpuNs;
     out->highest_rate_8ch_hz = static_cast<float>(avc::board::highest_sample_rate_hz(8));
     out->highest_pipelined_rate_8ch_hz = static_cast<float>(avc::board::highest_pipelined_rate_hz(8));
+    out->highest_exact_rate_8ch_hz = avc::board::highest_pit_rate_hz(avc::board::highest_sample_rate_hz(8));
+    out->highest_exact_pipelined_rate_8ch_hz =
+        avc::board::highest_pit_rate_hz(avc::board::highest_pipelined_rate_hz(8));
 }
+
+extern "C" int32_t avc_sample_rate_exact(double fs_hz) { return avc::board::pit_makes_rate(fs_hz) ? 1 : 0; }
 
 extern "C" int32_t avc_can_signal_decode(const avc_can_signal_t* signal, const uint8_t* data, uint8_t dlc,
                                          int64_t* raw, float* value) {

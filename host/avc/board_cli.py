@@ -181,6 +181,19 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
         else None
     )
     ratio = board_config.load_table(args.transmissibility) if args.transmissibility else None
+    # Tables longer than the board holds keep their fastest-changing points; say what it cost.
+    from .table_fit import fit_to_board
+
+    if secondary is not None:
+        freqs, values, thinned = fit_to_board(*secondary)
+        secondary = (freqs, values)
+        if thinned is not None:
+            print(thinned.describe(args.secondary), file=sys.stderr)
+    if ratio is not None:
+        freqs, values, thinned = fit_to_board(*ratio)
+        ratio = (freqs, values)
+        if thinned is not None:
+            print(thinned.describe(args.transmissibility), file=sys.stderr)
     with _board(args) as board:
         msg = board_config.load(args.file, board.get_config(), out=sys.stderr)
         pipelined = bool(msg.board.bus_pipeline)
@@ -421,15 +434,11 @@ def _cmd_virtual_board(args: argparse.Namespace) -> int:
                 profile = load_profile(args.profile, n_gears)
             except ProfileError as exc:
                 raise InputError(str(exc)) from None
-    from .scenario import highest_board_rate_hz
+    from .scenario import board_rate_problem
 
-    highest = highest_board_rate_hz(args.bus_pipeline)
-    if args.fs > highest:
-        hint = "" if args.bus_pipeline else "; --bus-pipeline (two samples more loop latency) goes higher"
-        raise InputError(
-            f"--fs {args.fs:g}: the board runs 8 channels at most at {int(highest)} Hz with "
-            f"{'pipelined' if args.bus_pipeline else 'polled'} buses{hint}"
-        )
+    rate_problem = board_rate_problem(args.fs, args.bus_pipeline, "--bus-pipeline (two samples more loop latency)")
+    if rate_problem is not None:
+        raise InputError(f"--fs {rate_problem}")
     options = VirtualBoardOptions(
         log_dir=Path(args.log_dir),
         bus_pipeline=args.bus_pipeline,

@@ -109,6 +109,12 @@ SIGNAL_SCHEMA: dict[str, Spec] = {
 SPEED_SCHEMA["can_speed"] = Table(SIGNAL_SCHEMA, ("frame_id", "dlc", "start_bit", "length", "byte_order", "scale"))
 SPEED_SCHEMA["can_gear"] = SPEED_SCHEMA["can_speed"]
 SECTIONS = ("board", "gearbox", "speed", "controller")
+SECTION_KEYS: dict[str, Any] = {
+    "board": BOARD_FIELDS,
+    "gearbox": GEARBOX_SCHEMA,
+    "speed": SPEED_SCHEMA,
+    "controller": controller_settings.SCHEMA,
+}
 
 
 def _gearbox(body: dict[str, Any], msg: Any, path: Path) -> None:
@@ -298,6 +304,11 @@ def load(path: str | Path, running: Any, out: Any = None) -> Any:
     for section, body in data.items():
         if section in skipped:
             continue
+        if not isinstance(body, dict):
+            # A key above every [section] header: say where it belongs.
+            owner = next((s for s, keys in SECTION_KEYS.items() if section in keys), None)
+            where = f"it is a [{owner}] setting: put it under [{owner}]" if owner else "settings go under a [section]"
+            raise BoardConfigError(f"{path}: {section} stands before any [section]; {where}")
         if section not in SECTIONS:
             raise BoardConfigError(f"{path}: unknown section [{section}]; use {', '.join(f'[{s}]' for s in SECTIONS)}")
         if not isinstance(body, dict):

@@ -197,8 +197,12 @@ def _cmd_plant_export(args: argparse.Namespace) -> int:
     from avc_sim.export import export_frf
     from avc_sim.model import load_model
 
-    from .inputs import gear_of
+    from .inputs import InputError, gear_of
+    from .scenario import board_rate_problem
 
+    rate_problem = board_rate_problem(args.fs, args.bus_pipeline, "--bus-pipeline (two samples more loop latency)")
+    if rate_problem is not None:
+        raise InputError(f"--fs {rate_problem}")
     model = load_model(args.plant)
     from .inputs import npz_path
 

@@ -188,6 +188,11 @@ def load(path_or_name: str) -> LoadedScenario:
         return ScenarioError(f"{where}: {at}: {problem}")
 
     for section, body in raw.items():
+        if not isinstance(body, dict):
+            # A key above every [section] header: say where it belongs.
+            owner = next((s for s, keys in SCHEMA.items() if section in keys), None)
+            hint = f"it is a [{owner}] setting: put it under [{owner}]" if owner else "settings go under a [section]"
+            raise ScenarioError(f"{where}: {section} stands before any [section]; {hint}")
         if section not in SCHEMA:
             raise ScenarioError(f"{where}: unknown section [{section}]; allowed: {', '.join(SCHEMA)}")
         if not isinstance(body, dict):
@@ -212,10 +217,9 @@ def load(path_or_name: str) -> LoadedScenario:
     if not 5000.0 <= fs <= 200000.0:
         raise fail("plant", "fs_hz", f"{fs} Hz is outside 5000-200000 Hz")
     pipelined = bool(get("plant", "bus_pipeline", False))
-    highest = highest_board_rate_hz(pipelined)
-    if fs > highest:
-        how = "with pipelined buses" if pipelined else "with polled buses (bus_pipeline = true goes higher)"
-        raise fail("plant", "fs_hz", f"{fs:g} Hz: the board runs 8 channels at most at {int(highest)} Hz {how}")
+    rate_problem = board_rate_problem(fs, pipelined, "bus_pipeline = true")
+    if rate_problem is not None:
+        raise fail("plant", "fs_hz", rate_problem)
     duration = float(get("run", "duration_s", 2.0))
     control_on = float(get("run", "control_on_s", 0.3))
     if not 0.0 < duration <= 600.0:
@@ -327,11 +331,25 @@ def _drift(body: dict[str, Any] | None, duration: float, fail: Any) -> Drift | N
     return drift
 
 
-def highest_board_rate_hz(pipelined: bool) -> float:
-    """The board's own limit for 8 channels (its validator refuses faster rates)."""
+def highest_board_rate_hz(pipelined: bool) -> int:
+    """The fastest rate the board accepts with 8 channels: within its bus limit and made
+    exactly by its sample timer (the firmware's own figures)."""
     t = ffi.new("avc_bus_timing_t *")
     lib.avc_board_bus_timing(0, t)
-    return float(t.highest_pipelined_rate_8ch_hz if pipelined else t.highest_rate_8ch_hz)
+    return int(t.highest_exact_pipelined_rate_8ch_hz if pipelined else t.highest_exact_rate_8ch_hz)
+
+
+def board_rate_problem(fs_hz: float, pipelined: bool, faster: str) -> str | None:
+    """Why a board with 8 channels refuses fs_hz, or None. faster: how the caller's user
+    asks for pipelined buses (said when they would allow the rate)."""
+    highest = highest_board_rate_hz(pipelined)
+    if fs_hz > highest:
+        how = "pipelined" if pipelined else "polled"
+        hint = "" if pipelined or fs_hz > highest_board_rate_hz(True) else f"; {faster} goes higher"
+        return f"{fs_hz:g} Hz: the board runs 8 channels at most at {highest} Hz with {how} buses{hint}"
+    if not lib.avc_sample_rate_exact(fs_hz):
+        return f"{fs_hz:g} Hz: the board's sample timer makes 24 MHz / n only, n whole (20000, 25000, 40000 .. Hz)"
+    return None
 
 
 def _excitation(

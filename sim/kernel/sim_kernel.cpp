@@ -413,6 +413,9 @@ public:
         running = true;
         return hz == plant_fs_hz;
     }
+    const char* sample_rate_problem(float hz) override {
+        return hz == plant_fs_hz ? nullptr : "the virtual board runs at its start rate only: restart it with --fs";
+    }
     uint32_t uptime_ms() override { return static_cast<uint32_t>(static_cast<double>(samples) * 1000.0 / fs_hz); }
     uint32_t random32() override {
         uint32_t x = 0;

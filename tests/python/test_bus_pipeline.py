@@ -35,7 +35,7 @@ def test_a_board_file_runs_100_khz_only_with_the_pipelined_buses(tmp_path: Path)
     bad = tmp_path / "polled.toml"
     bad.write_text("[board]\nfs_hz = 100000\nadc_channels = 8\n")
     with pytest.raises(
-        BoardConfigError, match=r"\[board\] fs_hz: .*bus_pipeline = true overlaps .allowed 1000 .. 85251."
+        BoardConfigError, match=r"\[board\] fs_hz: .*bus_pipeline = true overlaps .allowed 1000 .. 80000."
     ):
         load(bad, _running())
     for value in ("1", '"yes"'):
@@ -45,16 +45,47 @@ def test_a_board_file_runs_100_khz_only_with_the_pipelined_buses(tmp_path: Path)
 
 
 def test_a_scenario_follows_the_board_limits(tmp_path: Path) -> None:
-    # 8 frames of 1016.7 ns and 1 us for the interrupt's start; polled, 10.23 us of bus and
-    # the 1.5 us sample path (avc bench spi).
-    assert highest_board_rate_hz(True) == pytest.approx(1e6 / (8 * 244 / 240 + 1.0), abs=1.0)
-    assert highest_board_rate_hz(False) == pytest.approx(85251.0, abs=1.0)
+    # 8 frames of 1016.7 ns and 1 us for the interrupt's start (109.49 kHz); polled, 10.23 us
+    # of bus and the 1.5 us sample path (85.25 kHz; avc bench spi). Below each, the fastest
+    # rate 24 MHz divides by a whole count: 24 MHz / 240 and 24 MHz / 300.
+    assert highest_board_rate_hz(True) == 100000
+    assert highest_board_rate_hz(False) == 80000
     path = tmp_path / "fast.toml"
     path.write_text("[plant]\nfs_hz = 100000\nbus_pipeline = true\n[run]\nduration_s = 0.1\ncontrol_on_s = 0.05\n")
     assert load_scenario(str(path)).scenario.bus_pipeline
     path.write_text("[plant]\nfs_hz = 100000\n[run]\nduration_s = 0.1\ncontrol_on_s = 0.05\n")
-    with pytest.raises(ScenarioError, match=r"\[plant\] fs_hz: 100000 Hz: .*85251 Hz with polled buses"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"\[plant\] fs_hz: 100000 Hz: .*80000 Hz with polled buses; bus_pipeline = true goes higher",
+    ):
         load_scenario(str(path))
+    # Rates the sample timer cannot make exactly: a scenario, `avc plant export` and the
+    # virtual board refuse them as the board would.
+    path.write_text("[plant]\nfs_hz = 20000.5\n[run]\nduration_s = 0.1\ncontrol_on_s = 0.05\n")
+    with pytest.raises(ScenarioError, match=r"\[plant\] fs_hz: 20000.5 Hz: the board's sample timer makes 24 MHz / n"):
+        load_scenario(str(path))
+    path.write_text("[plant]\nfs_hz = 109489\nbus_pipeline = true\n[run]\nduration_s = 0.1\ncontrol_on_s = 0.05\n")
+    with pytest.raises(
+        ScenarioError, match=r"109489 Hz: the board runs 8 channels at most at 100000 Hz with pipelined buses$"
+    ):
+        load_scenario(str(path))
+    board = tmp_path / "board.toml"
+    for fs in ("85251", "85000", "20000.5"):
+        board.write_text(f"[board]\nfs_hz = {fs}\n")
+        with pytest.raises(BoardConfigError, match=r"\[board\] fs_hz: "):
+            load(board, _running())
+    import subprocess
+    import sys
+
+    for command in (["plant", "export", str(tmp_path / "x.npz")], ["virtual-board", "--seconds", "0.01"]):
+        refused = subprocess.run([sys.executable, "-m", "avc.cli", *command, "--fs", "33333"], capture_output=True,
+                                 text=True, timeout=120, check=False)  # fmt: skip
+        assert refused.returncode == 2
+        assert refused.stderr.strip().splitlines() == [
+            "avc: error: --fs 33333 Hz: the board's sample timer makes 24 MHz / n only, n whole (20000, 25000, 40000 "
+            ".. Hz)"
+        ]
+    assert not (tmp_path / "x.npz").exists()
 
 
 def test_a_table_carries_its_loop_latency_and_the_board_refuses_the_other(tmp_path: Path) -> None:
@@ -136,7 +167,7 @@ def test_the_virtual_board_starts_at_100_khz_only_pipelined(tmp_path: Path) -> N
     refused = subprocess.run([*command, "--seconds", "0.01"], capture_output=True, text=True, timeout=120, check=False)
     assert refused.returncode == 2
     assert refused.stderr.strip().splitlines() == [
-        "avc: error: --fs 100000: the board runs 8 channels at most at 85251 Hz with polled buses; --bus-pipeline "
+        "avc: error: --fs 100000 Hz: the board runs 8 channels at most at 80000 Hz with polled buses; --bus-pipeline "
         "(two samples more loop latency) goes higher"
     ]
     ran = subprocess.run(

@@ -254,6 +254,24 @@ def test_config_round_trip_and_a_bad_config_leaves_the_running_one(vboard) -> No
         assert bytes(ffi.buffer(kept)) == bytes(ffi.buffer(running))
 
 
+def test_a_rate_the_virtual_board_cannot_run_is_refused_without_touching_the_loop(vboard) -> None:
+    """The virtual board's plant is built at its start rate: a new fs_hz (valid for a real
+    board) is refused with the reason, and the running sample loop keeps its counters (the
+    refusal comes before the timer stops)."""
+    with Board(vboard.port) as board:
+        board.control("stop")
+        time.sleep(0.2)
+        before = board.status()
+        wanted = board.get_config()
+        wanted.board.fs_hz = 25000.0
+        with pytest.raises(BoardError, match=r"fs_hz.*start rate only: restart it with --fs"):
+            board.set_config(wanted, board_only=True)
+        after = board.status()
+        assert board.get_config().board.fs_hz == 20000.0
+        # A restarted loop would count its samples from 0 again.
+        assert after.samples > before.samples and after.max_cycles >= before.max_cycles
+
+
 def test_config_get_writes_toml_that_config_set_takes_back_unchanged(vboard, tmp_path) -> None:
     """examples/bench.toml onto the board, then get -> set -> get: the same text and the
     same bytes on the board, every value the file gave read back by name."""
@@ -282,6 +300,60 @@ def test_config_get_writes_toml_that_config_set_takes_back_unchanged(vboard, tmp
             assert got[section][key] == pytest.approx(value), (section, key)
     assert got["controller"]["siso_sensor"] in given["board"]["sensors"]  # names, not indices
     assert got["controller"]["algorithm"] == "simo" and got["speed"]["source"] == "host"
+
+
+def test_a_table_longer_than_the_board_holds_is_thinned_with_its_cost_stated(vboard, tmp_path) -> None:
+    """An `avc frf`-sized table (5901 points) goes to the board as 1024 of its own points,
+    and config set says what the board's interpolation between them misses."""
+    import re
+
+    grid = np.linspace(100.0, 6000.0, 5901)
+    exact = _plant().secondary(grid)
+    table = tmp_path / "long.npz"
+    np.savez(table, freqs_hz=grid, H=exact, fs_hz=20000.0)
+    bench = Path(__file__).parents[2] / "examples" / "bench.toml"
+    result = avc("config", "set", "--port", vboard.port, str(bench), "--secondary", str(table))
+    assert result.returncode == 0, result.stderr
+    said = re.search(r"long.npz: 5901 points, the board holds 1024: .* the 4877 left out it is off by at most "
+                     r"(-[0-9]+) dB re each path's peak, and by ([0-9.]+) dB and ([0-9.]+) degrees where a path is "
+                     r"within 20 dB of its peak", result.stderr)  # fmt: skip
+    assert said, result.stderr
+    with Board(vboard.port) as board:
+        freqs, h = board.read_table(C["AVC_TABLE_SECONDARY"])
+    assert freqs.size == 1024 and freqs[0] == np.float32(100.0) and freqs[-1] == np.float32(6000.0)
+    index = np.searchsorted(grid.astype(np.float32), freqs)
+    np.testing.assert_array_equal(grid.astype(np.float32)[index], freqs)  # measured points, not resampled
+    np.testing.assert_array_equal(h, exact[index].astype(np.complex64))
+
+    def missed(kept: np.ndarray) -> tuple[float, float, float]:
+        """The board's interpolation (magnitude and unwrapped phase linear between the kept
+        points) at every point left out: worst error re each path's peak (dB), and the
+        worst level (dB) and phase (degrees) error where a path is within 20 dB of its peak."""
+        out = np.setdiff1d(np.arange(grid.size), kept)
+        worst = level_db = phase_deg = 0.0
+        for r in range(exact.shape[1]):
+            path = exact[:, r, 0]
+            peak = np.abs(path).max()
+            guess = np.interp(grid[out], grid[kept], np.abs(path[kept])) * np.exp(
+                1j * np.interp(grid[out], grid[kept], np.unwrap(np.angle(path[kept])))
+            )
+            truth = path[out]
+            worst = max(worst, float(np.abs(guess - truth).max() / peak))
+            near = np.abs(truth) >= 0.1 * peak
+            ratio = guess[near] / truth[near]
+            level_db = max(level_db, float(np.abs(20 * np.log10(np.abs(ratio))).max()))
+            phase_deg = max(phase_deg, float(np.abs(np.degrees(np.angle(ratio))).max()))
+        return 20 * np.log10(worst), level_db, phase_deg
+
+    worst, level_db, phase_deg = missed(index)
+    assert float(said.group(1)) == pytest.approx(worst, abs=0.5)
+    assert float(said.group(2)) == pytest.approx(level_db, abs=0.005)
+    assert float(said.group(3)) == pytest.approx(phase_deg, abs=0.05)
+    # Evenly spaced points of the same number miss the paths' narrow modes by far more.
+    even = missed(np.round(np.linspace(0, grid.size - 1, 1024)).astype(int))
+    print(f"\nthinned 5901 -> 1024: {worst:.0f} dB re peak, near peaks {level_db:.2f} dB {phase_deg:.1f} deg; "
+          f"evenly spaced: {even[0]:.0f} dB, {even[1]:.2f} dB {even[2]:.1f} deg")  # fmt: skip
+    assert worst < even[0] - 6.0 and phase_deg < 0.5 * even[2]
 
 
 def test_config_check_names_what_the_board_would_refuse(tmp_path) -> None:

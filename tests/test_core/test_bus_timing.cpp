@@ -208,9 +208,38 @@ TEST(BusTiming, TheHighestRateCountsEveryFrameOfASample) {
     avc::DeviceError e;
     EXPECT_FALSE(avc::validate_board_config(b, &e));
     EXPECT_STREQ(e.field, "fs_hz");
-    EXPECT_NEAR(e.hi, 85251.0f, 1.0f);
+    // The limit stated is the fastest rate below 85.25 kHz the sample timer makes: 24 MHz / 300.
+    EXPECT_EQ(e.hi, 80000.0f);
     b.fs_hz = 80000.0f;
     EXPECT_TRUE(avc::validate_board_config(b, &e));
+}
+
+TEST(BusTiming, TheBoardAcceptsOnlyRatesItsSampleTimerMakesExactly) {
+    // The 24 MHz PIT divides by whole counts: 24e6 / r must be whole for fs_hz to be true.
+    avc_board_config_t b = avc::default_board_config();
+    avc::DeviceError e;
+    for (const float fs : {20000.5f, 85000.0f, 19999.0f, 33333.0f}) {
+        b.fs_hz = fs;
+        EXPECT_FALSE(avc::validate_board_config(b, &e)) << fs;
+        EXPECT_STREQ(e.field, "fs_hz");
+        EXPECT_STREQ(e.section, "board");
+    }
+    for (const float fs : {1000.0f, 20000.0f, 25000.0f, 48000.0f, 62500.0f, 80000.0f}) {
+        b.fs_hz = fs;
+        EXPECT_TRUE(avc::validate_board_config(b, &e)) << fs;
+    }
+    // The fastest exact rate at most a limit, against a search over every whole rate.
+    for (const double limit : {1000.0, 20000.0, 20001.5, 85251.3, 109489.0, 125000.0, 199999.0}) {
+        uint32_t expected = 0;
+        for (uint32_t r = static_cast<uint32_t>(limit); r >= 1; --r) {
+            if (24000000u % r == 0) {
+                expected = r;
+                break;
+            }
+        }
+        EXPECT_EQ(avc::board::highest_pit_rate_hz(limit), expected) << limit;
+    }
+    EXPECT_EQ(avc::board::highest_pit_rate_hz(0.5), 0u);
 }
 
 // A stalled LPSPI: RX never fills. The board's bus gives up within its budget.

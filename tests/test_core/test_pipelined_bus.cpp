@@ -52,7 +52,9 @@ TEST(PipelinedBus, TheBoardAcceptsAHundredKilohertzWithEightChannelsOnlyPipeline
     b.fs_hz = 110000.0f;
     EXPECT_FALSE(avc::validate_board_config(b, &e));
     EXPECT_STREQ(e.field, "fs_hz");
-    EXPECT_NEAR(e.hi, 109489.0f, 1.0f);
+    // The limit stated is the fastest rate below 109.49 kHz the 24 MHz sample timer makes
+    // exactly: 24 MHz / 240.
+    EXPECT_EQ(e.hi, 100000.0f);
     b.bus_pipeline = 2;
     b.fs_hz = 20000.0f;
     EXPECT_FALSE(avc::validate_board_config(b, &e));

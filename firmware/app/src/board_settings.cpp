@@ -130,25 +130,30 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
     if (!in_range(b.fs_hz, 1000.0f, 200000.0f)) return bad(range_error("fs_hz", 1000.0f, 200000.0f, "Hz"));
     if (b.adc_channels < 1 || b.adc_channels > 8) return bad(range_error("adc_channels", 1.0f, 8.0f));
     if (b.fs_hz * static_cast<float>(b.adc_channels) > 1.0e6f) {
-        return bad(range_error("fs_hz", 1000.0f, 1.0e6f / static_cast<float>(b.adc_channels),
+        return bad(range_error("fs_hz", 1000.0f, static_cast<float>(board::highest_pit_rate_hz(1.0e6 / b.adc_channels)),
                                "Hz: the AD7928 converts at most 1 MSPS over all channels"));
     }
     if (b.bus_pipeline > 1) return bad(range_error("bus_pipeline", 0.0f, 1.0f, "0: polled (false), 1: pipelined (true)"));
+    // The ranges state the fastest rate the sample timer makes exactly below each limit.
     if (b.bus_pipeline) {
         // Pipelined: one sample's ADC burst must be off the wire before the next interrupt.
-        const float highest = static_cast<float>(board::highest_pipelined_rate_hz(b.adc_channels));
-        if (b.fs_hz > highest) {
-            return bad(range_error("fs_hz", 1000.0f, floorf(highest),
+        const double highest = board::highest_pipelined_rate_hz(b.adc_channels);
+        if (static_cast<double>(b.fs_hz) > highest) {
+            return bad(range_error("fs_hz", 1000.0f, static_cast<float>(board::highest_pit_rate_hz(highest)),
                                    "pipelined: one sample's ADC frames and the interrupt's start fill a period"));
         }
     } else {
         // The polling buses: the frames, the DAC words and the sample path's own time must
         // fit in one period (the controller's time comes on top; late_samples shows it).
-        const float highest = static_cast<float>(board::highest_sample_rate_hz(b.adc_channels));
-        if (b.fs_hz > highest) {
-            return bad(range_error("fs_hz", 1000.0f, floorf(highest),
+        const double highest = board::highest_sample_rate_hz(b.adc_channels);
+        if (static_cast<double>(b.fs_hz) > highest) {
+            return bad(range_error("fs_hz", 1000.0f, static_cast<float>(board::highest_pit_rate_hz(highest)),
                                    "polled: frames and sample path fill a period; bus_pipeline = true overlaps"));
         }
+    }
+    // Checked here, not when the timer starts: a refused rate leaves the running settings.
+    if (!board::pit_makes_rate(static_cast<double>(b.fs_hz))) {
+        return bad(field_error("fs_hz", "the sample timer makes 24 MHz / n only, n whole: 20000, 25000, 40000 .."));
     }
     if (b.n_sensors < 1 || b.n_sensors > AVC_MAX_SENSORS) {
         return bad(range_error("n_sensors", 1.0f, static_cast<float>(AVC_MAX_SENSORS)));

@@ -173,6 +173,11 @@ void Device::cmd_set_config(const Frame& f) {
     memcpy(&m, f.payload, sizeof(m));
     DeviceError e;
     if (!validate_board_config(m.board, &e)) return error(f, AVC_LINK_ERR_RANGE, e);
+    if (m.board.fs_hz != board_.fs_hz) {
+        if (const char* why = p_.board->sample_rate_problem(m.board.fs_hz)) {
+            return error(f, AVC_LINK_ERR_RANGE, in_section(field_error("fs_hz", why), "board"));
+        }
+    }
     // One gearbox description: the board's. The controller's copy is filled from it.
     m.controller.gearbox = m.board.gearbox;
     const bool board_changes = memcmp(&m.board, &board_, sizeof(board_)) != 0;
@@ -258,8 +263,8 @@ void Device::cmd_set_config(const Frame& f) {
         }
         const avc_board_config_t previous = board_;
         if (!apply_board(m.board, &e)) {
-            // The timer cannot run at that rate, or the speed source does not start: back
-            // to the settings that worked.
+            // The speed source does not start (or the timer failed at a rate it should
+            // make): back to the settings that worked.
             DeviceError ignored;
             apply_board(previous, &ignored);
             return error(f, AVC_LINK_ERR_RANGE, e);
@@ -291,8 +296,7 @@ bool Device::apply_board(const avc_board_config_t& board, DeviceError* e) {
     }
     if (gear_ > board_.gearbox.n_gears) gear_ = 0;
     if (!p_.board->start_sampling(board_.fs_hz)) {
-        *e = in_section(field_error("fs_hz", "the sample timer cannot make this rate (PIT: 24 MHz / fs_hz whole)"),
-                        "board");
+        *e = in_section(field_error("fs_hz", "the sample timer did not start at this rate"), "board");
         return false;
     }
     return true;

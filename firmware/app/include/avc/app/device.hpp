@@ -40,6 +40,9 @@ public:
     // (false: the timer cannot make this rate exactly).
     virtual void stop_sampling() = 0;
     virtual bool start_sampling(float fs_hz) = 0;
+    // Why this board cannot sample at a rate the board settings allow, or nullptr: asked
+    // before the timer stops, so a refused rate leaves the running loop untouched.
+    virtual const char* sample_rate_problem(float /*fs_hz*/) { return nullptr; }
     virtual uint32_t uptime_ms() = 0;
     // Bits that differ between calls and boards (for the log nonce: unique, not secret).
     virtual uint32_t random32() = 0;
