@@ -128,6 +128,7 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
         "scenario": str(loaded.path),
         "duration_s": loaded.scenario.duration_s,
         "control_on_s": loaded.scenario.control_on_s,
+        "bus_pipeline": loaded.scenario.bus_pipeline,
         "timing_s": result.timing_s,
     }
     report.write_report(out, result.fs_hz, cases, f"avc sim run {loaded.path.name}", extra, figures)

@@ -141,6 +141,8 @@ def snapshot(st: Any, config: Any) -> dict[str, Any]:
             },  # fmt: skip
         },
         "board": {
+            "fs_hz": float(config.board.fs_hz),
+            "bus_pipeline": bool(config.board.bus_pipeline),
             "load": float(st.load),
             **{
                 k: int(getattr(st, k))
@@ -181,7 +183,8 @@ def _db(value: float | None) -> str:
 def format_snapshot(snap: dict[str, Any], identity: dict[str, Any]) -> str:
     lines = [
         f"{identity['board']} fw {identity['firmware_version']} ({identity['build']})  fs {identity['fs_hz']:.0f} Hz  "
-        f"samples {snap['samples']}  load {100 * snap['board']['load']:.1f} %",
+        f"buses {'pipelined' if snap['board']['bus_pipeline'] else 'polled'}  samples {snap['samples']}  "
+        f"load {100 * snap['board']['load']:.1f} %",
         f"controller {'configured' if snap['configured'] else 'not configured'}: {snap['state']} "
         f"({snap['state_meaning']})  output gain {snap['output_gain']:.2f}  at {snap['rpm']:.1f} 1/min, "
         f"gear {snap['gear']}",

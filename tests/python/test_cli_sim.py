@@ -85,6 +85,7 @@ def test_sim_run_writes_results_series_and_plots(tmp_path) -> None:
     result = avc("sim", "run", str(write(tmp_path, SHORT)), "--out", str(out), "--json")
     assert result.returncode == 0, result.stderr
     results = json.loads(result.stdout)
+    assert results["fs_hz"] == 20000.0 and results["bus_pipeline"] is False  # the board setting it ran with
     case = results["cases"][0]
     assert case["frequencies_hz"] == [2500.0]
     # The run reduced the level where the optimum says it can.

@@ -83,6 +83,7 @@ def test_avc_serve_shares_the_board_between_a_monitor_and_two_recordings(vboard,
     assert monitor.returncode == 0, monitor.stderr
     snaps = [json.loads(line) for line in monitor.stdout.splitlines()]
     assert len(snaps) == 5 and all(s["speed"]["rpm"] == 3000.0 and s["speed"]["gear"] == 3 for s in snaps)
+    assert all(s["board"]["fs_hz"] == 20000.0 and s["board"]["bus_pipeline"] is False for s in snaps)
     with np.load(a) as za, np.load(b) as zb:
         ta, tb = za["tick"], zb["tick"]
         assert ta.size == 2 * 20000 and tb.size == 2 * 5000
