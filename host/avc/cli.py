@@ -89,10 +89,15 @@ def _cmd_bench_robustness(args: argparse.Namespace) -> int:
 
 def _cmd_bench_link(args: argparse.Namespace) -> int:
     from . import bench_link
-    from .inputs import csv_list
+    from .inputs import InputError, csv_list
+    from .scenario import board_rate_problem, highest_board_rate_hz
 
-    # 8 ADC channels: the AD7928's 1 MSPS allows at most 125 kHz.
-    rates = csv_list(args.rates, "--rates", float, 1000.0, 85000.0)
+    # The virtual board runs polled: the board's own limit and the rates its timer makes.
+    rates = csv_list(args.rates, "--rates", float, 5000.0, float(highest_board_rate_hz(False)))
+    for rate in rates:
+        rate_problem = board_rate_problem(rate, False, "a pipelined board")
+        if rate_problem is not None:
+            raise InputError(f"--rates {rate_problem}")
     report = bench_link.measure(rates, args.seconds, progress=not args.json)
     print(json.dumps(report, indent=2) if args.json else bench_link.format_report(report))
     return 0
@@ -586,7 +591,7 @@ def build_parser() -> argparse.ArgumentParser:
         "lost samples; print the real board's USB budget at 100 kHz (arithmetic).",
     )
     linkb.add_argument(
-        "--rates", default="20000,50000,80000", help="sample rates in Hz, up to the board's limit (85 kHz)"
+        "--rates", default="20000,50000,80000", help="sample rates in Hz, 24 MHz / n, up to the board's 80 kHz"
     )
     linkb.add_argument("--seconds", type=number(0.1, 3600.0, "s"), default=10.0)
     linkb.add_argument("--json", action="store_true")

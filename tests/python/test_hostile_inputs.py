@@ -431,6 +431,7 @@ CASES: list[tuple[str, Callable[[Path], Path] | None, list[str], list[str]]] = [
     ("conditioning-zero-length", None, ["design", "conditioning", "--length-m", "0"], ["length-m", "expected"]),
     ("campaign-gear-beyond-the-model", None, ["calibrate", "campaign", "--gears", "8"], ["--gears 8", "gears 1 .. 7"]),
     ("bench-link-rate-0", None, ["bench", "link", "--rates", "0"], ["--rates", "outside"]),
+    ("bench-link-rate-not-made", None, ["bench", "link", "--rates", "33333"], ["--rates 33333 Hz", "24 MHz / n"]),
     (
         "calibrate-apply-malformed",
         text_file(json.dumps({"params": {"Gs": "big"}}), "cal.json"),
