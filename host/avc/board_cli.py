@@ -184,16 +184,17 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
     # Tables longer than the board holds keep their fastest-changing points; say what it cost.
     from .table_fit import fit_to_board
 
+    thinning = []
     if secondary is not None:
         freqs, values, thinned = fit_to_board(*secondary)
         secondary = (freqs, values)
         if thinned is not None:
-            print(thinned.describe(args.secondary), file=sys.stderr)
+            thinning.append(thinned.describe(args.secondary))
     if ratio is not None:
         freqs, values, thinned = fit_to_board(*ratio)
         ratio = (freqs, values)
         if thinned is not None:
-            print(thinned.describe(args.transmissibility), file=sys.stderr)
+            thinning.append(thinned.describe(args.transmissibility))
     with _board(args) as board:
         msg = board_config.load(args.file, board.get_config(), out=sys.stderr)
         pipelined = bool(msg.board.bus_pipeline)
@@ -208,6 +209,8 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
                     f"{table}: measured at {rate:g} Hz, the board runs at {msg.board.fs_hz:g} Hz: the loop delay in "
                     "its phase would be wrong (identify again at this rate)"
                 )
+        for line in thinning:  # once the tables are known to suit this board
+            print(line, file=sys.stderr)
         try:
             if secondary is not None:
                 board.write_table(C["AVC_TABLE_SECONDARY"], *secondary, pipelined=pipelined)
@@ -217,7 +220,8 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
             board.set_config(msg, use_transmissibility=ratio is not None, board_only=board_only)
         except BoardError as exc:
             # A refused configuration is a refused input: status 2, like every other.
-            print(f"avc: error: the board kept its running configuration: {exc}", file=sys.stderr)
+            sent = " and dropped the tables sent with it" if secondary is not None or ratio is not None else ""
+            print(f"avc: error: {args.file}: the board kept its running configuration{sent}: {exc}", file=sys.stderr)
             return 2
     print("board settings applied (the controller as it was)" if board_only else "configuration applied")
     return 0

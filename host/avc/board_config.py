@@ -67,7 +67,7 @@ def _unknown(path: Path, section: str, key: str, known: list[str]) -> BoardConfi
 # The board's fields with their physical ranges (the board checks them again; here the
 # user gets the file and the key).
 BOARD_SCHEMA: dict[str, Spec] = {
-    "fs_hz": Num(1000.0, 200000.0, "Hz"),
+    "fs_hz": Num(1000.0, 200000.0, "Hz", whole=True),  # the sample timer makes whole rates only
     "adc_channels": Num(1, 8, integer=True),
     "n_sensors": Num(1, 8, integer=True),
     "sensor_channel": ListOf(Num(0, 7, integer=True), 1, 8),
@@ -300,15 +300,21 @@ def load(path: str | Path, running: Any, out: Any = None) -> Any:
         raise BoardConfigError(f"{path}: {exc}") from None
     if not data:
         raise BoardConfigError(f"{path}: sets nothing; give [board], [gearbox], [speed] and/or [controller] settings")
+    for section, body in data.items():
+        if not isinstance(body, dict):
+            # A key above every [section] header: say where it belongs.
+            owner = next((s for s, keys in SECTION_KEYS.items() if section in keys), None)
+            if owner:
+                where = f"it is a [{owner}] setting: put it under [{owner}]"
+            elif section in SECTIONS or section in SIMULATOR_SECTIONS:
+                where = f"[{section}] is a section: its settings go under a [{section}] line"
+            else:
+                where = "settings go under a [section]"
+            raise BoardConfigError(f"{path}: {section} stands before any [section]; {where}")
     skipped = [section for section in data if section in SIMULATOR_SECTIONS]
     for section, body in data.items():
         if section in skipped:
             continue
-        if not isinstance(body, dict):
-            # A key above every [section] header: say where it belongs.
-            owner = next((s for s, keys in SECTION_KEYS.items() if section in keys), None)
-            where = f"it is a [{owner}] setting: put it under [{owner}]" if owner else "settings go under a [section]"
-            raise BoardConfigError(f"{path}: {section} stands before any [section]; {where}")
         if section not in SECTIONS:
             raise BoardConfigError(f"{path}: unknown section [{section}]; use {', '.join(f'[{s}]' for s in SECTIONS)}")
         if not isinstance(body, dict):
@@ -491,14 +497,19 @@ def load_table(
             raise z.fail("freqs_hz", "expected at least two strictly increasing frequencies from 0 Hz up")
         # A 0 Hz point (Welch estimates start there) means nothing to a tone controller.
         keep = freqs > 0
+        if np.count_nonzero(keep) < 2:
+            raise z.fail("freqs_hz", "expected at least two frequencies above 0 Hz (a 0 Hz point is left out)")
         if "H" in z:
             h = z.array("H", ndim=(1, 3), complex_ok=True)
             if h.shape[0] != freqs.size:
                 raise z.fail("H", f"{h.shape[0]} rows for {freqs.size} frequencies")
             if h.ndim == 3 and (h.shape[1] > 8 or h.shape[2] > 2):
                 raise z.fail("H", f"{h.shape[1]} x {h.shape[2]} paths: the board takes at most 8 sensors x 2 actuators")
-            if not np.any(h):
-                raise z.fail("H", "every path is zero: the controller would have no direction to adapt in")
+            if h.ndim == 1:
+                h = h.reshape(-1, 1, 1)  # one path
+            problem = _float32_problem(h)
+            if problem is not None:
+                raise z.fail("H", problem)
             return freqs[keep].astype(float), h[keep]
         if "secondary" not in z:
             raise z.fail(None, "expected key H (avc identify, avc frf) or secondary (avc plant export)")
@@ -518,9 +529,24 @@ def load_table(
     rows = [points.index(s) for s in sensors]
     cols = [cands.index(a) for a in actuators]
     picked = sec[keep][:, rows][:, :, cols]
-    if not np.any(picked):
-        raise BoardConfigError(f"{path}: every selected path is zero")
+    problem = _float32_problem(picked)
+    if problem is not None:
+        raise BoardConfigError(f"{path}: key 'secondary', the selected paths: {problem}")
     return freqs[keep].astype(float), picked
+
+
+# The board keeps tables as float32: normal numbers from about 1.2e-38 to 3.4e38.
+FLOAT32_SMALLEST = float(np.finfo(np.float32).tiny)
+FLOAT32_LARGEST = float(np.finfo(np.float32).max)
+
+
+def _float32_problem(h: np.ndarray) -> str | None:
+    size = np.abs(h)
+    if np.any(size > FLOAT32_LARGEST) or np.any((size > 0) & (size < FLOAT32_SMALLEST)):
+        return f"values beyond the board's float32 (magnitudes 0 or {FLOAT32_SMALLEST:.1e} .. {FLOAT32_LARGEST:.1e})"
+    if not np.any(size):
+        return "every path is zero: the controller would have no direction to adapt in"
+    return None
 
 
 def table_pipeline(path: str | Path) -> bool:

@@ -69,7 +69,7 @@ NAME = Text()
 NAMES = ListOf(NAME, 1, 8)
 FORCE = Num(0.0, 10000.0, "N")
 SCHEMA: dict[str, dict[str, Spec]] = {
-    "plant": {"file": Text(), "fs_hz": Num(5000.0, 200000.0, "Hz"), "bus_pipeline": Flag()},
+    "plant": {"file": Text(), "fs_hz": Num(5000.0, 200000.0, "Hz", whole=True), "bus_pipeline": Flag()},
     "run": {"duration_s": Num(1e-3, 600.0, "s"), "control_on_s": SECONDS, "restart_s": ListOf(SECONDS, 1, 20)},
     "sensors": {"names": NAMES},
     "actuators": {"positions": ListOf(NAME, 1, 2)},
@@ -191,7 +191,12 @@ def load(path_or_name: str) -> LoadedScenario:
         if not isinstance(body, dict):
             # A key above every [section] header: say where it belongs.
             owner = next((s for s, keys in SCHEMA.items() if section in keys), None)
-            hint = f"it is a [{owner}] setting: put it under [{owner}]" if owner else "settings go under a [section]"
+            if owner:
+                hint = f"it is a [{owner}] setting: put it under [{owner}]"
+            elif section in SCHEMA:
+                hint = f"[{section}] is a section: its settings go under a [{section}] line"
+            else:
+                hint = "settings go under a [section]"
             raise ScenarioError(f"{where}: {section} stands before any [section]; {hint}")
         if section not in SCHEMA:
             raise ScenarioError(f"{where}: unknown section [{section}]; allowed: {', '.join(SCHEMA)}")
@@ -331,24 +336,34 @@ def _drift(body: dict[str, Any] | None, duration: float, fail: Any) -> Drift | N
     return drift
 
 
+def _bus_timing() -> Any:
+    t = ffi.new("avc_bus_timing_t *")
+    lib.avc_board_bus_timing(0, t)
+    return t
+
+
 def highest_board_rate_hz(pipelined: bool) -> int:
     """The fastest rate the board accepts with 8 channels: within its bus limit and made
     exactly by its sample timer (the firmware's own figures)."""
-    t = ffi.new("avc_bus_timing_t *")
-    lib.avc_board_bus_timing(0, t)
+    t = _bus_timing()
     return int(t.highest_exact_pipelined_rate_8ch_hz if pipelined else t.highest_exact_rate_8ch_hz)
 
 
 def board_rate_problem(fs_hz: float, pipelined: bool, faster: str) -> str | None:
     """Why a board with 8 channels refuses fs_hz, or None. faster: how the caller's user
     asks for pipelined buses (said when they would allow the rate)."""
-    highest = highest_board_rate_hz(pipelined)
-    if fs_hz > highest:
+    t = _bus_timing()
+    bus_limit = float(t.highest_pipelined_rate_8ch_hz if pipelined else t.highest_rate_8ch_hz)
+    given = f"{fs_hz:g}" if float(f"{fs_hz:g}") == fs_hz else repr(fs_hz)  # never show a fraction as whole
+    if fs_hz > bus_limit:
         how = "pipelined" if pipelined else "polled"
-        hint = "" if pipelined or fs_hz > highest_board_rate_hz(True) else f"; {faster} goes higher"
-        return f"{fs_hz:g} Hz: the board runs 8 channels at most at {highest} Hz with {how} buses{hint}"
+        hint = "" if pipelined or fs_hz > float(t.highest_pipelined_rate_8ch_hz) else f"; {faster} goes higher"
+        return (
+            f"{given} Hz: the board runs 8 channels at most at {highest_board_rate_hz(pipelined)} Hz with {how} "
+            f"buses{hint}"
+        )
     if not lib.avc_sample_rate_exact(fs_hz):
-        return f"{fs_hz:g} Hz: the board's sample timer makes 24 MHz / n only, n whole (20000, 25000, 40000 .. Hz)"
+        return f"{given} Hz: the board's sample timer makes 24 MHz / n only, n whole (20000, 25000, 40000 .. Hz)"
     return None
 
 

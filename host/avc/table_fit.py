@@ -32,8 +32,9 @@ class Thinning:
 
     def describe(self, path: str) -> str:
         return (
-            f"{path}: {self.points_in} points, the board holds {self.points_kept}: kept those of them its "
-            f"interpolation needs most; at the {self.points_in - self.points_kept} left out it is off by at most "
+            f"{path}: {self.points_in} points, more than the board's {BOARD_TABLE_POINTS}: kept the "
+            f"{self.points_kept} its interpolation needs most; at the {self.points_in - self.points_kept} left out "
+            f"it is off by at most "
             f"{self.worst_error_db:.0f} dB re each path's peak, and by {self.near_peak_level_db:.2f} dB and "
             f"{self.near_peak_phase_deg:.1f} degrees where a path is within {NEAR_PEAK_DB:.0f} dB of its peak"
         )
@@ -108,7 +109,10 @@ def fit_to_board(
     if keep.size == freqs.size:
         return freqs, h, None
     left_out = np.setdiff1d(np.arange(freqs.size), keep)
-    guess = _cells(board_interpolation(freqs[keep], h[keep], freqs[left_out]))
+    # From the float32 values the board stores (at 1e-6 of relative precision, which a
+    # path turning by a radian per point makes visible).
+    stored = h[keep].astype(np.complex64).astype(complex)
+    guess = _cells(board_interpolation(freqs[keep].astype(np.float32).astype(float), stored, freqs[left_out]))
     truth = _cells(h[left_out])
     peak = np.maximum(np.max(np.abs(_cells(h)), axis=0), 1e-300)
     worst = float(np.max(np.abs(guess - truth) / peak))

@@ -62,13 +62,20 @@ def test_a_scenario_follows_the_board_limits(tmp_path: Path) -> None:
     # Rates the sample timer cannot make exactly: a scenario, `avc plant export` and the
     # virtual board refuse them as the board would.
     path.write_text("[plant]\nfs_hz = 20000.5\n[run]\nduration_s = 0.1\ncontrol_on_s = 0.05\n")
-    with pytest.raises(ScenarioError, match=r"\[plant\] fs_hz: 20000.5 Hz: the board's sample timer makes 24 MHz / n"):
-        load_scenario(str(path))
-    path.write_text("[plant]\nfs_hz = 109489\nbus_pipeline = true\n[run]\nduration_s = 0.1\ncontrol_on_s = 0.05\n")
     with pytest.raises(
-        ScenarioError, match=r"109489 Hz: the board runs 8 channels at most at 100000 Hz with pipelined buses$"
+        ScenarioError, match=r"\[plant\] fs_hz: expected a whole number in 5000 .. 200000 Hz, got 20000.5"
     ):
         load_scenario(str(path))
+    path.write_text("[plant]\nfs_hz = 33333\n[run]\nduration_s = 0.1\ncontrol_on_s = 0.05\n")
+    with pytest.raises(ScenarioError, match=r"\[plant\] fs_hz: 33333 Hz: the board's sample timer makes 24 MHz / n"):
+        load_scenario(str(path))
+    # Above the pipelined bus limit (109.49 kHz): the limit; under it but not made by the
+    # timer: the timer's rule.
+    for fs, said in (("110000", "the board runs 8 channels at most at 100000 Hz with pipelined buses$"),
+                     ("109489", "the board's sample timer makes 24 MHz / n only")):  # fmt: skip
+        path.write_text(f"[plant]\nfs_hz = {fs}\nbus_pipeline = true\n[run]\nduration_s = 0.1\ncontrol_on_s = 0.05\n")
+        with pytest.raises(ScenarioError, match=rf"{fs} Hz: {said}"):
+            load_scenario(str(path))
     board = tmp_path / "board.toml"
     for fs in ("85251", "85000", "20000.5"):
         board.write_text(f"[board]\nfs_hz = {fs}\n")

@@ -314,9 +314,9 @@ def test_a_table_longer_than_the_board_holds_is_thinned_with_its_cost_stated(vbo
     bench = Path(__file__).parents[2] / "examples" / "bench.toml"
     result = avc("config", "set", "--port", vboard.port, str(bench), "--secondary", str(table))
     assert result.returncode == 0, result.stderr
-    said = re.search(r"long.npz: 5901 points, the board holds 1024: .* the 4877 left out it is off by at most "
-                     r"(-[0-9]+) dB re each path's peak, and by ([0-9.]+) dB and ([0-9.]+) degrees where a path is "
-                     r"within 20 dB of its peak", result.stderr)  # fmt: skip
+    said = re.search(r"long.npz: 5901 points, more than the board's 1024: kept the 1024 .* at the 4877 left out it is "
+                     r"off by at most (-[0-9]+) dB re each path's peak, and by ([0-9.]+) dB and ([0-9.]+) degrees "
+                     r"where a path is within 20 dB of its peak", result.stderr)  # fmt: skip
     assert said, result.stderr
     with Board(vboard.port) as board:
         freqs, h = board.read_table(C["AVC_TABLE_SECONDARY"])
@@ -354,6 +354,34 @@ def test_a_table_longer_than_the_board_holds_is_thinned_with_its_cost_stated(vbo
     print(f"\nthinned 5901 -> 1024: {worst:.0f} dB re peak, near peaks {level_db:.2f} dB {phase_deg:.1f} deg; "
           f"evenly spaced: {even[0]:.0f} dB, {even[1]:.2f} dB {even[2]:.1f} deg")  # fmt: skip
     assert worst < even[0] - 6.0 and phase_deg < 0.5 * even[2]
+
+
+def test_a_refused_config_set_leaves_no_table_for_a_later_one(vboard, tmp_path) -> None:
+    """A table the board refuses with its configuration (3 x 1 paths for 7 sensors) is
+    dropped: a later config set without a table cannot take it, and the running
+    configuration stays as it was."""
+    grid = _grid()
+    bench = Path(__file__).parents[2] / "examples" / "bench.toml"
+    table = tmp_path / "path.npz"
+    np.savez(table, freqs_hz=grid, H=_plant().secondary(grid), fs_hz=20000.0)
+    assert avc("config", "set", "--port", vboard.port, str(bench), "--secondary", str(table)).returncode == 0
+    with Board(vboard.port) as board:
+        running = bytes(ffi.buffer(board.get_config()))
+    narrow = tmp_path / "narrow.npz"
+    np.savez(narrow, freqs_hz=grid, H=_plant().secondary(grid)[:, :3], fs_hz=20000.0)
+    refused = avc("config", "set", "--port", vboard.port, str(bench), "--secondary", str(narrow))
+    assert refused.returncode == 2
+    assert refused.stderr.strip().splitlines() == [
+        f"avc: error: {bench}: the board kept its running configuration and dropped the tables sent with it: "
+        "set_config: range (secondary_path: staged table's rows x cols differ from n_sensors x n_actuators)"
+    ]
+    with Board(vboard.port) as board:
+        assert bytes(ffi.buffer(board.get_config())) == running
+        with pytest.raises(BoardError, match="not_found"):
+            board.read_table(C["AVC_TABLE_SECONDARY"])
+    again = avc("config", "set", "--port", vboard.port, str(bench))
+    assert again.returncode == 2 and "secondary_path" in again.stderr, again.stderr
+    assert avc("config", "set", "--port", vboard.port, str(bench), "--secondary", str(table)).returncode == 0
 
 
 def test_config_check_names_what_the_board_would_refuse(tmp_path) -> None:

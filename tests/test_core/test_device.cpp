@@ -445,8 +445,12 @@ TEST(Device, ATableWithAMissingChunkIsNeverUsed) {
     EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_STATE);
     EXPECT_STREQ(error_of(got[0]).field, "secondary_path");
     EXPECT_FALSE(rig->board.controller.configured());
-    // The missing chunk arrives: now the table is whole and the configuration goes in.
+    // The refusal dropped the partial table: a late chunk no longer completes it; the
+    // table sent again in full does, and the configuration goes in.
+    EXPECT_EQ(chunk(15, 15), AVC_LINK_ERR_RANGE);
+    ASSERT_EQ(chunk(0, 15), AVC_LINK_OK);
     ASSERT_EQ(chunk(15, 15), AVC_LINK_OK);
+    ASSERT_EQ(chunk(30, 10), AVC_LINK_OK);
     s = rig->send(AVC_CMD_SET_CONFIG, &cfg, sizeof(cfg));
     rig->run(3);
     EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
@@ -497,7 +501,42 @@ TEST(Device, AStagedTableMeasuredWithTheOtherBusPipelineIsRefused) {
     EXPECT_STREQ(error_of(got[0]).field, "secondary_path");
     EXPECT_EQ(rig->device.board_config().bus_pipeline, 0);  // nothing applied
     m.board.bus_pipeline = 0;
+    stage_path(*rig, 7);  // the refusal dropped the table staged for it: sent again
     s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
     rig->run(2);
     EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+}
+
+TEST(Device, ARefusedConfigurationLeavesNoTableForALaterOne) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    stage_path(*rig, 7);
+    avc_msg_config_t m = good_config(7);
+    uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(3);
+    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    // Refused without a new table: the staged one is the running controller's and stays.
+    avc_msg_config_t bad = m;
+    bad.controller.tau_s = -1.0f;
+    s = rig->send(AVC_CMD_SET_CONFIG, &bad, sizeof(bad));
+    rig->run(3);
+    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_CONFIG);
+    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(3);
+    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    // A new table of the wrong shape (7 x 1 for a 3-sensor controller) with a refused
+    // configuration: a later configuration that sends no table must not find it staged.
+    stage_path(*rig, 7);
+    avc_msg_config_t three = good_config(3);
+    s = rig->send(AVC_CMD_SET_CONFIG, &three, sizeof(three));
+    rig->run(3);
+    auto got = answers_to(*rig, s);
+    ASSERT_EQ(got[0].header.status, AVC_LINK_ERR_RANGE);
+    EXPECT_STREQ(error_of(got[0]).field, "secondary_path");
+    const avc_msg_table_read_t r{AVC_TABLE_SECONDARY, {0, 0, 0}, 0, 15};
+    s = rig->send(AVC_CMD_TABLE_READ, &r, sizeof(r));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_NOT_FOUND);  // nothing staged
+    EXPECT_TRUE(rig->board.controller.configured());  // the running controller as it was
+    EXPECT_EQ(rig->board.controller.config().n_sensors, 7);
 }

@@ -134,26 +134,22 @@ bool validate_board_config(const avc_board_config_t& b, DeviceError* error) {
                                "Hz: the AD7928 converts at most 1 MSPS over all channels"));
     }
     if (b.bus_pipeline > 1) return bad(range_error("bus_pipeline", 0.0f, 1.0f, "0: polled (false), 1: pipelined (true)"));
-    // The ranges state the fastest rate the sample timer makes exactly below each limit.
-    if (b.bus_pipeline) {
-        // Pipelined: one sample's ADC burst must be off the wire before the next interrupt.
-        const double highest = board::highest_pipelined_rate_hz(b.adc_channels);
-        if (static_cast<double>(b.fs_hz) > highest) {
-            return bad(range_error("fs_hz", 1000.0f, static_cast<float>(board::highest_pit_rate_hz(highest)),
-                                   "pipelined: one sample's ADC frames and the interrupt's start fill a period"));
-        }
-    } else {
-        // The polling buses: the frames, the DAC words and the sample path's own time must
-        // fit in one period (the controller's time comes on top; late_samples shows it).
-        const double highest = board::highest_sample_rate_hz(b.adc_channels);
-        if (static_cast<double>(b.fs_hz) > highest) {
-            return bad(range_error("fs_hz", 1000.0f, static_cast<float>(board::highest_pit_rate_hz(highest)),
-                                   "polled: frames and sample path fill a period; bus_pipeline = true overlaps"));
-        }
+    // Pipelined: one sample's ADC burst must be off the wire before the next interrupt.
+    // Polled: the frames, the DAC words and the sample path's own time must fit in one
+    // period (the controller's time comes on top; late_samples shows it). The ranges state
+    // the fastest rate the sample timer makes exactly below each limit.
+    const double highest = b.bus_pipeline ? board::highest_pipelined_rate_hz(b.adc_channels)
+                                          : board::highest_sample_rate_hz(b.adc_channels);
+    const float highest_exact = static_cast<float>(board::highest_pit_rate_hz(highest));
+    if (static_cast<double>(b.fs_hz) > highest) {
+        return bad(range_error("fs_hz", 1000.0f, highest_exact,
+                               b.bus_pipeline ? "pipelined: one sample's ADC frames and the interrupt's start fill a period"
+                                              : "polled: frames and sample path fill a period; bus_pipeline = true overlaps"));
     }
     // Checked here, not when the timer starts: a refused rate leaves the running settings.
     if (!board::pit_makes_rate(static_cast<double>(b.fs_hz))) {
-        return bad(field_error("fs_hz", "the sample timer makes 24 MHz / n only, n whole: 20000, 25000, 40000 .."));
+        return bad(range_error("fs_hz", 1000.0f, highest_exact,
+                               "the sample timer makes 24 MHz / n only, n whole: 20000, 25000, 40000 .."));
     }
     if (b.n_sensors < 1 || b.n_sensors > AVC_MAX_SENSORS) {
         return bad(range_error("n_sensors", 1.0f, static_cast<float>(AVC_MAX_SENSORS)));

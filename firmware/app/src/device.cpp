@@ -168,14 +168,27 @@ void Device::cmd_get_config(const Frame& f) {
 }
 
 void Device::cmd_set_config(const Frame& f) {
-    if (!expect(f, sizeof(avc_msg_config_t))) return;
+    if (!set_config(f)) discard_new_tables();
+}
+
+// A refused configuration leaves the board as it was: tables staged for it since the last
+// applied one are dropped, so no later SET_CONFIG can take a table the user saw refused
+// (the running controller keeps its own copy; the staged one is sent again).
+void Device::discard_new_tables() {
+    if (!tables_fresh_) return;
+    tables_.discard();
+    tables_fresh_ = false;
+}
+
+bool Device::set_config(const Frame& f) {
+    if (!expect(f, sizeof(avc_msg_config_t))) return false;
     avc_msg_config_t m;
     memcpy(&m, f.payload, sizeof(m));
     DeviceError e;
-    if (!validate_board_config(m.board, &e)) return error(f, AVC_LINK_ERR_RANGE, e);
+    if (!validate_board_config(m.board, &e)) return refuse(f, AVC_LINK_ERR_RANGE, e);
     if (m.board.fs_hz != board_.fs_hz) {
         if (const char* why = p_.board->sample_rate_problem(m.board.fs_hz)) {
-            return error(f, AVC_LINK_ERR_RANGE, in_section(field_error("fs_hz", why), "board"));
+            return refuse(f, AVC_LINK_ERR_RANGE, in_section(field_error("fs_hz", why), "board"));
         }
     }
     // One gearbox description: the board's. The controller's copy is filled from it.
@@ -185,32 +198,32 @@ void Device::cmd_set_config(const Frame& f) {
                       (p_.controller->configured() && p_.controller->state() != AVC_STATE_IDLE &&
                        p_.controller->state() != AVC_STATE_FAULTED);
     if (board_changes && (busy || log_.is_open())) {
-        return error(f, AVC_LINK_ERR_STATE,
+        return refuse(f, AVC_LINK_ERR_STATE,
                      field_error("board", "board settings change only while control is stopped and no log records"));
     }
     const bool board_only = (m.flags & AVC_SET_CONFIG_BOARD_ONLY) != 0;
     const avc_config_t& running = p_.controller->config();
     if (board_only) {
         if (p_.controller->configured() && running.fs_hz != m.board.fs_hz) {
-            return error(f, AVC_LINK_ERR_RANGE,
+            return refuse(f, AVC_LINK_ERR_RANGE,
                          in_section(field_error("fs_hz", "differs from the configured controller's fs_hz"), "board"));
         }
         if (p_.controller->configured() &&
             memcmp(&running.gearbox, &m.board.gearbox, sizeof(running.gearbox)) != 0) {
-            return error(f, AVC_LINK_ERR_STATE,
+            return refuse(f, AVC_LINK_ERR_STATE,
                          in_section(field_error("gearbox", "differs from the controller's: send its configuration too"),
                                     "board"));
         }
         if (p_.controller->configured() && m.board.bus_pipeline != board_.bus_pipeline) {
             // Two samples of loop latency more or less under the same table: its phase
             // would be wrong by 2 w T at every harmonic.
-            return error(f, AVC_LINK_ERR_STATE,
+            return refuse(f, AVC_LINK_ERR_STATE,
                          in_section(field_error("bus_pipeline", "moves the configured table's loop delay: send it "
                                                                 "with a table measured so"),
                                     "board"));
         }
         if (p_.controller->configured() && running.n_sensors > m.board.n_sensors) {
-            return error(f, AVC_LINK_ERR_RANGE,
+            return refuse(f, AVC_LINK_ERR_RANGE,
                          in_section(range_error("n_sensors", static_cast<float>(running.n_sensors),
                                                 static_cast<float>(AVC_MAX_SENSORS),
                                                 "at least the configured controller's n_sensors"),
@@ -222,38 +235,38 @@ void Device::cmd_set_config(const Frame& f) {
         avc_error_t err = make_error(AVC_OK, nullptr);
         const FrequencyRange any{0.0f, 1.0e9f};
         int32_t code = validate_settings(m.controller, any, any, &err);
-        if (code != AVC_OK) return error(f, AVC_LINK_ERR_CONFIG, core_error(code, err));
+        if (code != AVC_OK) return refuse(f, AVC_LINK_ERR_CONFIG, core_error(code, err));
         if (m.controller.fs_hz != m.board.fs_hz) {
-            return error(f, AVC_LINK_ERR_RANGE,
+            return refuse(f, AVC_LINK_ERR_RANGE,
                          in_section(field_error("fs_hz", "must equal board.fs_hz"), "controller"));
         }
         if (m.controller.n_sensors > m.board.n_sensors) {
-            return error(f, AVC_LINK_ERR_RANGE,
+            return refuse(f, AVC_LINK_ERR_RANGE,
                          in_section(range_error("n_sensors", 1.0f, static_cast<float>(m.board.n_sensors),
                                                 "at most board.n_sensors"),
                                     "controller"));
         }
         const bool use_ratio = (m.flags & AVC_SET_CONFIG_USE_TRANSMISSIBILITY) != 0;
         if (tables_.incomplete(AVC_TABLE_SECONDARY) || (use_ratio && tables_.incomplete(AVC_TABLE_TRANSMISSIBILITY))) {
-            return error(f, AVC_LINK_ERR_STATE,
+            return refuse(f, AVC_LINK_ERR_STATE,
                          field_error(tables_.incomplete(AVC_TABLE_SECONDARY) ? "secondary_path" : "transmissibility",
                                      "the staged table is incomplete: some of its points never arrived"));
         }
         const PathTable& sec = tables_.secondary();
         if (sec.n_points > 0 && staged_pipelined_ != (m.board.bus_pipeline != 0)) {
-            return error(f, AVC_LINK_ERR_RANGE,
+            return refuse(f, AVC_LINK_ERR_RANGE,
                          field_error("secondary_path", "staged table measured with the other bus_pipeline "
                                                        "(2 samples of latency)"));
         }
         if (sec.n_points > 0 && (sec.rows != m.controller.n_sensors || sec.cols != m.controller.n_actuators)) {
-            return error(f, AVC_LINK_ERR_RANGE,
+            return refuse(f, AVC_LINK_ERR_RANGE,
                          field_error("secondary_path", "staged table's rows x cols differ from n_sensors x n_actuators"));
         }
         const avc_table_t path = sec.view();
         const avc_table_t ratio = tables_.transmissibility().view();
         code = validate(m.controller, sec.n_points > 0 ? &path : nullptr,
                         use_ratio && ratio.n_points > 0 ? &ratio : nullptr, &err);
-        if (code != AVC_OK) return error(f, AVC_LINK_ERR_CONFIG, core_error(code, err));
+        if (code != AVC_OK) return refuse(f, AVC_LINK_ERR_CONFIG, core_error(code, err));
     }
     if (board_changes) {
         // Restart acquisition at the new rate and map; sample numbering continues.
@@ -267,16 +280,20 @@ void Device::cmd_set_config(const Frame& f) {
             // make): back to the settings that worked.
             DeviceError ignored;
             apply_board(previous, &ignored);
-            return error(f, AVC_LINK_ERR_RANGE, e);
+            return refuse(f, AVC_LINK_ERR_RANGE, e);
         }
     }
-    if (board_only) return ok(f);
+    if (board_only) {
+        ok(f);
+        return true;
+    }
     pending_ = Pending::kConfigure;
     pending_request_ = LinkServer::id_of(f);
     pending_config_ = m;
     link_.defer(pending_request_);
     // Hold V_DC of the new configuration while it is applied.
     p_.loop->request_hold(idle_code_of(m.controller), idle_code_of(m.controller));
+    return true;
 }
 
 // New board settings into the sample loop and the speed source (the timer is stopped),
@@ -323,6 +340,7 @@ void Device::cmd_table_write(const Frame& f) {
     DeviceError e;
     if (!tables_.write(c, f.payload + sizeof(c), &e)) return error(f, AVC_LINK_ERR_RANGE, in_section(e, "table"));
     if (c.table == AVC_TABLE_SECONDARY) staged_pipelined_ = c.pipelined != 0;
+    tables_fresh_ = true;
     ok(f);
 }
 
@@ -445,6 +463,7 @@ void Device::cmd_ident_start(const Frame& f) {
     if (code != AVC_LINK_OK) return error(f, code, e);
     tables_.mark_secondary_complete();
     staged_pipelined_ = board_.bus_pipeline != 0;  // measured through the buses as they run now
+    tables_fresh_ = true;
     ident_apply_ = m.apply != 0;
     ident_apply_result_ = 0;
     last_ident_state_ = AVC_IDENT_RUNNING;
@@ -585,8 +604,10 @@ void Device::apply_pending() {
         last_faults_ = 0;
         if (code != AVC_OK) {
             link_.answer_error(pending_request_, AVC_LINK_ERR_CONFIG, core_error(code, err));
+            discard_new_tables();
             return;
         }
+        tables_fresh_ = false;  // the staged tables are the running controller's now
         avc_msg_config_t applied = pending_config_;
         applied.board = board_;
         log_.event(AVC_EVENT_CONFIG, 0, &applied, sizeof(applied), next_sample_);
@@ -597,6 +618,7 @@ void Device::apply_pending() {
         const int32_t code = p_.controller->set_secondary_path(path, &err);
         p_.loop->release_hold();
         pending_ = Pending::kNone;
+        if (code == AVC_OK) tables_fresh_ = false;
         ident_apply_result_ = static_cast<int16_t>(code == AVC_OK ? 1 : -code);
     }
 }

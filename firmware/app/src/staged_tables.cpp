@@ -15,6 +15,13 @@ void StagedTables::init(PathTable& secondary, ScalarTable& transmissibility) {
     in_progress_[0] = in_progress_[1] = 0;
 }
 
+void StagedTables::discard() {
+    secondary_->n_points = 0;
+    transmissibility_->n_points = 0;
+    memset(received_, 0, sizeof(received_));
+    in_progress_[0] = in_progress_[1] = 0;
+}
+
 bool StagedTables::view(uint8_t table, View* out) const {
     if (table == AVC_TABLE_SECONDARY) {
         PathTable& t = *secondary_;

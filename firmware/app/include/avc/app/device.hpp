@@ -118,6 +118,12 @@ private:
     void cmd_identify(const Frame& f);
     void cmd_get_config(const Frame& f);
     void cmd_set_config(const Frame& f);
+    bool set_config(const Frame& f);  // false: refused, and answered with why
+    bool refuse(const Frame& f, uint8_t status, const DeviceError& e) {
+        error(f, status, e);
+        return false;
+    }
+    void discard_new_tables();
     void cmd_table_write(const Frame& f);
     void cmd_table_read(const Frame& f);
     void cmd_set_rpm(const Frame& f);
@@ -162,6 +168,7 @@ private:
     uint8_t last_ident_state_ = AVC_IDENT_IDLE;
     bool ident_apply_ = false;
     bool staged_pipelined_ = false;  // the staged secondary table was measured with bus_pipeline
+    bool tables_fresh_ = false;      // tables staged since the last applied configuration
     int16_t ident_apply_result_ = 0;
     uint32_t logs_opened_ = 0;
 
