@@ -101,12 +101,20 @@ typedef struct {
     uint32_t sample_path_cpu_ns;   /* the sample path's own time beside the buses (no controller) */
     float highest_rate_8ch_hz;     /* the board refuses faster rates (8 channels, polled buses) */
     float highest_pipelined_rate_8ch_hz; /* the same with bus_pipeline */
-    uint32_t highest_exact_rate_8ch_hz;  /* the fastest rate below highest_rate_8ch_hz the sample timer makes */
-    uint32_t highest_exact_pipelined_rate_8ch_hz; /* ... below highest_pipelined_rate_8ch_hz */
+    uint32_t highest_exact_rate_8ch_hz;  /* the fastest rate at most highest_rate_8ch_hz the sample timer makes */
+    uint32_t highest_exact_pipelined_rate_8ch_hz; /* ... at most highest_pipelined_rate_8ch_hz */
 } avc_bus_timing_t;
 void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out);
 /* 1 when the board's sample timer makes fs_hz exactly (its clock divided by a whole count). */
 int32_t avc_sample_rate_exact(double fs_hz);
+/* The fastest rate at most limit_hz that the sample timer makes exactly (0: none). */
+uint32_t avc_highest_exact_rate_hz(double limit_hz);
+/* The controller's own reading of a secondary-path table (rows x cols) at count frequencies
+ * inside it: magnitude and unwrapped phase, each linear between points (TransferTable).
+ * re, im: count x rows x cols. AVC_ERR_RANGE for an invalid table or a frequency outside it.
+ * Host checks only (not reentrant: one table's worth of static state). */
+int32_t avc_table_interpolate(const avc_table_t* table, int32_t rows, int32_t cols, const float* f_hz,
+                              int32_t count, float* re, float* im, avc_error_t* err);
 
 /* A CAN signal out of a frame's data, decoded by the board's own code (avc_can_signal_t:
  * the DBC description): AVC_OK and the physical value, or AVC_ERR_RANGE when the signal

@@ -154,6 +154,36 @@ extern "C" void avc_board_bus_timing(int32_t bus, avc_bus_timing_t* out) {
 
 extern "C" int32_t avc_sample_rate_exact(double fs_hz) { return avc::board::pit_makes_rate(fs_hz) ? 1 : 0; }
 
+extern "C" uint32_t avc_highest_exact_rate_hz(double limit_hz) { return avc::board::highest_pit_rate_hz(limit_hz); }
+
+extern "C" int32_t avc_table_interpolate(const avc_table_t* table, int32_t rows, int32_t cols, const float* f_hz,
+                                         int32_t count, float* re, float* im, avc_error_t* err) {
+    static avc::TransferTable<AVC_MAX_SENSORS, AVC_MAX_ACTUATORS> reading;  // 260 KB: not on the stack
+    if (err != nullptr) *err = avc::make_error(AVC_OK, nullptr);
+    if (table == nullptr || f_hz == nullptr || re == nullptr || im == nullptr || count < 0) {
+        if (err != nullptr) *err = avc::make_error(AVC_ERR_RANGE, "table");
+        return AVC_ERR_RANGE;
+    }
+    const int32_t code = avc::validate_table(table, rows, cols, avc::kSecondaryPath, err);
+    if (code != AVC_OK) return code;
+    reading.load(*table, rows, cols);
+    for (int32_t k = 0; k < count; ++k) {
+        const avc::GridPosition at = reading.locate(f_hz[k]);
+        if (!at.inside) {
+            if (err != nullptr) *err = avc::make_error(AVC_ERR_RANGE, "f_hz");
+            return AVC_ERR_RANGE;
+        }
+        for (int32_t r = 0; r < rows; ++r) {
+            for (int32_t c = 0; c < cols; ++c) {
+                const avc::Complex v = reading.value(at, r, c);
+                re[(k * rows + r) * cols + c] = v.re;
+                im[(k * rows + r) * cols + c] = v.im;
+            }
+        }
+    }
+    return AVC_OK;
+}
+
 extern "C" int32_t avc_can_signal_decode(const avc_can_signal_t* signal, const uint8_t* data, uint8_t dlc,
                                          int64_t* raw, float* value) {
     int64_t bits = 0;

@@ -156,9 +156,9 @@ def run() -> dict[str, Any]:
     }
 
 
-def highest_pit_rate(limit_hz: float, pit_hz: int = 24_000_000) -> int:
-    """The fastest whole-hertz rate at most limit_hz that the PIT's clock divides exactly."""
-    return max(r for r in range(1000, int(limit_hz) + 1) if pit_hz % r == 0)
+def highest_pit_rate(limit_hz: float) -> int:
+    """The fastest whole-hertz rate at most limit_hz that the sample timer makes (the firmware's rule)."""
+    return int(lib.avc_highest_exact_rate_hz(limit_hz))
 
 
 def format_table(report: dict[str, Any]) -> str:

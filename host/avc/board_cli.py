@@ -181,7 +181,7 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
         else None
     )
     ratio = board_config.load_table(args.transmissibility) if args.transmissibility else None
-    # Tables longer than the board holds keep their fastest-changing points; say what it cost.
+    # Tables longer than the board holds keep the points its interpolation needs; say what it cost.
     from .table_fit import fit_to_board
 
     thinning = []
@@ -211,15 +211,25 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
                 )
         for line in thinning:  # once the tables are known to suit this board
             print(line, file=sys.stderr)
+        # A refused input is status 2, like every other, naming the file it came from.
+        for table_file, table, values, pipelined_flag in (
+            (args.secondary, C["AVC_TABLE_SECONDARY"], secondary, pipelined),
+            (args.transmissibility, C["AVC_TABLE_TRANSMISSIBILITY"], ratio, False),
+        ):
+            if values is None:
+                continue
+            one_path = table == C["AVC_TABLE_TRANSMISSIBILITY"]
+            try:
+                board.write_table(table, values[0], values[1].reshape(-1, 1, 1) if one_path else values[1],
+                                  pipelined=pipelined_flag)  # fmt: skip
+            except BoardError as exc:
+                print(f"avc: error: {table_file}: the board refused the table: {exc}", file=sys.stderr)
+                return 2
+        board_only = "controller" not in board_config.sections(args.file) and secondary is None
         try:
-            if secondary is not None:
-                board.write_table(C["AVC_TABLE_SECONDARY"], *secondary, pipelined=pipelined)
-            if ratio is not None:
-                board.write_table(C["AVC_TABLE_TRANSMISSIBILITY"], ratio[0], ratio[1].reshape(-1, 1, 1))
-            board_only = "controller" not in board_config.sections(args.file) and secondary is None
             board.set_config(msg, use_transmissibility=ratio is not None, board_only=board_only)
         except BoardError as exc:
-            # A refused configuration is a refused input: status 2, like every other.
+            # The board drops the tables sent for a configuration it refuses.
             sent = " and dropped the tables sent with it" if secondary is not None or ratio is not None else ""
             print(f"avc: error: {args.file}: the board kept its running configuration{sent}: {exc}", file=sys.stderr)
             return 2
@@ -724,7 +734,7 @@ def register(sub: Any) -> None:
         "--bus-pipeline",
         action="store_true",
         help="start with the board setting bus_pipeline = true: the SPI frames overlap the computation, "
-        "rates up to 109 kHz, two samples more loop latency",
+        "up to 100 kHz with 8 channels, two samples more loop latency",
     )
     vb.add_argument(
         "--speed",

@@ -39,7 +39,7 @@ from .channels import is_channel_name
 from .inputs import InputError
 from .link.protocol import C, to_dict
 from .native import ffi, lib
-from .schema import Flag, ListOf, Num, Spec, Table, Text, check
+from .schema import Flag, ListOf, Num, Spec, Table, Text, check, misplaced_key_problem
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -302,23 +302,14 @@ def load(path: str | Path, running: Any, out: Any = None) -> Any:
         raise BoardConfigError(f"{path}: sets nothing; give [board], [gearbox], [speed] and/or [controller] settings")
     for section, body in data.items():
         if not isinstance(body, dict):
-            # A key above every [section] header: say where it belongs.
-            owner = next((s for s, keys in SECTION_KEYS.items() if section in keys), None)
-            if owner:
-                where = f"it is a [{owner}] setting: put it under [{owner}]"
-            elif section in SECTIONS or section in SIMULATOR_SECTIONS:
-                where = f"[{section}] is a section: its settings go under a [{section}] line"
-            else:
-                where = "settings go under a [section]"
-            raise BoardConfigError(f"{path}: {section} stands before any [section]; {where}")
+            problem = misplaced_key_problem(section, body, SECTION_KEYS, SECTIONS + SIMULATOR_SECTIONS)
+            raise BoardConfigError(f"{path}: {problem}")
     skipped = [section for section in data if section in SIMULATOR_SECTIONS]
-    for section, body in data.items():
+    for section in data:
         if section in skipped:
             continue
         if section not in SECTIONS:
             raise BoardConfigError(f"{path}: unknown section [{section}]; use {', '.join(f'[{s}]' for s in SECTIONS)}")
-        if not isinstance(body, dict):
-            raise BoardConfigError(f"{path}: [{section}] must be a table of settings, not {body!r}")
     if skipped and not set(data) & set(SECTIONS):
         raise BoardConfigError(f"{path}: a scenario without [controller] or [speed]: nothing for the board")
     if skipped and out is not None:
@@ -507,7 +498,7 @@ def load_table(
                 raise z.fail("H", f"{h.shape[1]} x {h.shape[2]} paths: the board takes at most 8 sensors x 2 actuators")
             if h.ndim == 1:
                 h = h.reshape(-1, 1, 1)  # one path
-            problem = _float32_problem(h)
+            problem = _float32_problem(h[keep])
             if problem is not None:
                 raise z.fail("H", problem)
             return freqs[keep].astype(float), h[keep]

@@ -591,7 +591,9 @@ def build_parser() -> argparse.ArgumentParser:
         "lost samples; print the real board's USB budget at 100 kHz (arithmetic).",
     )
     linkb.add_argument(
-        "--rates", default="20000,50000,80000", help="sample rates in Hz, 24 MHz / n, up to the board's 80 kHz"
+        "--rates",
+        default="20000,50000,80000",
+        help="sample rates in Hz, 5000 .. 80000 (the polled board), each 24 MHz / n",
     )
     linkb.add_argument("--seconds", type=number(0.1, 3600.0, "s"), default=10.0)
     linkb.add_argument("--json", action="store_true")

@@ -182,8 +182,9 @@ def _db(value: float | None) -> str:
 
 def format_snapshot(snap: dict[str, Any], identity: dict[str, Any]) -> str:
     lines = [
-        f"{identity['board']} fw {identity['firmware_version']} ({identity['build']})  fs {identity['fs_hz']:.0f} Hz  "
-        f"buses {'pipelined' if snap['board']['bus_pipeline'] else 'polled'}  samples {snap['samples']}  "
+        f"{identity['board']} fw {identity['firmware_version']} ({identity['build']})  "
+        f"fs {snap['board']['fs_hz']:.0f} Hz  buses {'pipelined' if snap['board']['bus_pipeline'] else 'polled'}  "
+        f"samples {snap['samples']}  "
         f"load {100 * snap['board']['load']:.1f} %",
         f"controller {'configured' if snap['configured'] else 'not configured'}: {snap['state']} "
         f"({snap['state_meaning']})  output gain {snap['output_gain']:.2f}  at {snap['rpm']:.1f} 1/min, "

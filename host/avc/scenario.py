@@ -52,7 +52,7 @@ from . import controller_settings
 from .binding import SPEED_SCHEMA, ConfigError, Controller, ControllerConfig, SpeedSource, dbc_signal, load_dbc
 from .inputs import InputError
 from .native import constants, ffi, lib
-from .schema import Flag, ListOf, Num, OneOf, Spec, Table, Text, check
+from .schema import Flag, ListOf, Num, OneOf, Spec, Table, Text, check, misplaced_key_problem
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -189,19 +189,9 @@ def load(path_or_name: str) -> LoadedScenario:
 
     for section, body in raw.items():
         if not isinstance(body, dict):
-            # A key above every [section] header: say where it belongs.
-            owner = next((s for s, keys in SCHEMA.items() if section in keys), None)
-            if owner:
-                hint = f"it is a [{owner}] setting: put it under [{owner}]"
-            elif section in SCHEMA:
-                hint = f"[{section}] is a section: its settings go under a [{section}] line"
-            else:
-                hint = "settings go under a [section]"
-            raise ScenarioError(f"{where}: {section} stands before any [section]; {hint}")
+            raise ScenarioError(f"{where}: {misplaced_key_problem(section, body, SCHEMA, SCHEMA)}")
         if section not in SCHEMA:
             raise ScenarioError(f"{where}: unknown section [{section}]; allowed: {', '.join(SCHEMA)}")
-        if not isinstance(body, dict):
-            raise fail(section, None, "must be a table")
         for key, value in body.items():
             allowed = SCHEMA[section]
             if key not in allowed:
@@ -357,7 +347,7 @@ def board_rate_problem(fs_hz: float, pipelined: bool, faster: str) -> str | None
     given = f"{fs_hz:g}" if float(f"{fs_hz:g}") == fs_hz else repr(fs_hz)  # never show a fraction as whole
     if fs_hz > bus_limit:
         how = "pipelined" if pipelined else "polled"
-        hint = "" if pipelined or fs_hz > float(t.highest_pipelined_rate_8ch_hz) else f"; {faster} goes higher"
+        hint = "" if pipelined or fs_hz > highest_board_rate_hz(True) else f"; {faster} goes higher"
         return (
             f"{given} Hz: the board runs 8 channels at most at {highest_board_rate_hz(pipelined)} Hz with {how} "
             f"buses{hint}"

@@ -127,3 +127,18 @@ def check(value: Any, spec: Spec) -> str | None:
                 return f"{key}: {problem}"
         return None
     raise TypeError(f"unknown spec {spec!r}")
+
+
+def misplaced_key_problem(key: str, value: Any, keys_of: dict[str, Any], sections: Any) -> str:
+    """What is wrong with a top-level TOML entry that is not a [section] table: a key
+    written above every section header, or a section written as an array of tables."""
+    if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        return f"[[{key}]] repeats a section: write [{key}] once"
+    owner = next((section for section, keys in keys_of.items() if key in keys), None)
+    if owner:
+        where = f"it is a [{owner}] setting: put it under [{owner}]"
+    elif key in sections:
+        where = f"[{key}] is a section: its settings go under a [{key}] line"
+    else:
+        where = "settings go under a [section]"
+    return f"{key} stands before any [section]; {where}"

@@ -32,9 +32,9 @@ class Thinning:
 
     def describe(self, path: str) -> str:
         return (
-            f"{path}: {self.points_in} points, more than the board's {BOARD_TABLE_POINTS}: kept the "
-            f"{self.points_kept} its interpolation needs most; at the {self.points_in - self.points_kept} left out "
-            f"it is off by at most "
+            f"{path}: {self.points_in} points, more than the board's {BOARD_TABLE_POINTS}: kept {self.points_kept} "
+            f"(a quarter evenly spaced, the rest where its interpolation needs them most); at the "
+            f"{self.points_in - self.points_kept} left out it is off by at most "
             f"{self.worst_error_db:.0f} dB re each path's peak, and by {self.near_peak_level_db:.2f} dB and "
             f"{self.near_peak_phase_deg:.1f} degrees where a path is within {NEAR_PEAK_DB:.0f} dB of its peak"
         )

@@ -52,7 +52,7 @@ class VirtualBoardOptions:
     speed: str = "host"  # the board's speed source at start: host, tach or can
     profile: BenchProfile | None = None  # what the bench does (tach, can); default: the run-up
     tach_pulses_per_rev: float = 1.0
-    bus_pipeline: bool = False  # the board's pipelined buses from the start (rates above 85 kHz)
+    bus_pipeline: bool = False  # the board's pipelined buses from the start (rates above the polled 80 kHz)
 
 
 class VirtualBoard:

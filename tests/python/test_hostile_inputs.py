@@ -411,6 +411,12 @@ CASES: list[tuple[str, Callable[[Path], Path] | None, list[str], list[str]]] = [
         ["every path is zero"],
     ),
     (
+        "config-section-as-array-of-tables",
+        text_file("[[board]]\nfs_hz = 20000\n", "array.toml"),
+        ["config", "check", "{file}"],
+        ["[[board]] repeats a section: write [board] once"],
+    ),
+    (
         "config-key-above-every-section",
         text_file("bus_pipeline = true\n[board]\nfs_hz = 20000\n", "top.toml"),
         ["config", "check", "{file}"],

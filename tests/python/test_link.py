@@ -304,7 +304,8 @@ def test_config_get_writes_toml_that_config_set_takes_back_unchanged(vboard, tmp
 
 def test_a_table_longer_than_the_board_holds_is_thinned_with_its_cost_stated(vboard, tmp_path) -> None:
     """An `avc frf`-sized table (5901 points) goes to the board as 1024 of its own points,
-    and config set says what the board's interpolation between them misses."""
+    and config set says what the board's interpolation between them misses: checked with
+    the controller's own table reading (the C core), not the tool's model of it."""
     import re
 
     grid = np.linspace(100.0, 6000.0, 5901)
@@ -314,7 +315,7 @@ def test_a_table_longer_than_the_board_holds_is_thinned_with_its_cost_stated(vbo
     bench = Path(__file__).parents[2] / "examples" / "bench.toml"
     result = avc("config", "set", "--port", vboard.port, str(bench), "--secondary", str(table))
     assert result.returncode == 0, result.stderr
-    said = re.search(r"long.npz: 5901 points, more than the board's 1024: kept the 1024 .* at the 4877 left out it is "
+    said = re.search(r"long.npz: 5901 points, more than the board's 1024: kept 1024 .* at the 4877 left out it is "
                      r"off by at most (-[0-9]+) dB re each path's peak, and by ([0-9.]+) dB and ([0-9.]+) degrees "
                      r"where a path is within 20 dB of its peak", result.stderr)  # fmt: skip
     assert said, result.stderr
@@ -325,19 +326,32 @@ def test_a_table_longer_than_the_board_holds_is_thinned_with_its_cost_stated(vbo
     np.testing.assert_array_equal(grid.astype(np.float32)[index], freqs)  # measured points, not resampled
     np.testing.assert_array_equal(h, exact[index].astype(np.complex64))
 
+    from avc.binding import NativeTable
+
+    def firmware_reading(kept: np.ndarray, at_hz: np.ndarray) -> np.ndarray:
+        """The controller's own TransferTable (the C core through its ABI) read at at_hz."""
+        native = NativeTable(grid[kept], exact[kept], exact.shape[1:], "secondary")
+        at = np.ascontiguousarray(at_hz, dtype=np.float32)
+        real = np.zeros((at.size, *exact.shape[1:]), np.float32)
+        imag = np.zeros_like(real)
+        err = ffi.new("avc_error_t *")
+        code = lib.avc_table_interpolate(native.view, exact.shape[1], exact.shape[2], ffi.from_buffer("float[]", at),
+                                         at.size, ffi.from_buffer("float[]", real), ffi.from_buffer("float[]", imag),
+                                         err)  # fmt: skip
+        assert code == 0
+        return real.astype(float) + 1j * imag
+
     def missed(kept: np.ndarray) -> tuple[float, float, float]:
-        """The board's interpolation (magnitude and unwrapped phase linear between the kept
-        points) at every point left out: worst error re each path's peak (dB), and the
-        worst level (dB) and phase (degrees) error where a path is within 20 dB of its peak."""
+        """The board's reading at every point left out: worst error re each path's peak
+        (dB), and the worst level (dB) and phase (degrees) error where a path is within
+        20 dB of its peak."""
         out = np.setdiff1d(np.arange(grid.size), kept)
+        reading = firmware_reading(kept, grid[out])
         worst = level_db = phase_deg = 0.0
         for r in range(exact.shape[1]):
             path = exact[:, r, 0]
             peak = np.abs(path).max()
-            guess = np.interp(grid[out], grid[kept], np.abs(path[kept])) * np.exp(
-                1j * np.interp(grid[out], grid[kept], np.unwrap(np.angle(path[kept])))
-            )
-            truth = path[out]
+            guess, truth = reading[:, r, 0], path[out]
             worst = max(worst, float(np.abs(guess - truth).max() / peak))
             near = np.abs(truth) >= 0.1 * peak
             ratio = guess[near] / truth[near]

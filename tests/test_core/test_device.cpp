@@ -57,8 +57,11 @@ public:
 
 class TestBoard final : public avc::BoardControl {
 public:
-    void stop_sampling() override {}
+    void stop_sampling() override { ++stops; }
     bool start_sampling(float) override { return true; }
+    const char* sample_rate_problem(float) override { return rate_refusal; }
+    const char* rate_refusal = nullptr;
+    int stops = 0;
     uint32_t uptime_ms() override { return 0; }
     uint32_t random32() override { return 7u; }
 };
@@ -505,6 +508,97 @@ TEST(Device, AStagedTableMeasuredWithTheOtherBusPipelineIsRefused) {
     s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
     rig->run(2);
     EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+}
+
+TEST(Device, ARefusedTransmissibilityTableTakesNothingElseWithIt) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    stage_path(*rig, 7);
+    avc_msg_config_t m = good_config(7);
+    uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(3);
+    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    // A transmissibility table, then a configuration that uses it, refused.
+    uint8_t payload[AVC_LINK_MAX_PAYLOAD];
+    const avc_msg_table_chunk_t c{AVC_TABLE_TRANSMISSIBILITY, 1, 1, 0, 2, 0, 2, 0};
+    memcpy(payload, &c, sizeof(c));
+    const float ratio[6] = {100.0f, 0.5f, 0.0f, 8000.0f, 0.5f, 0.0f};
+    memcpy(payload + sizeof(c), ratio, sizeof(ratio));
+    s = rig->send(AVC_CMD_TABLE_WRITE, payload, sizeof(c) + sizeof(ratio));
+    rig->run(2);
+    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    avc_msg_config_t bad = m;
+    bad.flags = AVC_SET_CONFIG_USE_TRANSMISSIBILITY;
+    bad.controller.tau_s = -1.0f;
+    s = rig->send(AVC_CMD_SET_CONFIG, &bad, sizeof(bad));
+    rig->run(3);
+    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_CONFIG);
+    // The transmissibility sent with it is gone; the applied secondary path stays staged.
+    avc_msg_table_read_t r{AVC_TABLE_TRANSMISSIBILITY, {0, 0, 0}, 0, 2};
+    s = rig->send(AVC_CMD_TABLE_READ, &r, sizeof(r));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_NOT_FOUND);
+    r.table = AVC_TABLE_SECONDARY;
+    s = rig->send(AVC_CMD_TABLE_READ, &r, sizeof(r));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(3);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+}
+
+TEST(Device, AConfigurationDuringAnIdentificationIsRefusedAndTheMeasurementGoesOn) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    avc_msg_ident_t id{};
+    id.actuator = 0;
+    id.log_spacing = 1;
+    id.n_actuators = 1;
+    id.n_points = 4;
+    id.f_start_hz = 500.0f;
+    id.f_stop_hz = 1000.0f;
+    id.amplitude_v = 1.0f;
+    id.settle_s = 0.01f;
+    id.measure_s = 0.01f;
+    id.v_dc = 60.0f;
+    id.amp_gain = 40.0f;
+    id.dac_vref = 3.3f;
+    uint16_t s = rig->send(AVC_CMD_IDENT_START, &id, sizeof(id));
+    rig->run(2);
+    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    ASSERT_EQ(rig->identifier.state(), AVC_IDENT_RUNNING);
+    const avc_msg_config_t m = good_config(7);
+    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    const auto got = answers_to(*rig, s);
+    ASSERT_EQ(got.size(), 1u);
+    EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_STATE);
+    EXPECT_STREQ(error_of(got[0]).field, "secondary_path");
+    EXPECT_EQ(rig->identifier.state(), AVC_IDENT_RUNNING);
+    EXPECT_FALSE(rig->board.controller.configured());
+}
+
+TEST(Device, ARateTheBoardLayerCannotRunIsRefusedBeforeTheTimerStops) {
+    auto rig = std::make_unique<Rig>();
+    rig->run(2);
+    rig->control.rate_refusal = "this board samples at its start rate only";
+    avc_msg_config_t m = good_config();
+    m.board.fs_hz = 25000.0f;
+    m.flags = AVC_SET_CONFIG_BOARD_ONLY;
+    uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    const auto got = answers_to(*rig, s);
+    ASSERT_EQ(got.size(), 1u);
+    EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_RANGE);
+    EXPECT_STREQ(error_of(got[0]).field, "board.fs_hz");
+    EXPECT_EQ(rig->control.stops, 0);
+    EXPECT_EQ(rig->device.board_config().fs_hz, 20000.0f);
+    rig->control.rate_refusal = nullptr;  // a board that can: the timer restarts at the rate
+    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
+    rig->run(2);
+    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    EXPECT_EQ(rig->control.stops, 1);
+    EXPECT_EQ(rig->device.board_config().fs_hz, 25000.0f);
 }
 
 TEST(Device, ARefusedConfigurationLeavesNoTableForALaterOne) {

@@ -171,13 +171,16 @@ void Device::cmd_set_config(const Frame& f) {
     if (!set_config(f)) discard_new_tables();
 }
 
-// A refused configuration leaves the board as it was: tables staged for it since the last
-// applied one are dropped, so no later SET_CONFIG can take a table the user saw refused
-// (the running controller keeps its own copy; the staged one is sent again).
+// A refused configuration leaves no table behind for a later one: each table written over
+// the link since the last applied configuration is dropped, so no later SET_CONFIG can take
+// a table its user saw refused (the running controller keeps its own copy; the table is
+// sent again). A table the board's identification measured is its own and stays.
 void Device::discard_new_tables() {
-    if (!tables_fresh_) return;
-    tables_.discard();
-    tables_fresh_ = false;
+    for (uint8_t t = 0; t < 2; ++t) {
+        if (!table_sent_since_applied_[t]) continue;
+        tables_.discard(t);
+        table_sent_since_applied_[t] = false;
+    }
 }
 
 bool Device::set_config(const Frame& f) {
@@ -185,6 +188,11 @@ bool Device::set_config(const Frame& f) {
     avc_msg_config_t m;
     memcpy(&m, f.payload, sizeof(m));
     DeviceError e;
+    if (p_.identifier->state() == AVC_IDENT_RUNNING) {
+        // Its table is being written: a configuration would take half of it.
+        return refuse(f, AVC_LINK_ERR_STATE, field_error("secondary_path", "an identification is writing the "
+                                                                           "staged table: wait or abort it"));
+    }
     if (!validate_board_config(m.board, &e)) return refuse(f, AVC_LINK_ERR_RANGE, e);
     if (m.board.fs_hz != board_.fs_hz) {
         if (const char* why = p_.board->sample_rate_problem(m.board.fs_hz)) {
@@ -340,7 +348,7 @@ void Device::cmd_table_write(const Frame& f) {
     DeviceError e;
     if (!tables_.write(c, f.payload + sizeof(c), &e)) return error(f, AVC_LINK_ERR_RANGE, in_section(e, "table"));
     if (c.table == AVC_TABLE_SECONDARY) staged_pipelined_ = c.pipelined != 0;
-    tables_fresh_ = true;
+    table_sent_since_applied_[c.table] = true;
     ok(f);
 }
 
@@ -463,7 +471,7 @@ void Device::cmd_ident_start(const Frame& f) {
     if (code != AVC_LINK_OK) return error(f, code, e);
     tables_.mark_secondary_complete();
     staged_pipelined_ = board_.bus_pipeline != 0;  // measured through the buses as they run now
-    tables_fresh_ = true;
+    table_sent_since_applied_[AVC_TABLE_SECONDARY] = false;  // the board's own measurement now
     ident_apply_ = m.apply != 0;
     ident_apply_result_ = 0;
     last_ident_state_ = AVC_IDENT_RUNNING;
@@ -607,7 +615,9 @@ void Device::apply_pending() {
             discard_new_tables();
             return;
         }
-        tables_fresh_ = false;  // the staged tables are the running controller's now
+        // The staged tables the controller took are its own now.
+        table_sent_since_applied_[AVC_TABLE_SECONDARY] = false;
+        if (use_ratio) table_sent_since_applied_[AVC_TABLE_TRANSMISSIBILITY] = false;
         avc_msg_config_t applied = pending_config_;
         applied.board = board_;
         log_.event(AVC_EVENT_CONFIG, 0, &applied, sizeof(applied), next_sample_);
@@ -618,7 +628,6 @@ void Device::apply_pending() {
         const int32_t code = p_.controller->set_secondary_path(path, &err);
         p_.loop->release_hold();
         pending_ = Pending::kNone;
-        if (code == AVC_OK) tables_fresh_ = false;
         ident_apply_result_ = static_cast<int16_t>(code == AVC_OK ? 1 : -code);
     }
 }

@@ -15,11 +15,12 @@ void StagedTables::init(PathTable& secondary, ScalarTable& transmissibility) {
     in_progress_[0] = in_progress_[1] = 0;
 }
 
-void StagedTables::discard() {
-    secondary_->n_points = 0;
-    transmissibility_->n_points = 0;
-    memset(received_, 0, sizeof(received_));
-    in_progress_[0] = in_progress_[1] = 0;
+void StagedTables::discard(uint8_t table) {
+    View v;
+    if (!view(table, &v)) return;
+    *v.n_points = 0;
+    memset(received_[table], 0, sizeof(received_[table]));
+    in_progress_[table] = 0;
 }
 
 bool StagedTables::view(uint8_t table, View* out) const {

@@ -168,7 +168,8 @@ private:
     uint8_t last_ident_state_ = AVC_IDENT_IDLE;
     bool ident_apply_ = false;
     bool staged_pipelined_ = false;  // the staged secondary table was measured with bus_pipeline
-    bool tables_fresh_ = false;      // tables staged since the last applied configuration
+    bool table_sent_since_applied_[2] = {false, false};  // per table: written over the link since
+                                                         // the last configuration that took it
     int16_t ident_apply_result_ = 0;
     uint32_t logs_opened_ = 0;
 

@@ -27,8 +27,8 @@ public:
     const ScalarTable& transmissibility() const { return *transmissibility_; }
     // A table being written whose points have not all arrived (n_points is 0 then).
     bool incomplete(uint8_t table) const { return table < 2 && in_progress_[table] != 0; }
-    // Both tables emptied (a refused configuration's tables are not kept for a later one).
-    void discard();
+    // A table emptied (a refused configuration's tables are not kept for a later one).
+    void discard(uint8_t table);
     // The identification refilled the secondary path: it is complete as it stands.
     void mark_secondary_complete() { in_progress_[AVC_TABLE_SECONDARY] = 0; }
 
