@@ -212,15 +212,15 @@ def _cmd_config_set(args: argparse.Namespace) -> int:
         for line in thinning:  # once the tables are known to suit this board
             print(line, file=sys.stderr)
         # A refused input is status 2, like every other, naming the file it came from.
-        for table_file, table, values, pipelined_flag in (
+        for table_file, table, staged, pipelined_flag in (
             (args.secondary, C["AVC_TABLE_SECONDARY"], secondary, pipelined),
             (args.transmissibility, C["AVC_TABLE_TRANSMISSIBILITY"], ratio, False),
         ):
-            if values is None:
+            if staged is None:
                 continue
             one_path = table == C["AVC_TABLE_TRANSMISSIBILITY"]
             try:
-                board.write_table(table, values[0], values[1].reshape(-1, 1, 1) if one_path else values[1],
+                board.write_table(table, staged[0], staged[1].reshape(-1, 1, 1) if one_path else staged[1],
                                   pipelined=pipelined_flag)  # fmt: skip
             except BoardError as exc:
                 print(f"avc: error: {table_file}: the board refused the table: {exc}", file=sys.stderr)
