@@ -344,14 +344,12 @@ def board_rate_problem(fs_hz: float, pipelined: bool, faster: str) -> str | None
     asks for pipelined buses (said when they would allow the rate)."""
     t = _bus_timing()
     bus_limit = float(t.highest_pipelined_rate_8ch_hz if pipelined else t.highest_rate_8ch_hz)
+    highest = int(t.highest_exact_pipelined_rate_8ch_hz if pipelined else t.highest_exact_rate_8ch_hz)
     given = f"{fs_hz:g}" if float(f"{fs_hz:g}") == fs_hz else repr(fs_hz)  # never show a fraction as whole
     if fs_hz > bus_limit:
         how = "pipelined" if pipelined else "polled"
-        hint = "" if pipelined or fs_hz > highest_board_rate_hz(True) else f"; {faster} goes higher"
-        return (
-            f"{given} Hz: the board runs 8 channels at most at {highest_board_rate_hz(pipelined)} Hz with {how} "
-            f"buses{hint}"
-        )
+        hint = "" if pipelined or fs_hz > t.highest_exact_pipelined_rate_8ch_hz else f"; {faster} goes higher"
+        return f"{given} Hz: the board runs 8 channels at most at {highest} Hz with {how} buses{hint}"
     if not lib.avc_sample_rate_exact(fs_hz):
         return f"{given} Hz: the board's sample timer makes 24 MHz / n only, n whole (20000, 25000, 40000 .. Hz)"
     return None

@@ -240,6 +240,10 @@ TEST(BusTiming, TheBoardAcceptsOnlyRatesItsSampleTimerMakesExactly) {
         EXPECT_EQ(avc::board::highest_pit_rate_hz(limit), expected) << limit;
     }
     EXPECT_EQ(avc::board::highest_pit_rate_hz(0.5), 0u);
+    // Above 1.33 MHz IntervalTimer's 18-count floor decides: 24 MHz / 20 is the first whole
+    // rate (18 and 19 counts do not divide 24 MHz).
+    EXPECT_EQ(avc::board::highest_pit_rate_hz(5.0e6), 1200000u);
+    EXPECT_FALSE(avc::board::pit_makes_rate(2.0e6));  // 12 counts
 }
 
 // A stalled LPSPI: RX never fills. The board's bus gives up within its budget.

@@ -510,48 +510,56 @@ TEST(Device, AStagedTableMeasuredWithTheOtherBusPipelineIsRefused) {
     EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
 }
 
+namespace {
+
+// One request through the main loop, and its one answer.
+Answer answer_to(Rig& rig, uint8_t command, const void* payload, uint32_t size, int passes = 3) {
+    const uint16_t s = rig.send(command, payload, size);
+    rig.run(passes);
+    const std::vector<Answer> got = answers_to(rig, s);
+    EXPECT_EQ(got.size(), 1u);
+    return got.empty() ? Answer{} : got[0];
+}
+
+uint8_t set_config_status(Rig& rig, const avc_msg_config_t& m) {
+    return answer_to(rig, AVC_CMD_SET_CONFIG, &m, sizeof(m)).header.status;
+}
+
+// AVC_LINK_OK when the table is staged whole, AVC_LINK_ERR_NOT_FOUND when nothing is.
+uint8_t table_read_status(Rig& rig, uint8_t table) {
+    const avc_msg_table_read_t r{table, {0, 0, 0}, 0, 2};
+    return answer_to(rig, AVC_CMD_TABLE_READ, &r, sizeof(r)).header.status;
+}
+
+}  // namespace
+
 TEST(Device, ARefusedTransmissibilityTableTakesNothingElseWithIt) {
     auto rig = std::make_unique<Rig>();
     rig->run(2);
     stage_path(*rig, 7);
-    avc_msg_config_t m = good_config(7);
-    uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
-    rig->run(3);
-    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    const avc_msg_config_t m = good_config(7);
+    ASSERT_EQ(set_config_status(*rig, m), AVC_LINK_OK);
     // A transmissibility table, then a configuration that uses it, refused.
     uint8_t payload[AVC_LINK_MAX_PAYLOAD];
     const avc_msg_table_chunk_t c{AVC_TABLE_TRANSMISSIBILITY, 1, 1, 0, 2, 0, 2, 0};
     memcpy(payload, &c, sizeof(c));
     const float ratio[6] = {100.0f, 0.5f, 0.0f, 8000.0f, 0.5f, 0.0f};
     memcpy(payload + sizeof(c), ratio, sizeof(ratio));
-    s = rig->send(AVC_CMD_TABLE_WRITE, payload, sizeof(c) + sizeof(ratio));
-    rig->run(2);
-    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    ASSERT_EQ(answer_to(*rig, AVC_CMD_TABLE_WRITE, payload, sizeof(c) + sizeof(ratio)).header.status, AVC_LINK_OK);
     avc_msg_config_t bad = m;
     bad.flags = AVC_SET_CONFIG_USE_TRANSMISSIBILITY;
     bad.controller.tau_s = -1.0f;
-    s = rig->send(AVC_CMD_SET_CONFIG, &bad, sizeof(bad));
-    rig->run(3);
-    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_CONFIG);
+    ASSERT_EQ(set_config_status(*rig, bad), AVC_LINK_ERR_CONFIG);
     // The transmissibility sent with it is gone; the applied secondary path stays staged.
-    avc_msg_table_read_t r{AVC_TABLE_TRANSMISSIBILITY, {0, 0, 0}, 0, 2};
-    s = rig->send(AVC_CMD_TABLE_READ, &r, sizeof(r));
-    rig->run(2);
-    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_NOT_FOUND);
-    r.table = AVC_TABLE_SECONDARY;
-    s = rig->send(AVC_CMD_TABLE_READ, &r, sizeof(r));
-    rig->run(2);
-    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
-    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
-    rig->run(3);
-    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    EXPECT_EQ(table_read_status(*rig, AVC_TABLE_TRANSMISSIBILITY), AVC_LINK_ERR_NOT_FOUND);
+    EXPECT_EQ(table_read_status(*rig, AVC_TABLE_SECONDARY), AVC_LINK_OK);
+    EXPECT_EQ(set_config_status(*rig, m), AVC_LINK_OK);
 }
 
 TEST(Device, AConfigurationDuringAnIdentificationIsRefusedAndTheMeasurementGoesOn) {
     auto rig = std::make_unique<Rig>();
     rig->run(2);
     avc_msg_ident_t id{};
-    id.actuator = 0;
     id.log_spacing = 1;
     id.n_actuators = 1;
     id.n_points = 4;
@@ -563,17 +571,12 @@ TEST(Device, AConfigurationDuringAnIdentificationIsRefusedAndTheMeasurementGoesO
     id.v_dc = 60.0f;
     id.amp_gain = 40.0f;
     id.dac_vref = 3.3f;
-    uint16_t s = rig->send(AVC_CMD_IDENT_START, &id, sizeof(id));
-    rig->run(2);
-    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    ASSERT_EQ(answer_to(*rig, AVC_CMD_IDENT_START, &id, sizeof(id), 2).header.status, AVC_LINK_OK);
     ASSERT_EQ(rig->identifier.state(), AVC_IDENT_RUNNING);
     const avc_msg_config_t m = good_config(7);
-    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
-    rig->run(2);
-    const auto got = answers_to(*rig, s);
-    ASSERT_EQ(got.size(), 1u);
-    EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_STATE);
-    EXPECT_STREQ(error_of(got[0]).field, "secondary_path");
+    const Answer got = answer_to(*rig, AVC_CMD_SET_CONFIG, &m, sizeof(m), 2);
+    EXPECT_EQ(got.header.status, AVC_LINK_ERR_STATE);
+    EXPECT_STREQ(error_of(got).field, "secondary_path");
     EXPECT_EQ(rig->identifier.state(), AVC_IDENT_RUNNING);
     EXPECT_FALSE(rig->board.controller.configured());
 }
@@ -585,18 +588,13 @@ TEST(Device, ARateTheBoardLayerCannotRunIsRefusedBeforeTheTimerStops) {
     avc_msg_config_t m = good_config();
     m.board.fs_hz = 25000.0f;
     m.flags = AVC_SET_CONFIG_BOARD_ONLY;
-    uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
-    rig->run(2);
-    const auto got = answers_to(*rig, s);
-    ASSERT_EQ(got.size(), 1u);
-    EXPECT_EQ(got[0].header.status, AVC_LINK_ERR_RANGE);
-    EXPECT_STREQ(error_of(got[0]).field, "board.fs_hz");
+    const Answer got = answer_to(*rig, AVC_CMD_SET_CONFIG, &m, sizeof(m), 2);
+    EXPECT_EQ(got.header.status, AVC_LINK_ERR_RANGE);
+    EXPECT_STREQ(error_of(got).field, "board.fs_hz");
     EXPECT_EQ(rig->control.stops, 0);
     EXPECT_EQ(rig->device.board_config().fs_hz, 20000.0f);
     rig->control.rate_refusal = nullptr;  // a board that can: the timer restarts at the rate
-    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
-    rig->run(2);
-    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    EXPECT_EQ(set_config_status(*rig, m), AVC_LINK_OK);
     EXPECT_EQ(rig->control.stops, 1);
     EXPECT_EQ(rig->device.board_config().fs_hz, 25000.0f);
 }
@@ -605,32 +603,21 @@ TEST(Device, ARefusedConfigurationLeavesNoTableForALaterOne) {
     auto rig = std::make_unique<Rig>();
     rig->run(2);
     stage_path(*rig, 7);
-    avc_msg_config_t m = good_config(7);
-    uint16_t s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
-    rig->run(3);
-    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    const avc_msg_config_t m = good_config(7);
+    ASSERT_EQ(set_config_status(*rig, m), AVC_LINK_OK);
     // Refused without a new table: the staged one is the running controller's and stays.
     avc_msg_config_t bad = m;
     bad.controller.tau_s = -1.0f;
-    s = rig->send(AVC_CMD_SET_CONFIG, &bad, sizeof(bad));
-    rig->run(3);
-    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_CONFIG);
-    s = rig->send(AVC_CMD_SET_CONFIG, &m, sizeof(m));
-    rig->run(3);
-    ASSERT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_OK);
+    ASSERT_EQ(set_config_status(*rig, bad), AVC_LINK_ERR_CONFIG);
+    ASSERT_EQ(set_config_status(*rig, m), AVC_LINK_OK);
     // A new table of the wrong shape (7 x 1 for a 3-sensor controller) with a refused
     // configuration: a later configuration that sends no table must not find it staged.
     stage_path(*rig, 7);
-    avc_msg_config_t three = good_config(3);
-    s = rig->send(AVC_CMD_SET_CONFIG, &three, sizeof(three));
-    rig->run(3);
-    auto got = answers_to(*rig, s);
-    ASSERT_EQ(got[0].header.status, AVC_LINK_ERR_RANGE);
-    EXPECT_STREQ(error_of(got[0]).field, "secondary_path");
-    const avc_msg_table_read_t r{AVC_TABLE_SECONDARY, {0, 0, 0}, 0, 15};
-    s = rig->send(AVC_CMD_TABLE_READ, &r, sizeof(r));
-    rig->run(2);
-    EXPECT_EQ(answers_to(*rig, s)[0].header.status, AVC_LINK_ERR_NOT_FOUND);  // nothing staged
+    const avc_msg_config_t three = good_config(3);
+    const Answer got = answer_to(*rig, AVC_CMD_SET_CONFIG, &three, sizeof(three));
+    ASSERT_EQ(got.header.status, AVC_LINK_ERR_RANGE);
+    EXPECT_STREQ(error_of(got).field, "secondary_path");
+    EXPECT_EQ(table_read_status(*rig, AVC_TABLE_SECONDARY), AVC_LINK_ERR_NOT_FOUND);  // nothing staged
     EXPECT_TRUE(rig->board.controller.configured());  // the running controller as it was
     EXPECT_EQ(rig->board.controller.config().n_sensors, 7);
 }

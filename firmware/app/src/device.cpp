@@ -202,9 +202,8 @@ bool Device::set_config(const Frame& f) {
     // One gearbox description: the board's. The controller's copy is filled from it.
     m.controller.gearbox = m.board.gearbox;
     const bool board_changes = memcmp(&m.board, &board_, sizeof(board_)) != 0;
-    const bool busy = p_.identifier->state() == AVC_IDENT_RUNNING ||
-                      (p_.controller->configured() && p_.controller->state() != AVC_STATE_IDLE &&
-                       p_.controller->state() != AVC_STATE_FAULTED);
+    const bool busy = p_.controller->configured() && p_.controller->state() != AVC_STATE_IDLE &&
+                      p_.controller->state() != AVC_STATE_FAULTED;
     if (board_changes && (busy || log_.is_open())) {
         return refuse(f, AVC_LINK_ERR_STATE,
                      field_error("board", "board settings change only while control is stopped and no log records"));

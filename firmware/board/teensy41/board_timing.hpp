@@ -7,6 +7,7 @@
 #include "avc/drivers/mcp4922.hpp"
 #include "board_config.h"
 #include "lpspi_timing.hpp"
+#include "pit_timing.hpp"
 
 namespace avc {
 namespace board {
@@ -51,20 +52,22 @@ inline double highest_pipelined_rate_hz(uint32_t adc_channels) {
                                         kPipelineStartNs * 1000ull);
 }
 
-// The sample timer makes fs_hz exactly only when fs_hz is whole and the PIT's clock divides
-// by it (otherwise every figure in hertz the board reports would be slightly untrue).
+// The sample timer makes fs_hz exactly only when fs_hz is whole and pit_schedule (the
+// board's own timer set-up) takes it; otherwise every figure in hertz would be slightly untrue.
 inline bool pit_makes_rate(double fs_hz) {
     if (!(fs_hz >= 1.0) || fs_hz > static_cast<double>(kPitClockHz)) return false;
     const uint32_t rate = static_cast<uint32_t>(fs_hz);
-    return static_cast<double>(rate) == fs_hz && kPitClockHz % rate == 0;
+    return static_cast<double>(rate) == fs_hz && pit_schedule(kPitClockHz, kPitClockHz, rate).ok;
 }
 
-// The fastest rate at most limit_hz that the PIT makes exactly (0 if none from 1 Hz up): the
-// smallest whole count of its clock whose period is no shorter than 1 / limit_hz.
+// The fastest rate at most limit_hz that the PIT makes exactly (0 if none): the smallest
+// whole count of its clock, at least kPitMinCounts, that divides it and whose period is no
+// shorter than 1 / limit_hz.
 inline uint32_t highest_pit_rate_hz(double limit_hz) {
     if (!(limit_hz >= 1.0)) return 0;
     uint32_t counts = static_cast<uint32_t>(static_cast<double>(kPitClockHz) / limit_hz);
     if (static_cast<double>(kPitClockHz) / counts > limit_hz) ++counts;
+    if (counts < kPitMinCounts) counts = kPitMinCounts;
     while (counts <= kPitClockHz && kPitClockHz % counts != 0) ++counts;
     return counts <= kPitClockHz ? kPitClockHz / counts : 0;
 }

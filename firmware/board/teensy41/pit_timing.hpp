@@ -11,6 +11,9 @@
 namespace avc {
 namespace board {
 
+// IntervalTimer refuses LDVAL below 17: at least 18 periods of the timer clock.
+constexpr uint32_t kPitMinCounts = 18u;
+
 struct PitSchedule {
     bool ok;                // the rate is exactly pit_hz / counts (otherwise fs_hz would lie)
     uint32_t counts;        // PIT periods of the timer clock; LDVAL = counts - 1
@@ -24,8 +27,7 @@ inline PitSchedule pit_schedule(uint32_t pit_hz, uint32_t cpu_hz, uint32_t rate_
     s.pit_hz = pit_hz;
     if (rate_hz == 0 || pit_hz % rate_hz != 0) return s;
     s.counts = pit_hz / rate_hz;
-    // IntervalTimer refuses LDVAL below 17.
-    if (s.counts < 18u) return s;
+    if (s.counts < kPitMinCounts) return s;
     const uint64_t num = static_cast<uint64_t>(s.counts) * cpu_hz;
     s.cycles = static_cast<uint32_t>(num / pit_hz);
     s.cycles_rem = static_cast<uint32_t>(num % pit_hz);
