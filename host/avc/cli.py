@@ -169,7 +169,9 @@ def _cmd_plant_import(args: argparse.Namespace) -> int:
 
     from .plant_import import import_model
 
-    model = import_model(args.source, args.points, args.gears, args.damping, args.units, args.name)
+    model = import_model(
+        args.source, args.points, args.gears, args.damping, args.units, args.name, args.input_matrix, args.output_matrix
+    )
     model.save(args.out)
     check = load_model(args.out)  # the simulator's own reader: what every tool will see
     kinds = ", ".join(
@@ -625,15 +627,25 @@ def build_parser() -> argparse.ArgumentParser:
     export.set_defaults(func=_cmd_plant_export)
     imp = plant_sub.add_parser(
         "import",
-        help="a modal model from a universal file (nodes, modes) or a modal table",
+        help="a modal model from a universal file (nodes, modes), a modal table or state-space matrices",
         description="Build a modal-model JSON from a universal file (dataset 15 nodes, dataset 55 real normal "
-        "modes with frequencies, modal masses and damping; written by ANSYS, Nastran or modal-test software) or a "
-        "plain modal table (CSV: freq_hz, damping, one column per point, mass-normalised shapes), at the points "
-        "a points table names (CSV: name, kind, housing, and for a universal file node and direction). "
+        "modes with frequencies, modal masses and damping; written by ANSYS, Nastran or modal-test software), a "
+        "plain modal table (CSV: freq_hz, damping, one column per point, mass-normalised shapes), or a state-space "
+        "model's matrices A, B, C in Matrix Market files (displacement outputs; what ANSYS's SPMWRITE computes), "
+        "at the points a points table names (CSV: name, kind, housing, and for a universal file node and "
+        "direction, for a state-space model input and output: B's column and C's row). "
         "docs/TOOLS.md section 2 says how to produce each.",
     )
-    imp.add_argument("source", help="universal file (.uff, .unv) or modal table (.csv)")
-    imp.add_argument("--points", required=True, help="points table CSV: name,kind,housing[,node,direction][,x,y,z]")
+    imp.add_argument(
+        "source", help="universal file (.uff, .unv), modal table (.csv), or a state-space model's A matrix (.mtx)"
+    )
+    imp.add_argument(
+        "--points", required=True, help="points table CSV: name,kind,housing[,node,direction][,input,output][,x,y,z]"
+    )
+    imp.add_argument("--b", dest="input_matrix", help="with A.mtx: the input matrix B (Matrix Market, states x inputs)")
+    imp.add_argument(
+        "--c", dest="output_matrix", help="with A.mtx: the output matrix C (Matrix Market, displacements x states)"
+    )
     imp.add_argument("--out", required=True, help="model JSON to write")
     imp.add_argument("--gears", help="model JSON whose gears (teeth, bearing loads) to take (default: the demo's)")
     imp.add_argument(

@@ -1,17 +1,22 @@
 """`avc plant import`: a modal model from an FE package or a modal test, into the
 toolkit's modal-model JSON (docs/TOOLS.md section 2, "Importing a structure").
 
-Two sources:
+Three sources:
 
 - a universal file (.uff/.unv) with nodes (dataset 15: node numbers and coordinates) and
   real normal modes (dataset 55, analysis type 2: frequency, modal mass, viscous damping
   ratio, and three translations per node), read with pyuff;
 - a plain modal table (.csv): a header `freq_hz,damping,<point>,<point>,...` and one row
-  per mode, the shapes already mass-normalised at the named points.
+  per mode, the shapes already mass-normalised at the named points;
+- a state-space model, x' = A x + B f, y = C x with y the displacements at the outputs,
+  its matrices in Matrix Market files (A.mtx, --b B.mtx, --c C.mtx), read with scipy:
+  what ANSYS's SPMWRITE computes from a modal analysis, or any other realisation (COMSOL,
+  MATLAB). The modes come from A's eigenvalues and each mode's residue C v w^T B.
 
-A points table (.csv, header `name,kind,housing[,node,direction][,x,y,z]`) names the
-points the toolkit uses: their kind (sensor, reference, candidate, bearing), housing half,
-and for a universal file the node and the direction (x, y, z, -x, -y, -z) whose
+A points table (.csv, header `name,kind,housing[,node,direction][,input,output][,x,y,z]`)
+names the points the toolkit uses: their kind (sensor, reference, candidate, bearing),
+housing half, for a state-space model the column of B and the row of C that are the point
+(1-based), and for a universal file the node and the direction (x, y, z, -x, -y, -z) whose
 translation is the point's scalar (the surface normal the MFC, the actuator or the
 bearing force works along). Shapes become mass-normalised: a mode's values are divided by
 the square root of its modal mass when the file gives one; then into SI from the file's
@@ -30,6 +35,13 @@ from avc_sim.model import HOUSINGS, POINT_KINDS, Gears, ModalModel, Point, load_
 
 from .inputs import InputError
 
+# Most states a state-space import decomposes (1500 modes): A's dense eigendecomposition
+# grows with the cube of its size, about 20 s at this size.
+MAX_STATES = 3000
+# A mode whose shapes, from its residue, have an imaginary part above this share of the
+# real one is not proportionally damped; its real part is kept, and the import says so.
+COMPLEX_SHAPE_NOTE = 0.01
+
 DIRECTIONS = {"x": (0, 1.0), "y": (1, 1.0), "z": (2, 1.0), "-x": (0, -1.0), "-y": (1, -1.0), "-z": (2, -1.0)}
 # The file's unit system: (metres per length unit, kilograms per mass unit). FE models are
 # often built in mm, t, s (ANSYS, Nastran) or mm, kg, s. A mass-normalised shape
@@ -47,6 +59,8 @@ class PointSpec:
     node: int | None
     direction: str | None
     xyz_m: tuple[float, float, float] | None
+    input: int | None = None  # 0-based column of B (state-space source)
+    output: int | None = None  # 0-based row of C
 
 
 @dataclass(frozen=True)
@@ -89,12 +103,29 @@ def read_points(path: str | Path) -> list[PointSpec]:
                 raise InputError(f"{at}: x, y, z must be three numbers in metres") from None
             if not all(np.isfinite(xyz)):
                 raise InputError(f"{at}: x, y, z must be finite")
-        specs.append(PointSpec(name, kind, housing, node, direction, xyz))
+        ports = [_index(row, key, at) for key in ("input", "output")]
+        specs.append(PointSpec(name, kind, housing, node, direction, xyz, ports[0], ports[1]))
     names = [s.name for s in specs]
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
         raise InputError(f"{path}: point names repeat: {', '.join(repeated)}")
     return specs
+
+
+def _index(row: dict[str, str], key: str, at: str) -> int | None:
+    """The 1-based column or row number in row[key] as a 0-based index, or None if empty."""
+    text = (row.get(key) or "").strip()
+    if not text:
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise InputError(
+            f"{at}: {key} {text!r} must be a whole number from 1 (a {'column of B' if key == 'input' else 'row of C'})"
+        )
+    return value - 1
 
 
 def _csv_rows(path: str | Path, what: str) -> list[tuple[int, dict[str, str]]]:
@@ -207,6 +238,112 @@ def read_universal(path: str | Path, points: list[PointSpec], units: str = "m-kg
     return Modes(np.array(freqs), np.array(damping), np.array(shapes), xyz, notes)
 
 
+def _read_matrix(path: str | Path, what: str) -> np.ndarray:
+    from scipy.io import mmread
+
+    try:
+        matrix = mmread(str(path))
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file (expected {what} in Matrix Market form)") from None
+    except (OSError, ValueError, TypeError, IndexError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not a Matrix Market file ({exc}); expected {what}") from None
+    dense = np.asarray(matrix.toarray() if hasattr(matrix, "toarray") else matrix)
+    if dense.ndim != 2 or not np.issubdtype(dense.dtype, np.number) or np.iscomplexobj(dense):
+        raise InputError(f"{path}: expected {what} as a real matrix")
+    if not np.all(np.isfinite(dense)):
+        raise InputError(f"{path}: {what} holds values that are not finite")
+    return dense.astype(float)
+
+
+def read_state_space(
+    a_path: str | Path, b_path: str | Path, c_path: str | Path, points: list[PointSpec], units: str = "m-kg-s"
+) -> Modes:
+    """Modes of x' = A x + B f, y = C x (y displacements). Each underdamped pole pair
+    lambda = -zeta w_r +- j w_r sqrt(1 - zeta^2) is a mode, and its residue R = C v w^T B
+    (v, w^T the right and left eigenvectors) is phi_o phi_i / (2 j w_d): the shapes come
+    from 2 j w_d R, factored at the point where that mode is strongest among the points
+    that are both an input and an output (phi there taken positive)."""
+    a = _read_matrix(a_path, "the state matrix A (states x states)")
+    n = a.shape[0]
+    if a.shape != (n, n) or n < 2 or n % 2:
+        raise InputError(f"{a_path}: A is {a.shape[0]} x {a.shape[1]}; expected a square matrix of an even size")
+    if n > MAX_STATES:
+        raise InputError(f"{a_path}: {n} states; the import decomposes at most {MAX_STATES} (reduce the modes)")
+    b = _read_matrix(b_path, "the input matrix B (states x inputs)")
+    c = _read_matrix(c_path, "the output matrix C (outputs x states)")
+    if b.shape[0] != n:
+        raise InputError(f"{b_path}: B has {b.shape[0]} rows; A has {n} states")
+    if c.shape[1] != n:
+        raise InputError(f"{c_path}: C has {c.shape[1]} columns; A has {n} states")
+    unplaced = [p.name for p in points if p.input is None and p.output is None]
+    if unplaced:
+        raise InputError(f"points table: {', '.join(unplaced)} need an input (column of B) or an output (row of C)")
+    for p in points:
+        if p.input is not None and p.input >= b.shape[1]:
+            raise InputError(f"points table: {p.name}: input {p.input + 1}, but B has {b.shape[1]} columns")
+        if p.output is not None and p.output >= c.shape[0]:
+            raise InputError(f"points table: {p.name}: output {p.output + 1}, but C has {c.shape[0]} rows")
+    both = [p for p in points if p.input is not None and p.output is not None]
+    if not both:
+        raise InputError(
+            "points table: no point is both an input and an output; a mode's shapes need one "
+            "(SPMWRITE's outputs default to its inputs)"
+        )
+    from scipy import linalg
+
+    poles, right = linalg.eig(a)
+    upper = poles.imag > 0
+    if int(upper.sum()) != n // 2 or np.any(poles.real >= 0):
+        raise InputError(
+            f"{a_path}: A has {int(np.sum(poles.imag == 0))} real and {int(np.sum(poles.real >= 0))} undamped or "
+            "unstable poles; expected underdamped modes of a held structure (no rigid-body or overdamped modes)"
+        )
+    try:
+        left_b = linalg.solve(right, b)[upper]  # w^T B of each mode: the rows of V^-1 B
+    except linalg.LinAlgError:
+        raise InputError(f"{a_path}: A's eigenvectors are singular (repeated poles without their own shapes)") from None
+    poles, right = poles[upper], right[:, upper]
+    wr = np.abs(poles)
+    zeta = -poles.real / wr
+    wd = poles.imag
+    mass = UNIT_SYSTEMS[units][1]  # a receptance in length / (mass x length / s^2): SI by 1 / (kg per unit)
+    order = np.argsort(wr)
+    notes = []
+    shapes = np.zeros((poles.size, len(points)))
+    worst_imag = 0.0
+    unseen = 0
+    for k, r in enumerate(order):
+        outputs_r = c @ right[:, r]  # (no,)
+        product = 2j * wd[r] * np.outer(outputs_r, left_b[r]) / mass  # phi_o phi_i, SI
+        scale = np.abs(product).max()
+        self_terms = np.array([product[p.output, p.input].real for p in both])
+        best = int(np.argmax(np.abs(self_terms)))
+        if not scale > 0 or abs(self_terms[best]) <= 1e-9 * scale:
+            unseen += 1
+            continue
+        if self_terms[best] < 0:
+            raise InputError(
+                f"points table: {both[best].name}: mode {k + 1}'s residue from its input to its output is "
+                "negative; the column of B and the row of C must be the same direction at one point"
+            )
+        worst_imag = max(worst_imag, float(np.abs(product.imag).max() / np.abs(product.real).max()))
+        anchor = both[best]
+        phi_anchor = np.sqrt(self_terms[best])
+        assert anchor.input is not None and anchor.output is not None
+        for j, p in enumerate(points):
+            if p.output is not None:
+                shapes[k, j] = product[p.output, anchor.input].real / phi_anchor
+            else:
+                assert p.input is not None
+                shapes[k, j] = product[anchor.output, p.input].real / phi_anchor
+    if worst_imag > COMPLEX_SHAPE_NOTE:
+        notes.append(f"shapes complex by up to {100 * worst_imag:.0f} % (damping not proportional): real parts kept")
+    if unseen:
+        notes.append(f"{unseen} modes not seen at any point that is both an input and an output: left at zero")
+    xyz = [p.xyz_m or (0.0, 0.0, 0.0) for p in points]
+    return Modes(wr[order] / (2 * np.pi), zeta[order], shapes, xyz, notes)
+
+
 def build_model(
     source: str | Path,
     modes: Modes,
@@ -270,10 +407,19 @@ def import_model(
     default_damping: float = 0.01,
     units: str = "m-kg-s",
     name: str | None = None,
+    input_matrix: str | Path | None = None,
+    output_matrix: str | Path | None = None,
 ) -> ModalModel:
     points = read_points(points_path)
     suffix = Path(source).suffix.lower()
-    if suffix in (".uff", ".unv"):
+    if (suffix == ".mtx") != (input_matrix is not None and output_matrix is not None):
+        raise InputError(
+            f"{source}: a state-space model is A.mtx with --b B.mtx and --c C.mtx; --b and --c go with an A.mtx only"
+        )
+    if suffix == ".mtx":
+        assert input_matrix is not None and output_matrix is not None
+        modes = read_state_space(source, input_matrix, output_matrix, points, units)
+    elif suffix in (".uff", ".unv"):
         modes = read_universal(source, points, units)
     elif suffix == ".csv":
         modes = read_modal_table(source, points)
@@ -282,5 +428,7 @@ def import_model(
             xyz = [(x * length, y * length, z * length) for x, y, z in modes.xyz_m]
             modes = Modes(modes.freqs_hz, modes.damping, modes.shapes / np.sqrt(mass), xyz, modes.notes)
     else:
-        raise InputError(f"{source}: expected a universal file (.uff, .unv) or a modal table (.csv)")
+        raise InputError(
+            f"{source}: expected a universal file (.uff, .unv), a modal table (.csv) or a state matrix (.mtx)"
+        )
     return build_model(source, modes, points, gears_from, default_damping, name or Path(source).stem)

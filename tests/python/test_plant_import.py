@@ -148,3 +148,112 @@ def test_bad_import_files_get_one_line(tmp_path, demo) -> None:
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and expected in lines[0], (source, result.stderr)
     assert not out.exists()
+
+
+def write_state_space(tmp_path: Path, demo, similarity: bool, units_mass: float) -> tuple[Path, list[str], list[str]]:
+    """The demo model as x' = A x + B f, y = C x in SPMWRITE's modal form (states: the
+    modal displacements, then their velocities), or another realisation: the states
+    w_r q_r and q_r' under a random orthogonal change of states (scaled first, so that the
+    mixing keeps A's eigenvalues as well conditioned as the modal form has them), written
+    with scipy's Matrix Market writer. Shapes in the unit system of units_mass kg per mass
+    unit (lengths in mm when not 1)."""
+    from scipy.io import mmwrite
+    from scipy.stats import ortho_group
+
+    inputs = demo.candidates + demo.bearings
+    outputs = demo.sensors + demo.names("reference") + demo.candidates
+    wr = 2 * np.pi * demo.freqs_hz
+    r = wr.size
+    shapes = demo.shapes * np.sqrt(units_mass)  # phi^T M phi = 1 with M in the file's mass unit
+    a = np.block([[np.zeros((r, r)), np.eye(r)], [-np.diag(wr**2), -np.diag(2 * demo.damping * wr)]])
+    b = np.vstack([np.zeros((r, len(inputs))), shapes[:, demo.indices(inputs)]])
+    c = np.hstack([shapes[:, demo.indices(outputs)].T, np.zeros((len(outputs), r))])
+    if similarity:
+        scale = np.concatenate([wr, np.ones(r)])
+        a, b, c = scale[:, None] * a / scale[None, :], scale[:, None] * b, c / scale[None, :]
+        t = ortho_group.rvs(2 * r, random_state=7)
+        a, b, c = t @ a @ t.T, t @ b, c @ t.T
+    for name, m in (("A", a), ("B", b), ("C", c)):
+        mmwrite(str(tmp_path / f"{name}.mtx"), m)
+    return tmp_path / "A.mtx", inputs, outputs
+
+
+@pytest.mark.parametrize(("similarity", "units"), [(False, "mm-t-s"), (True, "m-kg-s")])
+def test_a_state_space_model_imports_to_the_same_receptances(tmp_path, demo, similarity, units) -> None:
+    a_file, inputs, outputs = write_state_space(tmp_path, demo, similarity, 1000.0 if units == "mm-t-s" else 1.0)
+    points = tmp_path / "points.csv"
+    lines = ["name,kind,housing,input,output"]
+    for p in demo.points:
+        i = str(inputs.index(p.name) + 1) if p.name in inputs else ""
+        o = str(outputs.index(p.name) + 1) if p.name in outputs else ""
+        lines.append(f"{p.name},{p.kind},{p.housing},{i},{o}")
+    points.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "imported.json"
+    result = avc(
+        "plant", "import", str(a_file), "--b", str(tmp_path / "B.mtx"), "--c", str(tmp_path / "C.mtx"),
+        "--points", str(points), "--units", units, "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    imported = load_model(out)
+    np.testing.assert_allclose(imported.freqs_hz, demo.freqs_hz, rtol=1e-9)
+    np.testing.assert_allclose(imported.damping, demo.damping, rtol=1e-6)
+    f = np.linspace(200.0, 8000.0, 400)
+    # An output-only point (sensor) from an input-only one (bearing), a collocated pair
+    # (candidates), and a sensor from a candidate.
+    for out_name, in_name in (("MPB1", "B2"), ("P3", "P9"), ("MPF1", "P10")):
+        j, k = demo.index(out_name), demo.index(in_name)
+        expected = modal_sum(demo.freqs_hz, demo.damping, demo.shapes, f, j, k)
+        got = imported.receptance(f, [out_name], [in_name])[:, 0, 0]
+        np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
+
+
+def test_bad_state_space_files_get_one_line(tmp_path, demo, capsys) -> None:
+    a_file, inputs, outputs = write_state_space(tmp_path, demo, False, 1.0)
+    from scipy.io import mmwrite
+
+    b_file, c_file = tmp_path / "B.mtx", tmp_path / "C.mtx"
+    good = tmp_path / "points.csv"
+    good.write_text("name,kind,housing,input,output\nP1,candidate,clutch,1,9\nMPF1,sensor,clutch,,1\n")
+    apart = tmp_path / "apart.csv"
+    apart.write_text("name,kind,housing,input,output\nP1,candidate,clutch,1,\nMPF1,sensor,clutch,,1\n")
+    beyond = tmp_path / "beyond.csv"
+    beyond.write_text("name,kind,housing,input,output\nP1,candidate,clutch,99,9\n")
+    zero = tmp_path / "zero.csv"
+    zero.write_text("name,kind,housing,input,output\nP1,candidate,clutch,0,9\n")
+    rigid = tmp_path / "rigid.mtx"  # a free mass: x'' = f, poles at 0
+    mmwrite(str(rigid), np.array([[0.0, 1.0], [0.0, 0.0]]))
+    mmwrite(str(tmp_path / "b1.mtx"), np.array([[0.0], [1.0]]))
+    mmwrite(str(tmp_path / "c1.mtx"), np.array([[1.0, 0.0]]))
+    one = tmp_path / "one.csv"
+    one.write_text("name,kind,housing,input,output\nP1,candidate,clutch,1,1\n")
+    oblong = tmp_path / "oblong.mtx"
+    mmwrite(str(oblong), np.ones((4, 3)))
+    garbage = tmp_path / "garbage.mtx"
+    garbage.write_text("%%MatrixMarket matrix array real general\n2 2\n1\nx\n")
+    (tmp_path / "model.uff").write_text("x")
+    cases = [
+        ([str(a_file), "--b", str(b_file), "--c", str(c_file), "--points", str(apart)], "no point is both"),
+        ([str(a_file), "--b", str(b_file), "--c", str(c_file), "--points", str(beyond)], "input 99, but B has 19"),
+        ([str(a_file), "--b", str(b_file), "--c", str(c_file), "--points", str(zero)], "must be a whole number from 1"),
+        (
+            [str(rigid), "--b", str(tmp_path / "b1.mtx"), "--c", str(tmp_path / "c1.mtx"), "--points", str(one)],
+            "undamped or unstable",
+        ),
+        ([str(oblong), "--b", str(b_file), "--c", str(c_file), "--points", str(good)], "expected a square matrix"),
+        ([str(garbage), "--b", str(b_file), "--c", str(c_file), "--points", str(good)], "not a Matrix Market file"),
+        ([str(a_file), "--b", str(c_file), "--c", str(c_file), "--points", str(good)], "B has 19 rows; A has 260"),
+        ([str(a_file), "--points", str(good)], "--b and --c go with an A.mtx only"),
+        ([str(tmp_path / "model.uff"), "--b", str(b_file), "--c", str(c_file), "--points", str(good)], "--b and --c"),
+        ([str(a_file), "--b", str(tmp_path / "none.mtx"), "--c", str(c_file), "--points", str(good)], "no such file"),
+    ]
+    out = tmp_path / "m.json"
+    from avc.cli import main  # in this process: ten imports of the toolkit would take longer than the cases
+
+    for args, expected in cases:
+        code = main(["plant", "import", *args, "--out", str(out)])
+        err = capsys.readouterr().err
+        assert code == 2, (args, err)
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and expected in lines[0], (args, err)
+    assert not out.exists()
+    assert len(inputs) == 19 and len(outputs) == 19
