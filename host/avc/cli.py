@@ -175,7 +175,7 @@ def _cmd_plant_import(args: argparse.Namespace) -> int:
     model.save(args.out)
     check = load_model(args.out)  # the simulator's own reader: what every tool will see
     kinds = ", ".join(
-        f"{len(check.names(k))} {k}" for k in ("sensor", "reference", "candidate", "bearing") if check.names(k)
+        f"{len(check.names(k))} {k}" for k in ("sensor", "reference", "candidate", "bearing", "mesh") if check.names(k)
     )
     print(
         f"wrote {args.out}: {check.freqs_hz.size} modes {check.freqs_hz[0]:.1f}-{check.freqs_hz[-1]:.1f} Hz at "
@@ -614,7 +614,9 @@ def build_parser() -> argparse.ArgumentParser:
         "attenuation can judge every set on the structure with it mounted.",
     )
     export.add_argument("out", help="output .npz")
-    export.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
+    export.add_argument(
+        "--plant", default=None, help="model file, or coupled-demo (default: the demonstration gearbox)"
+    )
     export.add_argument(
         "--fs", type=number(5000.0, 200000.0, "Hz"), default=20000.0, help="loop rate in Hz (default 20000)"
     )
@@ -678,7 +680,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Print a plant model's modes, damping and points, and plot its mode "
         "table and the secondary paths of every candidate.",
     )
-    show.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
+    show.add_argument("--plant", default=None, help="model file, or coupled-demo (default: the demonstration gearbox)")
     show.add_argument("--out", default="reports/plant", help="folder for the plots (default reports/plant)")
     show.set_defaults(func=_cmd_plant_show)
 
@@ -734,7 +736,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Identify every candidate's paths on simulated noise runs and compare "
         "the placement decisions with those from the exact FRFs.",
     )
-    check.add_argument("--plant", default=None, help="model file (default: the demonstration gearbox)")
+    check.add_argument("--plant", default=None, help="model file, or coupled-demo (default: the demonstration gearbox)")
     check.add_argument(
         "--seconds", type=number(0.5, 3600.0, "s"), default=6.0, help="noise run per candidate (default 6 s)"
     )

@@ -337,7 +337,7 @@ def _cmd_model_update(args: argparse.Namespace) -> int:
     for option, value in (("--band", args.band), ("--candidates", args.candidates), ("--fs", args.fs)):
         if value is not None:
             raise InputError(f"{option} is a --joints setting; the damping update does not take it")
-    excitation = args.excitation.split(",") if args.excitation else model.bearings
+    excitation = args.excitation.split(",") if args.excitation else model.excitation_points
     meas = load_measurement(args.measurement, excitation)
     result = update_damping(model, meas, args.min_sensitivity, progress=True)
     updated = replace(model, damping=result["damping"])
@@ -456,7 +456,7 @@ def register(sub: Any) -> None:
     csub = cal.add_subparsers(dest="calibrate_command", metavar="STEP", required=True)
     camp = csub.add_parser("campaign", help="simulate a calibration campaign (run-ups with MFC and accelerometer)")
     camp.add_argument("--out", default="campaign")
-    camp.add_argument("--plant", help="modal model JSON (default: the demonstration gearbox)")
+    camp.add_argument("--plant", help="modal model JSON, or coupled-demo (default: the demonstration gearbox)")
     camp.add_argument("--points", default="MPB1,MPF2")
     camp.add_argument("--gears", default="1,2,3")
     camp.add_argument("--torques", default="50,100,150,200")
@@ -518,7 +518,7 @@ def register(sub: Any) -> None:
     model = sub.add_parser("model", help="modal model: simulated tests and damping update")
     msub = model.add_subparsers(dest="model_command", metavar="STEP", required=True)
     meas = msub.add_parser("measure", help="simulate an impact test (receptance) or an operating test (--reference)")
-    meas.add_argument("--plant", help="modal model JSON (default: the demonstration gearbox)")
+    meas.add_argument("--plant", help="modal model JSON, or coupled-demo (default: the demonstration gearbox)")
     meas.add_argument("--inputs", default="P1,P9,P10", help="force points (or excitation points with --reference)")
     meas.add_argument("--outputs", help="response points (default: every sensor point but EOL)")
     meas.add_argument("--reference", help="reference point: transmissibilities")
@@ -537,7 +537,7 @@ def register(sub: Any) -> None:
         "matrix plot.",
     )
     corr.add_argument("measurement", help="receptances: `avc model measure` npz or a hammer test's UFF 58 file")
-    corr.add_argument("--plant", help="the model (default: the demo gearbox)")
+    corr.add_argument("--plant", help="the model, or coupled-demo (default: the demonstration gearbox)")
     corr.add_argument(
         "--prominence", type=number(0.1, 100.0, "dB"), default=6.0, help="peak prominence in dB (default 6)"
     )
@@ -552,7 +552,7 @@ def register(sub: Any) -> None:
         "or transmissibilities (output only); write the plant with the new damping.",
     )
     upd.add_argument("measurement", help="`avc model measure` npz, or an `avc frf --reference` npz")
-    upd.add_argument("--plant", help="the model to update (default: the demo gearbox)")
+    upd.add_argument("--plant", help="the model to update, or coupled-demo (default: the demonstration gearbox)")
     upd.add_argument("--excitation", help="transmissibility: uncorrelated force points (default: the bearings)")
     upd.add_argument("--min-sensitivity", type=number(0.0, 1e6), default=0.5)
     upd.add_argument(
@@ -584,7 +584,7 @@ def register(sub: Any) -> None:
         "(required acceleration / transfer accelerance) over a speed range, worst case over points "
         "and candidates, against the coupled actuator's force at its voltage limit.",
     )
-    fr.add_argument("--plant", help="modal model JSON (default: the demonstration gearbox)")
+    fr.add_argument("--plant", help="modal model JSON, or coupled-demo (default: the demonstration gearbox)")
     fr.add_argument("--gear", type=integer(1, 10), default=3)
     fr.add_argument("--torque", type=number(1.0, 5000.0, "N m"), default=100.0)
     fr.add_argument(

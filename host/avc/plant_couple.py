@@ -97,11 +97,13 @@ def couple_file(path: str | Path) -> ModalModel:
             full.append(f"{sub}:{pt.name}")
     gears_from = data.get("gears")
     reference = load_model(path.parent / gears_from) if isinstance(gears_from, str) else next(iter(subs.values()))
-    n_bearings = sum(p.kind == "bearing" for p in points)
+    # The mesh force acts at the mesh points when a substructure has them (a gear train), else at the bearings.
+    kind = "mesh" if any(p.kind == "mesh" for p in points) else "bearing"
+    n_bearings = sum(p.kind == kind for p in points)
     if reference.gears.bearing_load.shape[1] != n_bearings:
         raise InputError(
-            f"{path}: gears: their bearing loads are for {reference.gears.bearing_load.shape[1]} bearings, the "
-            f'assembly has {n_bearings}; name a model whose gears match with gears = "..."'
+            f"{path}: gears: their loads are for {reference.gears.bearing_load.shape[1]} points, the "
+            f'assembly has {n_bearings} {kind} points; name a model whose gears match with gears = "..."'
         )
     renamed = dict(zip([p.name for p in points], full, strict=True))
     system.shapes.update({name: system.shapes[f] for name, f in renamed.items()})

@@ -371,7 +371,8 @@ def build_model(
         raise InputError(f"{source}: mode shapes must be finite numbers")
     if not np.any(modes.shapes):
         raise InputError(f"{source}: every mode shape is zero at the points of the points table")
-    n_bearings = sum(p.kind == "bearing" for p in points)
+    mesh = any(p.kind == "mesh" for p in points)
+    n_bearings = sum(p.kind == ("mesh" if mesh else "bearing") for p in points)  # where the mesh force acts
     reference = load_model(gears_from)
     if n_bearings == 0 and gears_from is None:
         # A housing without its bearings named: no primary path, the rest of the tools work.
@@ -381,8 +382,9 @@ def build_model(
     if reference.gears.bearing_load.shape[1] != n_bearings:
         raise InputError(
             f"--gears {gears_from or '(the demonstration gearbox)'}: its bearing loads are for "
-            f"{reference.gears.bearing_load.shape[1]} bearings, the points table has {n_bearings}; give a model "
-            "whose gears match (the teeth and each gear's load at the bearings, in the points table's order)"
+            f"{reference.gears.bearing_load.shape[1]} points, the points table has {n_bearings} "
+            f"{'mesh' if mesh else 'bearing'} points; give a model whose gears match (the teeth and each gear's "
+            "load at those points, in the points table's order)"
         )
     gears: Gears = reference.gears
     if gears_from is None:

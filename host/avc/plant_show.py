@@ -27,9 +27,12 @@ def show(plant_file: str | None, out: Path, fs_hz: float = 20000.0) -> str:
                 f"  {lo:>5.0f}-{min(hi, f.max()):>5.0f} Hz: {band.sum():>3} modes, damping "
                 f"{100 * z[band].min():.2f}-{100 * z[band].max():.2f} %"
             )
-    for kind in ("sensor", "reference", "candidate", "bearing"):
+    for kind in ("sensor", "reference", "candidate", "bearing", "mesh"):
         names = [f"{p.name}({p.housing[0]})" for p in model.points if p.kind == kind]
-        lines.append(f"  {kind}s: {' '.join(names)}")
+        if names or kind != "mesh":
+            lines.append(f"  {'mesh point' if kind == 'mesh' else kind}s: {' '.join(names)}")
+    if model.mesh_excited:
+        lines.append("  the mesh force acts at the mesh points (a housing coupled to its gear train)")
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.semilogy(f, 100 * z, "o", ms=3)
     ax.set_xlabel("natural frequency (Hz)")

@@ -5,7 +5,7 @@ names the file, the section and key, and what is allowed. Values the controller 
 rejects come back the same way (the core is the single judge of controller settings).
 Nothing runs until the whole file has been checked and the controller configured.
 
-    [plant]       file = "model.json" (default: the demonstration gearbox), fs_hz = 20000
+    [plant]       file = "model.json" | "coupled-demo" (default: the demonstration gearbox), fs_hz = 20000
     [run]         duration_s = 2.0, control_on_s = 0.3, restart_s = [...] (clear faults, start again)
     [sensors]     names = ["MPF1", ...]           (default: the seven mounting points)
     [actuators]   positions = ["P10"]
@@ -44,7 +44,7 @@ import numpy as np
 
 from avc_sim.drift import Drift
 from avc_sim.excitation import Broadband, Excitation, FluctuatingRpm, GearMesh, RpmProfile, Tones, gear_at
-from avc_sim.model import ModalModel, ModelError, load_model
+from avc_sim.model import NAMED_MODELS, ModalModel, ModelError, load_model
 from avc_sim.runner import MOUNTING_POINTS, Scenario, model_gearbox
 from avc_sim.speed import CanBench, SpeedSignals, Tachometer, bench_dbc
 
@@ -205,7 +205,10 @@ def load(path_or_name: str) -> LoadedScenario:
 
     plant_file = get("plant", "file")
     try:
-        model = load_model((path.parent / plant_file) if plant_file else None)
+        # A file beside the scenario, or the name of a shipped model ("coupled-demo").
+        beside = path.parent / plant_file if plant_file else None
+        named = plant_file in NAMED_MODELS and beside is not None and not beside.exists()
+        model = load_model(plant_file if named else beside)
     except ModelError as exc:
         raise fail("plant", "file", str(exc)) from None
     fs = float(get("plant", "fs_hz", 20000.0))

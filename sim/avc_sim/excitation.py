@@ -1,19 +1,23 @@
-"""Primary excitation: gear-mesh forces at the bearing points, rig tones, broadband
-noise, and the rpm profiles that drive them.
+"""Primary excitation: gear-mesh forces at the model's excitation points, rig tones,
+broadband noise, and the rpm profiles that drive them.
 
 The mesh of gear g at input speed n (rpm) has GMF = n / 60 x pinion teeth; harmonic h
-has force amplitude F_ref (T / T_ref)^0.8 (n / n_ref)^0.5 / h at each bearing, times
-the gear's bearing share (model file) and a fixed, seeded phase per bearing. The final
+has force amplitude F_ref (T / T_ref)^0.8 (n / n_ref)^0.5 / h, times the gear's load
+pattern over the excitation points (model file). A housing alone is excited at its
+bearings, each with its share and a fixed, seeded phase (the gear train's path folded
+in); a housing coupled to its gear train is excited at the engaged pair's mesh points,
++F on the pinion and -F on the wheel with one seeded phase per tone, and the coupled
+modes carry the force to the housing through the bearings and the frame. The final
 drive meshes at the output shaft's speed times its pinion teeth. Because the primary path
-depends on which bearings carry the mesh force, it changes with gear and load; the
-secondary path (actuator to sensors) does not.
+depends on where the mesh force acts, it changes with gear and load; the secondary path
+(actuator to sensors) does not.
 
 Tonal parts are summed as quasi-stationary phasors: y(t) = Re(sum_h A_h(t) P_h(w_h(t))
 e^{j theta_h(t)}) with the exact phase theta_h = 2 pi h z (shaft revolutions), where P_h
 is the coupled plant's continuous response to the bearing-force pattern (exact for
 steady tones; for run-ups valid while the GMF moves slowly against the modal decay).
-Broadband noise is white force at every bearing, synthesised per block in the frequency
-domain through the same response.
+Broadband noise is white force at every excitation point, synthesised per block in the
+frequency domain through the same response.
 """
 
 from __future__ import annotations
@@ -187,12 +191,12 @@ class Tones:
 
     freqs_hz: tuple[float, ...] = (1958.0, 2500.0, 2936.0, 4056.0)
     force_n: tuple[float, ...] = (3.0, 3.0, 3.0, 3.0)
-    gear: int = 3  # which gear's bearing pattern carries the tones
+    gear: int = 3  # which gear's load pattern carries the tones
 
 
 @dataclass(frozen=True)
 class Broadband:
-    force_n_rms: float = 0.02  # per bearing, white up to Nyquist
+    force_n_rms: float = 0.02  # per excitation point, white up to Nyquist
 
 
 @dataclass
@@ -206,9 +210,13 @@ class Excitation:
     seed: int = 1
 
 
-def _bearing_phases(model: ModalModel, seed: int, count: int) -> np.ndarray:
+def _excitation_phases(model: ModalModel, seed: int, count: int) -> np.ndarray:
+    """(count, excitation points): a phase per bearing, or one per tone for a mesh force."""
     rng = np.random.default_rng(seed)
-    return rng.uniform(0, 2 * np.pi, (count, len(model.bearings)))
+    n = len(model.excitation_points)
+    if model.mesh_excited:
+        return np.repeat(rng.uniform(0, 2 * np.pi, (count, 1)), n, axis=1)
+    return rng.uniform(0, 2 * np.pi, (count, n))
 
 
 def gear_at(exc: Excitation, t: np.ndarray | float) -> np.ndarray:
@@ -227,7 +235,7 @@ class MeshOrder:
     harmonic: int
     teeth_per_rev: float  # tooth contacts per input-shaft revolution: f = rpm / 60 x this
     share: float  # of the force of the engaged pair's 1st harmonic
-    pattern: np.ndarray  # complex force per bearing at unit amplitude (model bearing order)
+    pattern: np.ndarray  # complex force per excitation point at unit amplitude (model order)
 
     def frequency_hz(self, rpm: np.ndarray | float) -> np.ndarray:
         return np.asarray(rpm) / 60.0 * self.teeth_per_rev
@@ -239,15 +247,17 @@ class MeshOrder:
 
 
 def mesh_orders(model: ModalModel, mesh: GearMesh, seed: int) -> list[MeshOrder]:
-    """The mesh tones of mesh.gear with their bearing-force patterns and seeded phases:
+    """The mesh tones of mesh.gear with their force patterns and seeded phases:
     the one force model the simulator, the virtual board and the force requirement use."""
     z = model.gears.pinion_teeth[mesh.gear - 1]
     ratio = z / model.gears.wheel_teeth[mesh.gear - 1]
     z_fd = model.gears.final_pinion_teeth
     orders = [(h, float(z * h), 1.0) for h in mesh.harmonics]
     orders += [(h, z_fd * ratio * h, mesh.final_drive_share) for h in mesh.final_drive_harmonics]
-    phases = _bearing_phases(model, seed, len(orders))
-    base = mesh.bearing_pattern(model.gears.bearing_load[mesh.gear - 1])
+    phases = _excitation_phases(model, seed, len(orders))
+    load_row = model.gears.bearing_load[mesh.gear - 1]
+    # The load shift is a bearing pattern's; a mesh force is one force whatever the torque.
+    base = load_row.astype(complex) if model.mesh_excited else mesh.bearing_pattern(load_row)
     return [MeshOrder(h, tpr, share, base * np.exp(1j * phases[i])) for i, (h, tpr, share) in enumerate(orders)]
 
 
@@ -261,9 +271,9 @@ def primary_displacement(
     output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
     drift: Drift | None = None,
 ) -> np.ndarray:
-    """Displacement (m) at the plant's outputs, (n, n_outputs), from the bearing forces.
+    """Displacement (m) at the plant's outputs, (n, n_outputs), from the primary forces.
 
-    response must map the bearing forces (in model order) to the outputs. output_filter
+    response must map the forces at the excitation points (in model order) to the outputs. output_filter
     (freqs (G,) -> multiplier (G, n_outputs)) turns displacement into what a transducer
     gives (an accelerometer, the MFC chain), applied exactly to every tone and to the
     noise spectrum; the same seeds give the same forces, so two transducers at one point
@@ -301,7 +311,7 @@ def primary_displacement(
                 y[engaged] += np.real(at * carrier[:, None])
     if exc.tones is not None:
         tones = exc.tones
-        phases = _bearing_phases(model, exc.seed + 1, len(tones.freqs_hz))
+        phases = _excitation_phases(model, exc.seed + 1, len(tones.freqs_hz))
         for i, (f_tone, force) in enumerate(zip(tones.freqs_hz, tones.force_n, strict=True)):
             pattern = load[tones.gear - 1] * np.exp(1j * phases[i])
             grid = np.array([f_tone, f_tone + 1.0])

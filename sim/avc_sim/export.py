@@ -71,7 +71,8 @@ def export_frf(
     chain = chain or SensorChain()
     freqs = np.linspace(100.0, 0.45 * fs_hz, 2048) if freqs_hz is None else np.asarray(freqs_hz, dtype=float)
     model.need("sensor", "an FRF export")
-    model.need("bearing", "the primary path of an FRF export")
+    if not model.excitation_points:
+        model.need("bearing", "the primary path of an FRF export")
     points = sensor_points(model)
     candidates = model.need("candidate", "an FRF export")
     secondary = np.empty((freqs.size, len(points), len(candidates)), dtype=complex)
@@ -79,12 +80,12 @@ def export_frf(
         plant = build_plant(model, fs_hz, tuple(points), (name,), chain)
         secondary[:, :, c] = plant.secondary(freqs, bus_pipeline=bus_pipeline)[:, :, 0]
     bare = coupled_state_space(model, [])
-    response = continuous_modal(bare, model.indices(points), model.indices(model.bearings))
+    response = continuous_modal(bare, model.indices(points), model.indices(model.excitation_points))
     pattern = model.gears.bearing_load[gear - 1]
     volts_per_m = chain.volts_per_m * chain.response(freqs, fs_hz)
     primary = (response.frf(freqs) @ pattern) * volts_per_m[:, None]
     # What mounting a candidate set does to the primary (FRF-based coupling on the host).
-    primary_candidates = model.receptance(freqs, candidates, model.bearings) @ pattern
+    primary_candidates = model.receptance(freqs, candidates, model.excitation_points) @ pattern
     receptance_points = model.receptance(freqs, points, candidates) * volts_per_m[:, None, None]
     receptance_candidates = model.receptance(freqs, candidates, candidates)
     stiffness = np.stack([mount_stiffness(freqs, joint=JOINTS[model.housing(c)]) for c in candidates], axis=1)

@@ -73,9 +73,17 @@ def wavelength_m(f_hz: np.ndarray) -> np.ndarray:
     return 1.8 * np.sqrt(300.0 / f_hz)
 
 
-def generate(seed: int = 20240611, n_modes: int = 130, f_lo: float = 300.0, f_hi: float = 8000.0) -> ModalModel:
+def generate(
+    seed: int = 20240611,
+    n_modes: int = 130,
+    f_lo: float = 300.0,
+    f_hi: float = 8000.0,
+    named: list[tuple[str, str, str, float, float, float]] = POINTS,
+) -> ModalModel:
+    """named: the points (POINTS, or more: the draws do not depend on them, so the same
+    seed gives the same modes at the points POINTS names)."""
     rng = np.random.default_rng(seed)
-    points = [Point(n, k, h, (x, y, z)) for n, k, h, x, y, z in POINTS]
+    points = [Point(n, k, h, (x, y, z)) for n, k, h, x, y, z in named]
     xyz = np.array([p.xyz_m for p in points])
     # Stratified draws of N(f) ~ f^2: density rising linearly with frequency.
     u = (np.arange(n_modes) + rng.uniform(0.05, 0.95, n_modes)) / n_modes

@@ -3,7 +3,7 @@
 File format "avc-modal-model" version 1 (JSON, SI units):
 
     {"format": "avc-modal-model", "version": 1, "name": str, "description": str,
-     "points": [{"name": "MPF1", "kind": "sensor"|"reference"|"candidate"|"bearing",
+     "points": [{"name": "MPF1", "kind": "sensor"|"reference"|"candidate"|"bearing"|"mesh"|"interface",
                  "housing": "clutch"|"transverse", "xyz_m": [x, y, z]}, ...],
      "modes": {"freqs_hz": [R], "damping": [R], "shapes": [[P] x R]},
      "gears": {"pinion_teeth": [7], "wheel_teeth": [7], "final_pinion_teeth": int,
@@ -12,9 +12,20 @@ File format "avc-modal-model" version 1 (JSON, SI units):
 
 ``shapes[r][p]`` is mode r at point p, mass-normalised (1/sqrt(kg)), so the receptance
 between points j and k is sum_r phi_rj phi_rk / (w_r^2 - w^2 + 2 j zeta_r w_r w).
-``bearing_load[g][b]`` scales the gear-mesh force of gear g + 1 at bearing point b (the
-bearings in the order they appear in ``points``). Any FE mode table can be written in
-this format (mass-normalised shapes at the named points).
+``bearing_load[g][b]`` scales the gear-mesh force of gear g + 1 at excitation point b (in
+the order the points appear in ``points``). The excitation points are where the primary
+force enters the model:
+
+- a housing alone: its bearing points. The mesh force reaches each bearing with its own
+  share and a seeded phase (the gear train's unknown path folded into the pattern);
+- a housing coupled to its gear train: the mesh points (kind "mesh"), a pinion's and a
+  wheel's point on the line of action. The one mesh force acts on both, +1 on the pinion
+  and -1 on the wheel, in phase, and reaches the housing through the bearings and the
+  frame by the coupled modes themselves. Bearing points are then only points.
+
+"interface" points join substructures (a frame mount, a flange) and are used by no tool.
+Any FE mode table can be written in this format (mass-normalised shapes at the named
+points).
 """
 
 from __future__ import annotations
@@ -28,9 +39,12 @@ import numpy as np
 
 FORMAT = "avc-modal-model"
 VERSION = 1
-POINT_KINDS = ("sensor", "reference", "candidate", "bearing")
+POINT_KINDS = ("sensor", "reference", "candidate", "bearing", "mesh", "interface")
 HOUSINGS = ("clutch", "transverse")
 DEFAULT_MODEL = Path(__file__).parent / "data" / "demo_gearbox.json"
+COUPLED_MODEL = Path(__file__).parent / "data" / "demo_coupled.json"
+# Names every --plant option takes besides a file: the shipped models.
+NAMED_MODELS = {"demo": DEFAULT_MODEL, "coupled-demo": COUPLED_MODEL}
 
 
 class ModelError(ValueError):
@@ -92,6 +106,17 @@ class ModalModel:
     @property
     def bearings(self) -> list[str]:
         return self.names("bearing")
+
+    @property
+    def mesh_excited(self) -> bool:
+        """The mesh force acts inside a coupled gear train (mesh points), not at the bearings."""
+        return any(p.kind == "mesh" for p in self.points)
+
+    @property
+    def excitation_points(self) -> list[str]:
+        """Where the gear-mesh forces enter (the columns of gears.bearing_load): the mesh
+        points of a coupled model, else the bearings."""
+        return self.names("mesh") if self.mesh_excited else self.bearings
 
     def need(self, kind: str, task: str) -> list[str]:
         """The names of points of a kind, or a ModelError saying the task needs some."""
@@ -169,8 +194,13 @@ def _require(data: dict[str, Any], key: str, kind: type | tuple[type, ...], wher
 
 
 def load_model(path: str | Path | None = None) -> ModalModel:
-    """Read and check a model file (the default demonstration gearbox if path is None)."""
-    path = Path(path) if path is not None else DEFAULT_MODEL
+    """Read and check a model file (the default demonstration gearbox if path is None;
+    "demo" and "coupled-demo" name the shipped models unless a file has that name)."""
+    if path is None:
+        path = DEFAULT_MODEL
+    elif str(path) in NAMED_MODELS and not Path(path).exists():
+        path = NAMED_MODELS[str(path)]
+    path = Path(path)
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:
@@ -242,9 +272,13 @@ def _parse(data: dict[str, Any], path: Path) -> ModalModel:
     if not 1 <= len(pinion) <= 10:
         raise ModelError(f"{at}: 1 to 10 gears, found {len(pinion)}")
     load = np.asarray(_require(g, "bearing_load", list, at), dtype=float)
-    n_bearings = sum(1 for p in points if p.kind == "bearing")
-    if len(pinion) != len(wheel) or load.shape != (len(pinion), n_bearings):
-        raise ModelError(f"{at}: pinion_teeth, wheel_teeth and bearing_load ({len(pinion)} x {n_bearings}) disagree")
+    mesh = any(p.kind == "mesh" for p in points)
+    n_load = sum(1 for p in points if p.kind == ("mesh" if mesh else "bearing"))
+    if len(pinion) != len(wheel) or load.shape != (len(pinion), n_load):
+        raise ModelError(
+            f"{at}: pinion_teeth, wheel_teeth and bearing_load ({len(pinion)} x {n_load}: gears x "
+            f"{'mesh' if mesh else 'bearing'} points) disagree"
+        )
     gears = Gears(
         pinion,
         wheel,

@@ -183,7 +183,7 @@ def _build_plant(
     decomposed = eigen(ss)
     disc = discretise(ss, fs_hz, outputs, decomposed)
     disc.beta = disc.beta[:, :na]  # the kernel's inputs are the actuator voltages
-    bearing_inputs = [na + i for i in model.indices(model.bearings)]
+    bearing_inputs = [na + i for i in model.indices(model.excitation_points)]
     primary = continuous_modal(ss, outputs, bearing_inputs, decomposed)
     kernel = KernelPlant(
         lam=disc.lam,

@@ -194,3 +194,54 @@ def test_plant_couple_writes_the_assembly_as_a_model(tmp_path) -> None:
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert bad.returncode == 2 and "unknown key 'spring'" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_the_coupled_demonstration_gearbox_is_its_two_substructures_joined() -> None:
+    # The shipped coupled model against its housing and gear train joined by LM-FBS (a
+    # second implementation), the mesh force of gear 3 (+1 pinion, -1 wheel) to every
+    # sensor: the exact modal-coordinate assembly to rounding, the shipped modal model
+    # within its modal damping (the bearing dampers' cross terms dropped) and its cut at
+    # 10 kHz; the frame ties (the fixture path) change the transfer, so both paths carry.
+    from avc_sim.generate_coupled import connections, generate_coupled, substructures
+
+    shipped = load_model("coupled-demo")
+    assert shipped.mesh_excited and shipped.excitation_points[:2] == ["PIN1", "PIN3"]
+    subs = substructures()
+    freqs = np.linspace(400.0, 4000.0, 400)
+    sensors = shipped.sensors
+    mesh = np.array([1.0, -1.0])
+    fbs = couple_frf(freqs, subs, connections(), [f"housing:{s}" for s in sensors], ["train:PIN3", "train:WHL3"])
+    fbs = fbs @ mesh
+    peak = np.abs(fbs).max(axis=0)
+    exact = assemble(subs, connections()).receptance(
+        freqs, [f"housing:{s}" for s in sensors], ["train:PIN3", "train:WHL3"]
+    )
+    assert np.abs(exact @ mesh - fbs).max() < 1e-9 * peak.max()
+    modal = shipped.receptance(freqs, sensors, ["PIN3", "WHL3"]) @ mesh
+    error = np.abs(modal - fbs).max(axis=0) / peak
+    print(f"\ncoupled demo modal model against LM-FBS, 400-4000 Hz: at most {100 * error.max():.1f} % of each peak")
+    assert error.max() < 0.05
+    regenerated = generate_coupled().receptance(freqs, sensors, ["PIN3", "WHL3"]) @ mesh  # eigenvector signs aside
+    assert np.abs(regenerated - modal).max() < 1e-4 * peak.min()
+    bearings_only = couple_frf(
+        freqs, subs, connections()[:-2], [f"housing:{s}" for s in sensors], ["train:PIN3", "train:WHL3"]
+    )
+    change_db = np.abs(20 * np.log10(np.abs(fbs) / np.abs(bearings_only @ mesh)))
+    print(f"the frame ties change it by a median {np.median(change_db, axis=0).min():.1f} dB or more per sensor")
+    assert np.all(np.median(change_db, axis=0) > 3.0)
+
+
+def test_control_on_the_coupled_gearbox_reaches_its_optimum(tmp_path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        [sys.executable, "-m", "avc.cli", "sim", "run", "coupled_gearbox", "--out", str(tmp_path), "--json"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    points = json.loads(result.stdout)["cases"][0]["points"]
+    power = {k: sum(10 ** (p[k] / 10) for p in points.values()) for k in ("before_db", "after_db", "optimum_db")}
+    assert 10 * np.log10(power["optimum_db"] / power["before_db"]) < -3.0  # the mesh tones reach the housing
+    assert abs(10 * np.log10(power["after_db"] / power["optimum_db"])) < 0.5

@@ -53,7 +53,7 @@ def primary_acceleration(model: ModalModel, op: OperatingRange, points: list[str
     for k, order in enumerate(orders):
         f = order.frequency_hz(rpm)
         force = order.amplitude_n(mesh, rpm)[:, None] * order.pattern[None, :]  # (K, B)
-        g = model.receptance(f, points, model.bearings)  # (K, P, B)
+        g = model.receptance(f, points, model.excitation_points)  # (K, P, B)
         accel[:, k, :] = -((2 * np.pi * f) ** 2)[:, None] * np.einsum("kpb,kb->kp", g, force)
         freqs[:, k] = f
     return {"rpm": rpm, "freqs_hz": freqs, "accel": accel}
@@ -67,7 +67,8 @@ def requirement(
     amplitude_v: float = 60.0,
     band_hz: tuple[float, float] = (500.0, 5000.0),
 ) -> dict[str, Any]:
-    model.need("bearing", "the force requirement (the mesh forces act there)")
+    if not model.excitation_points:
+        model.need("bearing", "the force requirement (the mesh forces act there)")
     if not points or not candidates:
         raise ValueError("the force requirement needs mounting points and actuator candidates")
     prim = primary_acceleration(model, op, points + candidates)
