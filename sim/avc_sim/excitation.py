@@ -312,14 +312,24 @@ def primary_displacement(
     if exc.tones is not None:
         tones = exc.tones
         phases = _excitation_phases(model, exc.seed + 1, len(tones.freqs_hz))
+        # Steady tones on a steady plant: Re(P F e^{j w t}) = cos(w t) F Re P - sin(w t) F Im P
+        # for all tones in one product (carriers n x 2K, responses 2K x out).
+        carriers, responses = [], []
         for i, (f_tone, force) in enumerate(zip(tones.freqs_hz, tones.force_n, strict=True)):
             pattern = load[tones.gear - 1] * np.exp(1j * phases[i])
             grid = np.array([f_tone, f_tone + 1.0])
             p = tone_response(drift, response, grid, pattern)
             if output_filter is not None:
                 p = p * output_filter(grid)
-            at = interpolate(p, grid, np.full(n, f_tone), level) if level is not None else p[0][None, :]
-            y += np.real(at * force * np.exp(2j * np.pi * f_tone * t)[:, None])
+            if level is not None:  # the plant drifts: the response changes sample by sample
+                at = interpolate(p, grid, np.full(n, f_tone), level)
+                y += np.real(at * force * np.exp(2j * np.pi * f_tone * t)[:, None])
+                continue
+            theta = 2 * np.pi * f_tone * t
+            carriers += [np.cos(theta), -np.sin(theta)]
+            responses += [force * p[0].real, force * p[0].imag]
+        if carriers:
+            y += np.column_stack(carriers) @ np.array(responses)
     if exc.broadband is not None and exc.broadband.force_n_rms > 0:
         y += broadband_displacement(
             response, exc.broadband.force_n_rms, fs_hz, n, exc.seed + 2, output_filter=output_filter
@@ -348,7 +358,7 @@ def broadband_displacement(
             rng.standard_normal((freqs.size, h.shape[2])) + 1j * rng.standard_normal((freqs.size, h.shape[2]))
         )
         spectrum[0] = 0.0
-        y = np.fft.irfft(np.einsum("foi,fi->fo", h, spectrum), n=block, axis=0)
+        y = np.fft.irfft(np.matmul(h, spectrum[:, :, None])[:, :, 0], n=block, axis=0)
         stop = min(n, start + block)
         out[start:stop] = y[: stop - start]
     return out
