@@ -553,7 +553,11 @@ def register(sub: Any) -> None:
     )
     upd.add_argument("measurement", help="`avc model measure` npz, or an `avc frf --reference` npz")
     upd.add_argument("--plant", help="the model to update, or coupled-demo (default: the demonstration gearbox)")
-    upd.add_argument("--excitation", help="transmissibility: uncorrelated force points (default: the bearings)")
+    upd.add_argument(
+        "--excitation",
+        help="transmissibility: uncorrelated force points (default: the model's excitation points: "
+        "its bearings, or its mesh points)",
+    )
     upd.add_argument("--min-sensitivity", type=number(0.0, 1e6), default=0.5)
     upd.add_argument(
         "--joints",

@@ -26,7 +26,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from avc_sim.model import ModalModel, ModelError, Point, load_model
+from avc_sim.model import ModalModel, ModelError, Point, excitation_kind, load_model
 from avc_sim.substructure import Connection, assemble
 
 from .inputs import InputError, json_number
@@ -97,8 +97,7 @@ def couple_file(path: str | Path) -> ModalModel:
             full.append(f"{sub}:{pt.name}")
     gears_from = data.get("gears")
     reference = load_model(path.parent / gears_from) if isinstance(gears_from, str) else next(iter(subs.values()))
-    # The mesh force acts at the mesh points when a substructure has them (a gear train), else at the bearings.
-    kind = "mesh" if any(p.kind == "mesh" for p in points) else "bearing"
+    kind = excitation_kind(p.kind for p in points)
     n_bearings = sum(p.kind == kind for p in points)
     if reference.gears.bearing_load.shape[1] != n_bearings:
         raise InputError(

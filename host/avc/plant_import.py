@@ -14,7 +14,7 @@ Three sources:
   MATLAB). The modes come from A's eigenvalues and each mode's residue C v w^T B.
 
 A points table (.csv, header `name,kind,housing[,node,direction][,input,output][,x,y,z]`)
-names the points the toolkit uses: their kind (sensor, reference, candidate, bearing),
+names the points the toolkit uses: their kind (sensor, reference, candidate, bearing, mesh, interface),
 housing half, for a state-space model the column of B and the row of C that are the point
 (1-based), and for a universal file the node and the direction (x, y, z, -x, -y, -z) whose
 translation is the point's scalar (the surface normal the MFC, the actuator or the
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from avc_sim.model import HOUSINGS, POINT_KINDS, Gears, ModalModel, Point, load_model
+from avc_sim.model import HOUSINGS, POINT_KINDS, Gears, ModalModel, Point, excitation_kind, load_model
 
 from .inputs import InputError
 
@@ -41,6 +41,14 @@ MAX_STATES = 3000
 # A mode whose shapes, from its residue, have an imaginary part above this share of the
 # real one is not proportionally damped; its real part is kept, and the import says so.
 COMPLEX_SHAPE_NOTE = 0.01
+# A pole within this share of the largest (or of its own size) of zero, of the real axis
+# or of the imaginary axis is there: eig's rounding is near 1e-15 of ||A||.
+POLE_TOLERANCE = 1e-9
+# Poles this close (relative) are one repeated pole: their residues are not separable.
+REPEATED_POLE = 1e-6
+# Largest asymmetry or negative part of the shared points' residue block (share of its
+# largest entry) that rounding explains; more means a point's B column and C row disagree.
+RECIPROCITY = 1e-6
 
 DIRECTIONS = {"x": (0, 1.0), "y": (1, 1.0), "z": (2, 1.0), "-x": (0, -1.0), "-y": (1, -1.0), "-z": (2, -1.0)}
 # The file's unit system: (metres per length unit, kilograms per mass unit). FE models are
@@ -73,7 +81,7 @@ class Modes:
 
 
 def read_points(path: str | Path) -> list[PointSpec]:
-    rows = _csv_rows(path, "a points table (name,kind,housing[,node,direction][,x,y,z])")
+    rows = _csv_rows(path, "a points table (name,kind,housing[,node,direction][,input,output][,x,y,z])")
     specs = []
     for line, row in rows:
         at = f"{path}: line {line}"
@@ -238,110 +246,147 @@ def read_universal(path: str | Path, points: list[PointSpec], units: str = "m-kg
     return Modes(np.array(freqs), np.array(damping), np.array(shapes), xyz, notes)
 
 
-def _read_matrix(path: str | Path, what: str) -> np.ndarray:
-    from scipy.io import mmread
+def _read_matrix(path: str | Path, what: str, max_rows: int, max_cols: int) -> np.ndarray:
+    from scipy.io import mminfo, mmread
 
     try:
+        rows, cols, _, _, field, _ = mminfo(str(path))  # the header only: refuse a huge file before reading it
+        if field not in ("real", "integer"):
+            raise InputError(f"{path}: a {field} matrix; expected {what} as real numbers")
+        if rows > max_rows or cols > max_cols:
+            raise InputError(f"{path}: {rows} x {cols}; expected {what} of at most {max_rows} x {max_cols}")
         matrix = mmread(str(path))
     except FileNotFoundError:
         raise InputError(f"{path}: no such file (expected {what} in Matrix Market form)") from None
     except (OSError, ValueError, TypeError, IndexError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not a Matrix Market file ({exc}); expected {what}") from None
-    dense = np.asarray(matrix.toarray() if hasattr(matrix, "toarray") else matrix)
-    if dense.ndim != 2 or not np.issubdtype(dense.dtype, np.number) or np.iscomplexobj(dense):
-        raise InputError(f"{path}: expected {what} as a real matrix")
+    dense = np.asarray(matrix.toarray() if hasattr(matrix, "toarray") else matrix, dtype=float)
+    if dense.ndim != 2:
+        raise InputError(f"{path}: expected {what} as a matrix")
     if not np.all(np.isfinite(dense)):
         raise InputError(f"{path}: {what} holds values that are not finite")
-    return dense.astype(float)
+    return dense
 
 
 def read_state_space(
-    a_path: str | Path, b_path: str | Path, c_path: str | Path, points: list[PointSpec], units: str = "m-kg-s"
+    a_path: str | Path,
+    b_path: str | Path,
+    c_path: str | Path,
+    points: list[PointSpec],
+    points_path: str | Path,
+    units: str = "m-kg-s",
 ) -> Modes:
     """Modes of x' = A x + B f, y = C x (y displacements). Each underdamped pole pair
     lambda = -zeta w_r +- j w_r sqrt(1 - zeta^2) is a mode, and its residue R = C v w^T B
-    (v, w^T the right and left eigenvectors) is phi_o phi_i / (2 j w_d): the shapes come
-    from 2 j w_d R, factored at the point where that mode is strongest among the points
-    that are both an input and an output (phi there taken positive)."""
-    a = _read_matrix(a_path, "the state matrix A (states x states)")
+    (v, w^T the right and left eigenvectors) is phi_o phi_i / (2 j w_d). Poles that repeat
+    (symmetric parts) have residues only their sum fixes, so the shapes come from the
+    summed 2 j w_d R of each group of equal poles: its block between the points that are
+    both an input and an output is Phi_s Phi_s^T, factored by its largest eigenvalues
+    (one per pole of the group), and every other point's shape follows by least squares.
+    Within a group the shapes are fixed up to a rotation, which changes no receptance."""
+    a = _read_matrix(a_path, "the state matrix A (states x states)", MAX_STATES, MAX_STATES)
     n = a.shape[0]
     if a.shape != (n, n) or n < 2 or n % 2:
         raise InputError(f"{a_path}: A is {a.shape[0]} x {a.shape[1]}; expected a square matrix of an even size")
-    if n > MAX_STATES:
-        raise InputError(f"{a_path}: {n} states; the import decomposes at most {MAX_STATES} (reduce the modes)")
-    b = _read_matrix(b_path, "the input matrix B (states x inputs)")
-    c = _read_matrix(c_path, "the output matrix C (outputs x states)")
+    b = _read_matrix(b_path, "the input matrix B (states x inputs)", n, MAX_STATES)
+    c = _read_matrix(c_path, "the output matrix C (outputs x states)", 3 * MAX_STATES, n)
     if b.shape[0] != n:
         raise InputError(f"{b_path}: B has {b.shape[0]} rows; A has {n} states")
     if c.shape[1] != n:
         raise InputError(f"{c_path}: C has {c.shape[1]} columns; A has {n} states")
     unplaced = [p.name for p in points if p.input is None and p.output is None]
     if unplaced:
-        raise InputError(f"points table: {', '.join(unplaced)} need an input (column of B) or an output (row of C)")
+        raise InputError(f"{points_path}: {', '.join(unplaced)} need an input (column of B) or an output (row of C)")
     for p in points:
         if p.input is not None and p.input >= b.shape[1]:
-            raise InputError(f"points table: {p.name}: input {p.input + 1}, but B has {b.shape[1]} columns")
+            raise InputError(f"{points_path}: {p.name}: input {p.input + 1}, but B has {b.shape[1]} columns")
         if p.output is not None and p.output >= c.shape[0]:
-            raise InputError(f"points table: {p.name}: output {p.output + 1}, but C has {c.shape[0]} rows")
+            raise InputError(f"{points_path}: {p.name}: output {p.output + 1}, but C has {c.shape[0]} rows")
     both = [p for p in points if p.input is not None and p.output is not None]
     if not both:
         raise InputError(
-            "points table: no point is both an input and an output; a mode's shapes need one "
+            f"{points_path}: no point is both an input and an output; a mode's shapes need one "
             "(SPMWRITE's outputs default to its inputs)"
         )
     from scipy import linalg
 
     poles, right = linalg.eig(a)
-    upper = poles.imag > 0
-    if int(upper.sum()) != n // 2 or np.any(poles.real >= 0):
+    size = np.abs(poles)
+    tiny = POLE_TOLERANCE * max(float(size.max()), 1.0)
+    if np.any(size <= tiny):
         raise InputError(
-            f"{a_path}: A has {int(np.sum(poles.imag == 0))} real and {int(np.sum(poles.real >= 0))} undamped or "
-            "unstable poles; expected underdamped modes of a held structure (no rigid-body or overdamped modes)"
+            f"{a_path}: A has {int(np.sum(size <= tiny))} poles at 0 Hz (rigid-body modes); hold the structure "
+            "(couple it to its mounts first)"
         )
+    if np.any(poles.real > POLE_TOLERANCE * size):
+        raise InputError(f"{a_path}: A has {int(np.sum(poles.real > POLE_TOLERANCE * size))} unstable poles")
     try:
-        left_b = linalg.solve(right, b)[upper]  # w^T B of each mode: the rows of V^-1 B
+        left_b = linalg.solve(right, b)  # w^T B of each pole: the rows of V^-1 B
     except linalg.LinAlgError:
         raise InputError(f"{a_path}: A's eigenvectors are singular (repeated poles without their own shapes)") from None
-    poles, right = poles[upper], right[:, upper]
-    wr = np.abs(poles)
-    zeta = -poles.real / wr
-    wd = poles.imag
-    mass = UNIT_SYSTEMS[units][1]  # a receptance in length / (mass x length / s^2): SI by 1 / (kg per unit)
-    order = np.argsort(wr)
     notes = []
+    overdamped = int(np.sum(np.abs(poles.imag) <= POLE_TOLERANCE * size))
+    if overdamped:
+        notes.append(f"{overdamped} real poles (overdamped motion, not a mode) left out")
+    upper = poles.imag > POLE_TOLERANCE * size
+    poles, right, left_b = poles[upper], right[:, upper], left_b[upper]
+    order = np.argsort(np.abs(poles))
+    poles, right, left_b = poles[order], right[:, order], left_b[order]
+    wr = np.abs(poles)
+    # Undamped poles (an FE model without damping) take --damping in build_model, as a
+    # universal file's modes without a damping ratio do.
+    zeta = np.where(-poles.real <= POLE_TOLERANCE * wr, np.nan, -poles.real / wr)
+    mass = UNIT_SYSTEMS[units][1]  # a receptance in length / (mass x length / s^2): SI by 1 / (kg per unit)
+    shared_in = [p.input for p in both if p.input is not None]
+    shared_out = [p.output for p in both if p.output is not None]
     shapes = np.zeros((poles.size, len(points)))
     worst_imag = 0.0
     unseen = 0
-    for k, r in enumerate(order):
-        outputs_r = c @ right[:, r]  # (no,)
-        product = 2j * wd[r] * np.outer(outputs_r, left_b[r]) / mass  # phi_o phi_i, SI
-        scale = np.abs(product).max()
-        self_terms = np.array([product[p.output, p.input].real for p in both])
-        best = int(np.argmax(np.abs(self_terms)))
-        if not scale > 0 or abs(self_terms[best]) <= 1e-9 * scale:
-            unseen += 1
+    groups = np.split(np.arange(poles.size), np.flatnonzero(np.abs(np.diff(poles)) > REPEATED_POLE * wr[1:]) + 1)
+    for group in groups:
+        product = np.zeros((c.shape[0], b.shape[1]), dtype=complex)
+        for r in group:
+            product += 2j * poles[r].imag * np.outer(c @ right[:, r], left_b[r]) / mass
+        scale = float(np.abs(product).max())
+        if not scale > 0:
+            unseen += group.size
             continue
-        if self_terms[best] < 0:
+        worst_imag = max(worst_imag, float(np.abs(product.imag).max() / max(np.abs(product.real).max(), 1e-300)))
+        real = product.real
+        block = real[np.ix_(shared_out, shared_in)]
+        asymmetric = np.abs(block - block.T)
+        if asymmetric.max() > RECIPROCITY * scale:
+            i, j = np.unravel_index(int(np.argmax(asymmetric)), block.shape)
             raise InputError(
-                f"points table: {both[best].name}: mode {k + 1}'s residue from its input to its output is "
-                "negative; the column of B and the row of C must be the same direction at one point"
+                f"{points_path}: {both[i].name} and {both[j].name}: mode {group[0] + 1} responds differently from "
+                "one to the other than back (not reciprocal): the column of B and the row of C of a point must be "
+                "the same direction"
             )
-        worst_imag = max(worst_imag, float(np.abs(product.imag).max() / np.abs(product.real).max()))
-        anchor = both[best]
-        phi_anchor = np.sqrt(self_terms[best])
-        assert anchor.input is not None and anchor.output is not None
-        for j, p in enumerate(points):
-            if p.output is not None:
-                shapes[k, j] = product[p.output, anchor.input].real / phi_anchor
-            else:
-                assert p.input is not None
-                shapes[k, j] = product[anchor.output, p.input].real / phi_anchor
+        values, vectors = linalg.eigh(0.5 * (block + block.T))
+        if values[0] < -RECIPROCITY * scale:
+            worst = both[int(np.argmax(np.abs(vectors[:, 0])))]
+            raise InputError(
+                f"{points_path}: {worst.name}: mode {group[0] + 1}'s residue from its input to its output is "
+                "negative; the column of B and the row of C of a point must be the same direction"
+            )
+        top = np.clip(values[-group.size :], 0.0, None)
+        seen = top > 1e-9 * scale
+        unseen += int(np.sum(~seen))
+        if not np.any(seen):
+            continue
+        phi_shared = vectors[:, -group.size :] * np.sqrt(top)  # (shared points, group)
+        rhs = np.array(
+            [real[p.output, shared_in] if p.output is not None else real[shared_out, p.input] for p in points]
+        )
+        shapes[group] = np.linalg.lstsq(phi_shared, rhs.T, rcond=None)[0]
     if worst_imag > COMPLEX_SHAPE_NOTE:
         notes.append(f"shapes complex by up to {100 * worst_imag:.0f} % (damping not proportional): real parts kept")
     if unseen:
         notes.append(f"{unseen} modes not seen at any point that is both an input and an output: left at zero")
+    if len(groups) < poles.size:
+        notes.append(f"{poles.size - len(groups)} repeated poles: their shapes share their group's residue")
     xyz = [p.xyz_m or (0.0, 0.0, 0.0) for p in points]
-    return Modes(wr[order] / (2 * np.pi), zeta[order], shapes, xyz, notes)
+    return Modes(wr / (2 * np.pi), zeta, shapes, xyz, notes)
 
 
 def build_model(
@@ -371,8 +416,8 @@ def build_model(
         raise InputError(f"{source}: mode shapes must be finite numbers")
     if not np.any(modes.shapes):
         raise InputError(f"{source}: every mode shape is zero at the points of the points table")
-    mesh = any(p.kind == "mesh" for p in points)
-    n_bearings = sum(p.kind == ("mesh" if mesh else "bearing") for p in points)  # where the mesh force acts
+    kind = excitation_kind(p.kind for p in points)
+    n_bearings = sum(p.kind == kind for p in points)  # where the mesh force acts
     reference = load_model(gears_from)
     if n_bearings == 0 and gears_from is None:
         # A housing without its bearings named: no primary path, the rest of the tools work.
@@ -383,7 +428,7 @@ def build_model(
         raise InputError(
             f"--gears {gears_from or '(the demonstration gearbox)'}: its bearing loads are for "
             f"{reference.gears.bearing_load.shape[1]} points, the points table has {n_bearings} "
-            f"{'mesh' if mesh else 'bearing'} points; give a model whose gears match (the teeth and each gear's "
+            f"{kind} points; give a model whose gears match (the teeth and each gear's "
             "load at those points, in the points table's order)"
         )
     gears: Gears = reference.gears
@@ -420,7 +465,7 @@ def import_model(
         )
     if suffix == ".mtx":
         assert input_matrix is not None and output_matrix is not None
-        modes = read_state_space(source, input_matrix, output_matrix, points, units)
+        modes = read_state_space(source, input_matrix, output_matrix, points, points_path, units)
     elif suffix in (".uff", ".unv"):
         modes = read_universal(source, points, units)
     elif suffix == ".csv":

@@ -29,7 +29,8 @@ def show(plant_file: str | None, out: Path, fs_hz: float = 20000.0) -> str:
             )
     for kind in ("sensor", "reference", "candidate", "bearing", "mesh"):
         names = [f"{p.name}({p.housing[0]})" for p in model.points if p.kind == kind]
-        if names or kind != "mesh":
+        optional = kind == "mesh" or (kind == "bearing" and model.mesh_excited)
+        if names or not optional:
             lines.append(f"  {'mesh point' if kind == 'mesh' else kind}s: {' '.join(names)}")
     if model.mesh_excited:
         lines.append("  the mesh force acts at the mesh points (a housing coupled to its gear train)")

@@ -208,7 +208,7 @@ def load(path_or_name: str) -> LoadedScenario:
         # A file beside the scenario, or the name of a shipped model ("coupled-demo").
         beside = path.parent / plant_file if plant_file else None
         named = plant_file in NAMED_MODELS and beside is not None and not beside.exists()
-        model = load_model(plant_file if named else beside)
+        model = load_model(NAMED_MODELS[plant_file] if named else beside)
     except ModelError as exc:
         raise fail("plant", "file", str(exc)) from None
     fs = float(get("plant", "fs_hz", 20000.0))

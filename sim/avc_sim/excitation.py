@@ -8,7 +8,10 @@ bearings, each with its share and a fixed, seeded phase (the gear train's path f
 in); a housing coupled to its gear train is excited at the engaged pair's mesh points,
 +F on the pinion and -F on the wheel with one seeded phase per tone, and the coupled
 modes carry the force to the housing through the bearings and the frame. The final
-drive meshes at the output shaft's speed times its pinion teeth. Because the primary path
+drive meshes at the output shaft's speed times its pinion teeth; a coupled model has no
+final-drive mesh of its own, so its tones act at the engaged pair's mesh points too, as
+rig tones act at their gear's (an approximation: the final drive's own path is not
+modelled). Because the primary path
 depends on where the mesh force acts, it changes with gear and load; the secondary path
 (actuator to sensors) does not.
 
@@ -16,7 +19,9 @@ Tonal parts are summed as quasi-stationary phasors: y(t) = Re(sum_h A_h(t) P_h(w
 e^{j theta_h(t)}) with the exact phase theta_h = 2 pi h z (shaft revolutions), where P_h
 is the coupled plant's continuous response to the bearing-force pattern (exact for
 steady tones; for run-ups valid while the GMF moves slowly against the modal decay).
-Broadband noise is white force at every excitation point, synthesised per block in the
+Broadband noise is white force at every excitation point, independent point by point
+(in a coupled model each gear's pinion and wheel alike, engaged or not: noise from every
+mesh and bearing, not one pair's equal and opposite force), synthesised per block in the
 frequency domain through the same response.
 """
 
@@ -210,7 +215,7 @@ class Excitation:
     seed: int = 1
 
 
-def _excitation_phases(model: ModalModel, seed: int, count: int) -> np.ndarray:
+def excitation_phases(model: ModalModel, seed: int, count: int) -> np.ndarray:
     """(count, excitation points): a phase per bearing, or one per tone for a mesh force."""
     rng = np.random.default_rng(seed)
     n = len(model.excitation_points)
@@ -254,7 +259,7 @@ def mesh_orders(model: ModalModel, mesh: GearMesh, seed: int) -> list[MeshOrder]
     z_fd = model.gears.final_pinion_teeth
     orders = [(h, float(z * h), 1.0) for h in mesh.harmonics]
     orders += [(h, z_fd * ratio * h, mesh.final_drive_share) for h in mesh.final_drive_harmonics]
-    phases = _excitation_phases(model, seed, len(orders))
+    phases = excitation_phases(model, seed, len(orders))
     load_row = model.gears.bearing_load[mesh.gear - 1]
     # The load shift is a bearing pattern's; a mesh force is one force whatever the torque.
     base = load_row.astype(complex) if model.mesh_excited else mesh.bearing_pattern(load_row)
@@ -311,7 +316,7 @@ def primary_displacement(
                 y[engaged] += np.real(at * carrier[:, None])
     if exc.tones is not None:
         tones = exc.tones
-        phases = _excitation_phases(model, exc.seed + 1, len(tones.freqs_hz))
+        phases = excitation_phases(model, exc.seed + 1, len(tones.freqs_hz))
         # Steady tones on a steady plant: Re(P F e^{j w t}) = cos(w t) F Re P - sin(w t) F Im P
         # for all tones in one product (carriers n x 2K, responses 2K x out).
         carriers, responses = [], []

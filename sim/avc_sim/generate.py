@@ -59,6 +59,8 @@ POINTS = [
 
 PINION_TEETH = (12, 17, 23, 29, 34, 39, 43)
 WHEEL_TEETH = (43, 40, 37, 33, 30, 27, 25)
+FINAL_PINION_TEETH, FINAL_WHEEL_TEETH = 17, 71
+GEAR_X_M = np.linspace(-0.12, 0.12, len(PINION_TEETH))  # each gear pair's plane along the shafts
 
 
 def damping_bounds(f_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,9 +107,8 @@ def generate(
         share = np.where(clutch, 0.45 * rng.uniform(0.3, 1.0), rng.uniform(0.3, 1.0))
         shapes[r] = field * share / np.sqrt(modal_mass[r])
     bearing_x = np.array([p.xyz_m[0] for p in points if p.kind == "bearing"])
-    gear_x = np.linspace(-0.12, 0.12, len(PINION_TEETH))
-    load = 0.3 + np.exp(-(((bearing_x[None, :] - gear_x[:, None]) / 0.12) ** 2))
-    gears = Gears(PINION_TEETH, WHEEL_TEETH, 17, 71, load)
+    load = 0.3 + np.exp(-(((bearing_x[None, :] - GEAR_X_M[:, None]) / 0.12) ** 2))
+    gears = Gears(PINION_TEETH, WHEEL_TEETH, FINAL_PINION_TEETH, FINAL_WHEEL_TEETH, load)
     return ModalModel(
         name="demonstration gearbox",
         points=points,

@@ -6,9 +6,10 @@ Regenerate with ``python -m avc_sim.generate_coupled [OUT.json]``. What it build
 - the housing: the demonstration gearbox's seeded housing (``avc_sim.generate``, the same
   modes and shapes at the same points) with two more points, the mounts where the test
   rig's frame holds it;
-- the gear train: four steel shafts (a dual-clutch layout: the odd gears' pinions on the
-  inner input shaft, the even ones' on the outer, the wheels of gears 1-4 and 5-7 on the
-  two output shafts), each an Euler-Bernoulli beam in bending along the mesh's line of
+- the gear train: four steel shafts, each on its own pair of bearings (a dual-clutch
+  gearbox's split of the gears, the odd gears' pinions on one input shaft, the even ones'
+  on another, the wheels of gears 1-4 and 5-7 on two output shafts, but the two input
+  shafts side by side, not concentric), each an Euler-Bernoulli beam in bending along the mesh's line of
   action (elements of at most 30 mm, consistent mass), the gears and the output flanges as
   lumped masses, free in space: its modes include each shaft's two rigid-body modes;
 - the joints: each shaft on its two bearings, a spring of 5e8 N/m and a damper of
@@ -29,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .generate import PINION_TEETH, POINTS, WHEEL_TEETH, generate
+from .generate import FINAL_PINION_TEETH, FINAL_WHEEL_TEETH, GEAR_X_M, PINION_TEETH, POINTS, WHEEL_TEETH, generate
 from .model import COUPLED_MODEL, Gears, ModalModel, Point
 from .substructure import Connection, assemble
 
@@ -40,7 +41,6 @@ BEARING_STIFFNESS_N_PER_M = 5e8
 BEARING_DAMPING_NS_PER_M = 1000.0
 TRAIN_DAMPING = 0.01  # modal damping of the gear train's elastic modes
 HIGHEST_MODE_HZ = 10000.0
-GEAR_X_M = np.linspace(-0.12, 0.12, len(PINION_TEETH))  # the demonstration gearbox's gear planes
 
 # The housing's mounts on the rig frame (transverse case, beside the output flanges).
 MOUNTS = [("M1", "interface", "transverse", 0.19, 0.08, -0.15), ("M2", "interface", "transverse", 0.19, -0.08, -0.15)]
@@ -139,7 +139,7 @@ def mesh_gears(points: list[Point]) -> Gears:
     for g in range(1, len(PINION_TEETH) + 1):
         load[g - 1, mesh.index(f"PIN{g}")] = 1.0
         load[g - 1, mesh.index(f"WHL{g}")] = -1.0
-    return Gears(PINION_TEETH, WHEEL_TEETH, 17, 71, load)
+    return Gears(PINION_TEETH, WHEEL_TEETH, FINAL_PINION_TEETH, FINAL_WHEEL_TEETH, load)
 
 
 def connections() -> list[Connection]:

@@ -7,7 +7,7 @@ File format "avc-modal-model" version 1 (JSON, SI units):
                  "housing": "clutch"|"transverse", "xyz_m": [x, y, z]}, ...],
      "modes": {"freqs_hz": [R], "damping": [R], "shapes": [[P] x R]},
      "gears": {"pinion_teeth": [7], "wheel_teeth": [7], "final_pinion_teeth": int,
-               "final_wheel_teeth": int, "bearing_load": [[8] x 7]},
+               "final_wheel_teeth": int, "bearing_load": [[excitation points] x gears]},
      "generator": {...}}
 
 ``shapes[r][p]`` is mode r at point p, mass-normalised (1/sqrt(kg)), so the receptance
@@ -31,6 +31,7 @@ points).
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,12 @@ class Point:
     kind: str
     housing: str
     xyz_m: tuple[float, float, float]
+
+
+def excitation_kind(kinds: Iterable[str]) -> str:
+    """The kind of point the gear-mesh forces enter at, given the points' kinds: a coupled
+    gear train's mesh points when there are any, else the housing's bearings."""
+    return "mesh" if "mesh" in set(kinds) else "bearing"
 
 
 @dataclass(frozen=True)
@@ -110,13 +117,12 @@ class ModalModel:
     @property
     def mesh_excited(self) -> bool:
         """The mesh force acts inside a coupled gear train (mesh points), not at the bearings."""
-        return any(p.kind == "mesh" for p in self.points)
+        return excitation_kind(p.kind for p in self.points) == "mesh"
 
     @property
     def excitation_points(self) -> list[str]:
-        """Where the gear-mesh forces enter (the columns of gears.bearing_load): the mesh
-        points of a coupled model, else the bearings."""
-        return self.names("mesh") if self.mesh_excited else self.bearings
+        """Where the gear-mesh forces enter (the columns of gears.bearing_load)."""
+        return self.names(excitation_kind(p.kind for p in self.points))
 
     def need(self, kind: str, task: str) -> list[str]:
         """The names of points of a kind, or a ModelError saying the task needs some."""
@@ -204,7 +210,7 @@ def load_model(path: str | Path | None = None) -> ModalModel:
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:
-        raise ModelError(f"{path}: no such model file") from None
+        raise ModelError(f"{path}: no such model file (the shipped ones: {', '.join(NAMED_MODELS)})") from None
     except IsADirectoryError:
         raise ModelError(f"{path}: is a folder, not a model file") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -272,12 +278,12 @@ def _parse(data: dict[str, Any], path: Path) -> ModalModel:
     if not 1 <= len(pinion) <= 10:
         raise ModelError(f"{at}: 1 to 10 gears, found {len(pinion)}")
     load = np.asarray(_require(g, "bearing_load", list, at), dtype=float)
-    mesh = any(p.kind == "mesh" for p in points)
-    n_load = sum(1 for p in points if p.kind == ("mesh" if mesh else "bearing"))
+    kind = excitation_kind(p.kind for p in points)
+    n_load = sum(1 for p in points if p.kind == kind)
     if len(pinion) != len(wheel) or load.shape != (len(pinion), n_load):
         raise ModelError(
-            f"{at}: pinion_teeth, wheel_teeth and bearing_load ({len(pinion)} x {n_load}: gears x "
-            f"{'mesh' if mesh else 'bearing'} points) disagree"
+            f"{at}: pinion_teeth, wheel_teeth and bearing_load ({len(pinion)} x {n_load}: gears x {kind} points) "
+            "disagree"
         )
     gears = Gears(
         pinion,

@@ -92,7 +92,7 @@ class Plant:
     chain: SensorChain
     amplifier: Amplifier
     kernel: KernelPlant
-    primary_response: Any  # ContinuousModal: bearing forces -> sensor displacement
+    primary_response: Any  # ContinuousModal: forces at the excitation points -> sensor displacement
     discrete: Any  # DiscreteModal: actuator volts -> sensor displacement
 
     def secondary(
@@ -183,8 +183,8 @@ def _build_plant(
     decomposed = eigen(ss)
     disc = discretise(ss, fs_hz, outputs, decomposed)
     disc.beta = disc.beta[:, :na]  # the kernel's inputs are the actuator voltages
-    bearing_inputs = [na + i for i in model.indices(model.excitation_points)]
-    primary = continuous_modal(ss, outputs, bearing_inputs, decomposed)
+    excitation_inputs = [na + i for i in model.indices(model.excitation_points)]
+    primary = continuous_modal(ss, outputs, excitation_inputs, decomposed)
     kernel = KernelPlant(
         lam=disc.lam,
         beta=disc.beta,

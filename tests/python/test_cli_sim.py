@@ -152,6 +152,14 @@ def test_plant_show_and_export(tmp_path) -> None:
     data = np.load(tmp_path / "frf.npz")
     assert data["secondary"].shape == (data["freqs_hz"].size, data["point_names"].size, data["candidate_names"].size)
     assert np.iscomplexobj(data["secondary"]) and "P10" in list(data["candidate_names"])
+    # The shipped coupled model by name (its primary path from the mesh points); a name
+    # that is neither a file nor a shipped model is refused with the names.
+    result = avc("plant", "export", str(tmp_path / "coupled.npz"), "--plant", "coupled-demo", "--fs", "10000")
+    assert result.returncode == 0, result.stderr
+    coupled = np.load(tmp_path / "coupled.npz")
+    assert coupled["primary"].shape[1] == data["primary"].shape[1] and np.abs(coupled["primary"]).max() > 0
+    result = avc("plant", "export", str(tmp_path / "x.npz"), "--plant", "coupled")
+    assert result.returncode == 2 and "the shipped ones: demo, coupled-demo" in result.stderr
 
 
 RUNUP = """

@@ -384,11 +384,11 @@ def test_force_requirement_is_acceleration_over_accelerance() -> None:
     op = force.OperatingRange(gear=3, torque_nm=100.0, rpm_lo=3000.0, rpm_hi=3000.0, rpm_step=1.0)
     r = force.requirement(model, op, ["MPB1"], ["P10"], band_hz=(500.0, 5000.0))
     # Independent: the 1st mesh order at 3000 rpm, F_b = F_ref (T/T_ref)^0.8 sqrt(n/n_ref) pattern_b.
-    from avc_sim.excitation import GearMesh, _excitation_phases
+    from avc_sim.excitation import GearMesh, excitation_phases
 
     f = 3000.0 / 60.0 * model.gears.pinion_teeth[2]
     mesh = GearMesh(gear=3, torque_nm=100.0)
-    pattern = mesh.bearing_pattern(model.gears.bearing_load[2]) * np.exp(1j * _excitation_phases(model, 1, 5)[0])
+    pattern = mesh.bearing_pattern(model.gears.bearing_load[2]) * np.exp(1j * excitation_phases(model, 1, 5)[0])
     forces = mesh.force_ref_n * 1.0 * 1.0 * pattern
     x = model.receptance(np.array([f]), ["MPB1"], model.bearings)[0, 0] @ forces
     h_act = model.receptance(np.array([f]), ["MPB1"], ["P10"])[0, 0, 0]
@@ -405,7 +405,7 @@ def test_the_voltage_drives_the_force_the_mounted_structure_needs() -> None:
     # coupled state space (the disturbance with P10 attached) and the impedance-coupled
     # receptance per volt (plant.coupled_receptance); times the joint force per volt that
     # is the force the margins must compare with the force available at the limit.
-    from avc_sim.excitation import GearMesh, _excitation_phases
+    from avc_sim.excitation import GearMesh, excitation_phases
     from avc_sim.plant import continuous_modal, coupled_receptance, coupled_state_space, joint_forces
 
     model = load_model(None)
@@ -416,7 +416,7 @@ def test_the_voltage_drives_the_force_the_mounted_structure_needs() -> None:
     forces = (
         mesh.force_ref_n
         * mesh.bearing_pattern(model.gears.bearing_load[2])
-        * np.exp(1j * _excitation_phases(model, 1, 5)[0])
+        * np.exp(1j * excitation_phases(model, 1, 5)[0])
     )
     ss = coupled_state_space(model, ["P10"])
     inputs = [ss.n_actuators + i for i in model.indices(model.bearings)]

@@ -222,6 +222,8 @@ def test_bad_state_space_files_get_one_line(tmp_path, demo, capsys) -> None:
     zero.write_text("name,kind,housing,input,output\nP1,candidate,clutch,0,9\n")
     rigid = tmp_path / "rigid.mtx"  # a free mass: x'' = f, poles at 0
     mmwrite(str(rigid), np.array([[0.0, 1.0], [0.0, 0.0]]))
+    w0 = 2 * np.pi * 100.0
+    mmwrite(str(tmp_path / "damped.mtx"), np.array([[0.0, 1.0], [-(w0**2), -0.02 * w0]]))
     mmwrite(str(tmp_path / "b1.mtx"), np.array([[0.0], [1.0]]))
     mmwrite(str(tmp_path / "c1.mtx"), np.array([[1.0, 0.0]]))
     one = tmp_path / "one.csv"
@@ -231,13 +233,53 @@ def test_bad_state_space_files_get_one_line(tmp_path, demo, capsys) -> None:
     garbage = tmp_path / "garbage.mtx"
     garbage.write_text("%%MatrixMarket matrix array real general\n2 2\n1\nx\n")
     (tmp_path / "model.uff").write_text("x")
+    complex_file = tmp_path / "complex.mtx"
+    mmwrite(str(complex_file), np.array([[1j, 0.0], [0.0, 1.0]]))
+    huge = tmp_path / "huge.mtx"
+    huge.write_text("%%MatrixMarket matrix coordinate real general\n100000 100000 1\n1 1 1.0\n")
+    unstable = tmp_path / "unstable.mtx"
+    w = 2 * np.pi * 100.0
+    mmwrite(str(unstable), np.array([[0.0, 1.0], [-(w**2), +0.02 * w]]))
+    # A flipped output row at a shared point that is not the strongest: not reciprocal.
+    flipped = tmp_path / "flipped.mtx"
+    c_matrix = np.hstack([demo.shapes[:, demo.indices(outputs)].T, np.zeros((len(outputs), demo.freqs_hz.size))])
+    c_matrix[outputs.index("P2")] *= -1.0
+    mmwrite(str(flipped), c_matrix)
+    shared = tmp_path / "shared.csv"
+    shared.write_text(
+        "name,kind,housing,input,output\n"
+        + "".join(
+            f"{name},candidate,clutch,{inputs.index(name) + 1},{outputs.index(name) + 1}\n" for name in demo.candidates
+        )
+    )
+    # One shared point whose output is the opposite of its input: a negative residue.
+    mmwrite(str(tmp_path / "c_neg.mtx"), np.array([[-1.0, 0.0]]))
     cases = [
+        ([str(complex_file), "--b", str(b_file), "--c", str(c_file), "--points", str(good)], "a complex matrix"),
+        ([str(huge), "--b", str(b_file), "--c", str(c_file), "--points", str(good)], "at most 3000 x 3000"),
+        (
+            [str(unstable), "--b", str(tmp_path / "b1.mtx"), "--c", str(tmp_path / "c1.mtx"), "--points", str(one)],
+            "2 unstable poles",
+        ),
+        ([str(a_file), "--b", str(b_file), "--c", str(flipped), "--points", str(shared)], "not reciprocal"),
+        (
+            [
+                str(rigid.with_name("damped.mtx")),
+                "--b",
+                str(tmp_path / "b1.mtx"),
+                "--c",
+                str(tmp_path / "c_neg.mtx"),
+                "--points",
+                str(one),
+            ],
+            "residue from its input to its output is negative",
+        ),
         ([str(a_file), "--b", str(b_file), "--c", str(c_file), "--points", str(apart)], "no point is both"),
         ([str(a_file), "--b", str(b_file), "--c", str(c_file), "--points", str(beyond)], "input 99, but B has 19"),
         ([str(a_file), "--b", str(b_file), "--c", str(c_file), "--points", str(zero)], "must be a whole number from 1"),
         (
             [str(rigid), "--b", str(tmp_path / "b1.mtx"), "--c", str(tmp_path / "c1.mtx"), "--points", str(one)],
-            "undamped or unstable",
+            "poles at 0 Hz",
         ),
         ([str(oblong), "--b", str(b_file), "--c", str(c_file), "--points", str(good)], "expected a square matrix"),
         ([str(garbage), "--b", str(b_file), "--c", str(c_file), "--points", str(good)], "not a Matrix Market file"),
@@ -257,3 +299,45 @@ def test_bad_state_space_files_get_one_line(tmp_path, demo, capsys) -> None:
         assert len(lines) == 1 and expected in lines[0], (args, err)
     assert not out.exists()
     assert len(inputs) == 19 and len(outputs) == 19
+
+
+def test_state_space_repeated_undamped_and_overdamped_poles(tmp_path) -> None:
+    # Two modes with one frequency and damping (a symmetric part: only the sum of their
+    # residues is fixed, whatever realisation), an undamped mode (takes --damping), and an
+    # overdamped one (real poles: no mode, left out), mixed by a random orthogonal change
+    # of (scaled) states; the receptances must be the modal sum with those damping values.
+    from scipy.io import mmwrite
+    from scipy.stats import ortho_group
+
+    freqs = np.array([200.0, 200.0, 450.0, 800.0, 1300.0])
+    damping = np.array([0.02, 0.02, 0.0, 0.03, 1.5])  # the 1300 Hz "mode" is overdamped
+    rng = np.random.default_rng(3)
+    shapes = rng.standard_normal((5, 4))  # 4 points, all shared
+    wr = 2 * np.pi * freqs
+    r = freqs.size
+    a = np.block([[np.zeros((r, r)), np.diag(wr)], [-np.diag(wr), -np.diag(2 * damping * wr)]])
+    b = np.vstack([np.zeros((r, 4)), shapes])
+    c = np.hstack([(shapes / wr[:, None]).T, np.zeros((4, r))])
+    t = ortho_group.rvs(2 * r, random_state=11)
+    for name, m in (("A", t @ a @ t.T), ("B", t @ b), ("C", c @ t.T)):
+        mmwrite(str(tmp_path / f"{name}.mtx"), m)
+    points = tmp_path / "points.csv"
+    points.write_text(
+        "name,kind,housing,input,output\n" + "".join(f"P{k},candidate,clutch,{k},{k}\n" for k in range(1, 5))
+    )
+    out = tmp_path / "m.json"
+    result = avc(
+        "plant", "import", str(tmp_path / "A.mtx"), "--b", str(tmp_path / "B.mtx"), "--c", str(tmp_path / "C.mtx"),
+        "--points", str(points), "--damping", "0.01", "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "2 real poles" in result.stdout and "1 repeated poles" in result.stdout and "--damping 0.01" in result.stdout
+    imported = load_model(out)
+    np.testing.assert_allclose(imported.freqs_hz, freqs[:4], rtol=1e-9)
+    np.testing.assert_allclose(imported.damping, [0.02, 0.02, 0.01, 0.03], rtol=1e-6)
+    f = np.linspace(100.0, 1000.0, 300)
+    kept, zeta = shapes[:4], np.array([0.02, 0.02, 0.01, 0.03])
+    for j, k in ((0, 1), (2, 2), (3, 0)):
+        expected = modal_sum(freqs[:4], zeta, kept, f, j, k)
+        got = imported.receptance(f, [f"P{j + 1}"], [f"P{k + 1}"])[:, 0, 0]
+        np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())

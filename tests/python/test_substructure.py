@@ -223,9 +223,8 @@ def test_the_coupled_demonstration_gearbox_is_its_two_substructures_joined() -> 
     assert error.max() < 0.05
     regenerated = generate_coupled().receptance(freqs, sensors, ["PIN3", "WHL3"]) @ mesh  # eigenvector signs aside
     assert np.abs(regenerated - modal).max() < 1e-4 * peak.min()
-    bearings_only = couple_frf(
-        freqs, subs, connections()[:-2], [f"housing:{s}" for s in sensors], ["train:PIN3", "train:WHL3"]
-    )
+    springs = [c for c in connections() if c.stiffness_n_per_m is not None]  # the bearings, no frame ties
+    bearings_only = couple_frf(freqs, subs, springs, [f"housing:{s}" for s in sensors], ["train:PIN3", "train:WHL3"])
     change_db = np.abs(20 * np.log10(np.abs(fbs) / np.abs(bearings_only @ mesh)))
     print(f"the frame ties change it by a median {np.median(change_db, axis=0).min():.1f} dB or more per sensor")
     assert np.all(np.median(change_db, axis=0) > 3.0)
@@ -243,5 +242,42 @@ def test_control_on_the_coupled_gearbox_reaches_its_optimum(tmp_path) -> None:
     assert result.returncode == 0, result.stderr
     points = json.loads(result.stdout)["cases"][0]["points"]
     power = {k: sum(10 ** (p[k] / 10) for p in points.values()) for k in ("before_db", "after_db", "optimum_db")}
-    assert 10 * np.log10(power["optimum_db"] / power["before_db"]) < -3.0  # the mesh tones reach the housing
+    assert 10 * np.log10(power["optimum_db"] / power["before_db"]) < -3.0  # P10 can reduce what the mesh sends
     assert abs(10 * np.log10(power["after_db"] / power["optimum_db"])) < 0.5
+
+
+def test_the_gear_trains_beam_elements_give_a_free_beams_modes() -> None:
+    # A free-free uniform beam: w_n = (beta_n L)^2 sqrt(EI / (rho A L^4)), beta_1 L = 4.7300,
+    # beta_2 L = 7.8532 (the roots of cos(x) cosh(x) = 1), from 20 of the generator's elements.
+    from avc_sim.generate_coupled import beam_matrices
+
+    length, ei, rho_a, n = 0.3, 15000.0, 7.5, 20
+    k, m = np.zeros((2 * n + 2, 2 * n + 2)), np.zeros((2 * n + 2, 2 * n + 2))
+    for e in range(n):
+        ke, me = beam_matrices(length / n, ei, rho_a)
+        k[2 * e : 2 * e + 4, 2 * e : 2 * e + 4] += ke
+        m[2 * e : 2 * e + 4, 2 * e : 2 * e + 4] += me
+    w = np.sqrt(np.clip(linalg.eigh(k, m, eigvals_only=True), 0.0, None))
+    expected = np.array([4.7300408, 7.8532046]) ** 2 * np.sqrt(ei / (rho_a * length**4))
+    np.testing.assert_allclose(w[:2], 0.0, atol=1e-3 * expected[0])  # two rigid-body modes
+    np.testing.assert_allclose(w[2:4], expected, rtol=1e-4)
+    assert np.isclose(m[::2, ::2].sum(), rho_a * length)  # the consistent mass keeps the beam's mass
+
+
+def test_the_mesh_force_is_one_force_on_the_engaged_pair() -> None:
+    # On the coupled model: +1 on the engaged pinion, -1 on its wheel, nothing elsewhere,
+    # whatever the torque (no bearing load shift), one phase per tone; on the housing
+    # alone the bearings keep their own phases.
+    from avc_sim.excitation import GearMesh, excitation_phases, mesh_orders
+
+    coupled = load_model("coupled-demo")
+    names = coupled.excitation_points
+    for torque in (50.0, 300.0):
+        orders = mesh_orders(coupled, GearMesh(gear=5, torque_nm=torque), seed=4)
+        for order in orders:
+            pattern = dict(zip(names, order.pattern, strict=True))
+            assert abs(pattern["PIN5"]) == pytest.approx(1.0) and pattern["WHL5"] == pytest.approx(-pattern["PIN5"])
+            assert all(v == 0 for k, v in pattern.items() if k not in ("PIN5", "WHL5"))
+        assert len({round(float(np.angle(o.pattern[names.index("PIN5")])), 6) for o in orders}) == len(orders)
+    phases = excitation_phases(load_model("demo"), 4, 3)
+    assert phases.shape == (3, 8) and np.ptp(phases, axis=1).min() > 0
