@@ -165,15 +165,30 @@ def _cmd_plant_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_plant_import(args: argparse.Namespace) -> int:
-    from avc_sim.model import load_model
+    from pathlib import Path
 
+    from avc_sim.model import ModelError, load_model
+
+    from .inputs import InputError
     from .plant_import import import_model
 
     model = import_model(
         args.source, args.points, args.gears, args.damping, args.units, args.name, args.input_matrix, args.output_matrix
     )
-    model.save(args.out)
-    check = load_model(args.out)  # the simulator's own reader: what every tool will see
+    # Read back with the simulator's own reader (what every tool will see) before the
+    # output takes its name: a model that does not load never replaces a good file.
+    out = Path(args.out)
+    staged = out.with_name(out.name + ".partial")
+    try:
+        model.save(staged)
+        check = load_model(staged)
+    except ModelError as exc:
+        staged.unlink(missing_ok=True)
+        reason = str(exc).removeprefix(f"{staged}: ")
+        raise InputError(f"{args.source}: the imported model is not usable: {reason}") from None
+    except OSError as exc:
+        raise InputError(f"--out {args.out}: cannot be written ({exc.strerror or exc})") from None
+    staged.replace(out)
     kinds = ", ".join(
         f"{len(check.names(k))} {k}" for k in ("sensor", "reference", "candidate", "bearing", "mesh") if check.names(k)
     )

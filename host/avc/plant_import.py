@@ -47,8 +47,17 @@ POLE_TOLERANCE = 1e-9
 # Poles this close (relative) are one repeated pole: their residues are not separable.
 REPEATED_POLE = 1e-6
 # Largest asymmetry or negative part of the shared points' residue block (share of its
-# largest entry) that rounding explains; more means a point's B column and C row disagree.
-RECIPROCITY = 1e-6
+# largest entry) that rounding and damping that is not proportional explain (its shapes
+# are then complex, their real parts slightly so); more means a point's B column and C
+# row disagree.
+RECIPROCITY = 0.02
+# The imported modes must reproduce the state-space model's own transfer C (jw I - A)^-1 B,
+# solved directly, at CHECK_FREQUENCIES frequencies across the modes' band, to this share
+# of its peak: anything else (inputs that are not forces on a structure, outputs that are
+# not displacements, an ill-conditioned realisation, repeated modes too few points see,
+# overdamped poles that matter) is refused rather than imported wrong.
+RECONSTRUCTION = 0.05
+CHECK_FREQUENCIES = 40
 
 DIRECTIONS = {"x": (0, 1.0), "y": (1, 1.0), "z": (2, 1.0), "-x": (0, -1.0), "-y": (1, -1.0), "-z": (2, -1.0)}
 # The file's unit system: (metres per length unit, kilograms per mass unit). FE models are
@@ -256,6 +265,8 @@ def _read_matrix(path: str | Path, what: str, max_rows: int, max_cols: int) -> n
         if rows > max_rows or cols > max_cols:
             raise InputError(f"{path}: {rows} x {cols}; expected {what} of at most {max_rows} x {max_cols}")
         matrix = mmread(str(path))
+    except InputError:
+        raise
     except FileNotFoundError:
         raise InputError(f"{path}: no such file (expected {what} in Matrix Market form)") from None
     except (OSError, ValueError, TypeError, IndexError, UnicodeDecodeError) as exc:
@@ -359,8 +370,8 @@ def read_state_space(
             i, j = np.unravel_index(int(np.argmax(asymmetric)), block.shape)
             raise InputError(
                 f"{points_path}: {both[i].name} and {both[j].name}: mode {group[0] + 1} responds differently from "
-                "one to the other than back (not reciprocal): the column of B and the row of C of a point must be "
-                "the same direction"
+                "one to the other than back (not reciprocal): a point's column of B and row of C disagree in "
+                "direction, or the realisation is too ill-conditioned for its eigenvectors"
             )
         values, vectors = linalg.eigh(0.5 * (block + block.T))
         if values[0] < -RECIPROCITY * scale:
@@ -368,6 +379,11 @@ def read_state_space(
             raise InputError(
                 f"{points_path}: {worst.name}: mode {group[0] + 1}'s residue from its input to its output is "
                 "negative; the column of B and the row of C of a point must be the same direction"
+            )
+        if group.size > len(both):
+            raise InputError(
+                f"{points_path}: mode {group[0] + 1} repeats {group.size} times (equal poles), but only {len(both)} "
+                "points are both an input and an output; its shapes need as many such points as it repeats"
             )
         top = np.clip(values[-group.size :], 0.0, None)
         seen = top > 1e-9 * scale
@@ -385,8 +401,46 @@ def read_state_space(
         notes.append(f"{unseen} modes not seen at any point that is both an input and an output: left at zero")
     if len(groups) < poles.size:
         notes.append(f"{poles.size - len(groups)} repeated poles: their shapes share their group's residue")
+    error = reconstruction_error(a, b, c, points, wr, np.where(np.isnan(zeta), 0.0, zeta), shapes, mass)
+    if error > RECONSTRUCTION:
+        raise InputError(
+            f"{a_path}: the modes found reproduce the model's own transfer C (jw I - A)^-1 B only to "
+            f"{100 * error:.0f} % of its peak; expected a structure's forces in and displacements out "
+            "(a well-conditioned realisation, every repeated mode seen by enough points)"
+        )
+    notes.append(f"the modes reproduce C (jw I - A)^-1 B to {100 * error:.2g} % of its peak")
     xyz = [p.xyz_m or (0.0, 0.0, 0.0) for p in points]
     return Modes(wr / (2 * np.pi), zeta, shapes, xyz, notes)
+
+
+def reconstruction_error(
+    a: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    points: list[PointSpec],
+    wr: np.ndarray,
+    zeta: np.ndarray,
+    shapes: np.ndarray,
+    mass: float,
+) -> float:
+    """The largest difference between the modal sum of the imported modes and the state-space
+    model's transfer, solved directly at frequencies across the modes' band (outputs x inputs
+    of the points table), as a share of that transfer's largest value. An undamped mode is
+    checked with zeta 0 on both sides, off its exact frequency."""
+    outputs = [(j, p.output) for j, p in enumerate(points) if p.output is not None]
+    inputs = [(j, p.input) for j, p in enumerate(points) if p.input is not None]
+    lo, hi = float(wr.min()), float(wr.max())
+    freqs = np.geomspace(0.5 * lo, 1.5 * hi, CHECK_FREQUENCIES) * (1.0 + 1e-3 / CHECK_FREQUENCIES)
+    identity = np.eye(a.shape[0])
+    worst, peak = 0.0, 0.0
+    rows, cols = [o for _, o in outputs], [i for _, i in inputs]
+    phi_out, phi_in = shapes[:, [j for j, _ in outputs]], shapes[:, [j for j, _ in inputs]]
+    for w in freqs:
+        direct = c[rows] @ np.linalg.solve(1j * w * identity - a, b[:, cols]) / mass
+        modal = (phi_out.T / (wr**2 - w**2 + 2j * zeta * wr * w)) @ phi_in
+        worst = max(worst, float(np.abs(direct - modal).max()))
+        peak = max(peak, float(np.abs(direct).max()))
+    return worst / peak if peak > 0 else 0.0
 
 
 def build_model(
@@ -418,6 +472,11 @@ def build_model(
         raise InputError(f"{source}: every mode shape is zero at the points of the points table")
     kind = excitation_kind(p.kind for p in points)
     n_bearings = sum(p.kind == kind for p in points)  # where the mesh force acts
+    if kind == "mesh" and gears_from is None:
+        raise InputError(
+            f"{source}: the points table names mesh points; give --gears with a model whose gears load them "
+            "(+1 on each pinion, -1 on its wheel: coupled-demo has the form)"
+        )
     reference = load_model(gears_from)
     if n_bearings == 0 and gears_from is None:
         # A housing without its bearings named: no primary path, the rest of the tools work.

@@ -204,10 +204,12 @@ def load(path_or_name: str) -> LoadedScenario:
         return raw.get(section, {}).get(key, default)
 
     plant_file = get("plant", "file")
+    if plant_file is not None and not plant_file.strip():
+        raise fail("plant", "file", "is empty: name a model file, or leave the key out for the demonstration gearbox")
     try:
         # A file beside the scenario, or the name of a shipped model ("coupled-demo").
         beside = path.parent / plant_file if plant_file else None
-        named = plant_file in NAMED_MODELS and beside is not None and not beside.exists()
+        named = plant_file in NAMED_MODELS and beside is not None and not beside.is_file()
         model = load_model(NAMED_MODELS[plant_file] if named else beside)
     except ModelError as exc:
         raise fail("plant", "file", str(exc)) from None

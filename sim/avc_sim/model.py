@@ -204,7 +204,7 @@ def load_model(path: str | Path | None = None) -> ModalModel:
     "demo" and "coupled-demo" name the shipped models unless a file has that name)."""
     if path is None:
         path = DEFAULT_MODEL
-    elif str(path) in NAMED_MODELS and not Path(path).exists():
+    elif str(path) in NAMED_MODELS and not Path(path).is_file():
         path = NAMED_MODELS[str(path)]
     path = Path(path)
     try:
@@ -282,8 +282,9 @@ def _parse(data: dict[str, Any], path: Path) -> ModalModel:
     n_load = sum(1 for p in points if p.kind == kind)
     if len(pinion) != len(wheel) or load.shape != (len(pinion), n_load):
         raise ModelError(
-            f"{at}: pinion_teeth, wheel_teeth and bearing_load ({len(pinion)} x {n_load}: gears x {kind} points) "
-            "disagree"
+            f"{at}: pinion_teeth ({len(pinion)}), wheel_teeth ({len(wheel)}) and bearing_load "
+            f"({' x '.join(str(d) for d in load.shape)}) disagree: expected {len(pinion)} x {n_load}, "
+            f"gears x {kind} points"
         )
     gears = Gears(
         pinion,

@@ -112,6 +112,8 @@ def test_sim_run_writes_results_series_and_plots(tmp_path) -> None:
         (SHORT.replace('algorithm = "simo"', 'algorithm = "fast"'), ["[controller] algorithm", "one of 'siso'"]),
         (SHORT.replace("tau_s = 0.05", "tau_s = -0.1"), ["[controller] tau_s", "0 .. 3600 s", "got -0.1"]),
         (SHORT + '\n[sensors]\nnames = ["MPF1", "MPX9"]\n', ["[sensors] names", "'MPX9' is not one of"]),
+        ('[plant]\nfile = " "\n' + SHORT, ["[plant] file", "is empty"]),
+        ('[plant]\nfile = "coupled"\n' + SHORT, ["[plant] file", "the shipped ones: demo, coupled-demo"]),
         (
             SHORT + '\n[faults]\nsensors = [{name = "MPF1", kind = "melted", at_s = 0.5}]\n',
             ["[faults] sensors", "item 0: kind", "stuck-low"],

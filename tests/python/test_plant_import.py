@@ -133,11 +133,14 @@ def test_bad_import_files_get_one_line(tmp_path, demo) -> None:
     table.write_text("freq_hz,damping,MPF1\n100,0.01,0.5\n")
     bad_points = tmp_path / "bad_points.csv"
     bad_points.write_text("name,kind,housing\nMPF1,gauge,clutch\n")
+    mesh_points = tmp_path / "mesh_points.csv"
+    mesh_points.write_text("name,kind,housing\nMPF1,mesh,clutch\n")
     cases = [
         (nodes_only, points, "no real normal modes"),
         (garbage, points, "it holds datasets none"),
         (table, points, "no column for the points"),
         (table, bad_points, "kind 'gauge' is not one of"),
+        (table, mesh_points, "give --gears with a model whose gears load them"),
         (tmp_path / "missing.csv", points, "no such file"),
         (tmp_path / "model.txt", points, "expected a universal file"),
     ]
@@ -254,7 +257,13 @@ def test_bad_state_space_files_get_one_line(tmp_path, demo, capsys) -> None:
     )
     # One shared point whose output is the opposite of its input: a negative residue.
     mmwrite(str(tmp_path / "c_neg.mtx"), np.array([[-1.0, 0.0]]))
+    # Forces entered on the displacement states (B's halves swapped): not a structure's
+    # force input; its "modes" would not reproduce the model's own transfer.
+    b_swapped = tmp_path / "b_swapped.mtx"
+    r = demo.freqs_hz.size
+    mmwrite(str(b_swapped), np.vstack([demo.shapes[:, demo.indices(inputs)], np.zeros((r, len(inputs)))]))
     cases = [
+        ([str(a_file), "--b", str(b_swapped), "--c", str(c_file), "--points", str(shared)], "only to"),
         ([str(complex_file), "--b", str(b_file), "--c", str(c_file), "--points", str(good)], "a complex matrix"),
         ([str(huge), "--b", str(b_file), "--c", str(c_file), "--points", str(good)], "at most 3000 x 3000"),
         (
@@ -341,3 +350,37 @@ def test_state_space_repeated_undamped_and_overdamped_poles(tmp_path) -> None:
         expected = modal_sum(freqs[:4], zeta, kept, f, j, k)
         got = imported.receptance(f, [f"P{j + 1}"], [f"P{k + 1}"])[:, 0, 0]
         np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
+
+
+def test_a_state_space_model_with_local_damping_imports_with_its_real_shapes(tmp_path) -> None:
+    # A 4-mass chain in physical coordinates with one local damper (damping not
+    # proportional: complex modes); the import keeps the real parts, says so, and its own
+    # check against C (jw I - A)^-1 B passes; the receptance against the direct solution.
+    from scipy.io import mmwrite
+
+    m = np.diag([2.0, 1.5, 1.0, 0.8])
+    k = 1e6 * np.array([[3.0, -1, 0, 0], [-1, 2, -1, 0], [0, -1, 2, -1], [0, 0, -1, 1]])
+    c = 1e-5 * k + 2.0 * m
+    c[3, 3] += 30.0
+    minv = np.linalg.inv(m)
+    a = np.block([[np.zeros((4, 4)), np.eye(4)], [-minv @ k, -minv @ c]])
+    b = np.vstack([np.zeros((4, 4)), minv])
+    cm = np.hstack([np.eye(4), np.zeros((4, 4))])
+    for name, mat in (("A", a), ("B", b), ("C", cm)):
+        mmwrite(str(tmp_path / f"{name}.mtx"), mat)
+    points = tmp_path / "points.csv"
+    points.write_text(
+        "name,kind,housing,input,output\n" + "".join(f"P{j},candidate,clutch,{j},{j}\n" for j in range(1, 5))
+    )
+    out = tmp_path / "m.json"
+    result = avc(
+        "plant", "import", str(tmp_path / "A.mtx"), "--b", str(tmp_path / "B.mtx"), "--c", str(tmp_path / "C.mtx"),
+        "--points", str(points), "--out", str(out),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "shapes complex by up to" in result.stdout and "reproduce C (jw I - A)^-1 B" in result.stdout
+    model = load_model(out)
+    f = np.linspace(30.0, 400.0, 200)
+    direct = np.array([np.linalg.inv(k - (2 * np.pi * x) ** 2 * m + 2j * np.pi * x * c)[3, 0] for x in f])
+    got = model.receptance(f, ["P4"], ["P1"])[:, 0, 0]
+    assert np.abs(got - direct).max() < 0.05 * np.abs(direct).max()
