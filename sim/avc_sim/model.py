@@ -24,6 +24,8 @@ force enters the model:
   frame by the coupled modes themselves. Bearing points are then only points.
 
 "interface" points join substructures (a frame mount, a flange) and are used by no tool.
+Ranges: frequencies above 0 and up to 1 MHz, damping in (0, 1), shapes finite and at most
+1000 1/sqrt(kg) in size (modal masses above 1 mg), load shares finite and at most 100.
 Any FE mode table can be written in this format (mass-normalised shapes at the named
 points).
 """
@@ -42,6 +44,12 @@ FORMAT = "avc-modal-model"
 VERSION = 1
 POINT_KINDS = ("sensor", "reference", "candidate", "bearing", "mesh", "interface")
 HOUSINGS = ("clutch", "transverse")
+# Physical ranges of a model file's numbers: structural modes up to 1 MHz (an FE model's
+# highest kept mode; the loop runs at 200 kHz at most), mass-normalised shapes of modes
+# of at least 1 mg modal mass, and each excitation point's share of the mesh force.
+MAX_MODE_HZ = 1e6
+MAX_SHAPE = 1e3  # 1/sqrt(kg): 1 / sqrt(1e-6 kg)
+MAX_LOAD_SHARE = 100.0
 DEFAULT_MODEL = Path(__file__).parent / "data" / "demo_gearbox.json"
 COUPLED_MODEL = Path(__file__).parent / "data" / "demo_coupled.json"
 # Names every --plant option takes besides a file: the shipped models.
@@ -263,12 +271,15 @@ def _parse(data: dict[str, Any], path: Path) -> ModalModel:
         raise ModelError(f"{where}: modes.freqs_hz and modes.damping must be lists of equal length")
     if shapes.shape != (freqs.size, len(points)):
         raise ModelError(f"{where}: modes.shapes must be {freqs.size} rows of {len(points)} values")
-    if not (np.all(np.isfinite(freqs)) and np.all(freqs > 0)):
-        raise ModelError(f"{where}: modes.freqs_hz must be positive numbers")
+    if not (np.all(np.isfinite(freqs)) and np.all(freqs > 0) and np.all(freqs <= MAX_MODE_HZ)):
+        raise ModelError(f"{where}: modes.freqs_hz must be positive numbers up to {MAX_MODE_HZ:g} Hz")
     if not (np.all(np.isfinite(damping)) and np.all(damping > 0) and np.all(damping < 1)):
         raise ModelError(f"{where}: modes.damping must lie in (0, 1)")
-    if not np.all(np.isfinite(shapes)):
-        raise ModelError(f"{where}: modes.shapes must be finite")
+    if not (np.all(np.isfinite(shapes)) and np.abs(shapes).max(initial=0.0) <= MAX_SHAPE):
+        raise ModelError(
+            f"{where}: modes.shapes must be finite and mass-normalised, at most {MAX_SHAPE:g} 1/sqrt(kg) "
+            f"(a modal mass above 1 mg), found {np.abs(shapes).max(initial=0.0):g}"
+        )
     if not np.any(shapes):
         raise ModelError(f"{where}: modes.shapes are all zero: no mode reaches any point")
     g = _require(data, "gears", dict, where)
@@ -278,6 +289,10 @@ def _parse(data: dict[str, Any], path: Path) -> ModalModel:
     if not 1 <= len(pinion) <= 10:
         raise ModelError(f"{at}: 1 to 10 gears, found {len(pinion)}")
     load = np.asarray(_require(g, "bearing_load", list, at), dtype=float)
+    if load.size and not (np.all(np.isfinite(load)) and np.abs(load).max() <= MAX_LOAD_SHARE):
+        raise ModelError(
+            f"{at}: bearing_load holds shares of a gear's mesh force: finite, at most {MAX_LOAD_SHARE:g} in size"
+        )
     kind = excitation_kind(p.kind for p in points)
     n_load = sum(1 for p in points if p.kind == kind)
     if len(pinion) != len(wheel) or load.shape != (len(pinion), n_load):

@@ -120,6 +120,13 @@ def zero_shapes(d: dict) -> None:
     d["modes"]["shapes"] = [[0.0] * len(row) for row in d["modes"]["shapes"]]
 
 
+def scaled(section: str, key: str, factor: float) -> Callable[[dict], None]:
+    def edit(d: dict) -> None:
+        d[section][key] = (np.asarray(d[section][key]) * factor).tolist()
+
+    return edit
+
+
 def measurement(**edits: object) -> Callable[[Path], Path]:
     def base() -> dict[str, np.ndarray]:
         rng = np.random.default_rng(6)
@@ -351,6 +358,24 @@ CASES: list[tuple[str, Callable[[Path], Path] | None, list[str], list[str]]] = [
         demo_model(zero_shapes),
         ["plant", "export", "/tmp/never-written.npz", "--plant", "{file}"],
         ["all zero"],
+    ),
+    (
+        "plant-with-absurd-mode-shapes",
+        demo_model(scaled("modes", "shapes", 1e6)),
+        ["force-requirement", "--plant", "{file}"],
+        ["modes.shapes", "at most 1000 1/sqrt(kg)"],
+    ),
+    (
+        "plant-with-a-50-MHz-mode",
+        demo_model(scaled("modes", "freqs_hz", 1e4)),
+        ["force-requirement", "--plant", "{file}"],
+        ["modes.freqs_hz", "up to 1e+06 Hz"],
+    ),
+    (
+        "plant-with-absurd-mesh-force-shares",
+        demo_model(scaled("gears", "bearing_load", 1e30)),
+        ["force-requirement", "--plant", "{file}"],
+        ["bearing_load", "at most 100"],
     ),
     (
         "place-unknown-clutch-candidate",
