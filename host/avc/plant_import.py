@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from avc_sim.model import HOUSINGS, POINT_KINDS, Gears, ModalModel, Point, excitation_kind, load_model
+from avc_sim.model import HOUSINGS, POINT_KINDS, Gears, ModalModel, Point, excitation_kind, load_model, modal_receptance
 
 from .inputs import InputError
 
@@ -437,7 +437,7 @@ def reconstruction_error(
     phi_out, phi_in = shapes[:, [j for j, _ in outputs]], shapes[:, [j for j, _ in inputs]]
     for w in freqs:
         direct = c[rows] @ np.linalg.solve(1j * w * identity - a, b[:, cols]) / mass
-        modal = (phi_out.T / (wr**2 - w**2 + 2j * zeta * wr * w)) @ phi_in
+        modal = modal_receptance(w / (2 * np.pi), wr / (2 * np.pi), zeta, phi_out, phi_in)[0]
         worst = max(worst, float(np.abs(direct - modal).max()))
         peak = max(peak, float(np.abs(direct).max()))
     return worst / peak if peak > 0 else 0.0

@@ -44,7 +44,7 @@ import numpy as np
 
 from avc_sim.drift import Drift
 from avc_sim.excitation import Broadband, Excitation, FluctuatingRpm, GearMesh, RpmProfile, Tones, gear_at
-from avc_sim.model import NAMED_MODELS, ModalModel, ModelError, load_model
+from avc_sim.model import ModalModel, ModelError, load_model, model_path
 from avc_sim.runner import MOUNTING_POINTS, Scenario, model_gearbox
 from avc_sim.speed import CanBench, SpeedSignals, Tachometer, bench_dbc
 
@@ -207,10 +207,7 @@ def load(path_or_name: str) -> LoadedScenario:
     if plant_file is not None and not plant_file.strip():
         raise fail("plant", "file", "is empty: name a model file, or leave the key out for the demonstration gearbox")
     try:
-        # A file beside the scenario, or the name of a shipped model ("coupled-demo").
-        beside = path.parent / plant_file if plant_file else None
-        named = plant_file in NAMED_MODELS and beside is not None and not beside.is_file()
-        model = load_model(NAMED_MODELS[plant_file] if named else beside)
+        model = load_model(model_path(plant_file, path.parent))  # beside the scenario, or a shipped model
     except ModelError as exc:
         raise fail("plant", "file", str(exc)) from None
     fs = float(get("plant", "fs_hz", 20000.0))

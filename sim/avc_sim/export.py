@@ -71,8 +71,7 @@ def export_frf(
     chain = chain or SensorChain()
     freqs = np.linspace(100.0, 0.45 * fs_hz, 2048) if freqs_hz is None else np.asarray(freqs_hz, dtype=float)
     model.need("sensor", "an FRF export")
-    if not model.excitation_points:
-        model.need("bearing", "the primary path of an FRF export")
+    model.need(model.excitation_kind, "the primary path of an FRF export")
     points = sensor_points(model)
     candidates = model.need("candidate", "an FRF export")
     secondary = np.empty((freqs.size, len(points), len(candidates)), dtype=complex)

@@ -68,6 +68,17 @@ class Point:
     xyz_m: tuple[float, float, float]
 
 
+def modal_receptance(
+    freqs_hz: np.ndarray | float, modes_hz: np.ndarray, damping: np.ndarray, out: np.ndarray, inp: np.ndarray
+) -> np.ndarray:
+    """sum_r phi_r(o) phi_r(i) / (w_r^2 - w^2 + 2 j zeta_r w_r w) in m/N, (F, O, I), from
+    mass-normalised shapes at the outputs (R, O) and the inputs (R, I)."""
+    w = 2 * np.pi * np.atleast_1d(np.asarray(freqs_hz, dtype=float))[:, None]
+    wr = 2 * np.pi * np.asarray(modes_hz)[None, :]
+    denom = wr**2 - w**2 + 2j * np.asarray(damping)[None, :] * wr * w  # (F, R)
+    return np.einsum("ro,fr,ri->foi", out, 1.0 / denom, inp)
+
+
 def excitation_kind(kinds: Iterable[str]) -> str:
     """The kind of point the gear-mesh forces enter at, given the points' kinds: a coupled
     gear train's mesh points when there are any, else the housing's bearings."""
@@ -123,14 +134,18 @@ class ModalModel:
         return self.names("bearing")
 
     @property
+    def excitation_kind(self) -> str:
+        """The kind of point the gear-mesh forces enter at (the columns of gears.bearing_load)."""
+        return excitation_kind(p.kind for p in self.points)
+
+    @property
     def mesh_excited(self) -> bool:
         """The mesh force acts inside a coupled gear train (mesh points), not at the bearings."""
-        return excitation_kind(p.kind for p in self.points) == "mesh"
+        return self.excitation_kind == "mesh"
 
     @property
     def excitation_points(self) -> list[str]:
-        """Where the gear-mesh forces enter (the columns of gears.bearing_load)."""
-        return self.names(excitation_kind(p.kind for p in self.points))
+        return self.names(self.excitation_kind)
 
     def need(self, kind: str, task: str) -> list[str]:
         """The names of points of a kind, or a ModelError saying the task needs some."""
@@ -156,12 +171,13 @@ class ModalModel:
 
     def receptance(self, freqs_hz: np.ndarray, outputs: list[str], inputs: list[str]) -> np.ndarray:
         """Modal-sum receptance (m/N), shaped (n_freqs, n_outputs, n_inputs), no actuators attached."""
-        w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)[:, None]
-        wr = 2 * np.pi * self.freqs_hz[None, :]
-        denom = wr**2 - w**2 + 2j * self.damping[None, :] * wr * w  # (F, R)
-        po = self.shapes[:, self.indices(outputs)]  # (R, O)
-        pi = self.shapes[:, self.indices(inputs)]  # (R, I)
-        return np.einsum("ro,fr,ri->foi", po, 1.0 / denom, pi)
+        return modal_receptance(
+            freqs_hz,
+            self.freqs_hz,
+            self.damping,
+            self.shapes[:, self.indices(outputs)],
+            self.shapes[:, self.indices(inputs)],
+        )
 
     # -- file format ---------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
@@ -207,14 +223,22 @@ def _require(data: dict[str, Any], key: str, kind: type | tuple[type, ...], wher
     return value
 
 
+def model_path(name: str | Path | None, folder: Path | None = None) -> Path:
+    """The file a --plant value or a scenario's [plant] file names: the default
+    demonstration gearbox for None; a file of that name (in folder, if given); else a
+    shipped model's name ("demo", "coupled-demo"); else the file, for the reader's error."""
+    if name is None:
+        return DEFAULT_MODEL
+    path = Path(folder) / name if folder is not None else Path(name)
+    if not path.is_file() and str(name) in NAMED_MODELS:
+        return NAMED_MODELS[str(name)]
+    return path
+
+
 def load_model(path: str | Path | None = None) -> ModalModel:
-    """Read and check a model file (the default demonstration gearbox if path is None;
-    "demo" and "coupled-demo" name the shipped models unless a file has that name)."""
-    if path is None:
-        path = DEFAULT_MODEL
-    elif str(path) in NAMED_MODELS and not Path(path).is_file():
-        path = NAMED_MODELS[str(path)]
-    path = Path(path)
+    """Read and check a model file (model_path's rules: None is the default demonstration
+    gearbox, "demo" and "coupled-demo" the shipped models unless a file has that name)."""
+    path = model_path(path)
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:

@@ -116,7 +116,19 @@ def test_a_modal_table_imports_to_the_same_receptances(tmp_path, demo) -> None:
     np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-9 * np.abs(expected).max())
 
 
-def test_bad_import_files_get_one_line(tmp_path, demo) -> None:
+def refused_in_one_line(capsys, args: list[str], expected: str) -> None:
+    """`avc plant import ARGS` in this process (an import of the toolkit per case would take
+    longer than the cases): status 2 and one line on stderr that says expected."""
+    from avc.cli import main
+
+    code = main(["plant", "import", *args])
+    err = capsys.readouterr().err
+    assert code == 2, (args, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], (args, err)
+
+
+def test_bad_import_files_get_one_line(tmp_path, demo, capsys) -> None:
     points = tmp_path / "points.csv"
     write_points(points, demo, with_nodes=True)
     out = tmp_path / "m.json"
@@ -146,10 +158,7 @@ def test_bad_import_files_get_one_line(tmp_path, demo) -> None:
     ]
     (tmp_path / "model.txt").write_text("x")
     for source, pts, expected in cases:
-        result = avc("plant", "import", str(source), "--points", str(pts), "--out", str(out))
-        assert result.returncode == 2, (source, result.stderr)
-        lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1 and expected in lines[0], (source, result.stderr)
+        refused_in_one_line(capsys, [str(source), "--points", str(pts), "--out", str(out)], expected)
     assert not out.exists()
 
 
@@ -298,14 +307,8 @@ def test_bad_state_space_files_get_one_line(tmp_path, demo, capsys) -> None:
         ([str(a_file), "--b", str(tmp_path / "none.mtx"), "--c", str(c_file), "--points", str(good)], "no such file"),
     ]
     out = tmp_path / "m.json"
-    from avc.cli import main  # in this process: ten imports of the toolkit would take longer than the cases
-
     for args, expected in cases:
-        code = main(["plant", "import", *args, "--out", str(out)])
-        err = capsys.readouterr().err
-        assert code == 2, (args, err)
-        lines = err.strip().splitlines()
-        assert len(lines) == 1 and expected in lines[0], (args, err)
+        refused_in_one_line(capsys, [*args, "--out", str(out)], expected)
     assert not out.exists()
     assert len(inputs) == 19 and len(outputs) == 19
 

@@ -67,8 +67,7 @@ def requirement(
     amplitude_v: float = 60.0,
     band_hz: tuple[float, float] = (500.0, 5000.0),
 ) -> dict[str, Any]:
-    if not model.excitation_points:
-        model.need("bearing", "the force requirement (the mesh forces act there)")
+    model.need(model.excitation_kind, "the force requirement (the mesh forces act there)")
     if not points or not candidates:
         raise ValueError("the force requirement needs mounting points and actuator candidates")
     prim = primary_acceleration(model, op, points + candidates)
