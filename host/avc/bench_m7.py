@@ -102,7 +102,7 @@ def report(lines: list[dict[str, Any]], bus_ns: float | None = None) -> dict[str
         pipelined = bool(line.get("pipelined", 0))
         waited_ns = 0.0 if pipelined else bus
         controller = (line["controller_ticks"] - line["baseline_ticks"]) * per_tick / n
-        isr = line["isr_ticks"] * per_tick / n
+        isr = (line["isr_ticks"] - line["isr_baseline_ticks"]) * per_tick / n
         configs.append(
             {
                 "name": line["name"],
@@ -139,14 +139,14 @@ def run() -> dict[str, Any]:
 
 
 def format_table(rep: dict[str, Any]) -> str:
-    head = f"{'config':<22}{'controller':>11}{'isr':>8}{'max':>7}{'peer':>6}" + "".join(
+    head = f"{'config':<29}{'controller':>11}{'isr':>8}{'max':>7}{'peer':>6}" + "".join(
         f"{f'@{fs // 1000}k':>8}" for fs in RATES_HZ
     )
     lines = ["instructions per sample on the emulated Cortex-M7; share of a 600 MHz budget", head, "-" * len(head)]
     for c in rep["configs"]:
         shares = "".join(f"{100 * c['budget_share'][str(fs)]:>7.1f}%" for fs in RATES_HZ)
         lines.append(
-            f"{c['name']:<22}{c['controller_instructions_per_sample']:>11.0f}"
+            f"{c['name']:<29}{c['controller_instructions_per_sample']:>11.0f}"
             f"{c['isr_instructions_per_sample']:>8.0f}{c['isr_max_instructions']:>7.0f}"
             f"{c['spi_peer_instructions_per_sample']:>6.0f}{shares}"
         )

@@ -52,6 +52,7 @@ SCHEMA: dict[str, Spec] = {
     "path_tracking": Text(("off", "online")),
     "step_size": Text(("fixed", "variable")),
     "step_size_floor": Num(0.01, 1.0),
+    "update_block": Num(1, 32, "samples; at most tau_s / 20", integer=True),
     "tracking_dither_v": Num(1e-3, 10.0, "V; at most a tenth of v_max - v_dc"),
     "tracking_block_s": Num(0.01, 1.0, "s"),
     "tracking_memory_s": Num(0.02, 3600.0, "s"),
@@ -138,6 +139,7 @@ def parse(
         "step_normalisation": body.get("step_normalisation", "matrix"),
         "path_tracking": body.get("path_tracking", "off"),
         "step_size": body.get("step_size", "fixed"),
+        "update_block": int(body.get("update_block", 1)),
         "mix_signs": body.get("mix_signs", "auto"),
     }
     if settings["algorithm"] == "mimo":
@@ -216,6 +218,7 @@ def to_table(cfg: ControllerConfig, sensors: Sequence[str]) -> dict[str, Any]:
     out["step_normalisation"] = cfg.step_normalisation
     out["path_tracking"] = cfg.path_tracking
     out["step_size"] = cfg.step_size
+    out["update_block"] = int(cfg.update_block)
     for key in SCALARS:
         if key in ("teeth", "rpm"):
             continue

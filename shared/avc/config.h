@@ -18,6 +18,7 @@
 #define AVC_MAX_HARMONICS 8
 #define AVC_MAX_TABLE_POINTS 1024
 #define AVC_MAX_MIX_GROUPS 4
+#define AVC_MAX_UPDATE_BLOCK 32      /* samples per coefficient update (update_block) */
 #define AVC_MAX_GEARS 10
 #define AVC_MAX_RPM 30000            /* gearbox input speed, 1/min */
 
@@ -185,6 +186,11 @@ typedef struct {
     float tracking_memory_s;     /* time over which the path estimate averages */
     int32_t step_size;           /* AVC_STEP_SIZE_* */
     float step_size_floor;       /* variable step: the smallest share of the step */
+
+    /* block adaptation (a field of log format 3.4; older logs read as 1) */
+    int32_t update_block;        /* samples per coefficient update: the errors are demodulated
+                                    every sample and their sum applied once per block, each
+                                    harmonic at its own sample of the block; 1: every sample */
 } avc_config_t;
 
 /* A complex transfer table over frequency. Values are laid out [point][row][column]

@@ -22,7 +22,7 @@
 
 /* cffi:begin */
 #define AVC_LOG_FORMAT_MAJOR 3        /* readers refuse another major version */
-#define AVC_LOG_FORMAT_MINOR 3        /* minor versions only add record types or trailing fields */
+#define AVC_LOG_FORMAT_MINOR 4        /* minor versions only add record types or trailing fields */
 #define AVC_LOG_MAGIC 0x32435641u     /* "AVC2" */
 #define AVC_LOG_MAGIC_V1 0x52435641u  /* "AVCR": format 1, without nonces (refused, named) */
 #define AVC_LOG_MAX_RECORD 4096       /* payload bytes */

@@ -17,7 +17,7 @@
 #include "avc/config.h"
 
 /* cffi:begin */
-#define AVC_PROTOCOL_VERSION 6
+#define AVC_PROTOCOL_VERSION 7
 #define AVC_CHANNEL_NAME_LEN 12        /* with its terminating NUL */
 #define AVC_CHANNEL_UNIT_LEN 8
 #define AVC_LINK_MAX_PAYLOAD 2048

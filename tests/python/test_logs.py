@@ -426,3 +426,26 @@ def test_a_format_3_0_header_reads_with_the_scalar_step_its_firmware_ran(clean_l
     assert old.header["format_minor"] == 0
     assert old.header["controller"]["step_normalisation"] == C["AVC_STEP_SCALAR"]
     np.testing.assert_array_equal(old.adc_codes(), new.adc_codes())
+
+
+def test_a_format_3_3_header_reads_as_adapting_every_sample(clean_log: Path, tmp_path: Path) -> None:
+    from avc.native import ffi
+
+    data = clean_log.read_bytes()
+    header = records(data)[0]
+    # A 3.3 board's configuration ends before update_block: the reader sees zeros there.
+    old_size = ffi.offsetof("avc_config_t", "update_block")
+    size_at = ffi.offsetof("avc_log_file_header_t", "config_size")
+    field_at = ffi.offsetof("avc_log_file_header_t", "controller") + old_size
+
+    def as_3_3(body: bytearray) -> None:
+        struct.pack_into("<H", body, HEAD + 2, 3)
+        struct.pack_into("<I", body, HEAD + size_at, old_size)
+        struct.pack_into("<i", body, HEAD + field_at, 0)
+
+    target = tmp_path / "old.avclog"
+    target.write_bytes(_rewrite(data, header, as_3_3))
+    old = read_log(target)
+    assert old.header["format_minor"] == 3
+    assert old.header["controller"]["update_block"] == 1
+    assert read_log(clean_log).header["format_minor"] == C["AVC_LOG_FORMAT_MINOR"] == 4

@@ -27,6 +27,7 @@ def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
         "siso-1", "simo-7x4x2", "switched-7", "mixed-7", "projected-7", "simo-7x4x2-can",
         "siso-1-track", "simo-7x4x2-track", "switched-7-track",
         "siso-1-pipelined", "simo-7x4x2-pipelined", "switched-7-pipelined",
+        "simo-7x4x2-block8-pipelined", "simo-7x4x2-block32-pipelined",
     }  # fmt: skip
     for c in configs.values():
         assert c["ok"], c["name"]
@@ -83,3 +84,22 @@ def test_bench_m7_runs_every_config_on_the_emulated_m7() -> None:
         polled_isr = configs[name]["isr_instructions_per_sample"]
         assert configs[name + "-pipelined"]["isr_instructions_per_sample"] < 1.05 * polled_isr
         assert configs[name]["board_share"]["100000"] > 1.0 > configs[name + "-pipelined"]["board_share"]["100000"]
+    # Block adaptation: the gradient's complex products once per block instead of every
+    # sample (docs/CONTROL.md section 5), so fewer multiplications and instructions, the
+    # more so the longer the block; the per-sample arithmetic left is the demodulation,
+    # the phasors' rotation and the output.
+    every = configs["simo-7x4x2-pipelined"]
+    for block in (8, 32):
+        blocked = configs[f"simo-7x4x2-block{block}-pipelined"]
+        print(
+            f"block {block}: {blocked['controller_instructions_per_sample']} controller, "
+            f"{blocked['isr_instructions_per_sample']} interrupt instructions per sample, "
+            f"board share at 100 kHz {blocked['board_share']['100000']} "
+            f"(every sample: {every['controller_instructions_per_sample']}, {every['board_share']['100000']})"
+        )
+        assert blocked["multiplications_per_sample"] < every["multiplications_per_sample"]
+        assert blocked["controller_instructions_per_sample"] < 0.8 * every["controller_instructions_per_sample"]
+    assert (
+        configs["simo-7x4x2-block32-pipelined"]["controller_instructions_per_sample"]
+        < configs["simo-7x4x2-block8-pipelined"]["controller_instructions_per_sample"]
+    )

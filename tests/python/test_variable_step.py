@@ -14,14 +14,16 @@ FS = 20000.0
 F_TONE = 2500.0
 
 
-def run(step_size: str, noise_v: float = 0.05, seconds: float = 4.0) -> tuple[np.ndarray, np.ndarray, float]:
+def run(
+    step_size: str, noise_v: float = 0.05, seconds: float = 4.0, update_block: int = 1
+) -> tuple[np.ndarray, np.ndarray, float]:
     """SISO on a two-tap plant with the exact path at the tone: (times, the residual tone
     power that the coefficients' distance from the optimum leaves, the final step share)."""
     h = 0.05 * np.exp(0.7j)
     d = 0.2 * np.exp(2.0j)
     w = 2 * np.pi * F_TONE / FS
     taps = np.linalg.solve([[np.cos(w), np.cos(2 * w)], [-np.sin(w), -np.sin(2 * w)]], [h.real, h.imag])
-    cfg = ControllerConfig(fixed_hz=(F_TONE,), tau_s=0.02, step_size=step_size)
+    cfg = ControllerConfig(fixed_hz=(F_TONE,), tau_s=0.02, step_size=step_size, update_block=update_block)
     c = Controller(cfg, (np.array([100.0, 9000.0]), np.full((2, 1, 1), h)), enabled=True)
     rng = np.random.default_rng(5)
     u1 = u2 = 0.0
@@ -37,9 +39,11 @@ def run(step_size: str, noise_v: float = 0.05, seconds: float = 4.0) -> tuple[np
     return np.arange(len(coefficients)) * 100 / FS, excess, float(c.status.step_scale[0])
 
 
-def test_variable_step_lowers_the_coefficient_noise_without_slowing_convergence() -> None:
-    t, fixed, fixed_scale = run("fixed")
-    _, variable, variable_scale = run("variable")
+@pytest.mark.parametrize("update_block", [1, 16])
+def test_variable_step_lowers_the_coefficient_noise_without_slowing_convergence(update_block: int) -> None:
+    # With block adaptation the step's averages run once per update, on the same times.
+    t, fixed, fixed_scale = run("fixed", update_block=update_block)
+    _, variable, variable_scale = run("variable", update_block=update_block)
     assert fixed_scale == 1.0
     assert variable_scale < 0.3  # at the optimum the step has fallen
     tail = t > 2.0

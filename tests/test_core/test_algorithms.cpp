@@ -50,7 +50,7 @@ double weighted(const std::vector<cd>& e, const std::vector<double>& b) {
 
 // SIMO/MIMO with exact paths reaches the weighted least-squares optimum at every
 // harmonic at once (three rpm-synchronous orders), for each weighting.
-void check_simo_optimum(int na, int weight_mode, unsigned seed) {
+void check_simo_optimum(int na, int weight_mode, unsigned seed, int update_block = 1) {
     const int ns = 7;
     FirPlant plant(ns, na, 6, kFs);
     plant.randomise(seed);
@@ -78,6 +78,7 @@ void check_simo_optimum(int na, int weight_mode, unsigned seed) {
     cfg.n_harmonics = 3;
     cfg.tau_s = 0.05f;
     cfg.weight_mode = weight_mode;
+    cfg.update_block = update_block;
     std::mt19937 rng(seed + 5);
     std::uniform_real_distribution<double> uni(0.2, 2.0);
     for (int s = 0; s < ns; ++s) cfg.weights[s] = static_cast<float>(uni(rng));
@@ -127,6 +128,13 @@ TEST(Simo, PathWeightsOneActuatorReachesOptimum) { check_simo_optimum(1, AVC_WEI
 TEST(Simo, GivenWeightsOneActuatorReachesOptimum) { check_simo_optimum(1, AVC_WEIGHTS_GIVEN, 3); }
 TEST(Mimo, EqualWeightsTwoActuatorsReachOptimum) { check_simo_optimum(2, AVC_WEIGHTS_EQUAL, 4); }
 TEST(Mimo, PathWeightsTwoActuatorsReachOptimum) { check_simo_optimum(2, AVC_WEIGHTS_PATH, 5); }
+// Block adaptation (one summed update per 8 samples, spread over the harmonics) reaches
+// the same optima.
+TEST(Block, SimoGivenWeightsReachOptimum) { check_simo_optimum(1, AVC_WEIGHTS_GIVEN, 3, 8); }
+TEST(Block, MimoPathWeightsReachOptimum) { check_simo_optimum(2, AVC_WEIGHTS_PATH, 5, 8); }
+TEST(Block, MimoEqualWeightsReachOptimumWithTheLongestBlock) {
+    check_simo_optimum(2, AVC_WEIGHTS_EQUAL, 4, AVC_MAX_UPDATE_BLOCK);
+}
 
 struct SisoCase {
     std::unique_ptr<avc::Controller> c;
@@ -135,7 +143,7 @@ struct SisoCase {
     cd h;
 };
 
-SisoCase siso_case(double phase_error_deg, float tau, double gain_error = 1.0) {
+SisoCase siso_case(double phase_error_deg, float tau, double gain_error = 1.0, int update_block = 1) {
     SisoCase k;
     k.plant.tap(0, 0, 0) = 0.4;
     k.plant.tap(0, 0, 2) = -0.25;
@@ -147,6 +155,7 @@ SisoCase siso_case(double phase_error_deg, float tau, double gain_error = 1.0) {
     avc_config_t cfg = base_config(1, 1);
     cfg.fixed_hz[0] = static_cast<float>(f);
     cfg.tau_s = tau;
+    cfg.update_block = update_block;
     k.c = make_controller();
     const avc_table_t view = table.view();
     EXPECT_EQ(k.c->configure(cfg, &view, nullptr, nullptr), AVC_OK);
@@ -169,9 +178,9 @@ TEST(Siso, CancelsTheToneCompletely) {
 }
 
 // docs/CONTROL.md section 5: the error phasor decays as exp(-t / tau).
-TEST(Siso, TauGivesThePredictedConvergenceTime) {
+void check_tau(int update_block) {
     for (float tau : {0.02f, 0.1f}) {
-        SisoCase k = siso_case(0.0, tau);
+        SisoCase k = siso_case(0.0, tau, 1.0, update_block);
         const cd target = -k.tones[0].phasor[0] / k.h;
         const long arming = static_cast<long>(std::ceil(0.02 * kFs - 1e-3));
         const long n = arming + static_cast<long>(3.0 * tau * kFs);
@@ -188,9 +197,13 @@ TEST(Siso, TauGivesThePredictedConvergenceTime) {
         }
         ASSERT_GT(crossed, 0);
         const double t = static_cast<double>(crossed) / kFs;
-        EXPECT_NEAR(t / tau, 1.0, 0.2) << "tau " << tau;
+        EXPECT_NEAR(t / tau, 1.0, 0.2) << "tau " << tau << " block " << update_block;
     }
 }
+
+TEST(Siso, TauGivesThePredictedConvergenceTime) { check_tau(1); }
+// A block of at most tau_s / 20 keeps the time constant (the shorter tau allows 20).
+TEST(Block, TauGivesThePredictedConvergenceTime) { check_tau(20); }
 
 TEST(Siso, EightyDegreesPhaseErrorStillConverges) {
     SisoCase k = siso_case(80.0, 0.05f);
@@ -350,7 +363,7 @@ TEST(Mixed, SignRuleKeepsItStableWhereAllPositiveDiverges) {
 // Switched error: with 1 ms switching the sum of the sets follows the average gradient,
 // i.e. the equal-weight optimum; with 0.1 s it settles to a compromise that still
 // reduces the summed level. Both converge (bounded, steady coefficients).
-void check_switched(float period_s, double tolerance_db) {
+void check_switched(float period_s, double tolerance_db, int update_block = 1) {
     const int ns = 4;
     FirPlant plant(ns, 1, 5, kFs);
     plant.randomise(31);
@@ -362,6 +375,7 @@ void check_switched(float period_s, double tolerance_db) {
     cfg.fixed_hz[0] = static_cast<float>(f);
     cfg.switch_period_s = period_s;
     cfg.tau_s = 0.5f;
+    cfg.update_block = update_block;
     auto c = make_controller();
     const avc_table_t view = table.view();
     ASSERT_EQ(c->configure(cfg, &view, nullptr, nullptr), AVC_OK);
@@ -384,6 +398,9 @@ void check_switched(float period_s, double tolerance_db) {
 
 TEST(Switched, OneMillisecondConverges) { check_switched(0.001f, 0.2); }
 TEST(Switched, PointOneSecondConverges) { check_switched(0.1f, 3.0); }
+// 1 ms is 20 samples: blocks of 8 end at every switch, where the sensor's pending samples
+// update its own set.
+TEST(Block, SwitchedOneMillisecondConverges) { check_switched(0.001f, 0.2, 8); }
 
 // Projected error with the exact transmissibility behaves as SISO on the virtual sensor.
 TEST(Projected, ExactTransmissibilityMatchesControllingTheVirtualSensor) {

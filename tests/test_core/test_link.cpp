@@ -180,7 +180,7 @@ TEST(FrameDecoder, DroppedBytesAndGarbageCostOnlyTheirFrame) {
 TEST(FrameDecoder, WrongVersionAndLengthAreNamed) {
     avc::FrameDecoder d;
     uint8_t raw[64];
-    avc_frame_header_t h{7, AVC_KIND_REQUEST, 1, 0, 1, 0, 0};
+    avc_frame_header_t h{static_cast<uint8_t>(AVC_PROTOCOL_VERSION + 1), AVC_KIND_REQUEST, 1, 0, 1, 0, 0};
     memcpy(raw, &h, sizeof(h));
     avc::put_le32(raw + sizeof(h), avc::crc32(raw, sizeof(h)));
     Bytes enc = encode(Bytes(raw, raw + sizeof(h) + 4));

@@ -41,6 +41,45 @@ TEST(Reference, TableAccuracyOverAllPhases) {
     EXPECT_LT(worst_value, 1.9e-5 + 1e-6);
 }
 
+// The grid point and a short series: float precision everywhere (what the controller's
+// per-sample rotation needs, applied up to 32 times in a row).
+TEST(Reference, PreciseCosSinOverAllPhases) {
+    double worst = 0.0;
+    for (uint64_t i = 0; i < 200003; ++i) {
+        const uint64_t phase = i * 92233720368547ull * 1000ull + 12345ull;
+        const double radians = static_cast<double>(phase) / 18446744073709551616.0 * kTwoPi;
+        float c = 0, s = 0;
+        avc::cos_sin_precise(phase, c, s);
+        worst = std::max(worst, std::fabs(c - std::cos(radians)));
+        worst = std::max(worst, std::fabs(s - std::sin(radians)));
+    }
+    EXPECT_LT(worst, 3e-7);
+}
+
+// The controller's phasors between two readings of the accumulator: 32 rotations by the
+// per-sample step stay within the table's own accuracy of the exact phase.
+TEST(Reference, ThirtyTwoRotationsStayOnTheExactPhase) {
+    for (double f : {37.0, 1234.5, 4321.0, 8999.0}) {
+        avc::PhaseAccumulator acc;
+        acc.set_frequency(f, 20000.0);
+        acc.advance(777);
+        float rc = 0, rs = 0, c = 0, s = 0;
+        avc::cos_sin_precise(acc.increment(), rc, rs);
+        avc::cos_sin(acc.phase(), c, s);
+        double worst = 0.0;
+        for (int k = 1; k <= 32; ++k) {
+            const float zc = c * rc - s * rs;
+            const float zs = c * rs + s * rc;
+            c = zc;
+            s = zs;
+            const double radians = static_cast<double>(acc.phase() + acc.increment() * static_cast<uint64_t>(k)) /
+                                   18446744073709551616.0 * kTwoPi;
+            worst = std::max({worst, std::fabs(c - std::cos(radians)), std::fabs(s - std::sin(radians))});
+        }
+        EXPECT_LT(worst, 1.9e-5 + 5e-6) << f;
+    }
+}
+
 // f / fs = 2469 / 40000 exactly, so the exact phase after k samples is
 // (k * 2469 mod 40000) / 40000 of a cycle, computable in integers.
 double exact_cycles(uint64_t k) { return static_cast<double>((k * 2469ull) % 40000ull) / 40000.0; }

@@ -136,23 +136,30 @@ void SampleLoop::on_sample(uint32_t tick) {
     const avc_config_t& cc = controller_->config();
     const float rail_low = use_controller ? cc.sensor_rail_low_v : -cfg_.bias_v;
     const float rail_high = use_controller ? cc.sensor_rail_high_v : cfg_.adc_vref_v - cfg_.bias_v;
-    float e[AVC_MAX_SENSORS] = {};
+    float e[AVC_MAX_SENSORS];
+    for (int s = ns; s < AVC_MAX_SENSORS; ++s) e[s] = 0.0f;
+    const float volts_per_code = volts_per_code_;
+    const float bias_alpha = bias_alpha_;
+    const uint8_t* channel = cfg_.sensor_channel;
+    float* __restrict bias = bias_;
     for (int s = 0; s < ns; ++s) {
-        const uint8_t ch = cfg_.sensor_channel[s];
-        const uint16_t code = record.adc[ch];
-        if (bad & (1u << ch)) {
-            e[s] = 0.0f;  // a flagged frame carries no information: zero gradient, never used
+        const uint32_t ch = channel[s];
+        const uint32_t code = record.adc[ch];
+        // One test for the rare cases: a flagged frame, or a code at a rail (0 or 4095).
+        if ((((bad >> ch) & 1u) | static_cast<uint32_t>(code - 1u >= 4094u)) != 0u) {
+            if (bad & (1u << ch)) {
+                e[s] = 0.0f;  // a flagged frame carries no information: zero gradient, never used
+            } else {
+                // At a rail: hand the controller its configured rail so its stuck-sensor
+                // detector sees it, whatever the bias estimate has drifted to.
+                e[s] = code == 0u ? rail_low : rail_high;
+            }
             continue;
         }
-        if (code == 0u || code == 4095u) {
-            // At a rail: hand the controller its configured rail so its stuck-sensor
-            // detector sees it, whatever the bias estimate has drifted to.
-            e[s] = code == 0u ? rail_low : rail_high;
-            continue;
-        }
-        const float v = (static_cast<float>(code) + 0.5f) * volts_per_code_;  // mid-code
-        bias_[s] += bias_alpha_ * (v - bias_[s]);
-        e[s] = v - bias_[s];
+        const float v = (static_cast<float>(code) + 0.5f) * volts_per_code;  // mid-code
+        const float b = bias[s] + bias_alpha * (v - bias[s]);
+        bias[s] = b;
+        e[s] = v - b;
     }
 
     if (speed_ != nullptr) follow_speed(hold, use_controller);

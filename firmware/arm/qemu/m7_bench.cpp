@@ -3,7 +3,8 @@
 // AD7928 result frames in place of the chips. Prints one JSON object per line:
 //   calibration: instructions and SysTick ticks of a loop of known length
 //   per config: ticks for N controller steps, for N empty loop iterations (baseline),
-//   for N full sample-interrupt paths, and for the peer's share of those paths.
+//   for N full sample-interrupt paths and N empty ones around the same measuring (its
+//   baseline), and for the peer's share of those paths (called through the bus interface).
 // SysTick counts the 25 MHz system clock while -icount shift=0 advances virtual time by
 // 1 ns per instruction, so ticks times (calibrated) 40 is an exact instruction count.
 // Exit code 0 only if every controller ran without faults and no sample was flagged.
@@ -156,6 +157,7 @@ struct Case {
     bool can_speed = false;  // orders of the gear's mesh, the speed tracked from CAN frames
     bool tracking = false;   // online path tracking (short blocks: several fall in the run)
     bool pipelined = false;  // the FIFO bus form: frames overlap the computation
+    int update_block = 1;    // samples per coefficient update (block adaptation)
 };
 
 constexpr Case kCases[] = {
@@ -171,6 +173,8 @@ constexpr Case kCases[] = {
     {"siso-1-pipelined", AVC_ALGO_SISO, 1, 1, 1, false, false, true},
     {"simo-7x4x2-pipelined", AVC_ALGO_SIMO, 7, 2, 4, false, false, true},
     {"switched-7-pipelined", AVC_ALGO_SWITCHED, 7, 1, 1, false, false, true},
+    {"simo-7x4x2-block8-pipelined", AVC_ALGO_SIMO, 7, 2, 4, false, false, true, 8},
+    {"simo-7x4x2-block32-pipelined", AVC_ALGO_SIMO, 7, 2, 4, false, false, true, 32},
 };
 
 constexpr int kTablePoints = 64;
@@ -222,6 +226,7 @@ avc_config_t make_config(const Case& c) {
     const float tones[4] = {1000.0f, 2000.0f, 2500.0f, 3000.0f};
     for (int n = 0; n < c.harmonics; ++n) cfg.fixed_hz[n] = c.harmonics == 1 ? 2500.0f : tones[n];
     cfg.weight_mode = c.algorithm == AVC_ALGO_SIMO ? AVC_WEIGHTS_PATH : AVC_WEIGHTS_EQUAL;
+    cfg.update_block = c.update_block;
     if (c.algorithm == AVC_ALGO_MIXED) {
         cfg.mix_group_count = 1;
         cfg.mix_group_mask[0] = 0x78u;  // MPB1..MPB4
@@ -275,6 +280,8 @@ bool configure(const Case& c) {
 __attribute__((noinline)) void empty_step(const float* e, float* u, uint16_t* dac) {
     __asm volatile("" : : "r"(e), "r"(u), "r"(dac) : "memory");
 }
+
+__attribute__((noinline)) void empty_sample(uint32_t tick) { __asm volatile("" : : "r"(tick) : "memory"); }
 
 void print_field(const char* name, uint64_t value, bool last = false) {
     avc::semihost::write("\"");
@@ -385,19 +392,40 @@ int main() {
             }
         }
         const uint32_t isr_ticks = ticks_between(t0, systick());
+        // The same loop around an empty call: the measuring itself (clock reads, the bench's
+        // speed frames), taken out of the interrupt's count like the controller's baseline.
+        uint32_t ignored = 0;
+        t0 = systick();
+        for (uint32_t k = 0; k < kSamples; ++k) {
+            bench(tick);
+            const uint32_t s0 = systick();
+            empty_sample(tick++);
+            const uint32_t one = ticks_between(s0, systick());
+            if (one > ignored) ignored = one;
+            if ((k & 255u) == 255u) {
+                const uint32_t paused = systick();
+                t0 -= ticks_between(paused, systick());
+            }
+        }
+        const uint32_t isr_baseline_ticks = ticks_between(t0, systick());
+        (void)ignored;
         // The replay peer's own share (the real LPSPI costs a register write and read per frame).
         uint16_t frames_in[8];
         const uint16_t frames_out[8] = {};
+        // Called through the bus interface as the drivers call it (a volatile pointer keeps
+        // the compiler from devirtualising and inlining the peer into this loop).
+        avc::hal::SpiBus* volatile adc_peer = &g_adc_bus;
+        avc::hal::SpiBus* volatile dac_peer = &g_dac_bus;
         t0 = systick();
         for (uint32_t k = 0; k < kSamples; ++k) {
             if (c.pipelined) {
-                g_adc_bus.start16(0, frames_out, 8, true);
-                g_adc_bus.finish16(frames_in);
-                g_dac_bus.start16(0, frames_out, 2, false);
-                g_dac_bus.finish16(nullptr);
+                adc_peer->start16(0, frames_out, 8, true);
+                adc_peer->finish16(frames_in);
+                dac_peer->start16(0, frames_out, 2, false);
+                dac_peer->finish16(nullptr);
             } else {
-                g_adc_bus.transfer16(0, frames_out, frames_in, 8);
-                g_dac_bus.transfer16(0, frames_out, nullptr, 2);
+                adc_peer->transfer16(0, frames_out, frames_in, 8);
+                dac_peer->transfer16(0, frames_out, nullptr, 2);
             }
         }
         const uint32_t peer_ticks = ticks_between(t0, systick());
@@ -415,6 +443,7 @@ int main() {
         print_field("controller_ticks", controller_ticks);
         print_field("baseline_ticks", baseline_ticks);
         print_field("isr_ticks", isr_ticks);
+        print_field("isr_baseline_ticks", isr_baseline_ticks);
         print_field("isr_max_ticks", slowest);
         print_field("peer_ticks", peer_ticks);
         print_field("multiplications_per_sample", static_cast<uint64_t>(g_controller.multiplications_per_sample()));

@@ -21,6 +21,65 @@ constexpr uint32_t kTrackingWarmupBlocks = 4;
 constexpr float kTrackingGateS = 0.001f;  // each tracked sensor read in turn for this long
 constexpr int32_t kNoTrackingBlock = AVC_MAX_HARMONICS * AVC_MAX_SENSORS;  // no finished block waits
 
+// One sample of block demodulation: acc[k][n] += e[sensor k] (cos, sin)_n. NH fixed per
+// instance, so the harmonics' phasors stay in registers and the sums stream through once.
+template <int NH>
+void demodulate_fixed(const float* e, const int32_t* sensors, int nd, const float* c, const float* s,
+                      float (*acc)[AVC_MAX_SENSORS][2]) {
+    float zr[NH][2];
+#pragma GCC unroll 8
+    for (int n = 0; n < NH; ++n) {
+        zr[n][0] = c[n];
+        zr[n][1] = s[n];
+    }
+    for (int k = 0; k < nd; ++k) {
+        const float x = e[sensors[k]];
+        float* __restrict a = &acc[0][k][0];
+#pragma GCC unroll 8
+        for (int n = 0; n < NH; ++n) {
+            a[2 * AVC_MAX_SENSORS * n] += x * zr[n][0];
+            a[2 * AVC_MAX_SENSORS * n + 1] += x * zr[n][1];
+        }
+    }
+}
+
+void demodulate(int nh, const float* e, const int32_t* sensors, int nd, const float* c, const float* s,
+                float (*acc)[AVC_MAX_SENSORS][2]) {
+    switch (nh) {
+        case 1: demodulate_fixed<1>(e, sensors, nd, c, s, acc); break;
+        case 2: demodulate_fixed<2>(e, sensors, nd, c, s, acc); break;
+        case 3: demodulate_fixed<3>(e, sensors, nd, c, s, acc); break;
+        case 4: demodulate_fixed<4>(e, sensors, nd, c, s, acc); break;
+        case 5: demodulate_fixed<5>(e, sensors, nd, c, s, acc); break;
+        case 6: demodulate_fixed<6>(e, sensors, nd, c, s, acc); break;
+        case 7: demodulate_fixed<7>(e, sensors, nd, c, s, acc); break;
+        default: demodulate_fixed<AVC_MAX_HARMONICS>(e, sensors, nd, c, s, acc); break;
+    }
+}
+
+// The drive of one actuator, sum_n wc_n cos_n + ws_n sin_n, in the order of n; NH fixed per
+// instance so the loop unrolls.
+template <int NH>
+float synthesize_fixed(const float* wc, const float* ws, const float* c, const float* s) {
+    float acc = 0.0f;
+#pragma GCC unroll 8
+    for (int n = 0; n < NH; ++n) acc += wc[n] * c[n] + ws[n] * s[n];
+    return acc;
+}
+
+float synthesize(int nh, const float* wc, const float* ws, const float* c, const float* s) {
+    switch (nh) {
+        case 1: return synthesize_fixed<1>(wc, ws, c, s);
+        case 2: return synthesize_fixed<2>(wc, ws, c, s);
+        case 3: return synthesize_fixed<3>(wc, ws, c, s);
+        case 4: return synthesize_fixed<4>(wc, ws, c, s);
+        case 5: return synthesize_fixed<5>(wc, ws, c, s);
+        case 6: return synthesize_fixed<6>(wc, ws, c, s);
+        case 7: return synthesize_fixed<7>(wc, ws, c, s);
+        default: return synthesize_fixed<AVC_MAX_HARMONICS>(wc, ws, c, s);
+    }
+}
+
 uint32_t ceil_samples(float seconds, float fs) {
     const float n = ceilf(seconds * fs - 1e-3f);
     return n < 1.0f ? 1u : static_cast<uint32_t>(n);
@@ -125,6 +184,7 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
     arming_samples_ += arming_settle_;
     guard_factor_ = powf(10.0f, cfg_.guard_margin_db / 10.0f);
     guard_samples_ = ceil_samples(cfg_.guard_time_s, fs);
+    guard_phase_ = 0;
     fade_step_ = 1.0f / (cfg_.fade_time_s * fs);
     stuck_samples_ = ceil_samples(cfg_.stuck_time_s, fs);
     switch_samples_ = ceil_samples(cfg_.switch_period_s, fs);
@@ -143,6 +203,7 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
         level_before_[s] = 0.0f;
         stuck_count_[s] = 0;
     }
+    stuck_mask_ = 0;
     virtual_level_ = 0.0f;
     virtual_level_before_ = 0.0f;
     for (int n = 0; n < AVC_MAX_HARMONICS; ++n) {
@@ -163,7 +224,11 @@ void Controller::apply(const avc_config_t& cfg, const avc_table_t* secondary_pat
     }
     tracking_next_ = kNoTrackingBlock;
     variable_ = cfg_.step_size == AVC_STEP_SIZE_VARIABLE;
-    if (variable_) variable_step_.configure(fs, cfg_.tau_s, cfg_.step_size_floor, cfg_.n_actuators, cfg_.n_harmonics);
+    // The variable step's averages run once per update: at fs / update_block.
+    if (variable_) {
+        variable_step_.configure(fs / static_cast<float>(cfg_.update_block), cfg_.tau_s, cfg_.step_size_floor,
+                                 cfg_.n_actuators, cfg_.n_harmonics);
+    }
     compute_loop_envelope();
     reset_coefficients();
     refresh_all();
@@ -216,8 +281,26 @@ void Controller::retune_harmonic(int n) {
         return;
     }
     h.f_hz = f;
-    h.phase.set_frequency(active ? f : 0.0f, fs);
+    tune(h, active ? f : 0.0f);
     note_operating_point(n, f, active);
+}
+
+// The oscillator of a harmonic at a new frequency (0: off). The accumulators first take
+// the samples they missed at the old frequencies, and the next sample's phasors come
+// from them.
+void Controller::tune(Harmonic& h, float f_hz) {
+    catch_up_phases();
+    h.phase.set_frequency(f_hz, cfg_.fs_hz);
+    const int n = static_cast<int>(&h - harmonic_);
+    cos_sin_precise(h.phase.increment(), rc_[n], rs_[n]);
+}
+
+void Controller::catch_up_phases() {
+    if (phase_lag_ > 0) {
+        for (int n = 0; n < cfg_.n_harmonics; ++n) harmonic_[n].phase.advance(static_cast<uint64_t>(phase_lag_));
+        phase_lag_ = 0;
+    }
+    phasor_countdown_ = 0;
 }
 
 // A new operating point invalidates the guard's level before control: re-take it.
@@ -316,6 +399,7 @@ void Controller::clear_faults() {
     faults_ = 0;
     failed_ = 0;
     for (int s = 0; s < AVC_MAX_SENSORS; ++s) stuck_count_[s] = 0;
+    stuck_mask_ = 0;
     if (configured_) refresh_all();
 }
 
@@ -331,6 +415,8 @@ void Controller::reset_coefficients() {
         }
     }
     saturated_ = 0;
+    for (int n = 0; n < AVC_MAX_HARMONICS; ++n) clear_block(n);
+    block_position_ = 0;
     switch_position_ = 0;
     switch_count_down_ = switch_samples_;
     if (configured_ && cfg_.algorithm == AVC_ALGO_SWITCHED) {
@@ -345,6 +431,7 @@ void Controller::reset_coefficients() {
 }
 
 void Controller::clear_harmonic_coefficients(int n) {
+    clear_block(n);
     for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) {
         wc_[a][n] = 0.0f;
         ws_[a][n] = 0.0f;
@@ -420,7 +507,9 @@ void Controller::compute_weights(const Harmonic& h, float* b) const {
 }
 
 void Controller::refresh_all() {
+    for (int n = 0; n < cfg_.n_harmonics; ++n) flush_block(n);  // with the sensors they were gathered from
     update_masks();
+    update_demodulation();
     for (int g = 0; g < cfg_.mix_group_count && cfg_.algorithm == AVC_ALGO_MIXED; ++g) {
         mix_size_[g] = 0;
         const uint32_t members = cfg_.mix_group_mask[g] & ~failed_;
@@ -436,6 +525,7 @@ void Controller::refresh_all() {
 }
 
 void Controller::refresh_harmonic(int n) {
+    flush_block(n);
     Harmonic& h = harmonic_[n];
     const float fs = cfg_.fs_hz;
     const float f = harmonic_frequency_hz(cfg_, n, rpm_, gear_);
@@ -447,7 +537,7 @@ void Controller::refresh_harmonic(int n) {
         active = ratio_at.inside;
     }
     h.f_hz = f;
-    h.phase.set_frequency(active ? f : 0.0f, fs);
+    tune(h, active ? f : 0.0f);
     note_operating_point(n, f, active);
     if (!active) {
         // Switched off, not aliased: its drive stops and restarts from zero.
@@ -457,6 +547,7 @@ void Controller::refresh_harmonic(int n) {
         h.mu = 0.0f;
         h.step_limit = 1.0f;
         h.leak = 1.0f;
+        note_adapting();
         return;
     }
     // A harmonic that turns on starts its filters afresh (what they held is from before);
@@ -470,6 +561,7 @@ void Controller::refresh_harmonic(int n) {
     }
     load_path(h, n, at);
     derive_gains(n);
+    note_adapting();
 }
 
 // The path harmonic n adapts with: the table at its frequency, plus what tracking learned
@@ -527,6 +619,7 @@ void Controller::clear_corrections(Harmonic& h) {
 // A finished tracking block of harmonic n: the estimate (in hc/hs of the tracked sensors)
 // becomes the correction on top of the table, and the gains follow it.
 void Controller::take_tracked_path(int n) {
+    flush_block(n);
     Harmonic& h = harmonic_[n];
     const uint32_t tracked = path_tracker_.tracked();
     float dot_re = 0.0f;
@@ -546,6 +639,7 @@ void Controller::take_tracked_path(int n) {
     const GridPosition at = path_.locate(h.f_hz);
     load_path(h, n, at);
     derive_gains(n);
+    note_adapting();
 }
 
 void Controller::derive_gains(int n) {
@@ -979,44 +1073,53 @@ void Controller::limit_step(Harmonic& h) {
 void Controller::update_multiplications() {
     const int na = cfg_.n_actuators;
     const int leak = cfg_.leakage > 0.0f ? 2 : 0;
-    int per_harmonic = 0;
+    // Per harmonic: the error channels the gradient reads, and what forms them.
+    int channels = 1;
+    int forming = 0;
     int shared = 0;
     switch (cfg_.algorithm) {
         case AVC_ALGO_SISO:
         case AVC_ALGO_SWITCHED:
-            per_harmonic = na * (2 + 4 + leak + 2);
             break;
         case AVC_ALGO_SIMO: {
-            int j = 0;
+            channels = 0;
             const uint32_t mask = objective_mask();
-            for (int s = 0; s < cfg_.n_sensors; ++s) j += (mask & bit(s)) ? 1 : 0;
-            per_harmonic = na * (2 * j + 4 + leak + 2);
+            for (int s = 0; s < cfg_.n_sensors; ++s) channels += (mask & bit(s)) ? 1 : 0;
             break;
         }
-        case AVC_ALGO_MIXED: {
-            int mixed = 0;
+        case AVC_ALGO_MIXED:
+            channels = cfg_.mix_group_count;
             for (int g = 0; g < cfg_.mix_group_count; ++g) {
                 for (int s = 0; s < cfg_.n_sensors; ++s) {
-                    mixed += ((cfg_.mix_group_mask[g] & ~failed_) & bit(s)) ? 1 : 0;
+                    forming += ((cfg_.mix_group_mask[g] & ~failed_) & bit(s)) ? 1 : 0;
                 }
             }
-            per_harmonic = mixed + na * (2 * cfg_.mix_group_count + 4 + leak + 2);
             break;
-        }
         case AVC_ALGO_PROJECTED:
-            // y_p: 4 na + 2; tracker 4; T D 4; y_v 4 na; prediction 2; gradient, update, output.
-            per_harmonic = 4 * na + 2 + 4 + 4 + 4 * na + 2 + na * (2 + 4 + leak + 2);
+            // y_p: 4 na + 2; tracker 4; T D 4; y_v 4 na; prediction 2.
+            forming = 4 * na + 2 + 4 + 4 + 4 * na + 2;
             shared = 2;  // 2 alpha d_p, output gain on y_p
             break;
         default:
-            break;
+            multiplications_ = 0;
+            return;
+    }
+    const int block = cfg_.update_block;
+    int per_harmonic = 0;
+    if (block <= 1) {
+        // Gradient 2 per channel and actuator, its rotation 4, leakage, output 2.
+        per_harmonic = forming + na * (2 * channels + 4 + leak + 2);
+    } else {
+        // Demodulation 2 per channel and output 2 per actuator every sample; the block's
+        // complex products (4 per channel and actuator) and leakage once per block.
+        per_harmonic = forming + 2 * channels + 2 * na + (na * (4 * channels + leak) + block - 1) / block;
     }
     multiplications_ = shared + per_harmonic * cfg_.n_harmonics;
     // Tracking: the lock-in per sample (dither on the output is additions only), and the
     // block's Kalman steps spread over the block.
     if (tracking()) multiplications_ += path_tracker_.multiplications_per_sample(cfg_.n_harmonics);
     if (cfg_.step_size == AVC_STEP_SIZE_VARIABLE) {
-        multiplications_ += variable_step_.multiplications_per_sample(cfg_.n_harmonics);
+        multiplications_ += (variable_step_.multiplications_per_sample(cfg_.n_harmonics) + block - 1) / block;
     }
 }
 
@@ -1031,6 +1134,7 @@ void Controller::fail_sensor(int s) {
     failed_ |= bit(s);
     faults_ |= AVC_FAULT_SENSOR_FAILED;
     stuck_count_[s] = 0;
+    stuck_mask_ &= ~bit(s);
     refresh_all();
     if (tracking()) path_tracker_.set_tracked(tracked_sensors());
     if (!has_error_signal()) begin_fade(AVC_FAULT_NO_ERROR_SENSOR);
@@ -1058,6 +1162,7 @@ void Controller::begin_fade(uint32_t fault) {
 
 void Controller::switch_sensor() {
     const int count = cfg_.switch_count;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) flush_block(n);
     // Re-form the total from the sets at every switch so float rounding cannot drift.
     for (int a = 0; a < cfg_.n_actuators; ++a) {
         for (int n = 0; n < cfg_.n_harmonics; ++n) {
@@ -1121,7 +1226,26 @@ float Controller::predict_virtual(const float* e, const float* c, const float* s
     return e_v;
 }
 
-void Controller::adapt(const float* e, const float* c, const float* s, float ev) {
+// The error channels of a mixed or projected harmonic: each mixed group's sum, or the
+// virtual sensor. Returns their number.
+int Controller::channel_errors(const Harmonic& h, const float* e, float ev, float* eps) const {
+    if (cfg_.algorithm == AVC_ALGO_MIXED) {
+        for (int g = 0; g < h.n_channels; ++g) {
+            float m = 0.0f;
+            for (int k = 0; k < mix_size_[g]; ++k) {
+                const int s_k = mix_members_[g][k];
+                m += h.mix[g][s_k] * e[s_k];
+            }
+            eps[g] = m;
+        }
+        return h.n_channels;
+    }
+    eps[0] = ev;  // projected: the virtual sensor
+    return 1;
+}
+
+bool Controller::adapt(const float* e, const float* c, const float* s, float ev) {
+    if (cfg_.update_block > 1) return adapt_block(e, c, s, ev);
     const int na = cfg_.n_actuators;
     const bool leaky = cfg_.leakage > 0.0f;
     for (int n = 0; n < cfg_.n_harmonics; ++n) {
@@ -1168,18 +1292,7 @@ void Controller::adapt(const float* e, const float* c, const float* s, float ev)
             }
         } else {
             float eps[AVC_MAX_SENSORS];
-            if (cfg_.algorithm == AVC_ALGO_MIXED) {
-                for (int g = 0; g < channels; ++g) {
-                    float m = 0.0f;
-                    for (int k = 0; k < mix_size_[g]; ++k) {
-                        const int s_k = mix_members_[g][k];
-                        m += h.mix[g][s_k] * e[s_k];
-                    }
-                    eps[g] = m;
-                }
-            } else {  // projected: the virtual sensor
-                eps[0] = ev;
-            }
+            channel_errors(h, e, ev, eps);
             for (int j = 0; j < channels; ++j) {
                 ec[0] += eps[j] * h.kc[j][0];
                 es[0] += eps[j] * h.ks[j][0];
@@ -1204,6 +1317,169 @@ void Controller::adapt(const float* e, const float* c, const float* s, float ev)
             wc -= v * dc[a];
             ws -= v * ds[a];
         }
+    }
+    return true;
+}
+
+// Block adaptation: every sample, each error channel demodulated at each harmonic and
+// summed; harmonic n's sum applied at position n mod update_block of the block. The
+// gains K are constant between updates, so sum_t Re(sum_j eps_j(t) K_j e^{j theta(t)})
+// = Re(sum_j K_j sum_t eps_j(t) e^{j theta(t)}): the update is exactly the sum of the
+// per-sample ones the block holds, applied at once (docs/CONTROL.md section 5).
+bool Controller::adapt_block(const float* e, const float* c, const float* s, float ev) {
+    bool updated = false;
+    const int32_t block = cfg_.update_block;
+    const int nh = cfg_.n_harmonics;
+    if (cfg_.algorithm == AVC_ALGO_SISO || cfg_.algorithm == AVC_ALGO_SIMO) {
+        // The same sensors for every harmonic; a harmonic that does not adapt demodulates
+        // with a zero phasor.
+        // The phasors are zero for a harmonic that is off; one that is on without an error
+        // channel (its sensors failed) gets zeros here too.
+        const float* zc = c;
+        const float* zs = s;
+        float zc_on[AVC_MAX_HARMONICS], zs_on[AVC_MAX_HARMONICS];
+        if (adapting_mask_ != active_mask_) {
+            for (int n = 0; n < nh; ++n) {
+                const bool on = (adapting_mask_ & bit(n)) != 0u;
+                zc_on[n] = on ? c[n] : 0.0f;
+                zs_on[n] = on ? s[n] : 0.0f;
+            }
+            zc = zc_on;
+            zs = zs_on;
+        }
+        demodulate(nh, e, demod_sensor_, n_demod_, zc, zs, demod_);
+    } else {
+        for (int n = 0; n < nh; ++n) {
+            Harmonic& h = harmonic_[n];
+            if (!h.active || h.n_channels == 0) continue;
+            const float cn = c[n];
+            const float sn = s[n];
+            if (cfg_.algorithm == AVC_ALGO_SWITCHED) {
+                const int q = switch_position_;
+                const float x = e[h.channel_sensor[q]];
+                h.block_cs[q][0] += x * cn;
+                h.block_cs[q][1] += x * sn;
+            } else {
+                float eps[AVC_MAX_SENSORS];
+                const int channels = channel_errors(h, e, ev, eps);
+                for (int j = 0; j < channels; ++j) {
+                    h.block_cs[j][0] += eps[j] * cn;
+                    h.block_cs[j][1] += eps[j] * sn;
+                }
+            }
+        }
+    }
+    ++adapted_samples_;
+    // Harmonic n's update at position n mod update_block: spread over the block.
+    for (int n = block_position_; n < nh; n += block) {
+        if (!(adapting_mask_ & bit(n))) continue;
+        apply_block(n);
+        updated = true;
+    }
+    if (++block_position_ >= block) block_position_ = 0;
+    return updated;
+}
+
+// The summed update of the k samples harmonic n gathered since its last one (the
+// per-sample dc, ds summed over them; the leakage to first order, 1 - k (1 - leak), k mu
+// leakage being tiny).
+void Controller::apply_block(int n) {
+    Harmonic& h = harmonic_[n];
+    const int na = cfg_.n_actuators;
+    const bool switched = cfg_.algorithm == AVC_ALGO_SWITCHED;
+    const bool by_sensor = cfg_.algorithm == AVC_ALGO_SISO || cfg_.algorithm == AVC_ALGO_SIMO;
+    const int first = switched ? switch_position_ : 0;
+    const int last = switched ? switch_position_ + 1 : h.n_channels;
+    // kc, ks hold zeros past n_actuators: both actuators in one pass.
+    float dc0 = 0.0f, ds0 = 0.0f, dc1 = 0.0f, ds1 = 0.0f;
+    for (int j = first; j < last; ++j) {
+        const float* sum = by_sensor ? demod_[n][demod_slot_[h.channel_sensor[j]]] : h.block_cs[j];
+        const float bc = sum[0];
+        const float bs = sum[1];
+        const float* kc = h.kc[j];
+        const float* ks = h.ks[j];
+        dc0 += kc[0] * bc - ks[0] * bs;
+        ds0 += ks[0] * bc + kc[0] * bs;
+        dc1 += kc[1] * bc - ks[1] * bs;
+        ds1 += ks[1] * bc + kc[1] * bs;
+    }
+    float dc[AVC_MAX_ACTUATORS] = {dc0, dc1};
+    float ds[AVC_MAX_ACTUATORS] = {ds0, ds1};
+    const uint32_t pending = adapted_samples_ - gathered_from_[n];
+    gathered_from_[n] = adapted_samples_;
+    if (by_sensor) {
+        for (int k = 0; k < n_demod_; ++k) demod_[n][k][0] = demod_[n][k][1] = 0.0f;
+    } else {
+        for (int j = first; j < last; ++j) h.block_cs[j][0] = h.block_cs[j][1] = 0.0f;
+    }
+    const float v = variable_ ? variable_step_.scale(n, dc, ds) : 1.0f;
+    float leak = 1.0f;
+    if (cfg_.leakage > 0.0f) {
+        leak = 1.0f - static_cast<float>(pending) * (1.0f - h.leak);
+        if (leak < 0.0f) leak = 0.0f;
+    }
+    for (int a = 0; a < na; ++a) {
+        if (switched) {
+            const int q = switch_position_;
+            const float old_c = set_wc_[q][a][n];
+            const float old_s = set_ws_[q][a][n];
+            const float new_c = leak * old_c - v * dc[a];
+            const float new_s = leak * old_s - v * ds[a];
+            set_wc_[q][a][n] = new_c;
+            set_ws_[q][a][n] = new_s;
+            wc_[a][n] += new_c - old_c;
+            ws_[a][n] += new_s - old_s;
+        } else {
+            wc_[a][n] = leak * wc_[a][n] - v * dc[a];
+            ws_[a][n] = leak * ws_[a][n] - v * ds[a];
+        }
+    }
+}
+
+// SISO/SIMO block adaptation demodulates each usable sensor of the objective once per
+// harmonic; every harmonic's channels are among them.
+void Controller::update_demodulation() {
+    n_demod_ = 0;
+    const uint32_t mask = objective_mask_ & usable_mask_;
+    for (int s = 0; s < AVC_MAX_SENSORS; ++s) {
+        demod_slot_[s] = -1;
+        if (s < cfg_.n_sensors && (mask & bit(s))) {
+            demod_slot_[s] = n_demod_;
+            demod_sensor_[n_demod_++] = s;
+        }
+    }
+}
+
+// Before harmonic n's gains change (a new operating point, a tracked path, a failed
+// sensor) or the switched sensor moves on: its pending samples update with the gains they
+// were gathered under. Outside a run they are dropped.
+void Controller::flush_block(int n) {
+    Harmonic& h = harmonic_[n];
+    if (adapted_samples_ == gathered_from_[n]) return;
+    if (state_ == AVC_STATE_RUNNING && h.active && h.n_channels > 0) {
+        apply_block(n);
+        limit_amplitude();
+    } else {
+        clear_block(n);
+    }
+}
+
+void Controller::clear_block(int n) {
+    Harmonic& h = harmonic_[n];
+    for (int k = 0; k < AVC_MAX_SENSORS; ++k) {
+        h.block_cs[k][0] = h.block_cs[k][1] = 0.0f;
+        demod_[n][k][0] = demod_[n][k][1] = 0.0f;
+    }
+    gathered_from_[n] = adapted_samples_;
+}
+
+// Which harmonics adapt: active and with an error channel (after any change of either).
+void Controller::note_adapting() {
+    adapting_mask_ = 0;
+    active_mask_ = 0;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) {
+        if (harmonic_[n].active) active_mask_ |= bit(n);
+        if (harmonic_[n].active && harmonic_[n].n_channels > 0) adapting_mask_ |= bit(n);
     }
 }
 
@@ -1268,9 +1544,18 @@ void Controller::update_levels(const float* e, float ev) {
         }
         return;
     }
-    for (int s = 0; s < ns; ++s) level_[s] += level_alpha_ * (e[s] * e[s] - level_[s]);
+    const float alpha = level_alpha_;
+    float* __restrict level = level_;
+    for (int s = 0; s < ns; ++s) level[s] += alpha * (e[s] * e[s] - level[s]);
     if (projected) virtual_level_ += level_alpha_ * (ev * ev - virtual_level_);
     if (state_ != AVC_STATE_RUNNING) return;
+    // With block adaptation the guard looks once per block (guard_time_s still counts in
+    // samples): a divergence is seen at most update_block samples later.
+    const uint32_t look_samples = static_cast<uint32_t>(cfg_.update_block);
+    if (look_samples > 1u) {
+        if (++guard_phase_ < look_samples) return;
+        guard_phase_ = 0;
+    }
     // With no harmonic active the drive is zero and nothing can diverge: the reference
     // follows the level until control has something to do. When the operating point
     // moves, the reference may only rise (a run-up raises the uncontrolled level; a
@@ -1311,7 +1596,8 @@ void Controller::update_levels(const float* e, float ev) {
         over = over || virtual_level_ > guard_factor_ * before;
     }
     if (over) {
-        if (++over_count_ >= guard_samples_) begin_fade(AVC_FAULT_DIVERGENCE);
+        over_count_ += look_samples;
+        if (over_count_ >= guard_samples_) begin_fade(AVC_FAULT_DIVERGENCE);
     } else {
         over_count_ = 0;
     }
@@ -1331,31 +1617,61 @@ void Controller::step(const float* e, float* u, uint16_t* dac) {
     const float rail_hi = cfg_.sensor_rail_high_v - cfg_.sensor_lsb_v;
     float x[AVC_MAX_SENSORS];
     bool inputs_finite = true;
+    // The common case in one tight pass: every sample copied, the ones not strictly inside
+    // the rails (NaN included) marked and handled after.
+    uint32_t outside = 0;
     for (int s = 0; s < ns; ++s) {
-        float v = e[s];
-        if (!finite(v)) {
+        const float v = e[s];
+        x[s] = v;
+        if (!(v > rail_lo && v < rail_hi)) outside |= bit(s);
+    }
+    // Back inside the rails: the stuck count starts again.
+    if (stuck_mask_ & ~outside) {
+        for (int s = 0; s < ns; ++s) {
+            if ((stuck_mask_ & ~outside) & bit(s)) stuck_count_[s] = 0;
+        }
+        stuck_mask_ &= outside;
+    }
+    for (int s = 0; outside != 0u && s < ns; ++s) {
+        if (!(outside & bit(s))) continue;
+        float w = x[s];
+        if (!finite(w)) {
             inputs_finite = false;
-            v = 0.0f;
+            w = 0.0f;
         }
         if (usable_mask_ & bit(s)) {
-            if (v <= rail_lo || v >= rail_hi) {
+            if (w <= rail_lo || w >= rail_hi) {
+                stuck_mask_ |= bit(s);
                 if (++stuck_count_[s] >= stuck_samples_) fail_sensor(s);
             } else {
                 stuck_count_[s] = 0;
+                stuck_mask_ &= ~bit(s);
             }
         }
-        x[s] = (failed_ & bit(s)) ? 0.0f : v;
+        x[s] = w;
+    }
+    // Failed sensors read as zero (a rare case: one pass over the mask).
+    if (failed_ != 0) {
+        for (int s = 0; s < ns; ++s) {
+            if (failed_ & bit(s)) x[s] = 0.0f;
+        }
     }
     if (!inputs_finite) begin_fade(AVC_FAULT_NOT_FINITE_INPUT);
 
-    float c[AVC_MAX_HARMONICS];
-    float sn[AVC_MAX_HARMONICS];
-    for (int n = 0; n < nh; ++n) {
-        if (harmonic_[n].active) {
-            cos_sin(harmonic_[n].phase.phase(), c[n], sn[n]);
-        } else {
-            c[n] = 0.0f;
-            sn[n] = 0.0f;
+    // cos, sin of each harmonic's phase (zero when it is off): from the accumulators every
+    // kPhasorResync samples (and after a retune), by rotation in between.
+    float* __restrict c = zc_;  // distinct from every other array here: this sample's phasors
+    float* __restrict sn = zs_;
+    if (phasor_countdown_ <= 0) {
+        catch_up_phases();
+        phasor_countdown_ = kPhasorResync;
+        for (int n = 0; n < nh; ++n) {
+            if (harmonic_[n].active) {
+                cos_sin(harmonic_[n].phase.phase(), c[n], sn[n]);
+            } else {
+                c[n] = 0.0f;
+                sn[n] = 0.0f;
+            }
         }
     }
 
@@ -1378,8 +1694,7 @@ void Controller::step(const float* e, float* u, uint16_t* dac) {
     // would otherwise drive the wrong way from the first sample.
     const bool warm = !tracking() || path_tracker_.blocks() >= kTrackingWarmupBlocks;
     if (state_ == AVC_STATE_RUNNING && inputs_finite && warm) {
-        adapt(x, c, sn, ev);
-        limit_amplitude();
+        if (adapt(x, c, sn, ev)) limit_amplitude();
     }
 
     float out[AVC_MAX_ACTUATORS];
@@ -1391,7 +1706,7 @@ void Controller::step(const float* e, float* u, uint16_t* dac) {
                 acc += (wc_[a][n] + path_tracker_.dither_c(n, a)) * c[n] + (ws_[a][n] + path_tracker_.dither_s(n, a)) * sn[n];
             }
         } else {
-            for (int n = 0; n < nh; ++n) acc += wc_[a][n] * c[n] + ws_[a][n] * sn[n];
+            acc = synthesize(nh, wc_[a], ws_[a], c, sn);
         }
         if (output_gain_ != 1.0f) acc *= output_gain_;
         state_finite = state_finite && finite(acc);
@@ -1437,7 +1752,16 @@ void Controller::step(const float* e, float* u, uint16_t* dac) {
         const int only = cfg_.algorithm == AVC_ALGO_SWITCHED ? cfg_.switch_order[switch_position_] : -1;
         if (path_tracker_.accumulate(x, c, sn, wc_, ws_, active, only)) tracking_next_ = 0;
     }
-    for (int n = 0; n < nh; ++n) harmonic_[n].phase.advance();
+    // The next sample's phasors: one complex product each (r to float precision, so the
+    // rounding grows by about 1e-7 per sample for at most kPhasorResync samples).
+    ++phase_lag_;
+    --phasor_countdown_;
+    for (int n = 0; n < nh; ++n) {
+        const float zc = c[n] * rc_[n] - sn[n] * rs_[n];
+        const float zs = c[n] * rs_[n] + sn[n] * rc_[n];
+        c[n] = zc;
+        sn[n] = zs;
+    }
     if (cfg_.algorithm == AVC_ALGO_SWITCHED && state_ == AVC_STATE_RUNNING) {
         if (--switch_count_down_ == 0) switch_sensor();
     }

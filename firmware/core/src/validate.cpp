@@ -207,6 +207,7 @@ avc_config_t default_config() {
     c.tracking_memory_s = 1.0f;
     c.step_size = AVC_STEP_SIZE_FIXED;
     c.step_size_floor = 0.05f;
+    c.update_block = 1;
     return c;
 }
 
@@ -293,6 +294,16 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
     }
     if (c.step_size == AVC_STEP_SIZE_VARIABLE) {
         if ((code = check_range(r, c.step_size_floor, 0.01f, 1.0f, "step_size_floor"))) return code;
+    }
+    // A block of at most a twentieth of tau_s: the update then lags the per-sample one by
+    // under 2.5 % of the convergence time, and tau_s holds as set.
+    int32_t longest_block = AVC_MAX_UPDATE_BLOCK;
+    if (c.tau_s > 0.0f) {
+        const float fit = c.tau_s * fs / 20.0f;
+        if (fit < static_cast<float>(longest_block)) longest_block = fit < 1.0f ? 1 : static_cast<int32_t>(fit);
+    }
+    if (c.update_block < 1 || c.update_block > longest_block) {
+        return r.out_of_range("update_block", 1.0f, static_cast<float>(longest_block));
     }
     if (c.weight_mode < AVC_WEIGHTS_EQUAL || c.weight_mode > AVC_WEIGHTS_GIVEN) {
         return r.fail(AVC_ERR_UNKNOWN_MODE, "weight_mode");

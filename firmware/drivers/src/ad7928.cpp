@@ -32,15 +32,14 @@ uint32_t Ad7928::fail(uint16_t* codes) {
 uint32_t Ad7928::decode(uint16_t* codes) {
     frames_ += channels_;
     uint32_t bad = 0;
-    for (int j = 0; j < channels_; ++j) {
-        const uint16_t frame = in_[j];
-        const bool id_ok = ((frame >> 12) & 0x7u) == static_cast<uint16_t>(j) && !(frame & 0x8000u);
-        codes[j] = frame & 0x0FFFu;
-        if (!id_ok) {
-            bad |= 1u << j;
-            ++id_errors_;
-        }
+    const int channels = channels_;
+    for (int j = 0; j < channels; ++j) {
+        const uint32_t frame = in_[j];
+        codes[j] = static_cast<uint16_t>(frame & 0x0FFFu);
+        // Result frame: a leading zero, ADD2..ADD0 of the channel, 12 data bits; one compare.
+        if ((frame & 0xF000u) != (static_cast<uint32_t>(j) << 12)) bad |= 1u << j;
     }
+    if (bad != 0) id_errors_ += static_cast<uint32_t>(__builtin_popcount(bad));
     return bad;
 }
 

@@ -205,6 +205,10 @@ class ControllerConfig:
     # step_size_floor at the optimum (less coefficient noise); "fixed": the tau_s step.
     step_size: str = "fixed"
     step_size_floor: float | None = None
+    # Samples per coefficient update: 1 adapts every sample; N > 1 demodulates the errors
+    # every sample and applies their sum once per N samples (the same update, a fraction of
+    # the arithmetic: for high sample rates). At most 32 and a twentieth of tau_s.
+    update_block: int = 1
 
     def _meshes(self) -> list[str]:
         n = len(self.orders or ())
@@ -286,6 +290,7 @@ class ControllerConfig:
             step_normalisation={v: k for k, v in _STEP_NORMALISATIONS.items()}[int(c.step_normalisation)],
             path_tracking={v: k for k, v in _PATH_TRACKING.items()}[int(c.path_tracking)],
             step_size={v: k for k, v in _STEP_SIZES.items()}[int(c.step_size)],
+            update_block=int(c.update_block),
             **scalars,
         )
 
@@ -348,6 +353,7 @@ class ControllerConfig:
             "tracking_memory_s": "tracking_memory_s",
             "step_size_floor": "step_size_floor",
         }
+        c.update_block = _as_int(self.update_block, "update_block")
         for name, c_name in scalars.items():
             value = getattr(self, name)
             if value is None:

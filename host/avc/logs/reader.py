@@ -290,6 +290,9 @@ def _take(log: LogFile, data: bytes, r: _Record, path: Path) -> None:
             if log.header["config_size"] < ffi.offsetof("avc_config_t", "step_normalisation") + 4:
                 # Written before the field existed (format 3.0): those boards ran the scalar step.
                 log.header["controller"]["step_normalisation"] = C["AVC_STEP_SCALAR"]
+            if log.header["config_size"] < ffi.offsetof("avc_config_t", "update_block") + 4:
+                # Written before block adaptation (format 3.3 or older): every sample.
+                log.header["controller"]["update_block"] = 1
         elif r.type == C["AVC_LOG_DATA"]:
             log.blocks.append(_data_block(payload))
         elif r.type == C["AVC_LOG_EVENT"]:

@@ -138,6 +138,10 @@ private:
         float corr_s[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
         float correction_hz;
         float phase_error_deg;
+        // Block adaptation (update_block > 1), switched, mixed and projected: each error
+        // channel demodulated at this harmonic and summed over the samples since its last
+        // update, as (cos, sin) pairs. SISO/SIMO keep theirs in demod_.
+        float block_cs[AVC_MAX_SENSORS][2];
     };
 
     void apply(const avc_config_t& cfg, const avc_table_t* secondary_path,
@@ -167,7 +171,13 @@ private:
     bool has_error_signal() const;
     void update_masks();
 
-    void adapt(const float* e, const float* c, const float* s, float ev);
+    // Returns true if any coefficient changed (the amplitude limit then runs).
+    bool adapt(const float* e, const float* c, const float* s, float ev);
+    bool adapt_block(const float* e, const float* c, const float* s, float ev);
+    int channel_errors(const Harmonic& h, const float* e, float ev, float* eps) const;
+    void apply_block(int n);
+    void flush_block(int n);
+    void clear_block(int n);
     void limit_amplitude();
     float predict_virtual(const float* e, const float* c, const float* s);
     void update_levels(const float* e, float ev);
@@ -235,12 +245,14 @@ private:
     float arming_virtual_sum_;
     uint32_t arming_count_, arming_samples_, arming_settle_;
     uint32_t over_count_, guard_samples_;
+    uint32_t guard_phase_ = 0;  // samples since the guard last looked (block adaptation)
     // Where the guard's reference level was taken: re-taken when the operating point moves.
     float guard_ref_hz_[AVC_MAX_HARMONICS];
     uint32_t guard_ref_active_;
     bool guard_retake_;
     float guard_factor_;
     uint32_t stuck_count_[AVC_MAX_SENSORS];
+    uint32_t stuck_mask_ = 0;  // sensors whose stuck count is not zero
     uint32_t stuck_samples_;
 
     // Switched.
@@ -261,6 +273,40 @@ private:
     // Variable step size (step_size = variable).
     VariableStep variable_step_;
     bool variable_ = false;
+    // Block adaptation: the position in the block; harmonic n updates at position n mod
+    // update_block, so the updates of one block fall on different samples.
+    int32_t block_position_ = 0;
+    // Samples the block demodulation has taken, and that count when each harmonic's sums
+    // last started: the difference is how many samples they hold (modulo 2^32).
+    uint32_t adapted_samples_ = 0;
+    uint32_t gathered_from_[AVC_MAX_HARMONICS] = {};
+    uint32_t adapting_mask_ = 0;               // harmonics that adapt (active, with channels)
+    uint32_t active_mask_ = 0;
+    void note_adapting();
+    // The reference phasors: cos, sin of each harmonic's phase by recursion, z <- z r with r
+    // its per-sample rotation (zero for a harmonic that is off), taken again from the
+    // 64-bit accumulators every kPhasorResync samples and after every retune. The
+    // accumulators wait until then and advance by the samples they missed (exact: the
+    // arithmetic is modulo 2^64). One complex product per harmonic and sample instead of
+    // two table interpolations.
+    static constexpr int32_t kPhasorResync = 32;
+    int32_t phase_lag_ = 0;
+    int32_t phasor_countdown_ = 0;  // samples until the phasors are taken from the accumulators
+    float zc_[AVC_MAX_HARMONICS] = {};
+    float zs_[AVC_MAX_HARMONICS] = {};
+    float rc_[AVC_MAX_HARMONICS] = {};
+    float rs_[AVC_MAX_HARMONICS] = {};
+    void catch_up_phases();
+    void tune(Harmonic& h, float f_hz);
+    // SISO/SIMO: the sensors demodulated for block adaptation (usable, in the objective),
+    // once per sample for every harmonic; demod_slot_[s] is sensor s's place among them.
+    int32_t demod_sensor_[AVC_MAX_SENSORS];
+    int32_t demod_slot_[AVC_MAX_SENSORS];
+    int32_t n_demod_ = 0;
+    // Their sums per harmonic and slot, (cos, sin): an update reads its harmonic's row in
+    // order, and a sample's demodulation reaches every row at fixed offsets.
+    float demod_[AVC_MAX_HARMONICS][AVC_MAX_SENSORS][2];
+    void update_demodulation();
 };
 
 }  // namespace avc

@@ -67,6 +67,23 @@ inline void cos_sin(uint64_t phase, float& c, float& s) {
     s = detail::kCosTable.value[sin_index] + frac * detail::kCosTable.slope[sin_index];
 }
 
+// cos and sin to float precision: the table's grid point and a short series for the rest
+// (|d| <= 2 pi / 512, the neglected d^6 / 720 below 1e-15). For a rotation applied many
+// times in a row (the phasors of block adaptation), where the table's 1.9e-5 would add up.
+inline void cos_sin_precise(uint64_t phase, float& c, float& s) {
+    const uint32_t index = static_cast<uint32_t>(phase >> (64 - kCosTableBits));
+    const uint32_t frac_bits = static_cast<uint32_t>(phase >> (32 - kCosTableBits));
+    const float d = static_cast<float>(frac_bits) * static_cast<float>(2.0 * kPi / kCosTableSize / 4294967296.0);
+    const uint32_t sin_index = (index + (3u * kCosTableSize / 4u)) & (kCosTableSize - 1u);
+    const float c0 = detail::kCosTable.value[index];
+    const float s0 = detail::kCosTable.value[sin_index];
+    const float d2 = d * d;
+    const float cd = 1.0f - d2 * (0.5f - d2 * (1.0f / 24.0f));
+    const float sd = d * (1.0f - d2 * ((1.0f / 6.0f) - d2 * (1.0f / 120.0f)));
+    c = c0 * cd - s0 * sd;
+    s = s0 * cd + c0 * sd;
+}
+
 // Phase in 2^-64 cycle units for an angle in radians (any magnitude).
 inline uint64_t phase_from_radians(double radians) {
     double cycles = radians / (2.0 * kPi);
