@@ -152,15 +152,16 @@ def format_table(rep: dict[str, Any]) -> str:
         )
     lines.append("controller: Controller::step alone; isr: SampleLoop::on_sample (8 ADC frames, controller,")
     lines.append("DAC words + LDAC, ring push), including the replay peer's share shown as peer; max: the slowest")
-    lines.append("single interrupt. -can: orders of the gear's mesh, the speed tracked from 100 Hz CAN frames.")
+    lines.append("single interrupt. -can: orders of the gear's mesh, the speed tracked from 100 Hz CAN frames;")
+    lines.append("-track: online path tracking; -blockN: one coefficient update per N samples (update_block).")
     lines.append("")
     lines.append(
         f"board timing model: the interrupt's instructions (peer out) at {rep['cycles_per_instruction_assumed']:g} "
         f"cycle each plus {rep['bus_ns_per_sample'] / 1000:.2f} us of bus it polls for (-pipelined: none, the "
         "frames run while it computes), as a share of the sample period"
     )
-    head = f"{'config':<22}" + "".join(f"{f'@{fs // 1000}k':>8}" for fs in RATES_HZ)
+    head = f"{'config':<29}" + "".join(f"{f'@{fs // 1000}k':>8}" for fs in RATES_HZ)
     lines += [head, "-" * len(head)]
     for c in rep["configs"]:
-        lines.append(f"{c['name']:<22}" + "".join(f"{100 * c['board_share'][str(fs)]:>7.1f}%" for fs in RATES_HZ))
+        lines.append(f"{c['name']:<29}" + "".join(f"{100 * c['board_share'][str(fs)]:>7.1f}%" for fs in RATES_HZ))
     return "\n".join(lines)
