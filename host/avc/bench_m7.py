@@ -109,7 +109,7 @@ def report(lines: list[dict[str, Any]], bus_ns: float | None = None) -> dict[str
                 "controller_instructions_per_sample": round(controller, 1),
                 "isr_instructions_per_sample": round(isr, 1),
                 # the slowest single interrupt (a speed update refreshes a harmonic's gains)
-                "isr_max_instructions": round(line["isr_max_ticks"] * per_tick, 0),
+                "isr_max_instructions": round((line["isr_max_ticks"] - line["isr_max_baseline_ticks"]) * per_tick, 0),
                 "spi_peer_instructions_per_sample": round(line["peer_ticks"] * per_tick / n, 1),
                 "multiplications_per_sample": line["multiplications_per_sample"],
                 "budget_share": {str(fs): round(isr / (CPU_HZ / fs), 4) for fs in RATES_HZ},

@@ -51,10 +51,17 @@ def test_two_actuators_reach_the_least_squares_optimum_with_blocks(update_block:
 
 @pytest.mark.parametrize(
     ("value", "tau_s", "expected"),
-    [(0, 0.1, "1 .. 32"), (33, 0.1, "1 .. 32"), (6, 0.005, "1 .. 5"), (2.5, 0.1, "integer"), ("8", 0.1, "integer")],
+    [
+        (0, 0.1, "1 .. 32"),
+        (33, 0.1, "1 .. 32"),
+        (6, 0.005, "1 .. 5"),
+        (2, 0.0, "1 .. 1"),  # the raw mu: no time constant to bound a block by
+        (2.5, 0.1, "integer"),
+        ("8", 0.1, "integer"),
+    ],
 )
 def test_a_block_the_core_refuses_is_named(value: object, tau_s: float, expected: str) -> None:
-    cfg = ControllerConfig(fixed_hz=(TONE,), tau_s=tau_s, update_block=value)  # type: ignore[arg-type]
+    cfg = ControllerConfig(fixed_hz=(TONE,), tau_s=tau_s, mu=0.01 if tau_s == 0 else None, update_block=value)  # type: ignore[arg-type]
     with pytest.raises(ConfigError) as err:
         Controller(cfg, (np.array([100.0, 9000.0]), np.full((2, 1, 1), 0.05 + 0j)))
     text = str(err.value)

@@ -408,7 +408,6 @@ int main() {
             }
         }
         const uint32_t isr_baseline_ticks = ticks_between(t0, systick());
-        (void)ignored;
         // The replay peer's own share (the real LPSPI costs a register write and read per frame).
         uint16_t frames_in[8];
         const uint16_t frames_out[8] = {};
@@ -444,6 +443,7 @@ int main() {
         print_field("baseline_ticks", baseline_ticks);
         print_field("isr_ticks", isr_ticks);
         print_field("isr_baseline_ticks", isr_baseline_ticks);
+        print_field("isr_max_baseline_ticks", ignored);
         print_field("isr_max_ticks", slowest);
         print_field("peer_ticks", peer_ticks);
         print_field("multiplications_per_sample", static_cast<uint64_t>(g_controller.multiplications_per_sample()));

@@ -29,8 +29,8 @@ inline uint64_t sample_bus_time_ps(uint32_t adc_channels) {
 }
 
 // CPU time of the sample path besides the controller: bias tracking of 8 sensors, the
-// mailbox, the ring push. The emulated M7 runs about 680 instructions for it (`avc bench
-// m7`: isr minus controller and peer), 1.1 us at 600 MHz and one instruction per cycle;
+// mailbox, the ring push. The emulated M7 runs 600 to 700 instructions for it (`avc bench
+// m7`: isr minus controller and peer), 1.0 to 1.2 us at 600 MHz, one instruction per cycle;
 // 1.5 us leaves room for the LPSPI register work the emulation's replay peer stands in for.
 constexpr uint32_t kSamplePathCpuNs = 1500;
 

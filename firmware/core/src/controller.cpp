@@ -507,7 +507,7 @@ void Controller::compute_weights(const Harmonic& h, float* b) const {
 }
 
 void Controller::refresh_all() {
-    for (int n = 0; n < cfg_.n_harmonics; ++n) flush_block(n);  // with the sensors they were gathered from
+    flush_blocks();  // with the sensors they were gathered from
     update_masks();
     update_demodulation();
     for (int g = 0; g < cfg_.mix_group_count && cfg_.algorithm == AVC_ALGO_MIXED; ++g) {
@@ -547,6 +547,7 @@ void Controller::refresh_harmonic(int n) {
         h.mu = 0.0f;
         h.step_limit = 1.0f;
         h.leak = 1.0f;
+        h.leak_block = 1.0f;
         note_adapting();
         return;
     }
@@ -779,6 +780,7 @@ void Controller::derive_gains(int n) {
     limit_step(h);
     h.leak = 1.0f - h.mu * cfg_.leakage;
     if (h.leak < 0.0f) h.leak = 0.0f;
+    h.leak_block = powf(h.leak, static_cast<float>(cfg_.update_block));
 }
 
 // Averaged over a period, the update moves the coefficients by dW = -A (W - W*) per sample,
@@ -1162,7 +1164,7 @@ void Controller::begin_fade(uint32_t fault) {
 
 void Controller::switch_sensor() {
     const int count = cfg_.switch_count;
-    for (int n = 0; n < cfg_.n_harmonics; ++n) flush_block(n);
+    flush_blocks();
     // Re-form the total from the sets at every switch so float rounding cannot drift.
     for (int a = 0; a < cfg_.n_actuators; ++a) {
         for (int n = 0; n < cfg_.n_harmonics; ++n) {
@@ -1324,17 +1326,17 @@ bool Controller::adapt(const float* e, const float* c, const float* s, float ev)
 // Block adaptation: every sample, each error channel demodulated at each harmonic and
 // summed; harmonic n's sum applied at position n mod update_block of the block. The
 // gains K are constant between updates, so sum_t Re(sum_j eps_j(t) K_j e^{j theta(t)})
-// = Re(sum_j K_j sum_t eps_j(t) e^{j theta(t)}): the update is exactly the sum of the
-// per-sample ones the block holds, applied at once (docs/CONTROL.md section 5).
+// = Re(sum_j K_j sum_t eps_j(t) e^{j theta(t)}): the update is the sum of the per-sample
+// ones the block holds, applied at once (docs/CONTROL.md section 5). Projected error is
+// the exception to "exactly": its virtual error depends on the coefficients, which now
+// change once per block.
 bool Controller::adapt_block(const float* e, const float* c, const float* s, float ev) {
     bool updated = false;
     const int32_t block = cfg_.update_block;
     const int nh = cfg_.n_harmonics;
     if (cfg_.algorithm == AVC_ALGO_SISO || cfg_.algorithm == AVC_ALGO_SIMO) {
-        // The same sensors for every harmonic; a harmonic that does not adapt demodulates
-        // with a zero phasor.
-        // The phasors are zero for a harmonic that is off; one that is on without an error
-        // channel (its sensors failed) gets zeros here too.
+        // The same sensors for every harmonic. The phasors are zero for a harmonic that is
+        // off; one that is on without an error channel (its sensors failed) gets zeros too.
         const float* zc = c;
         const float* zs = s;
         float zc_on[AVC_MAX_HARMONICS], zs_on[AVC_MAX_HARMONICS];
@@ -1380,9 +1382,8 @@ bool Controller::adapt_block(const float* e, const float* c, const float* s, flo
     return updated;
 }
 
-// The summed update of the k samples harmonic n gathered since its last one (the
-// per-sample dc, ds summed over them; the leakage to first order, 1 - k (1 - leak), k mu
-// leakage being tiny).
+// The summed update of the k samples harmonic n gathered since its last one: the
+// per-sample dc, ds summed over them, and the leakage of k samples, leak^k.
 void Controller::apply_block(int n) {
     Harmonic& h = harmonic_[n];
     const int na = cfg_.n_actuators;
@@ -1413,10 +1414,11 @@ void Controller::apply_block(int n) {
         for (int j = first; j < last; ++j) h.block_cs[j][0] = h.block_cs[j][1] = 0.0f;
     }
     const float v = variable_ ? variable_step_.scale(n, dc, ds) : 1.0f;
+    // A whole block's leakage precomputed; a shorter one (the first, or a flush) is rare.
     float leak = 1.0f;
     if (cfg_.leakage > 0.0f) {
-        leak = 1.0f - static_cast<float>(pending) * (1.0f - h.leak);
-        if (leak < 0.0f) leak = 0.0f;
+        leak = pending == static_cast<uint32_t>(cfg_.update_block) ? h.leak_block
+                                                                   : powf(h.leak, static_cast<float>(pending));
     }
     for (int a = 0; a < na; ++a) {
         if (switched) {
@@ -1454,14 +1456,25 @@ void Controller::update_demodulation() {
 // sensor) or the switched sensor moves on: its pending samples update with the gains they
 // were gathered under. Outside a run they are dropped.
 void Controller::flush_block(int n) {
+    if (flush_pending(n)) limit_amplitude();
+}
+
+// Every harmonic's, then one amplitude limit.
+void Controller::flush_blocks() {
+    bool applied = false;
+    for (int n = 0; n < cfg_.n_harmonics; ++n) applied = flush_pending(n) || applied;
+    if (applied) limit_amplitude();
+}
+
+bool Controller::flush_pending(int n) {
     Harmonic& h = harmonic_[n];
-    if (adapted_samples_ == gathered_from_[n]) return;
+    if (adapted_samples_ == gathered_from_[n]) return false;
     if (state_ == AVC_STATE_RUNNING && h.active && h.n_channels > 0) {
         apply_block(n);
-        limit_amplitude();
-    } else {
-        clear_block(n);
+        return true;
     }
+    clear_block(n);
+    return false;
 }
 
 void Controller::clear_block(int n) {
@@ -1540,13 +1553,18 @@ void Controller::update_levels(const float* e, float ev) {
             state_ = AVC_STATE_RUNNING;
             output_gain_ = 1.0f;
             over_count_ = 0;
+            guard_phase_ = 0;
             mark_guard_reference();
         }
         return;
     }
-    const float alpha = level_alpha_;
-    float* __restrict level = level_;
-    for (int s = 0; s < ns; ++s) level[s] += alpha * (e[s] * e[s] - level[s]);
+    {
+        // Restrict in this block only (no other access to level_ in it): the loop need not
+        // reload for the inputs, and the guard below reads level_ after the block ends.
+        const float alpha = level_alpha_;
+        float* __restrict level = level_;
+        for (int s = 0; s < ns; ++s) level[s] += alpha * (e[s] * e[s] - level[s]);
+    }
     if (projected) virtual_level_ += level_alpha_ * (ev * ev - virtual_level_);
     if (state_ != AVC_STATE_RUNNING) return;
     // With block adaptation the guard looks once per block (guard_time_s still counts in

@@ -296,8 +296,9 @@ int32_t validate_settings(const avc_config_t& c, FrequencyRange path_range,
         if ((code = check_range(r, c.step_size_floor, 0.01f, 1.0f, "step_size_floor"))) return code;
     }
     // A block of at most a twentieth of tau_s: the update then lags the per-sample one by
-    // under 2.5 % of the convergence time, and tau_s holds as set.
-    int32_t longest_block = AVC_MAX_UPDATE_BLOCK;
+    // under 2.5 % of the convergence time, and tau_s holds as set. The raw mu (tau_s = 0)
+    // gives no time constant to bound the block by: every sample only.
+    int32_t longest_block = c.tau_s > 0.0f ? AVC_MAX_UPDATE_BLOCK : 1;
     if (c.tau_s > 0.0f) {
         const float fit = c.tau_s * fs / 20.0f;
         if (fit < static_cast<float>(longest_block)) longest_block = fit < 1.0f ? 1 : static_cast<int32_t>(fit);

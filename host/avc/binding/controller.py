@@ -535,12 +535,16 @@ class NativeTable:
         self.view.im = ffi.from_buffer("float[]", self.im)
 
 
+# Where a field's range depends on other settings: what sets it.
+_RANGE_NOTES = {"update_block": " (at most 32 and tau_s x fs / 20; 1 with tau_s = 0, the raw mu)"}
+
+
 def raise_for_code(code: int, err: Any) -> None:
     """ConfigError for a core or kernel error code (with its avc_error_t); nothing for AVC_OK."""
     if code == 0:
         return
     field_name = ffi.string(err.field).decode() if err.field != ffi.NULL else "config"
-    reason = ffi.string(lib.avc_error_name(code)).decode()
+    reason = ffi.string(lib.avc_error_name(code)).decode() + _RANGE_NOTES.get(field_name, "")
     index = None if err.index < 0 else int(err.index)
     allowed = (float(err.lo), float(err.hi)) if err.has_range else None
     raise ConfigError(int(code), _PYTHON_FIELD.get(field_name, field_name), index, reason, allowed)

@@ -118,6 +118,7 @@ private:
         float mu;
         float step_limit;  // mu in use over the tau_s step: below 1 where the loop bound cut it
         float leak;   // 1 - mu * leakage
+        float leak_block;  // leak^update_block: a whole block's leakage
         float hc[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];  // H_sa(f_n)
         float hs[AVC_MAX_SENSORS][AVC_MAX_ACTUATORS];
         // Gradient coefficients per error channel j and actuator, mu folded in:
@@ -177,6 +178,8 @@ private:
     int channel_errors(const Harmonic& h, const float* e, float ev, float* eps) const;
     void apply_block(int n);
     void flush_block(int n);
+    void flush_blocks();
+    bool flush_pending(int n);  // true if it applied an update (the amplitude limit is due)
     void clear_block(int n);
     void limit_amplitude();
     float predict_virtual(const float* e, const float* c, const float* s);

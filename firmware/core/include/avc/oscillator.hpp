@@ -68,7 +68,7 @@ inline void cos_sin(uint64_t phase, float& c, float& s) {
 }
 
 // cos and sin to float precision: the table's grid point and a short series for the rest
-// (|d| <= 2 pi / 512, the neglected d^6 / 720 below 1e-15). For a rotation applied many
+// (|d| <= 2 pi / 512, the neglected d^6 / 720 below 5e-15). For a rotation applied many
 // times in a row (the phasors of block adaptation), where the table's 1.9e-5 would add up.
 inline void cos_sin_precise(uint64_t phase, float& c, float& s) {
     const uint32_t index = static_cast<uint32_t>(phase >> (64 - kCosTableBits));
