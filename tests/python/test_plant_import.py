@@ -190,6 +190,26 @@ def write_state_space(tmp_path: Path, demo, similarity: bool, units_mass: float)
     return tmp_path / "A.mtx", inputs, outputs
 
 
+def import_collocated(tmp_path, a, b, c, *options: str):
+    """A, B, C to Matrix Market files, points P1..Pn each the input and output of its
+    index, and `avc plant import` on them: (the finished process, the model file)."""
+    from scipy.io import mmwrite
+
+    for name, mat in (("A", a), ("B", b), ("C", c)):
+        mmwrite(str(tmp_path / f"{name}.mtx"), mat)
+    points = tmp_path / "points.csv"
+    points.write_text(
+        "name,kind,housing,input,output\n"
+        + "".join(f"P{j},candidate,clutch,{j},{j}\n" for j in range(1, b.shape[1] + 1))
+    )
+    out = tmp_path / "m.json"
+    result = avc(
+        "plant", "import", str(tmp_path / "A.mtx"), "--b", str(tmp_path / "B.mtx"), "--c", str(tmp_path / "C.mtx"),
+        "--points", str(points), *options, "--out", str(out),
+    )  # fmt: skip
+    return result, out
+
+
 @pytest.mark.parametrize(("similarity", "units"), [(False, "mm-t-s"), (True, "m-kg-s")])
 def test_a_state_space_model_imports_to_the_same_receptances(tmp_path, demo, similarity, units) -> None:
     a_file, inputs, outputs = write_state_space(tmp_path, demo, similarity, 1000.0 if units == "mm-t-s" else 1.0)
@@ -318,7 +338,6 @@ def test_state_space_repeated_undamped_and_overdamped_poles(tmp_path) -> None:
     # residues is fixed, whatever realisation), an undamped mode (takes --damping), and an
     # overdamped one (real poles: no mode, left out), mixed by a random orthogonal change
     # of (scaled) states; the receptances must be the modal sum with those damping values.
-    from scipy.io import mmwrite
     from scipy.stats import ortho_group
 
     freqs = np.array([200.0, 200.0, 450.0, 800.0, 1300.0])
@@ -331,17 +350,7 @@ def test_state_space_repeated_undamped_and_overdamped_poles(tmp_path) -> None:
     b = np.vstack([np.zeros((r, 4)), shapes])
     c = np.hstack([(shapes / wr[:, None]).T, np.zeros((4, r))])
     t = ortho_group.rvs(2 * r, random_state=11)
-    for name, m in (("A", t @ a @ t.T), ("B", t @ b), ("C", c @ t.T)):
-        mmwrite(str(tmp_path / f"{name}.mtx"), m)
-    points = tmp_path / "points.csv"
-    points.write_text(
-        "name,kind,housing,input,output\n" + "".join(f"P{k},candidate,clutch,{k},{k}\n" for k in range(1, 5))
-    )
-    out = tmp_path / "m.json"
-    result = avc(
-        "plant", "import", str(tmp_path / "A.mtx"), "--b", str(tmp_path / "B.mtx"), "--c", str(tmp_path / "C.mtx"),
-        "--points", str(points), "--damping", "0.01", "--out", str(out),
-    )  # fmt: skip
+    result, out = import_collocated(tmp_path, t @ a @ t.T, t @ b, c @ t.T, "--damping", "0.01")
     assert result.returncode == 0, result.stderr
     assert "2 real poles" in result.stdout and "1 repeated poles" in result.stdout and "--damping 0.01" in result.stdout
     imported = load_model(out)
@@ -359,8 +368,6 @@ def test_a_state_space_model_with_local_damping_imports_with_its_real_shapes(tmp
     # A 4-mass chain in physical coordinates with one local damper (damping not
     # proportional: complex modes); the import keeps the real parts, says so, and its own
     # check against C (jw I - A)^-1 B passes; the receptance against the direct solution.
-    from scipy.io import mmwrite
-
     m = np.diag([2.0, 1.5, 1.0, 0.8])
     k = 1e6 * np.array([[3.0, -1, 0, 0], [-1, 2, -1, 0], [0, -1, 2, -1], [0, 0, -1, 1]])
     c = 1e-5 * k + 2.0 * m
@@ -369,17 +376,7 @@ def test_a_state_space_model_with_local_damping_imports_with_its_real_shapes(tmp
     a = np.block([[np.zeros((4, 4)), np.eye(4)], [-minv @ k, -minv @ c]])
     b = np.vstack([np.zeros((4, 4)), minv])
     cm = np.hstack([np.eye(4), np.zeros((4, 4))])
-    for name, mat in (("A", a), ("B", b), ("C", cm)):
-        mmwrite(str(tmp_path / f"{name}.mtx"), mat)
-    points = tmp_path / "points.csv"
-    points.write_text(
-        "name,kind,housing,input,output\n" + "".join(f"P{j},candidate,clutch,{j},{j}\n" for j in range(1, 5))
-    )
-    out = tmp_path / "m.json"
-    result = avc(
-        "plant", "import", str(tmp_path / "A.mtx"), "--b", str(tmp_path / "B.mtx"), "--c", str(tmp_path / "C.mtx"),
-        "--points", str(points), "--out", str(out),
-    )  # fmt: skip
+    result, out = import_collocated(tmp_path, a, b, cm)
     assert result.returncode == 0, result.stderr
     assert "shapes complex by up to" in result.stdout and "reproduce C (jw I - A)^-1 B" in result.stdout
     model = load_model(out)

@@ -1,7 +1,8 @@
 // Block adaptation (update_block > 1) against the per-sample update it replaces: the same
-// coefficients when the errors do not depend on the drive (open loop), the same optimum
-// and time constant in closed loop (test_algorithms.cpp), a guard that still trips, and
-// phases that stay continuous when the operating point moves in the middle of a block.
+// coefficients when the errors do not depend on the drive (open loop, check_equivalence),
+// the same optimum and time constant in closed loop (test_algorithms.cpp), a guard that
+// still trips, and phases that stay continuous when the operating point moves in the
+// middle of a block.
 #include <gtest/gtest.h>
 
 #include <memory>
@@ -35,59 +36,6 @@ std::unique_ptr<avc::Controller> configured(const avc_config_t& cfg, const PathT
     EXPECT_EQ(c->configure(cfg, &view, nullptr, nullptr), AVC_OK);
     c->enable();
     return c;
-}
-
-// Open loop, the errors a fixed sequence: a harmonic's update over a block is the sum of
-// the per-sample updates it replaces, so right after harmonic n's update its coefficients
-// equal the per-sample controller's (the rotated phasors differ from the table's by
-// about 1e-5 over a block: the tolerance).
-TEST(BlockAdaptation, UpdateIsTheSumOfThePerSampleUpdates) {
-    const int ns = 3, na = 2, block = 8;
-    FirPlant plant(ns, na, 3, kFs);
-    plant.randomise(71);
-    const PathTable table = path_table(plant, grid_with(500.0, 5000.0, 50.0, {1000.0, 2300.0, 3700.0}));
-    auto every = configured(simo_config(ns, na, 1), table);
-    auto blocked = configured(simo_config(ns, na, block), table);
-    std::mt19937 rng(72);
-    std::normal_distribution<double> noise(0.0, 0.01);
-    const int nh = 3;
-    float w_every[2 * 2 * 3], w_blocked[2 * 2 * 3];
-    long first = -1;  // the first sample that adapted
-    int compared = 0;
-    for (long k = 0; k < 4000; ++k) {
-        float e[3];
-        for (int s = 0; s < ns; ++s) {
-            const double t = static_cast<double>(k) / kFs;
-            e[s] = static_cast<float>(0.02 * std::cos(kTwoPi * 1000.0 * t + s) + 0.01 * std::sin(kTwoPi * 2300.0 * t) +
-                                      noise(rng));
-        }
-        float u[2];
-        every->step(e, u, nullptr);
-        blocked->step(e, u, nullptr);
-        every->coefficients(w_every);
-        blocked->coefficients(w_blocked);
-        if (first < 0) {
-            bool moved = false;
-            for (float v : w_every) moved = moved || v != 0.0f;
-            if (!moved) continue;
-            first = k;
-        }
-        const int n = static_cast<int>((k - first) % block);
-        if (n >= nh) continue;
-        double peak = 0.0, diff = 0.0;
-        for (int a = 0; a < na; ++a) {
-            for (int part = 0; part < 2; ++part) {
-                const int i = (a * nh + n) * 2 + part;
-                peak = std::max(peak, std::fabs(static_cast<double>(w_every[i])));
-                diff = std::max(diff, std::fabs(static_cast<double>(w_every[i] - w_blocked[i])));
-            }
-        }
-        ASSERT_GT(peak, 0.0);
-        EXPECT_LT(diff, 1e-4 * peak + 1e-9) << "sample " << k << " harmonic " << n;
-        ++compared;
-    }
-    EXPECT_GT(first, 0);
-    EXPECT_GT(compared, 1000);
 }
 
 // A table 100 degrees off diverges; with blocks the guard looks once per block and still

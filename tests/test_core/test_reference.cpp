@@ -1,6 +1,7 @@
 // Reference generation and table interpolation against exact trigonometry.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 
@@ -20,21 +21,27 @@ double phase_error_deg(float c, float s, double exact_radians) {
     return std::fabs(d) * 360.0 / kTwoPi;
 }
 
+// Phases spread over the whole cycle, off the table's grid: f(phase, radians) for each.
+template <typename F>
+void over_all_phases(F f) {
+    for (uint64_t i = 0; i < 200003; ++i) {
+        const uint64_t phase = i * 92233720368547ull * 1000ull + 12345ull;
+        f(phase, static_cast<double>(phase) / 18446744073709551616.0 * kTwoPi);
+    }
+}
+
 TEST(Reference, TableAccuracyOverAllPhases) {
     double worst_amplitude = 0.0;
     double worst_phase = 0.0;
     double worst_value = 0.0;
-    for (uint64_t i = 0; i < 200003; ++i) {
-        // Phases spread over the whole cycle, off the table's grid.
-        const uint64_t phase = i * 92233720368547ull * 1000ull + 12345ull;
-        const double radians = static_cast<double>(phase) / 18446744073709551616.0 * kTwoPi;
+    over_all_phases([&](uint64_t phase, double radians) {
         float c = 0, s = 0;
         avc::cos_sin(phase, c, s);
         worst_amplitude = std::max(worst_amplitude, amplitude_error(c, s));
         worst_phase = std::max(worst_phase, phase_error_deg(c, s, radians));
         worst_value = std::max(worst_value, std::fabs(c - std::cos(radians)));
         worst_value = std::max(worst_value, std::fabs(s - std::sin(radians)));
-    }
+    });
     EXPECT_LT(worst_amplitude, 1e-4);
     EXPECT_LT(worst_phase, 0.05);
     // Linear interpolation bound (2 pi / 512)^2 / 8 plus float rounding.
@@ -45,14 +52,11 @@ TEST(Reference, TableAccuracyOverAllPhases) {
 // per-sample rotation needs, applied up to 32 times in a row).
 TEST(Reference, PreciseCosSinOverAllPhases) {
     double worst = 0.0;
-    for (uint64_t i = 0; i < 200003; ++i) {
-        const uint64_t phase = i * 92233720368547ull * 1000ull + 12345ull;
-        const double radians = static_cast<double>(phase) / 18446744073709551616.0 * kTwoPi;
+    over_all_phases([&](uint64_t phase, double radians) {
         float c = 0, s = 0;
         avc::cos_sin_precise(phase, c, s);
-        worst = std::max(worst, std::fabs(c - std::cos(radians)));
-        worst = std::max(worst, std::fabs(s - std::sin(radians)));
-    }
+        worst = std::max({worst, std::fabs(c - std::cos(radians)), std::fabs(s - std::sin(radians))});
+    });
     EXPECT_LT(worst, 3e-7);
 }
 

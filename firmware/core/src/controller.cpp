@@ -281,17 +281,17 @@ void Controller::retune_harmonic(int n) {
         return;
     }
     h.f_hz = f;
-    tune(h, active ? f : 0.0f);
+    tune(n, active ? f : 0.0f);
     note_operating_point(n, f, active);
 }
 
 // The oscillator of a harmonic at a new frequency (0: off). The accumulators first take
 // the samples they missed at the old frequencies, and the next sample's phasors come
 // from them.
-void Controller::tune(Harmonic& h, float f_hz) {
+void Controller::tune(int n, float f_hz) {
     catch_up_phases();
+    Harmonic& h = harmonic_[n];
     h.phase.set_frequency(f_hz, cfg_.fs_hz);
-    const int n = static_cast<int>(&h - harmonic_);
     cos_sin_precise(h.phase.increment(), rc_[n], rs_[n]);
 }
 
@@ -537,7 +537,7 @@ void Controller::refresh_harmonic(int n) {
         active = ratio_at.inside;
     }
     h.f_hz = f;
-    tune(h, active ? f : 0.0f);
+    tune(n, active ? f : 0.0f);
     note_operating_point(n, f, active);
     if (!active) {
         // Switched off, not aliased: its drive stops and restarts from zero.
@@ -1266,16 +1266,7 @@ bool Controller::adapt(const float* e, const float* c, const float* s, float ev)
                 ds[a] = es * cn + ec * sn;
             }
             const float v = variable_ ? variable_step_.scale(n, dc, ds) : 1.0f;
-            for (int a = 0; a < na; ++a) {
-                const float old_c = set_wc_[q][a][n];
-                const float old_s = set_ws_[q][a][n];
-                const float new_c = (leaky ? h.leak * old_c : old_c) - (variable_ ? v * dc[a] : dc[a]);
-                const float new_s = (leaky ? h.leak * old_s : old_s) - (variable_ ? v * ds[a] : ds[a]);
-                set_wc_[q][a][n] = new_c;
-                set_ws_[q][a][n] = new_s;
-                wc_[a][n] += new_c - old_c;
-                ws_[a][n] += new_s - old_s;
-            }
+            move_coefficients(n, leaky ? h.leak : 1.0f, v, dc, ds);
             continue;
         }
         // The gradient of this harmonic, both actuators in one pass over its channels
@@ -1307,7 +1298,8 @@ bool Controller::adapt(const float* e, const float* c, const float* s, float ev)
             dc[a] = ec[a] * cn - es[a] * sn;
             ds[a] = es[a] * cn + ec[a] * sn;
         }
-        // The variable step scales the whole harmonic's update by one share.
+        // The variable step scales the whole harmonic's update by one share. (Written out,
+        // not move_coefficients(): without leakage the per-sample loop skips its products.)
         const float v = variable_ ? variable_step_.scale(n, dc, ds) : 1.0f;
         for (int a = 0; a < na; ++a) {
             float& wc = wc_[a][n];
@@ -1386,7 +1378,6 @@ bool Controller::adapt_block(const float* e, const float* c, const float* s, flo
 // per-sample dc, ds summed over them, and the leakage of k samples, leak^k.
 void Controller::apply_block(int n) {
     Harmonic& h = harmonic_[n];
-    const int na = cfg_.n_actuators;
     const bool switched = cfg_.algorithm == AVC_ALGO_SWITCHED;
     const bool by_sensor = cfg_.algorithm == AVC_ALGO_SISO || cfg_.algorithm == AVC_ALGO_SIMO;
     const int first = switched ? switch_position_ : 0;
@@ -1420,9 +1411,17 @@ void Controller::apply_block(int n) {
         leak = pending == static_cast<uint32_t>(cfg_.update_block) ? h.leak_block
                                                                    : powf(h.leak, static_cast<float>(pending));
     }
-    for (int a = 0; a < na; ++a) {
-        if (switched) {
-            const int q = switch_position_;
+    move_coefficients(n, leak, v, dc, ds);
+}
+
+// W <- leak W - v (dc + j ds) for harmonic n, per sample or per block. Switched error moves
+// the set of its current sensor and keeps the total (wc_, ws_) the sum of the sets.
+// Inlined: switched error calls it per sample.
+__attribute__((always_inline)) inline void Controller::move_coefficients(int n, float leak, float v, const float* dc, const float* ds) {
+    const int na = cfg_.n_actuators;
+    if (cfg_.algorithm == AVC_ALGO_SWITCHED) {
+        const int q = switch_position_;
+        for (int a = 0; a < na; ++a) {
             const float old_c = set_wc_[q][a][n];
             const float old_s = set_ws_[q][a][n];
             const float new_c = leak * old_c - v * dc[a];
@@ -1431,10 +1430,12 @@ void Controller::apply_block(int n) {
             set_ws_[q][a][n] = new_s;
             wc_[a][n] += new_c - old_c;
             ws_[a][n] += new_s - old_s;
-        } else {
-            wc_[a][n] = leak * wc_[a][n] - v * dc[a];
-            ws_[a][n] = leak * ws_[a][n] - v * ds[a];
         }
+        return;
+    }
+    for (int a = 0; a < na; ++a) {
+        wc_[a][n] = leak * wc_[a][n] - v * dc[a];
+        ws_[a][n] = leak * ws_[a][n] - v * ds[a];
     }
 }
 

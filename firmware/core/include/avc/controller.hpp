@@ -177,6 +177,7 @@ private:
     bool adapt_block(const float* e, const float* c, const float* s, float ev);
     int channel_errors(const Harmonic& h, const float* e, float ev, float* eps) const;
     void apply_block(int n);
+    void move_coefficients(int n, float leak, float v, const float* dc, const float* ds);
     void flush_block(int n);
     void flush_blocks();
     bool flush_pending(int n);  // true if it applied an update (the amplitude limit is due)
@@ -300,7 +301,7 @@ private:
     float rc_[AVC_MAX_HARMONICS] = {};
     float rs_[AVC_MAX_HARMONICS] = {};
     void catch_up_phases();
-    void tune(Harmonic& h, float f_hz);
+    void tune(int n, float f_hz);
     // SISO/SIMO: the sensors demodulated for block adaptation (usable, in the objective),
     // once per sample for every harmonic; demod_slot_[s] is sensor s's place among them.
     int32_t demod_sensor_[AVC_MAX_SENSORS];
