@@ -16,16 +16,21 @@ struct avc_sim {
     // Plant.
     avc_sim_plant_t plant{};
     int32_t m = 0, ns = 0, na = 0, sections = 0;
-    alignas(64) float lr_f[AVC_SIM_MAX_MODES];
-    alignas(64) float li_f[AVC_SIM_MAX_MODES];
-    alignas(64) float br_f[AVC_MAX_ACTUATORS][AVC_SIM_MAX_MODES];
-    alignas(64) float bi_f[AVC_MAX_ACTUATORS][AVC_SIM_MAX_MODES];
-    alignas(64) float cr_f[AVC_MAX_SENSORS][AVC_SIM_MAX_MODES];
-    alignas(64) float ci_f[AVC_MAX_SENSORS][AVC_SIM_MAX_MODES];
-    alignas(64) float zr_f[AVC_SIM_MAX_MODES];
-    alignas(64) float zi_f[AVC_SIM_MAX_MODES];
-    double sos[AVC_MAX_SENSORS][AVC_SIM_MAX_SECTIONS][5];  // b0 b1 b2 a1 a2, a0 = 1
-    double sos_state[AVC_MAX_SENSORS][AVC_SIM_MAX_SECTIONS][2];
+    // Every mode array one cache line longer than the modes: rows 2 KiB apart put the
+    // same mode of all 22 arrays in one L1 set (8 ways), and each sample's pass missed.
+    static constexpr int kModeRow = AVC_SIM_MAX_MODES + 16;
+    alignas(64) float lr_f[kModeRow];
+    alignas(64) float li_f[kModeRow];
+    alignas(64) float br_f[AVC_MAX_ACTUATORS][kModeRow];
+    alignas(64) float bi_f[AVC_MAX_ACTUATORS][kModeRow];
+    alignas(64) float cr_f[AVC_MAX_SENSORS][kModeRow];
+    alignas(64) float ci_f[AVC_MAX_SENSORS][kModeRow];
+    alignas(64) float zr_f[kModeRow];
+    alignas(64) float zi_f[kModeRow];
+    // Per section, each coefficient (b0 b1 b2 a1 a2, a0 = 1) and state for all sensors
+    // side by side, so one section runs on every sensor at once.
+    alignas(64) double sos[AVC_SIM_MAX_SECTIONS][5][AVC_MAX_SENSORS];
+    alignas(64) double sos_state[AVC_SIM_MAX_SECTIONS][2][AVC_MAX_SENSORS];
     double chain_out[AVC_MAX_SENSORS];
     avc_sim_faults_t faults{};
     avc_sim_counters_t counters{};
@@ -49,16 +54,20 @@ void fail(avc_error_t* err, int32_t code, const char* field) {
 // the conditioning filters. Written as plain loops over separate re/im arrays so the
 // compiler vectorises them.
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define AVC_SIM_CLONES __attribute__((target_clones("arch=haswell", "default")))
+// By instruction set, not by CPU name: an arch=haswell clone is chosen on Intel's
+// Haswell family only and left AMD machines on the SSE2 default.
+#define AVC_SIM_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
 #else
 #define AVC_SIM_CLONES
 #endif
 
-AVC_SIM_CLONES
-void advance_plant(avc_sim* s, const double* u) {
-    // Single precision throughout: rounding the eigenvalues to float moves a mode by
-    // about 1e-4 Hz and its damping by 0.05 %, and the recursion error stays near
-    // -100 dB of the response (checked against double), far below the ADC's 12 bits.
+// Four sensors' outputs from the modal states, added over the modes. Real and imaginary
+// products go to separate sums: with one sum per sensor each step waited for two
+// dependent multiply-adds, and the loop ran at their latency, not at the load rate.
+// kUpdate: advance the modes in the same pass (z <- lambda z + beta u), so each state is
+// loaded once per sample.
+template <bool kUpdate, bool kTwoInputs>
+inline void modes_to_four_outputs(avc_sim* s, int32_t k0, float u0, float u1, double* y) {
     const int32_t m = s->m;
     float* __restrict zr = s->zr_f;
     float* __restrict zi = s->zi_f;
@@ -68,54 +77,77 @@ void advance_plant(avc_sim* s, const double* u) {
     const float* __restrict b0i = s->bi_f[0];
     const float* __restrict b1r = s->br_f[1];
     const float* __restrict b1i = s->bi_f[1];
+    const float* __restrict r0 = s->cr_f[k0];
+    const float* __restrict r1 = s->cr_f[k0 + 1];
+    const float* __restrict r2 = s->cr_f[k0 + 2];
+    const float* __restrict r3 = s->cr_f[k0 + 3];
+    const float* __restrict i0 = s->ci_f[k0];
+    const float* __restrict i1 = s->ci_f[k0 + 1];
+    const float* __restrict i2 = s->ci_f[k0 + 2];
+    const float* __restrict i3 = s->ci_f[k0 + 3];
+    float p0 = 0.0f, p1 = 0.0f, p2 = 0.0f, p3 = 0.0f;
+    float q0 = 0.0f, q1 = 0.0f, q2 = 0.0f, q3 = 0.0f;
+#pragma omp simd reduction(+ : p0, p1, p2, p3, q0, q1, q2, q3)
+    for (int32_t i = 0; i < m; ++i) {
+        float a = zr[i];
+        float b = zi[i];
+        if (kUpdate) {
+            const float na = lr[i] * a - li[i] * b + b0r[i] * u0 + (kTwoInputs ? b1r[i] * u1 : 0.0f);
+            const float nb = li[i] * a + lr[i] * b + b0i[i] * u0 + (kTwoInputs ? b1i[i] * u1 : 0.0f);
+            a = na;
+            b = nb;
+            zr[i] = a;
+            zi[i] = b;
+        }
+        p0 += r0[i] * a;
+        q0 += i0[i] * b;
+        p1 += r1[i] * a;
+        q1 += i1[i] * b;
+        p2 += r2[i] * a;
+        q2 += i2[i] * b;
+        p3 += r3[i] * a;
+        q3 += i3[i] * b;
+    }
+    y[k0] = static_cast<double>(p0 - q0);
+    y[k0 + 1] = static_cast<double>(p1 - q1);
+    y[k0 + 2] = static_cast<double>(p2 - q2);
+    y[k0 + 3] = static_cast<double>(p3 - q3);
+}
+
+AVC_SIM_CLONES
+void advance_plant(avc_sim* s, const double* u) {
+    // Single precision throughout: rounding the eigenvalues to float moves a mode by
+    // about 1e-4 Hz and its damping by 0.05 %, and the recursion error stays near
+    // -100 dB of the response (checked against double), far below the ADC's 12 bits.
     const float u0 = static_cast<float>(u[0]);
     const float u1 = s->na > 1 ? static_cast<float>(u[1]) : 0.0f;
+    // Rows past n_sensors are zero, and so are their filters: every pass covers four.
+    alignas(32) double y[AVC_MAX_SENSORS] = {};
+    if (s->na > 1) {
+        modes_to_four_outputs<true, true>(s, 0, u0, u1, y);
+    } else {
+        modes_to_four_outputs<true, false>(s, 0, u0, u1, y);
+    }
+    for (int32_t k0 = 4; k0 < s->ns; k0 += 4) modes_to_four_outputs<false, false>(s, k0, u0, u1, y);
+    // The conditioning filters, every sensor's section j at once (transposed direct form II).
+    for (int32_t j = 0; j < s->sections; ++j) {
+        const double* __restrict b0 = s->sos[j][0];
+        const double* __restrict b1 = s->sos[j][1];
+        const double* __restrict b2 = s->sos[j][2];
+        const double* __restrict a1 = s->sos[j][3];
+        const double* __restrict a2 = s->sos[j][4];
+        double* __restrict w0 = s->sos_state[j][0];
+        double* __restrict w1 = s->sos_state[j][1];
 #pragma omp simd
-    for (int32_t i = 0; i < m; ++i) {
-        const float a = lr[i] * zr[i] - li[i] * zi[i] + b0r[i] * u0 + b1r[i] * u1;
-        const float b = li[i] * zr[i] + lr[i] * zi[i] + b0i[i] * u0 + b1i[i] * u1;
-        zr[i] = a;
-        zi[i] = b;
-    }
-    // Four sensors per pass: four independent sums keep the FMA units busy. Rows past
-    // n_sensors are zero.
-    double y[AVC_MAX_SENSORS];
-    for (int32_t k0 = 0; k0 < s->ns; k0 += 4) {
-        const float* __restrict r0 = s->cr_f[k0];
-        const float* __restrict r1 = s->cr_f[k0 + 1];
-        const float* __restrict r2 = s->cr_f[k0 + 2];
-        const float* __restrict r3 = s->cr_f[k0 + 3];
-        const float* __restrict i0 = s->ci_f[k0];
-        const float* __restrict i1 = s->ci_f[k0 + 1];
-        const float* __restrict i2 = s->ci_f[k0 + 2];
-        const float* __restrict i3 = s->ci_f[k0 + 3];
-        float y0 = 0.0f, y1 = 0.0f, y2 = 0.0f, y3 = 0.0f;
-#pragma omp simd reduction(+ : y0, y1, y2, y3)
-        for (int32_t i = 0; i < m; ++i) {
-            const float a = zr[i];
-            const float b = zi[i];
-            y0 += r0[i] * a - i0[i] * b;
-            y1 += r1[i] * a - i1[i] * b;
-            y2 += r2[i] * a - i2[i] * b;
-            y3 += r3[i] * a - i3[i] * b;
+        for (int32_t k = 0; k < AVC_MAX_SENSORS; ++k) {
+            const double v = y[k];
+            const double out = b0[k] * v + w0[k];
+            w0[k] = b1[k] * v - a1[k] * out + w1[k];
+            w1[k] = b2[k] * v - a2[k] * out;
+            y[k] = out;
         }
-        y[k0] = y0;
-        y[k0 + 1] = y1;
-        y[k0 + 2] = y2;
-        y[k0 + 3] = y3;
     }
-    for (int32_t k = 0; k < s->ns; ++k) {
-        double v = y[k];
-        for (int32_t j = 0; j < s->sections; ++j) {
-            const double* c = s->sos[k][j];
-            double* w = s->sos_state[k][j];
-            const double out = c[0] * v + w[0];
-            w[0] = c[1] * v - c[3] * out + w[1];
-            w[1] = c[2] * v - c[4] * out;
-            v = out;
-        }
-        s->chain_out[k] = v;
-    }
+    for (int32_t k = 0; k < s->ns; ++k) s->chain_out[k] = y[k];
 }
 
 // The power amplifier's output for a DAC voltage, clipped to its supply.
@@ -220,11 +252,11 @@ int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim
         for (int32_t j = 0; j < s->sections; ++j) {
             const double* c = plant->sos + (k * s->sections + j) * 6;
             const double a0 = c[3];
-            s->sos[k][j][0] = c[0] / a0;
-            s->sos[k][j][1] = c[1] / a0;
-            s->sos[k][j][2] = c[2] / a0;
-            s->sos[k][j][3] = c[4] / a0;
-            s->sos[k][j][4] = c[5] / a0;
+            s->sos[j][0][k] = c[0] / a0;
+            s->sos[j][1][k] = c[1] / a0;
+            s->sos[j][2][k] = c[2] / a0;
+            s->sos[j][3][k] = c[4] / a0;
+            s->sos[j][4][k] = c[5] / a0;
         }
         const int32_t ch = plant->adc_channel[k];
         if (ch < 0 || ch > 7) return fail(err, AVC_ERR_INDEX, "plant.adc_channel"), AVC_ERR_INDEX;
