@@ -2,8 +2,9 @@
 
 Default case: demonstration gearbox, 8 sensors (7 mounting points and EOL), one actuator
 at P10, SIMO on the study's 4 tones, 20 kHz, the firmware in the loop through its
-drivers and the virtual chips. Reports the closed loop alone (the per-sample kernel) and
-end to end (plant build and disturbance synthesis included): the first run builds the
+drivers and the virtual chips. Reports the closed loop alone (the time in the per-sample kernel)
+and end to end (the run's wall time: plant, tables, the disturbance synthesised on a
+second thread while the loop runs, the result put together): the first run builds the
 plant, the later ones take it from the plant cache.
 """
 
@@ -39,14 +40,13 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
     warm: dict[str, float] = {}
     for k in range(repeats):
         result = run(default_scenario(seconds))
-        t = result.timing_s
-        total = t["plant_s"] + t["primary_s"] + t["closed_loop_s"]
+        t = dict(result.timing_s)
         if k == 0:
-            cold = {**t, "total_s": total}
-        elif not warm or total < warm["total_s"]:
-            warm = {**t, "total_s": total}
+            cold = t
+        elif not warm or t["total_s"] < warm["total_s"]:
+            warm = t
         if not best or t["closed_loop_s"] < best["closed_loop_s"]:
-            best = {**t, "total_s": total}
+            best = t
             counters = result.counters
     warm = warm or cold
     return {
@@ -76,9 +76,10 @@ def format_report(r: dict[str, Any]) -> str:
             f"  closed loop    {t['closed_loop_s']:.3f} s  -> {r['realtime_factor']:.0f}x real time "
             f"({r['closed_loop_us_per_sample']:.2f} us per sample)",
             f"  end to end     {w['total_s']:.3f} s  -> {r['end_to_end_realtime_factor']:.0f}x real time "
-            f"(plant {w['plant_s']:.3f} s from the cache, disturbance {w['primary_s']:.3f} s)",
+            f"(plant {w['plant_s']:.3f} s from the cache; disturbance {w['primary_s']:.3f} s beside the loop, "
+            f"which waited {w['waiting_s']:.3f} s for it)",
             f"  first run      {c0['total_s']:.3f} s  -> {r['end_to_end_cold_realtime_factor']:.0f}x real time "
-            f"(plant {c0['plant_s']:.3f} s built, disturbance {c0['primary_s']:.3f} s)",
+            f"(plant {c0['plant_s']:.3f} s built; disturbance {c0['primary_s']:.3f} s, waited {c0['waiting_s']:.3f} s)",
             f"  chips: {c['adc_frames']} ADC frames, {c['adc_protocol_errors']} protocol errors, "
             f"{c['adc_id_errors']} ID errors, {c['dac_latches']} DAC latches",
         ]

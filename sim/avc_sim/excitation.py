@@ -266,6 +266,168 @@ def mesh_orders(model: ModalModel, mesh: GearMesh, seed: int) -> list[MeshOrder]
     return [MeshOrder(h, tpr, share, base * np.exp(1j * phases[i])) for i, (h, tpr, share) in enumerate(orders)]
 
 
+def tone_carriers(freqs_hz: np.ndarray, fs_hz: float, start: int, count: int, block: int = 1024) -> np.ndarray:
+    """e^{j 2 pi f k / fs} for k = start .. start + count - 1, (count, tones): the phasor at
+    each block's first sample times the phasors within a block, both from their exact
+    phases, so nothing accumulates over a run (within a few units of rounding of
+    cos and sin of the sample's phase) and the transcendental work is per block, not
+    per sample."""
+    w = 2.0 * np.pi * np.asarray(freqs_hz, dtype=float) / fs_hz
+    firsts = start + np.arange(0, count, block, dtype=float)
+    base = np.exp(1j * np.outer(firsts, w))  # (blocks, tones)
+    within = np.exp(1j * np.outer(np.arange(block, dtype=float), w))  # (block, tones)
+    return (base[:, None, :] * within[None, :, :]).reshape(-1, w.size)[:count]
+
+
+@dataclass
+class _OrderTerm:
+    """One mesh order of one gear, its response on the grid over the whole run's sweep."""
+
+    mesh: GearMesh
+    order: MeshOrder
+    grid: np.ndarray
+    response: np.ndarray  # (G, out) or per drift level
+
+
+class DisplacementSynthesis:
+    """Displacement (m) at the plant's outputs from the primary forces, in consecutive
+    pieces of any length: next(count) gives the following count samples, the same
+    numbers one call for the whole run gives (each tone and order is computed per sample
+    from its exact phase; the broadband blocks come from their generator in order).
+
+    response must map the forces at the excitation points (in model order) to the
+    outputs. output_filter (freqs (G,) -> multiplier (G, n_outputs)) turns displacement
+    into what a transducer gives (an accelerometer, the MFC chain), applied exactly to
+    every tone and to the noise spectrum; the same seeds give the same forces, so two
+    transducers at one point see one vibration. drift: the structure's slow change (its
+    tones follow it). n: the run's length, which the sweeps of the mesh orders are taken
+    over."""
+
+    def __init__(
+        self,
+        model: ModalModel,
+        response: ContinuousModal,
+        exc: Excitation,
+        fs_hz: float,
+        n: int,
+        grid_step_hz: float = 0.25,
+        output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
+        drift: Drift | None = None,
+    ) -> None:
+        self.fs_hz = fs_hz
+        self.n = n
+        self.position = 0
+        self.n_out = response.c.shape[0]
+        self._drift = drift if drift is not None and drift.moves_modes else None
+        self._orders: list[_OrderTerm] = []
+        self._gears = self._rpm = self._revolutions = np.zeros(0)
+        if exc.mesh is not None:
+            self._mesh_terms(model, response, exc, grid_step_hz, output_filter)
+        self._tones: list[tuple[float, float, np.ndarray, np.ndarray]] = []  # f, force, grid, response (drift)
+        self._steady_hz: list[float] = []
+        self._steady_response = np.zeros((0, self.n_out))  # rows Re, -Im per tone, times the force
+        if exc.tones is not None:
+            self._tone_terms(model, response, exc.tones, exc.seed, output_filter)
+        self._noise = (
+            BroadbandNoise(response, exc.broadband.force_n_rms, fs_hz, exc.seed + 2, output_filter=output_filter)
+            if exc.broadband is not None and exc.broadband.force_n_rms > 0
+            else None
+        )
+
+    def _mesh_terms(
+        self,
+        model: ModalModel,
+        response: ContinuousModal,
+        exc: Excitation,
+        grid_step_hz: float,
+        output_filter: Callable[[np.ndarray], np.ndarray] | None,
+    ) -> None:
+        assert exc.mesh is not None
+        t = np.arange(self.n) / self.fs_hz
+        # The run's gears, speed and shaft revolutions, once: a piece takes its samples.
+        self._gears = gear_at(exc, t)
+        self._rpm = exc.rpm.at(t)
+        self._revolutions = exc.rpm.revolutions(t)
+        nyquist = 0.5 * self.fs_hz
+        # Each gear meshes only while it is engaged; its tones keep the shaft's phase.
+        for g in np.unique(self._gears):
+            if not 1 <= g <= len(model.gears.pinion_teeth):
+                continue  # neutral (0), or a gear the model does not have: no mesh
+            mesh = replace(exc.mesh, gear=int(g))
+            rpm = self._rpm[self._gears == g]
+            for order in mesh_orders(model, mesh, exc.seed):
+                f = order.frequency_hz(rpm)
+                if float(f.min()) >= nyquist:
+                    continue  # above Nyquist all the run: the sampled system never sees it
+                # The response on a fine grid over the frequencies this order sweeps.
+                lo, hi = float(f.min()), float(min(f.max(), nyquist))
+                grid = np.arange(lo, hi + 2 * grid_step_hz, grid_step_hz)
+                p = tone_response(self._drift, response, grid, order.pattern)  # (G, out) or per level
+                if output_filter is not None:
+                    p = p * output_filter(grid)
+                self._orders.append(_OrderTerm(mesh, order, grid, p))
+
+    def _tone_terms(
+        self,
+        model: ModalModel,
+        response: ContinuousModal,
+        tones: Tones,
+        seed: int,
+        output_filter: Callable[[np.ndarray], np.ndarray] | None,
+    ) -> None:
+        phases = excitation_phases(model, seed + 1, len(tones.freqs_hz))
+        load = model.gears.bearing_load
+        rows = []
+        for i, (f_tone, force) in enumerate(zip(tones.freqs_hz, tones.force_n, strict=True)):
+            pattern = load[tones.gear - 1] * np.exp(1j * phases[i])
+            grid = np.array([f_tone, f_tone + 1.0])
+            p = tone_response(self._drift, response, grid, pattern)
+            if output_filter is not None:
+                p = p * output_filter(grid)
+            if self._drift is not None:  # the plant drifts: the response changes sample by sample
+                self._tones.append((f_tone, force, grid, p))
+                continue
+            # Steady tones on a steady plant: Re(P F e^{j w t}) = cos(w t) F Re P - sin(w t) F Im P
+            self._steady_hz.append(f_tone)
+            rows += [force * p[0].real, -force * p[0].imag]
+        if rows:
+            self._steady_response = np.array(rows)
+
+    def next(self, count: int) -> np.ndarray:
+        """The next count samples, (count, n_outputs)."""
+        a = self.position
+        self.position += count
+        t = (a + np.arange(count)) / self.fs_hz
+        level = self._drift.progress(t) if self._drift is not None else None
+        y = np.zeros((count, self.n_out))
+        if self._orders:
+            gears = self._gears[a : a + count]
+            for term in self._orders:
+                engaged = np.flatnonzero(gears == term.mesh.gear)
+                if not engaged.size:
+                    continue
+                rpm, rev = self._rpm[a + engaged], self._revolutions[a + engaged]
+                order = term.order
+                f = order.frequency_hz(rpm)
+                amp = np.where(f < 0.5 * self.fs_hz, order.amplitude_n(term.mesh, rpm), 0.0)
+                theta = 2 * np.pi * order.teeth_per_rev * rev
+                carrier = amp * np.exp(1j * theta)
+                at = interpolate(term.response, term.grid, f, None if level is None else level[engaged])
+                y[engaged] += np.real(at * carrier[:, None])
+        for f_tone, force, grid, p in self._tones:
+            assert level is not None
+            at = interpolate(p, grid, np.full(count, f_tone), level)
+            y += np.real(at * force * np.exp(2j * np.pi * f_tone * t)[:, None])
+        if self._steady_hz:
+            # All steady tones in one product: carriers as (count, 2K) reals (Re, Im of
+            # each tone side by side) times rows (F Re P, -F Im P).
+            carriers = tone_carriers(np.array(self._steady_hz), self.fs_hz, a, count)
+            y += carriers.view(float).reshape(count, -1) @ self._steady_response
+        if self._noise is not None:
+            y += self._noise.next(count)
+        return y
+
+
 def primary_displacement(
     model: ModalModel,
     response: ContinuousModal,
@@ -276,70 +438,57 @@ def primary_displacement(
     output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
     drift: Drift | None = None,
 ) -> np.ndarray:
-    """Displacement (m) at the plant's outputs, (n, n_outputs), from the primary forces.
+    """Displacement (m) at the plant's outputs, (n, n_outputs), from the primary forces
+    (DisplacementSynthesis for the whole run at once)."""
+    return DisplacementSynthesis(model, response, exc, fs_hz, n, grid_step_hz, output_filter, drift).next(n)
 
-    response must map the forces at the excitation points (in model order) to the outputs. output_filter
-    (freqs (G,) -> multiplier (G, n_outputs)) turns displacement into what a transducer
-    gives (an accelerometer, the MFC chain), applied exactly to every tone and to the
-    noise spectrum; the same seeds give the same forces, so two transducers at one point
-    see one vibration. drift: the structure's slow change (its tones follow it)."""
-    t = np.arange(n) / fs_hz
-    level = drift.progress(t) if drift is not None and drift.moves_modes else None
-    n_out = response.c.shape[0]
-    y = np.zeros((n, n_out))
-    load = model.gears.bearing_load
-    if exc.mesh is not None:
-        gears = gear_at(exc, t)
-        rpm_all = exc.rpm.at(t)
-        rev_all = exc.rpm.revolutions(t)
-        # Each gear meshes only while it is engaged; its tones keep the shaft's phase.
-        for g in np.unique(gears):
-            engaged = np.flatnonzero(gears == g)
-            if not 1 <= g <= len(model.gears.pinion_teeth):
-                continue  # neutral (0), or a gear the model does not have: no mesh
-            mesh = replace(exc.mesh, gear=int(g))
-            rpm, rev = rpm_all[engaged], rev_all[engaged]
-            for order in mesh_orders(model, mesh, exc.seed):
-                f = order.frequency_hz(rpm)
-                if float(f.min()) >= 0.5 * fs_hz:
-                    continue  # above Nyquist all the run: the sampled system never sees it
-                # The response on a fine grid over the frequencies this order sweeps.
-                lo, hi = float(f.min()), float(min(f.max(), 0.5 * fs_hz))
-                grid = np.arange(lo, hi + 2 * grid_step_hz, grid_step_hz)
-                p = tone_response(drift, response, grid, order.pattern)  # (G, out) or per level
-                if output_filter is not None:
-                    p = p * output_filter(grid)
-                amp = np.where(f < 0.5 * fs_hz, order.amplitude_n(mesh, rpm), 0.0)
-                theta = 2 * np.pi * order.teeth_per_rev * rev
-                carrier = amp * np.exp(1j * theta)
-                at = interpolate(p, grid, f, None if level is None else level[engaged])
-                y[engaged] += np.real(at * carrier[:, None])
-    if exc.tones is not None:
-        tones = exc.tones
-        phases = excitation_phases(model, exc.seed + 1, len(tones.freqs_hz))
-        # Steady tones on a steady plant: Re(P F e^{j w t}) = cos(w t) F Re P - sin(w t) F Im P
-        # for all tones in one product (carriers n x 2K, responses 2K x out).
-        carriers, responses = [], []
-        for i, (f_tone, force) in enumerate(zip(tones.freqs_hz, tones.force_n, strict=True)):
-            pattern = load[tones.gear - 1] * np.exp(1j * phases[i])
-            grid = np.array([f_tone, f_tone + 1.0])
-            p = tone_response(drift, response, grid, pattern)
-            if output_filter is not None:
-                p = p * output_filter(grid)
-            if level is not None:  # the plant drifts: the response changes sample by sample
-                at = interpolate(p, grid, np.full(n, f_tone), level)
-                y += np.real(at * force * np.exp(2j * np.pi * f_tone * t)[:, None])
-                continue
-            theta = 2 * np.pi * f_tone * t
-            carriers += [np.cos(theta), -np.sin(theta)]
-            responses += [force * p[0].real, force * p[0].imag]
-        if carriers:
-            y += np.column_stack(carriers) @ np.array(responses)
-    if exc.broadband is not None and exc.broadband.force_n_rms > 0:
-        y += broadband_displacement(
-            response, exc.broadband.force_n_rms, fs_hz, n, exc.seed + 2, output_filter=output_filter
-        )
-    return y
+
+class BroadbandNoise:
+    """White force at every excitation point through the response, block by block in the
+    frequency domain (independent blocks of `block` samples), handed out in pieces of any
+    length. Blocks are drawn from the generator in order, several at a time, so the
+    numbers do not depend on how the run is cut into pieces."""
+
+    def __init__(
+        self,
+        response: ContinuousModal,
+        force_rms: float,
+        fs_hz: float,
+        seed: int,
+        block: int = 1 << 14,
+        output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
+        blocks_at_once: int = 8,
+    ) -> None:
+        self._rng = np.random.default_rng(seed)
+        self._block = block
+        self._at_once = blocks_at_once
+        freqs = np.fft.rfftfreq(block, 1.0 / fs_hz)
+        h = response.frf(freqs)  # (F, out, inputs)
+        if output_filter is not None:
+            h = h * output_filter(freqs)[:, :, None]
+        self._h = h
+        self._scale = force_rms * np.sqrt(block / 2.0)
+        self._pending = np.zeros((0, h.shape[1]))
+
+    def next(self, count: int) -> np.ndarray:
+        pieces = [self._pending]
+        have = self._pending.shape[0]
+        n_freqs, n_out, n_in = self._h.shape
+        while have < count:
+            blocks = min(self._at_once, -(-(count - have) // self._block))
+            # Per block the real parts, then the imaginary parts: (blocks, 2, F, inputs).
+            w = self._rng.standard_normal((blocks, 2, n_freqs, n_in))
+            spectrum = np.empty((blocks, n_freqs, n_in), dtype=complex)
+            np.multiply(w[:, 0], self._scale, out=spectrum.real)
+            np.multiply(w[:, 1], self._scale, out=spectrum.imag)
+            spectrum[:, 0] = 0.0
+            # Every frequency's (out x inputs) response times its (inputs x blocks) forces.
+            y = np.fft.irfft(np.matmul(self._h, spectrum.transpose(1, 2, 0)), n=self._block, axis=0)
+            pieces.append(y.transpose(2, 0, 1).reshape(-1, n_out))
+            have += blocks * self._block
+        joined = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
+        self._pending = joined[count:]
+        return joined[:count]
 
 
 def broadband_displacement(
@@ -351,19 +500,4 @@ def broadband_displacement(
     block: int = 1 << 14,
     output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    freqs = np.fft.rfftfreq(block, 1.0 / fs_hz)
-    h = response.frf(freqs)  # (F, out, bearings)
-    if output_filter is not None:
-        h = h * output_filter(freqs)[:, :, None]
-    out = np.empty((n, h.shape[1]))
-    scale = force_rms * np.sqrt(block / 2.0)
-    for start in range(0, n, block):
-        spectrum = scale * (
-            rng.standard_normal((freqs.size, h.shape[2])) + 1j * rng.standard_normal((freqs.size, h.shape[2]))
-        )
-        spectrum[0] = 0.0
-        y = np.fft.irfft(np.matmul(h, spectrum[:, :, None])[:, :, 0], n=block, axis=0)
-        stop = min(n, start + block)
-        out[start:stop] = y[: stop - start]
-    return out
+    return BroadbandNoise(response, force_rms, fs_hz, seed, block, output_filter).next(n)

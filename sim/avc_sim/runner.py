@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import time
 from collections import OrderedDict
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,7 @@ from avc.native import constants, ffi
 
 from .actuator import ImaParams, Joint
 from .drift import Drift
-from .excitation import Excitation, primary_displacement
+from .excitation import DisplacementSynthesis, Excitation
 from .kernel import KernelPlant, KernelSession
 from .model import ModalModel, load_model
 from .plant import DiscreteModal, continuous_modal, coupled_state_space, discretise, eigen
@@ -202,17 +203,82 @@ def _build_plant(
     return Plant(model, fs_hz, sensors, actuators, chain, amplifier, kernel, primary, disc)
 
 
+class PrimaryVolts:
+    """The open-loop disturbance at the sensors in volts (conditioned, noise added, no
+    bias), in consecutive pieces: the displacement's pieces through the sensor chain with
+    its filter state carried, the noise from its generator in order, so the pieces join
+    to the numbers one piece of the whole run gives."""
+
+    def __init__(
+        self, plant: Plant, excitation: Excitation, n: int, noise_seed: int = 7, drift: Drift | None = None
+    ) -> None:
+        self._displacement = DisplacementSynthesis(
+            plant.model, plant.primary_response, excitation, plant.fs_hz, n, drift=drift
+        )
+        self._sos = plant.chain.sos(plant.fs_hz)
+        self._state = np.zeros((self._sos.shape[0], 2, len(plant.sensors)))
+        self._volts_per_m = plant.chain.volts_per_m
+        self._noise_v = plant.chain.noise_v_rms
+        self._rng = np.random.default_rng(noise_seed)
+        self.n_sensors = len(plant.sensors)
+
+    def next(self, count: int) -> np.ndarray:
+        from scipy import signal
+
+        x = self._displacement.next(count)
+        v, self._state = signal.sosfilt(self._sos, x * self._volts_per_m, axis=0, zi=self._state)
+        v += self._noise_v * self._rng.standard_normal(v.shape)
+        return v.astype(np.float32)
+
+
+class PrimaryPieces:
+    """A run's disturbance made on a worker thread, piece after piece in the loop's order,
+    into one array: wait(k) returns piece k once it is made. Leaving the block cancels
+    what is not yet made; a piece that failed raises its error in wait."""
+
+    def __init__(self, synthesis: PrimaryVolts, n: int, spans: list[tuple[int, int]]) -> None:
+        self._synthesis = synthesis
+        self._spans = spans
+        self.volts = np.empty((n, synthesis.n_sensors), dtype=np.float32)
+        self.synthesis_s = 0.0  # the worker's time making pieces
+        self.waiting_s = 0.0  # the loop's time waiting for them
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="avc-primary")
+        self._made: list[Future[None]] = []
+        self._failed = False
+
+    def _make(self, start: int, stop: int) -> None:
+        if self._failed:
+            raise RuntimeError("not made: an earlier piece of the disturbance failed")
+        t = time.perf_counter()
+        try:
+            self.volts[start:stop] = self._synthesis.next(stop - start)
+        except BaseException:
+            self._failed = True  # the synthesis is sequential: nothing after it can be right
+            raise
+        self.synthesis_s += time.perf_counter() - t
+
+    def __enter__(self) -> PrimaryPieces:
+        # One worker takes the pieces in order: the synthesis is sequential (filter state,
+        # generators).
+        self._made = [self._pool.submit(self._make, a, b) for a, b in self._spans]
+        return self
+
+    def wait(self, piece: int) -> np.ndarray:
+        t = time.perf_counter()
+        self._made[piece].result()
+        self.waiting_s += time.perf_counter() - t
+        start, stop = self._spans[piece]
+        return self.volts[start:stop]
+
+    def __exit__(self, *exc: object) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
 def primary_volts(
     plant: Plant, excitation: Excitation, n: int, noise_seed: int = 7, drift: Drift | None = None
 ) -> np.ndarray:
     """Open-loop disturbance at the sensors in volts (conditioned, noise added, no bias)."""
-    from scipy import signal
-
-    x = primary_displacement(plant.model, plant.primary_response, excitation, plant.fs_hz, n, drift=drift)
-    v = signal.sosfilt(plant.chain.sos(plant.fs_hz), x * plant.chain.volts_per_m, axis=0)
-    rng = np.random.default_rng(noise_seed)
-    v += plant.chain.noise_v_rms * rng.standard_normal(v.shape)
-    return v.astype(np.float32)
+    return PrimaryVolts(plant, excitation, n, noise_seed, drift).next(n)
 
 
 def model_gearbox(model: ModalModel) -> Gearbox:
@@ -302,8 +368,8 @@ def run(
     timing["plant_s"] = time.perf_counter() - t0
     n = int(round(scenario.duration_s * scenario.fs_hz))
     t1 = time.perf_counter()
-    primary = primary_volts(plant, scenario.excitation, n, drift=scenario.drift)
-    timing["primary_s"] = time.perf_counter() - t1
+    synthesis = PrimaryVolts(plant, scenario.excitation, n, drift=scenario.drift)
+    timing["primary_s"] = time.perf_counter() - t1  # its set-up; the pieces add their time below
     exact = (
         list(scenario.controller.fixed_hz or [])
         if scenario.controller is not None and scenario.controller.orders is None
@@ -346,14 +412,17 @@ def run(
     restarts = {int(round(t * fs)) for t in scenario.restart_s}
     starts = _boundaries(scenario, n, chunk)
     fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
+    spans = list(zip(starts, starts[1:] + [n], strict=True))
+    kernel_s = 0.0
     t2 = time.perf_counter()
-    # The loop is one thread of C; BLAS threads left spinning by the synthesis before it
-    # would compete with it for the cores.
-    with threadpool_limits(limits=1, user_api="blas"), tqdm(
+    # The loop is one thread of C; BLAS threads left spinning by the synthesis would
+    # compete with it for the cores. The disturbance is synthesised piece by piece on a
+    # second thread while the loop runs the piece before it.
+    with threadpool_limits(limits=1, user_api="blas"), PrimaryPieces(synthesis, n, spans) as primary, tqdm(
         total=n, unit="sample", unit_scale=True, disable=not progress,
         desc="closed loop" if scenario.controller is not None else "open loop",
     ) as bar:  # fmt: skip
-        for start, stop in zip(starts, starts[1:] + [n], strict=True):
+        for piece, (start, stop) in enumerate(spans):
             if start in gear_changes:
                 session.set_gear(gear_changes[start])  # the host's post (CAN brings its own)
             if start in restarts:
@@ -362,25 +431,31 @@ def run(
                 level = float(drift.progress(0.5 * (start + stop) / fs))
                 session.set_modes(*drift.discrete(plant.discrete.evals, plant.discrete.beta, fs, level))
             if own_source and speed is not None:
-                t0, t1 = start / fs, stop / fs
+                t_from, t_to = start / fs, stop / fs
                 if speed.source == "tach":
-                    session.schedule_edges(scenario.bench_signals.edges(scenario.excitation, t0, t1))
+                    session.schedule_edges(scenario.bench_signals.edges(scenario.excitation, t_from, t_to))
                 else:
-                    session.schedule_can(scenario.bench_signals.frames(scenario.excitation, t0, t1))
+                    session.schedule_can(scenario.bench_signals.frames(scenario.excitation, t_from, t_to))
+            ready = primary.wait(piece)
+            t_kernel = time.perf_counter()
             pieces.append(
                 session.run(
-                    primary[start:stop],
+                    ready,
                     None if rpm is None else rpm[start:stop],
                     None if drive is None else drive[start:stop],
                     decimation=scenario.coefficient_decimation,
                 )
             )
+            kernel_s += time.perf_counter() - t_kernel
             bar.update(stop - start)
             if scenario.controller is not None:
                 latched = int(session.controller_status().faults)
                 if latched != (fault_log[-1][1] if fault_log else 0):
                     fault_log.append((stop / fs, latched))
-    timing["closed_loop_s"] = time.perf_counter() - t2
+    timing["loop_s"] = time.perf_counter() - t2
+    timing["closed_loop_s"] = kernel_s
+    timing["primary_s"] += primary.synthesis_s
+    timing["waiting_s"] = primary.waiting_s
     joined = {key: np.concatenate([p[key] for p in pieces]) for key in pieces[0]}
     # Coefficients were decimated per chunk: their sample times follow each chunk's start.
     coeff_times = np.concatenate(
@@ -396,13 +471,14 @@ def run(
         mults = Controller(
             scenario.controller, (freqs, table), transmissibility, enabled=False
         ).multiplications_per_sample
+    timing["total_s"] = time.perf_counter() - t0
     return SimResult(
         fs_hz=scenario.fs_hz,
         sensor_names=list(scenario.sensors),
         actuator_names=list(scenario.actuators),
         sensor_volts=joined["sensor_volts"],
         actuator_volts=joined["actuator_volts"],
-        primary_volts=primary,
+        primary_volts=primary.volts,
         control_on_s=scenario.control_on_s,
         coefficients=joined["coefficients"],
         coefficient_times_s=coeff_times,

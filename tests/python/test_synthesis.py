@@ -1,0 +1,129 @@
+"""The disturbance synthesis in pieces: phases against the exact formula, the pieces
+against one piece of the whole run, the broadband noise against the cross-spectrum white
+force gives through the response, and a failing piece against the run that waits for it."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from avc_sim import runner
+from avc_sim.drift import Drift
+from avc_sim.excitation import (
+    Broadband,
+    BroadbandNoise,
+    DisplacementSynthesis,
+    Excitation,
+    GearMesh,
+    RpmProfile,
+    Tones,
+    tone_carriers,
+)
+from avc_sim.model import load_model
+from avc_sim.runner import MOUNTING_POINTS, PrimaryVolts, Scenario, build_plant, run
+
+FS = 20000.0
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model()
+
+
+@pytest.fixture(scope="module")
+def plant(model):
+    return build_plant(model, FS, MOUNTING_POINTS + ("EOL",), ("P10",))
+
+
+def test_tone_carriers_keep_the_exact_phase_deep_into_a_long_run() -> None:
+    freqs = np.array([1958.0, 2936.0, 4056.7])
+    start, count = 9_999_000, 5000  # about 500 s into a run, across several blocks
+    got = tone_carriers(freqs, FS, start, count, block=1024)
+    assert got.shape == (count, freqs.size)
+    # The phase itself is only as exact as 2 pi f k / fs in doubles: k w is 3e7 rad here.
+    assert np.abs(got - exact_phasors(freqs, start, count)).max() < 2e-8
+    assert np.abs(tone_carriers(freqs, FS, 0, 3000) - exact_phasors(freqs, 0, 3000)).max() < 1e-12
+
+
+def exact_phasors(freqs: np.ndarray, start: int, count: int) -> np.ndarray:
+    """e^{j 2 pi f k / fs}, each phase reduced modulo whole periods in integers first
+    (f and fs in tenths of a hertz are whole numbers)."""
+    k = np.arange(start, start + count, dtype=np.int64)
+    tenths = np.round(freqs * 10).astype(np.int64)
+    cycles = (np.outer(k, tenths) % int(FS * 10)) / (FS * 10)
+    return np.exp(2j * np.pi * cycles)
+
+
+EXCITATIONS = {
+    "tones and noise": (Excitation(tones=Tones(), broadband=Broadband(0.02)), None),
+    "run-up with a gear change": (
+        Excitation(
+            mesh=GearMesh(gear=3, torque_nm=150.0),
+            rpm=RpmProfile((0.0, 3.0), (1000.0, 5000.0)),
+            gear_changes=((1.7, 4),),
+            broadband=Broadband(0.01),
+        ),
+        None,
+    ),
+    "drifting plant": (
+        Excitation(
+            mesh=GearMesh(gear=3), rpm=RpmProfile.steady(3000.0), tones=Tones(freqs_hz=(2500.0,), force_n=(3.0,))
+        ),
+        Drift(start_s=0.2, duration_s=1.5, frequency_percent=-2.0, damping_percent=10.0),
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(EXCITATIONS))
+def test_pieces_join_to_the_whole_run(model, plant, name) -> None:
+    exc, drift = EXCITATIONS[name]
+    n = 60000
+    cuts = [0, 1, 997, 16384, 16385, 40000, n]  # inside and on the noise's blocks
+    whole = DisplacementSynthesis(model, plant.primary_response, exc, FS, n, drift=drift).next(n)
+    synthesis = DisplacementSynthesis(model, plant.primary_response, exc, FS, n, drift=drift)
+    pieces = np.concatenate([synthesis.next(b - a) for a, b in zip(cuts, cuts[1:], strict=False)])
+    assert np.abs(whole).max() > 0
+    assert np.abs(pieces - whole).max() <= 1e-9 * np.abs(whole).max()
+    # In volts: the chain's filter state and the sensor noise's generator carry over.
+    volts_whole = PrimaryVolts(plant, exc, n, drift=drift).next(n)
+    volts = PrimaryVolts(plant, exc, n, drift=drift)
+    volts_pieces = np.concatenate([volts.next(b - a) for a, b in zip(cuts, cuts[1:], strict=False)])
+    assert np.abs(volts_pieces - volts_whole).max() <= 1e-6 * np.abs(volts_whole).max()
+
+
+def test_broadband_noise_has_the_cross_spectrum_of_white_force_through_the_response(plant) -> None:
+    force_rms, n = 0.5, 400_000
+    y = BroadbandNoise(plant.primary_response, force_rms, FS, seed=4).next(n)
+    freqs, s01 = signal.csd(y[:, 0], y[:, 3], fs=FS, nperseg=2048)
+    _, s00 = signal.welch(y[:, 0], fs=FS, nperseg=2048)
+    band = (freqs > 1500.0) & (freqs < 5000.0)
+    h = plant.primary_response.frf(freqs[band])  # (F, out, inputs)
+    # White force of variance sigma^2 per sample at each input, independent: one-sided
+    # density 2 sigma^2 / fs, so S_ab = 2 sigma^2 / fs sum_i H_ai conj(H_bi).
+    density = 2.0 * force_rms**2 / FS
+    expected_00 = density * np.sum(np.abs(h[:, 0, :]) ** 2, axis=1)
+    expected_01 = density * np.sum(h[:, 0, :] * np.conj(h[:, 3, :]), axis=1)
+    # Band averages: each bin carries ~1 / sqrt(390 segments) of estimation error.
+    assert np.mean(s00[band]) == pytest.approx(np.mean(expected_00), rel=0.05)
+    # scipy's csd is conj(X_0) X_3, the conjugate of the convention above.
+    assert np.abs(np.sum(np.conj(s01[band]) - expected_01)) < 0.1 * np.sum(np.abs(expected_01))
+
+
+def test_a_failing_piece_stops_the_run_with_its_error_and_leaves_no_worker(model, monkeypatch) -> None:
+    made = {"pieces": 0}
+    original = PrimaryVolts.next
+
+    def failing(self, count):
+        made["pieces"] += 1
+        if made["pieces"] == 3:
+            raise FloatingPointError("piece 3 failed")
+        return original(self, count)
+
+    monkeypatch.setattr(runner.PrimaryVolts, "next", failing)
+    with pytest.raises(FloatingPointError, match="piece 3 failed"):
+        run(Scenario(model=model, duration_s=3.0), chunk_s=0.5)
+    assert made["pieces"] == 3  # the pieces after the failed one were cancelled
+    assert not [t for t in threading.enumerate() if t.name.startswith("avc-primary")]
