@@ -76,8 +76,8 @@ def format_report(r: dict[str, Any]) -> str:
             f"  closed loop    {t['closed_loop_s']:.3f} s  -> {r['realtime_factor']:.0f}x real time "
             f"({r['closed_loop_us_per_sample']:.2f} us per sample)",
             f"  end to end     {w['total_s']:.3f} s  -> {r['end_to_end_realtime_factor']:.0f}x real time "
-            f"(plant {w['plant_s']:.3f} s from the cache; disturbance {w['primary_s']:.3f} s beside the loop, "
-            f"which waited {w['waiting_s']:.3f} s for it)",
+            f"(plant {w['plant_s']:.3f} s from the cache; disturbance {w['primary_s']:.3f} s, its pieces beside "
+            f"the loop, which waited {w['waiting_s']:.3f} s for them)",
             f"  first run      {c0['total_s']:.3f} s  -> {r['end_to_end_cold_realtime_factor']:.0f}x real time "
             f"(plant {c0['plant_s']:.3f} s built; disturbance {c0['primary_s']:.3f} s, waited {c0['waiting_s']:.3f} s)",
             f"  chips: {c['adc_frames']} ADC frames, {c['adc_protocol_errors']} protocol errors, "

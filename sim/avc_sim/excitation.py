@@ -418,7 +418,7 @@ class DisplacementSynthesis:
             assert level is not None
             at = interpolate(p, grid, np.full(count, f_tone), level)
             y += np.real(at * force * np.exp(2j * np.pi * f_tone * t)[:, None])
-        if self._steady_hz:
+        if self._steady_hz and count > 0:
             # All steady tones in one product: carriers as (count, 2K) reals (Re, Im of
             # each tone side by side) times rows (F Re P, -F Im P).
             carriers = tone_carriers(np.array(self._steady_hz), self.fs_hz, a, count)

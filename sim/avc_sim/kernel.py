@@ -50,6 +50,14 @@ class KernelPlant:
     adc_channel: list[int]
 
 
+def aligned_storage(size: int, align: int) -> tuple[Any, int]:
+    """Zeroed native memory for a struct of this size and alignment (cffi's own is only
+    8- or 16-byte aligned): the buffer to keep alive, and the aligned address in it."""
+    buffer = ffi.new("char[]", size + align)
+    start = int(ffi.cast("uintptr_t", buffer))
+    return buffer, -(-start // align) * align
+
+
 def plant_struct(plant: KernelPlant, keep: list[Any], bus_pipeline: bool = False) -> Any:
     """The kernel's avc_sim_plant_t over arrays kept alive in keep; bus_pipeline: the
     board's pipelined buses (their latency included)."""
@@ -117,8 +125,8 @@ class VirtualBoardKernel:
         p = plant_struct(plant, self._keep)
         faults = faults_struct()
         self._keep.append(faults)
-        self._storage = ffi.new("uint64_t[]", (int(sim_lib.avc_vboard_size()) + 7) // 8)
-        self._ptr = ffi.cast("avc_vboard_t *", self._storage)
+        self._storage, address = aligned_storage(int(sim_lib.avc_vboard_size()), int(sim_lib.avc_vboard_align()))
+        self._ptr = ffi.cast("avc_vboard_t *", address)
         err = ffi.new("avc_error_t *")
         log_dir_c = ffi.new("char[]", log_dir.encode())
         build_c = ffi.new("char[]", build.encode())
@@ -194,8 +202,8 @@ class KernelSession:
         self._keep: list[Any] = []
         p = plant_struct(plant, self._keep, bus_pipeline)
         faults = faults_struct(sensor_faults, actuator_dead)
-        self._storage = ffi.new("uint64_t[]", (int(sim_lib.avc_sim_size()) + 7) // 8)
-        self._ptr = ffi.cast("avc_sim_t *", self._storage)
+        self._storage, address = aligned_storage(int(sim_lib.avc_sim_size()), int(sim_lib.avc_sim_align()))
+        self._ptr = ffi.cast("avc_sim_t *", address)
         err = ffi.new("avc_error_t *")
         cfg_c = path_view = ratio_view = ffi.NULL
         self.n_harmonics = 0

@@ -10,7 +10,6 @@ exact for any stiffness (the 3e10 N/m joint included) and cheap per sample.
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -211,9 +210,6 @@ class ContinuousModal:
     b: np.ndarray  # (n, n_inputs)
 
     _kept: dict[bytes, np.ndarray] = field(default_factory=dict, init=False, repr=False, compare=False)
-    # Cached plants are shared: runs on several threads (the disturbance's worker, a
-    # placement's threads) may ask at once.
-    _kept_lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False, compare=False)
 
     def frf(self, freqs_hz: np.ndarray, chunk: int = 4096) -> np.ndarray:
         """(n_freqs, n_outputs, n_inputs), as a sum of residues / (j w - s): one matmul.
@@ -221,10 +217,9 @@ class ContinuousModal:
         of every run on a cached plant asks for the same one."""
         freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
         key = freqs.tobytes()
-        with self._kept_lock:
-            if key in self._kept:
-                self._kept[key] = self._kept.pop(key)  # most recently used last
-                return self._kept[key]
+        if key in self._kept:
+            self._kept[key] = self._kept.pop(key)  # most recently used last
+            return self._kept[key]
         n_out, n_in = self.c.shape[0], self.b.shape[1]
         residues = (self.c.T[:, :, None] * self.b[:, None, :]).reshape(self.evals.size, n_out * n_in)
         out = np.empty((freqs.size, n_out * n_in), dtype=complex)
@@ -234,10 +229,9 @@ class ContinuousModal:
         result = out.reshape(freqs.size, n_out, n_in)
         if freqs.size >= 256:  # small grids (a tone's two points) cost less than looking them up
             result.flags.writeable = False
-            with self._kept_lock:
-                self._kept[key] = result
-                while len(self._kept) > 4:
-                    self._kept.pop(next(iter(self._kept)))
+            self._kept[key] = result
+            while len(self._kept) > 4:
+                self._kept.pop(next(iter(self._kept)))
         return result
 
 

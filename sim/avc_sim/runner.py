@@ -226,15 +226,18 @@ class PrimaryVolts:
         from scipy import signal
 
         x = self._displacement.next(count)
+        if count == 0:
+            return np.zeros((0, self.n_sensors), dtype=np.float32)
         v, self._state = signal.sosfilt(self._sos, x * self._volts_per_m, axis=0, zi=self._state)
         v += self._noise_v * self._rng.standard_normal(v.shape)
         return v.astype(np.float32)
 
 
 class PrimaryPieces:
-    """A run's disturbance made on a worker thread, piece after piece in the loop's order,
-    into one array: wait(k) returns piece k once it is made. Leaving the block cancels
-    what is not yet made; a piece that failed raises its error in wait."""
+    """A run's disturbance made on a worker thread, piece after piece in the loop's order
+    and as fast as it goes, into one array: wait(k) returns piece k once it is made.
+    Leaving the block cancels what is not started and joins the worker; a piece that
+    failed raises its error in wait, and the pieces after it raise at once unmade."""
 
     def __init__(self, synthesis: PrimaryVolts, n: int, spans: list[tuple[int, int]]) -> None:
         self._synthesis = synthesis
@@ -412,12 +415,13 @@ def run(
     restarts = {int(round(t * fs)) for t in scenario.restart_s}
     starts = _boundaries(scenario, n, chunk)
     fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
-    spans = list(zip(starts, starts[1:] + [n], strict=True))
+    # A gear change or restart at the run's last sample boundary leaves an empty piece.
+    spans = [(a, b) for a, b in zip(starts, starts[1:] + [n], strict=True) if b > a]
     kernel_s = 0.0
     t2 = time.perf_counter()
     # The loop is one thread of C; BLAS threads left spinning by the synthesis would
     # compete with it for the cores. The disturbance is synthesised piece by piece on a
-    # second thread while the loop runs the piece before it.
+    # second thread, ahead of the loop.
     with threadpool_limits(limits=1, user_api="blas"), PrimaryPieces(synthesis, n, spans) as primary, tqdm(
         total=n, unit="sample", unit_scale=True, disable=not progress,
         desc="closed loop" if scenario.controller is not None else "open loop",
@@ -461,7 +465,7 @@ def run(
     coeff_times = np.concatenate(
         [
             (start + np.arange(p["coefficients"].shape[0]) * scenario.coefficient_decimation) / scenario.fs_hz
-            for start, p in zip(starts, pieces, strict=True)
+            for (start, _), p in zip(spans, pieces, strict=True)
         ]
     )
     from avc.binding import Controller

@@ -80,6 +80,8 @@ typedef struct {
 typedef struct avc_sim avc_sim_t;
 
 size_t avc_sim_size(void);
+/* Storage for avc_sim_t must be aligned to this (the plant's vector rows). */
+size_t avc_sim_align(void);
 /* Configure a session. controller may be NULL for open-loop drive only.
  * enable_sample: sample at which the controller is enabled (it arms, then adapts). */
 int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim_faults_t* faults,
@@ -133,6 +135,7 @@ void avc_sim_speed_status(const avc_sim_t* sim, avc_speed_status_t* out);
  * pseudo-terminal's fd) and a directory as its SD card. The caller paces it. */
 typedef struct avc_vboard avc_vboard_t;
 size_t avc_vboard_size(void);
+size_t avc_vboard_align(void);
 /* board: the board settings it starts with (NULL: the defaults at the plant's rate and
  * channel map), e.g. a speed source and the gearbox of the simulated bench. */
 int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const avc_sim_faults_t* faults, float fs_hz,

@@ -16,8 +16,9 @@ struct avc_sim {
     // Plant.
     avc_sim_plant_t plant{};
     int32_t m = 0, ns = 0, na = 0, sections = 0;
-    // Every mode array one cache line longer than the modes: rows 2 KiB apart put the
-    // same mode of all 22 arrays in one L1 set (8 ways), and each sample's pass missed.
+    // Every mode array one cache line longer than the modes: with rows 2 KiB apart the
+    // same mode of all 24 arrays fell into two L1 sets (8 ways each), and each sample's
+    // pass missed.
     static constexpr int kModeRow = AVC_SIM_MAX_MODES + 16;
     alignas(64) float lr_f[kModeRow];
     alignas(64) float li_f[kModeRow];
@@ -221,6 +222,7 @@ bool sample_once(avc_sim* s, const float* primary_row, const float* drive_row, b
 extern "C" {
 
 size_t avc_sim_size(void) { return sizeof(avc_sim); }
+size_t avc_sim_align(void) { return alignof(avc_sim); }
 
 int32_t avc_sim_init(avc_sim_t* sim, const avc_sim_plant_t* plant, const avc_sim_faults_t* faults,
                      const avc_config_t* controller, const avc_table_t* secondary_path,
@@ -479,6 +481,7 @@ struct avc_vboard {
 extern "C" {
 
 size_t avc_vboard_size(void) { return sizeof(avc_vboard); }
+size_t avc_vboard_align(void) { return alignof(avc_vboard); }
 
 int32_t avc_vboard_init(avc_vboard_t* vb, const avc_sim_plant_t* plant, const avc_sim_faults_t* faults, float fs_hz,
                         int32_t link_fd, const char* log_dir, uint32_t serial, const char* build,

@@ -5,6 +5,7 @@ force gives through the response, and a failing piece against the run that waits
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -20,8 +21,10 @@ from avc_sim.excitation import (
     GearMesh,
     RpmProfile,
     Tones,
+    excitation_phases,
     tone_carriers,
 )
+from avc_sim.kernel import KernelSession
 from avc_sim.model import load_model
 from avc_sim.runner import MOUNTING_POINTS, PrimaryVolts, Scenario, build_plant, run
 
@@ -55,6 +58,23 @@ def exact_phasors(freqs: np.ndarray, start: int, count: int) -> np.ndarray:
     tenths = np.round(freqs * 10).astype(np.int64)
     cycles = (np.outer(k, tenths) % int(FS * 10)) / (FS * 10)
     return np.exp(2j * np.pi * cycles)
+
+
+def test_steady_tones_are_the_response_to_their_forces(model, plant) -> None:
+    """Re(F H(f) p e^{j 2 pi f t}) summed over the tones, H the continuous response at the
+    excitation points and p each tone's seeded phase on its gear's load pattern."""
+    tones = Tones(freqs_hz=(1958.0, 2500.0, 4056.0), force_n=(3.0, 1.0, 2.0), gear=2)
+    exc = Excitation(tones=tones, broadband=None, seed=5)
+    n, start = 30000, 25000
+    y = DisplacementSynthesis(model, plant.primary_response, exc, FS, n).next(n)
+    phases = excitation_phases(model, exc.seed + 1, 3)
+    t = np.arange(n) / FS
+    expected = np.zeros_like(y)
+    for i, (f, force) in enumerate(zip(tones.freqs_hz, tones.force_n, strict=True)):
+        pattern = model.gears.bearing_load[tones.gear - 1] * np.exp(1j * phases[i])
+        h = plant.primary_response.frf(np.array([f]))[0] @ pattern
+        expected += np.real(force * h[None, :] * np.exp(2j * np.pi * f * t)[:, None])
+    assert np.abs(y[start:] - expected[start:]).max() <= 1e-9 * np.abs(expected).max()
 
 
 EXCITATIONS = {
@@ -125,5 +145,49 @@ def test_a_failing_piece_stops_the_run_with_its_error_and_leaves_no_worker(model
     monkeypatch.setattr(runner.PrimaryVolts, "next", failing)
     with pytest.raises(FloatingPointError, match="piece 3 failed"):
         run(Scenario(model=model, duration_s=3.0), chunk_s=0.5)
-    assert made["pieces"] == 3  # the pieces after the failed one were cancelled
-    assert not [t for t in threading.enumerate() if t.name.startswith("avc-primary")]
+    assert made["pieces"] == 3  # the pieces after the failed one were not made
+    assert not workers()
+
+
+def workers() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name.startswith("avc-primary")]
+
+
+def test_an_error_in_the_loop_cancels_the_pieces_not_started_and_joins_the_worker(model, monkeypatch) -> None:
+    made = {"pieces": 0}
+    slow_piece = PrimaryVolts.next
+
+    def slow(self, count):
+        made["pieces"] += 1
+        time.sleep(0.05)  # the worker is busy with a piece when the loop fails
+        return slow_piece(self, count)
+
+    ran = {"pieces": 0}
+    kernel_run = KernelSession.run
+
+    def failing_kernel(self, *args, **kwargs):
+        ran["pieces"] += 1
+        if ran["pieces"] == 2:
+            raise RuntimeError("the kernel failed")
+        return kernel_run(self, *args, **kwargs)
+
+    monkeypatch.setattr(runner.PrimaryVolts, "next", slow)
+    monkeypatch.setattr(KernelSession, "run", failing_kernel)
+    with pytest.raises(RuntimeError, match="the kernel failed"):
+        run(Scenario(model=model, duration_s=3.0), chunk_s=0.1)
+    assert not workers()  # joined: no piece still being made
+    assert made["pieces"] < 10  # of 30: the rest never started
+
+
+def test_a_restart_at_the_last_sample_leaves_no_empty_piece(model) -> None:
+    n = int(FS)
+    result = run(Scenario(model=model, duration_s=1.0, restart_s=(0.99999,)), drive=np.zeros((n, 1), np.float32))
+    assert result.sensor_volts.shape == result.primary_volts.shape == (n, len(MOUNTING_POINTS))
+
+
+def test_the_kernel_storage_is_at_its_alignment(plant) -> None:
+    from avc.native import ffi
+    from avc_sim.kernel import sim_lib
+
+    session = KernelSession(plant.kernel)
+    assert int(ffi.cast("uintptr_t", session._ptr)) % int(sim_lib.avc_sim_align()) == 0
