@@ -2,10 +2,12 @@
 
 Default case: demonstration gearbox, 8 sensors (7 mounting points and EOL), one actuator
 at P10, SIMO on the study's 4 tones, 20 kHz, the firmware in the loop through its
-drivers and the virtual chips. Reports the closed loop alone (the time in the per-sample kernel)
-and end to end (the run's wall time: plant, tables, the disturbance synthesised on a
-second thread while the loop runs, the result put together): the first run builds the
-plant, the later ones take it from the plant cache.
+drivers and the virtual chips. Reports the closed loop alone (the time in the per-sample
+kernel, the disturbance made before the loop) and end to end (the run's wall time: plant,
+tables, the disturbance synthesised on a second thread while the loop runs, the result
+put together): the first run builds the plant, the later ones take it from the plant
+cache. Beside the synthesis the loop runs slower where the two threads share a core's
+caches or memory bandwidth; the report gives that figure too.
 """
 
 from __future__ import annotations
@@ -31,20 +33,23 @@ def default_scenario(seconds: float) -> Scenario:
 
 
 def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
-    """The first repeat builds the plant (cold); the others find it in the plant cache
-    (warm, as every run after the first of one set-up does). Best of the repeats for the
-    closed loop; end to end cold from the first repeat, warm the best of the others."""
+    """End to end: the first repeat builds the plant (cold); the others find it in the
+    plant cache (warm, as every run after the first of one set-up does), the best of them.
+    The closed loop alone: the best of as many runs again with the disturbance made before
+    the loop, which then has the cores to itself (beside the synthesis it shares them)."""
     best: dict[str, float] = {}
     counters: dict[str, int] = {}
     cold: dict[str, float] = {}
     warm: dict[str, float] = {}
     for k in range(repeats):
-        result = run(default_scenario(seconds))
-        t = dict(result.timing_s)
+        t = dict(run(default_scenario(seconds)).timing_s)
         if k == 0:
             cold = t
         elif not warm or t["total_s"] < warm["total_s"]:
             warm = t
+    for _ in range(repeats):
+        result = run(default_scenario(seconds), disturbance_beside_loop=False)
+        t = dict(result.timing_s)
         if not best or t["closed_loop_s"] < best["closed_loop_s"]:
             best = t
             counters = result.counters
@@ -59,6 +64,7 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
         "end_to_end_realtime_factor": seconds / warm["total_s"],
         "end_to_end_cold_realtime_factor": seconds / cold["total_s"],
         "closed_loop_us_per_sample": best["closed_loop_s"] / (seconds * 20000.0) * 1e6,
+        "closed_loop_beside_synthesis_realtime_factor": seconds / warm["closed_loop_s"],
         "timing_s": best,
         "end_to_end_s": {"cold": cold, "warm": warm},
         "chip_counters": counters,
@@ -74,7 +80,8 @@ def format_report(r: dict[str, Any]) -> str:
             f"default closed loop: {r['sensors']} sensors, {r['actuators']} actuator, {r['harmonics']} harmonics, "
             f"{r['fs_hz'] / 1000:.0f} kHz, {r['simulated_s']:.0f} s simulated",
             f"  closed loop    {t['closed_loop_s']:.3f} s  -> {r['realtime_factor']:.0f}x real time "
-            f"({r['closed_loop_us_per_sample']:.2f} us per sample)",
+            f"({r['closed_loop_us_per_sample']:.2f} us per sample; "
+            f"{r['closed_loop_beside_synthesis_realtime_factor']:.0f}x beside the synthesis)",
             f"  end to end     {w['total_s']:.3f} s  -> {r['end_to_end_realtime_factor']:.0f}x real time "
             f"(plant {w['plant_s']:.3f} s from the cache; disturbance {w['primary_s']:.3f} s, its pieces beside "
             f"the loop, which waited {w['waiting_s']:.3f} s for them)",

@@ -239,8 +239,9 @@ class PrimaryPieces:
     Leaving the block cancels what is not started and joins the worker; a piece that
     failed raises its error in wait, and the pieces after it raise at once unmade."""
 
-    def __init__(self, synthesis: PrimaryVolts, n: int, spans: list[tuple[int, int]]) -> None:
+    def __init__(self, synthesis: PrimaryVolts, n: int, spans: list[tuple[int, int]], beside_loop: bool = True) -> None:
         self._synthesis = synthesis
+        self._beside_loop = beside_loop
         self._spans = spans
         self.volts = np.empty((n, synthesis.n_sensors), dtype=np.float32)
         self.synthesis_s = 0.0  # the worker's time making pieces
@@ -264,6 +265,9 @@ class PrimaryPieces:
         # One worker takes the pieces in order: the synthesis is sequential (filter state,
         # generators).
         self._made = [self._pool.submit(self._make, a, b) for a, b in self._spans]
+        if not self._beside_loop:
+            for made in self._made:
+                made.exception()  # all made (or failed) before the loop starts; wait raises
         return self
 
     def wait(self, piece: int) -> np.ndarray:
@@ -358,9 +362,12 @@ def run(
     chunk_s: float = 0.5,
     drive: np.ndarray | None = None,
     transmissibility: tuple[np.ndarray, np.ndarray] | None = None,
+    disturbance_beside_loop: bool = True,
 ) -> SimResult:
     """Run a scenario. drive: open-loop actuator volts (n_samples, n_actuators) around V_DC
     instead of the controller (identification runs); scenario.controller must be None.
+    disturbance_beside_loop: make the disturbance while the loop runs (False: all of it
+    first, so the loop has the cores to itself, as a benchmark of the loop alone wants).
     transmissibility: (freqs_hz, T_vp) for a projected-error controller."""
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -422,7 +429,8 @@ def run(
     # The loop is one thread of C; BLAS threads left spinning by the synthesis would
     # compete with it for the cores. The disturbance is synthesised piece by piece on a
     # second thread, ahead of the loop.
-    with threadpool_limits(limits=1, user_api="blas"), PrimaryPieces(synthesis, n, spans) as primary, tqdm(
+    pieces_made = PrimaryPieces(synthesis, n, spans, disturbance_beside_loop)
+    with threadpool_limits(limits=1, user_api="blas"), pieces_made as primary, tqdm(
         total=n, unit="sample", unit_scale=True, disable=not progress,
         desc="closed loop" if scenario.controller is not None else "open loop",
     ) as bar:  # fmt: skip

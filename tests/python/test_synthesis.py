@@ -191,3 +191,12 @@ def test_the_kernel_storage_is_at_its_alignment(plant) -> None:
 
     session = KernelSession(plant.kernel)
     assert int(ffi.cast("uintptr_t", session._ptr)) % int(sim_lib.avc_sim_align()) == 0
+
+
+def test_making_the_disturbance_beside_the_loop_or_before_it_gives_one_result(model) -> None:
+    scenario = Scenario(model=model, duration_s=1.5, control_on_s=0.2)
+    beside = run(scenario, chunk_s=0.1)
+    before = run(scenario, chunk_s=0.1, disturbance_beside_loop=False)
+    assert np.abs(beside.sensor_volts).max() > 0
+    np.testing.assert_array_equal(beside.sensor_volts, before.sensor_volts)
+    np.testing.assert_array_equal(beside.coefficients, before.coefficients)
