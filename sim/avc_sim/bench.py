@@ -67,6 +67,7 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
         "closed_loop_beside_synthesis_realtime_factor": seconds / warm["closed_loop_s"],
         "timing_s": best,
         "end_to_end_s": {"cold": cold, "warm": warm},
+        "warm_runs": max(repeats - 1, 0),
         "chip_counters": counters,
     }
 
@@ -75,15 +76,16 @@ def format_report(r: dict[str, Any]) -> str:
     t = r["timing_s"]
     w, c0 = r["end_to_end_s"]["warm"], r["end_to_end_s"]["cold"]
     c = r["chip_counters"]
+    plant_source = "from the cache" if r["warm_runs"] else "built (one run only)"
     return "\n".join(
         [
             f"default closed loop: {r['sensors']} sensors, {r['actuators']} actuator, {r['harmonics']} harmonics, "
-            f"{r['fs_hz'] / 1000:.0f} kHz, {r['simulated_s']:.0f} s simulated",
+            f"{r['fs_hz'] / 1000:.0f} kHz, {r['simulated_s']:g} s simulated",
             f"  closed loop    {t['closed_loop_s']:.3f} s  -> {r['realtime_factor']:.0f}x real time "
             f"({r['closed_loop_us_per_sample']:.2f} us per sample; "
             f"{r['closed_loop_beside_synthesis_realtime_factor']:.0f}x beside the synthesis)",
             f"  end to end     {w['total_s']:.3f} s  -> {r['end_to_end_realtime_factor']:.0f}x real time "
-            f"(plant {w['plant_s']:.3f} s from the cache; disturbance {w['primary_s']:.3f} s, its pieces beside "
+            f"(plant {w['plant_s']:.3f} s {plant_source}; disturbance {w['primary_s']:.3f} s, its pieces beside "
             f"the loop, which waited {w['waiting_s']:.3f} s for them)",
             f"  first run      {c0['total_s']:.3f} s  -> {r['end_to_end_cold_realtime_factor']:.0f}x real time "
             f"(plant {c0['plant_s']:.3f} s built; disturbance {c0['primary_s']:.3f} s, waited {c0['waiting_s']:.3f} s)",

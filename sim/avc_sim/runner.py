@@ -115,6 +115,7 @@ class Plant:
 
 
 PLANT_CACHE_SIZE = 8
+TACH_EDGES_PER_PIECE = 4096
 PIPELINE_DELAY_SAMPLES = constants()["AVC_PIPELINE_DELAY_SAMPLES"]  # the board's pipelined buses
 _plant_cache: OrderedDict[tuple[Any, ...], Plant] = OrderedDict()
 
@@ -266,8 +267,12 @@ class PrimaryPieces:
         # generators).
         self._made = [self._pool.submit(self._make, a, b) for a, b in self._spans]
         if not self._beside_loop:
-            for made in self._made:
-                made.exception()  # all made (or failed) before the loop starts; wait raises
+            try:
+                for made in self._made:
+                    made.exception()  # all made (or failed) before the loop starts; wait raises
+            except BaseException:  # Ctrl-C while waiting: __exit__ will not run
+                self._pool.shutdown(wait=True, cancel_futures=True)
+                raise
         return self
 
     def wait(self, piece: int) -> np.ndarray:
@@ -356,6 +361,23 @@ class SimResult:
         )
 
 
+def check_run(scenario: Scenario, chunk_s: float, drive: np.ndarray | None) -> None:
+    """What run() cannot work with, refused before anything is built: one line each."""
+    n = round(scenario.duration_s * scenario.fs_hz) if np.isfinite(scenario.duration_s * scenario.fs_hz) else 0
+    if not n >= 1:
+        raise ValueError(
+            f"duration_s: expected at least one sample at {scenario.fs_hz:g} Hz, got {scenario.duration_s}"
+        )
+    if not (np.isfinite(chunk_s) and chunk_s > 0):
+        raise ValueError(f"chunk_s: expected a finite time above 0 s, got {chunk_s}")
+    if scenario.coefficient_decimation < 1:
+        raise ValueError(f"coefficient_decimation: expected 1 or more samples, got {scenario.coefficient_decimation}")
+    if not 1 <= len(scenario.sensors) <= constants()["AVC_MAX_SENSORS"]:
+        raise ValueError(f"sensors: expected 1 to {constants()['AVC_MAX_SENSORS']}, got {len(scenario.sensors)}")
+    if drive is not None and np.shape(drive) != (n, len(scenario.actuators)):
+        raise ValueError(f"drive: expected {n} samples x {len(scenario.actuators)} actuators, got {np.shape(drive)}")
+
+
 def run(
     scenario: Scenario,
     progress: bool = False,
@@ -369,6 +391,7 @@ def run(
     disturbance_beside_loop: make the disturbance while the loop runs (False: all of it
     first, so the loop has the cores to itself, as a benchmark of the loop alone wants).
     transmissibility: (freqs_hz, T_vp) for a projected-error controller."""
+    check_run(scenario, chunk_s, drive)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     model = scenario.model if isinstance(scenario.model, ModalModel) else load_model(scenario.model)
@@ -415,8 +438,17 @@ def run(
     pieces: list[dict[str, np.ndarray]] = []
     speed = scenario.board_speed
     own_source = speed is not None and speed.source != "host"
+    # The bench's signals from their seeds for every run (their generators move as they
+    # are read): a scenario run twice gives one result.
+    signals = replace(scenario.bench_signals)
+    if own_source and speed is not None and speed.source == "tach":
+        # A piece's edges must fit the virtual tachometer's schedule (8192 entries,
+        # virtual_speed.hpp): at most half of it per piece.
+        peak_hz = float(np.max(np.abs(scenario.excitation.rpm.at(t)))) / 60.0 * signals.tachometer.pulses_per_rev
+        if peak_hz > 0:
+            chunk = min(chunk, max(1, int(TACH_EDGES_PER_PIECE / peak_hz * scenario.fs_hz)))
     if own_source and speed is not None and scenario.controller is not None:
-        session.use_speed_source(speed, model_gearbox(model), scenario.bench_signals.can.bitrate)
+        session.use_speed_source(speed, model_gearbox(model), signals.can.bitrate)
     fs = scenario.fs_hz
     gear_changes = {int(round(t * fs)): g for t, g in scenario.excitation.gear_changes}
     restarts = {int(round(t * fs)) for t in scenario.restart_s}
@@ -445,9 +477,9 @@ def run(
             if own_source and speed is not None:
                 t_from, t_to = start / fs, stop / fs
                 if speed.source == "tach":
-                    session.schedule_edges(scenario.bench_signals.edges(scenario.excitation, t_from, t_to))
+                    session.schedule_edges(signals.edges(scenario.excitation, t_from, t_to))
                 else:
-                    session.schedule_can(scenario.bench_signals.frames(scenario.excitation, t_from, t_to))
+                    session.schedule_can(signals.frames(scenario.excitation, t_from, t_to))
             ready = primary.wait(piece)
             t_kernel = time.perf_counter()
             pieces.append(

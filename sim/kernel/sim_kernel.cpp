@@ -311,7 +311,9 @@ int32_t avc_sim_run(avc_sim_t* sim, int32_t n, const float* primary, const float
         const int64_t t = s->sample;
         if (s->closed_loop) {
             if (t == s->enable_sample) s->board.controller.enable();
-            if (rpm != nullptr && !s->own_speed_source && (--s->rpm_hold <= 0 || k == 0)) {
+            // The 1 kHz update runs on the sample count, across calls: a run's result does not
+            // depend on how the caller cuts it into calls.
+            if (rpm != nullptr && !s->own_speed_source && --s->rpm_hold <= 0) {
                 if (rpm[k] != s->last_rpm) {
                     s->board.controller.set_rpm(rpm[k]);
                     s->last_rpm = rpm[k];

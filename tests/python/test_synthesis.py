@@ -4,8 +4,11 @@ force gives through the response, and a failing piece against the run that waits
 
 from __future__ import annotations
 
+import os
+import signal as signal_module
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -200,3 +203,102 @@ def test_making_the_disturbance_beside_the_loop_or_before_it_gives_one_result(mo
     assert np.abs(beside.sensor_volts).max() > 0
     np.testing.assert_array_equal(beside.sensor_volts, before.sensor_volts)
     np.testing.assert_array_equal(beside.coefficients, before.coefficients)
+
+
+def test_ctrl_c_while_the_pieces_are_made_before_the_loop_joins_the_worker(model, monkeypatch) -> None:
+    slow_piece = PrimaryVolts.next
+
+    def slow(self, count):
+        time.sleep(0.05)
+        return slow_piece(self, count)
+
+    monkeypatch.setattr(runner.PrimaryVolts, "next", slow)
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal_module.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run(Scenario(model=model, duration_s=3.0), chunk_s=0.1, disturbance_beside_loop=False)
+    finally:
+        timer.cancel()
+    assert not workers()
+
+
+def load_text(tmp_path, text: str):
+    from avc.scenario import load
+
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    return load(str(path)).scenario
+
+
+RUNUP_STEP = """
+[run]
+duration_s = 1.5
+control_on_s = 0.2
+[excitation]
+gear = 3
+rpm_profile = [[0, 1000], [0.5, 4000], [0.5, 2000], [1.5, 3000]]
+broadband_n_rms = 0.0
+[controller]
+algorithm = "simo"
+orders = [1, 2]
+tau_s = 0.05
+"""
+
+
+def test_a_changing_speed_gives_one_result_whatever_the_pieces(tmp_path) -> None:
+    """The host's rpm reaches the controller every 20 samples of the run, not of a piece."""
+    scenario = load_text(tmp_path, RUNUP_STEP)
+    whole = run(scenario)
+    for chunk_s in (0.0123, 0.001):
+        cut = run(scenario, chunk_s=chunk_s)
+        np.testing.assert_array_equal(cut.sensor_volts, whole.sensor_volts)
+        np.testing.assert_array_equal(cut.actuator_volts, whole.actuator_volts)
+
+
+TACH_60 = """
+[run]
+duration_s = 1.0
+control_on_s = 0.1
+[excitation]
+rpm = 17000
+[speed]
+source = "tach"
+tach_pulses_per_rev = 60
+[controller]
+algorithm = "simo"
+orders = [1]
+mesh = "final"
+"""
+
+
+def test_a_fast_tachometer_fits_its_schedule_and_a_scenario_run_twice_gives_one_result(tmp_path) -> None:
+    # 17 000 edges per second: more than the virtual schedule's 8192 in a 0.5 s piece.
+    scenario = load_text(tmp_path, TACH_60)
+    first = run(scenario)
+    status = first.speed_status
+    assert status["events"] > 16000 and status["dropped"] == 0 and status["lost"] == 0
+    assert status["rpm"] == pytest.approx(17000.0, rel=0.01)
+    second = run(scenario)  # the bench's jittered edges again from their seed
+    np.testing.assert_array_equal(first.sensor_volts, second.sensor_volts)
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"duration_s": 0.0}, "duration_s"),
+        ({"duration_s": float("nan")}, "duration_s"),
+        ({"coefficient_decimation": 0}, "coefficient_decimation"),
+        ({"sensors": MOUNTING_POINTS + ("EOL", "P1")}, "sensors"),
+    ],
+)
+def test_what_a_run_cannot_work_with_is_refused_in_one_line(model, change, field) -> None:
+    with pytest.raises(ValueError, match=f"^{field}: expected"):
+        run(replace(Scenario(model=model, duration_s=0.1), **change))
+
+
+def test_a_drive_of_the_wrong_length_is_refused(model) -> None:
+    with pytest.raises(ValueError, match=r"^drive: expected 2000 samples x 1 actuators, got \(10, 1\)"):
+        run(Scenario(model=model, duration_s=0.1), drive=np.zeros((10, 1), np.float32))
+    with pytest.raises(ValueError, match="^chunk_s: expected"):
+        run(Scenario(model=model, duration_s=0.1), chunk_s=float("inf"))
