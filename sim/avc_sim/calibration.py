@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .excitation import Broadband, Excitation, GearMesh, RpmProfile, primary_displacement
+from .excitation import Broadband, DisplacementSynthesis, Excitation, GearMesh, RpmProfile
 from .model import ModalModel, load_model
 from .runner import build_plant
 from .sensor import SensorChain
@@ -67,8 +67,8 @@ def campaign_run(
         return np.repeat(accel.response(f)[:, None], len(points), axis=1)
 
     rng = np.random.default_rng(seed + 100)
-    v_mfc = primary_displacement(model, plant.primary_response, exc, fs_hz, n, output_filter=mfc)
-    v_acc = primary_displacement(model, plant.primary_response, exc, fs_hz, n, output_filter=acc)
+    v_mfc = DisplacementSynthesis(model, plant.primary_response, exc, fs_hz, n, output_filter=mfc).next(n)
+    v_acc = DisplacementSynthesis(model, plant.primary_response, exc, fs_hz, n, output_filter=acc).next(n)
     v_mfc += chain.noise_v_rms * rng.standard_normal(v_mfc.shape)
     v_acc += accel.noise_v_rms * rng.standard_normal(v_acc.shape)
     return {"mfc": v_mfc.astype(np.float32), "acc": v_acc.astype(np.float32)}

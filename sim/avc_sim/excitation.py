@@ -417,7 +417,7 @@ class DisplacementSynthesis:
         for f_tone, force, grid, p in self._tones:
             assert level is not None
             at = interpolate(p, grid, np.full(count, f_tone), level)
-            y += np.real(at * force * np.exp(2j * np.pi * f_tone * t)[:, None])
+            y += np.real(at * force * tone_carriers(np.array([f_tone]), self.fs_hz, a, count))
         if self._steady_hz and count > 0:
             # All steady tones in one product: carriers as (count, 2K) reals (Re, Im of
             # each tone side by side) times rows (F Re P, -F Im P).
@@ -426,21 +426,6 @@ class DisplacementSynthesis:
         if self._noise is not None:
             y += self._noise.next(count)
         return y
-
-
-def primary_displacement(
-    model: ModalModel,
-    response: ContinuousModal,
-    exc: Excitation,
-    fs_hz: float,
-    n: int,
-    grid_step_hz: float = 0.25,
-    output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
-    drift: Drift | None = None,
-) -> np.ndarray:
-    """Displacement (m) at the plant's outputs, (n, n_outputs), from the primary forces
-    (DisplacementSynthesis for the whole run at once)."""
-    return DisplacementSynthesis(model, response, exc, fs_hz, n, grid_step_hz, output_filter, drift).next(n)
 
 
 class BroadbandNoise:
@@ -489,15 +474,3 @@ class BroadbandNoise:
         joined = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
         self._pending = joined[count:]
         return joined[:count]
-
-
-def broadband_displacement(
-    response: ContinuousModal,
-    force_rms: float,
-    fs_hz: float,
-    n: int,
-    seed: int,
-    block: int = 1 << 14,
-    output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
-) -> np.ndarray:
-    return BroadbandNoise(response, force_rms, fs_hz, seed, block, output_filter).next(n)

@@ -1,7 +1,7 @@
 """Primary vibration generated block by block at whatever speed and gear the host sets
 (the virtual board's disturbance), phase-continuous across blocks.
 
-The same physics as excitation.primary_displacement for a steady speed: each mesh order
+The same physics as excitation.DisplacementSynthesis for a steady speed: each mesh order
 is a tone through the coupled plant's response to its bearing-force pattern, then the
 sensor chain's response at that frequency (an LTI chain applied exactly to a tone);
 broadband noise is a looped, pre-filtered record. Volts at the ADC input, no bias.
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from .excitation import GearMesh, broadband_displacement, mesh_orders
+from .excitation import BroadbandNoise, GearMesh, mesh_orders
 
 
 class LivePrimary:
@@ -35,7 +35,7 @@ class LivePrimary:
         rng = np.random.default_rng(seed + 5)
         noise = np.zeros((n_noise, len(plant.sensors)))  # type: ignore[attr-defined]
         if broadband_n_rms > 0:
-            x = broadband_displacement(plant.primary_response, broadband_n_rms, fs, n_noise, seed + 2)  # type: ignore[attr-defined]
+            x = BroadbandNoise(plant.primary_response, broadband_n_rms, fs, seed + 2).next(n_noise)  # type: ignore[attr-defined]
             noise = signal.sosfilt(chain.sos(fs), x * chain.volts_per_m, axis=0)
         self._noise = (noise + chain.noise_v_rms * rng.standard_normal(noise.shape)).astype(np.float32)
         self._noise_at = 0

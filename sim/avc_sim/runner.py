@@ -222,14 +222,15 @@ class PrimaryVolts:
         self._noise_v = plant.chain.noise_v_rms
         self._rng = np.random.default_rng(noise_seed)
         self.n_sensors = len(plant.sensors)
+        from scipy.signal import sosfilt
+
+        self._sosfilt = sosfilt
 
     def next(self, count: int) -> np.ndarray:
-        from scipy import signal
-
         x = self._displacement.next(count)
         if count == 0:
             return np.zeros((0, self.n_sensors), dtype=np.float32)
-        v, self._state = signal.sosfilt(self._sos, x * self._volts_per_m, axis=0, zi=self._state)
+        v, self._state = self._sosfilt(self._sos, x * self._volts_per_m, axis=0, zi=self._state)
         v += self._noise_v * self._rng.standard_normal(v.shape)
         return v.astype(np.float32)
 
@@ -303,10 +304,10 @@ def _boundaries(scenario: Scenario, n: int, chunk: int) -> list[int]:
     """Chunk starts: every chunk samples, and every gear change and restart, so each
     happens at its own sample."""
     fs = scenario.fs_hz
-    cuts = set(range(0, n, chunk))
-    cuts |= {int(round(t * fs)) for t, _ in scenario.excitation.gear_changes if 0 < t * fs < n}
-    cuts |= {int(round(t * fs)) for t in scenario.restart_s if 0 < t * fs < n}
-    return sorted(cuts)
+    events = [int(round(t * fs)) for t, _ in scenario.excitation.gear_changes]
+    events += [int(round(t * fs)) for t in scenario.restart_s]
+    # Rounded first: an event in the last half sample rounds to n and starts no piece.
+    return sorted(set(range(0, n, chunk)) | {k for k in events if 0 < k < n})
 
 
 def table_grid(fs_hz: float, points: int, exact: list[float]) -> np.ndarray:
@@ -361,8 +362,9 @@ class SimResult:
         )
 
 
-def check_run(scenario: Scenario, chunk_s: float, drive: np.ndarray | None) -> None:
-    """What run() cannot work with, refused before anything is built: one line each."""
+def check_run(scenario: Scenario, chunk_s: float, drive: np.ndarray | None) -> int:
+    """What run() cannot work with, refused before anything is built: one line each.
+    Returns the run's samples."""
     n = round(scenario.duration_s * scenario.fs_hz) if np.isfinite(scenario.duration_s * scenario.fs_hz) else 0
     if not n >= 1:
         raise ValueError(
@@ -376,6 +378,7 @@ def check_run(scenario: Scenario, chunk_s: float, drive: np.ndarray | None) -> N
         raise ValueError(f"sensors: expected 1 to {constants()['AVC_MAX_SENSORS']}, got {len(scenario.sensors)}")
     if drive is not None and np.shape(drive) != (n, len(scenario.actuators)):
         raise ValueError(f"drive: expected {n} samples x {len(scenario.actuators)} actuators, got {np.shape(drive)}")
+    return int(n)
 
 
 def run(
@@ -391,7 +394,7 @@ def run(
     disturbance_beside_loop: make the disturbance while the loop runs (False: all of it
     first, so the loop has the cores to itself, as a benchmark of the loop alone wants).
     transmissibility: (freqs_hz, T_vp) for a projected-error controller."""
-    check_run(scenario, chunk_s, drive)
+    n = check_run(scenario, chunk_s, drive)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     model = scenario.model if isinstance(scenario.model, ModalModel) else load_model(scenario.model)
@@ -399,7 +402,6 @@ def run(
         model, scenario.fs_hz, scenario.sensors, scenario.actuators, scenario.chain, scenario.amplifier, scenario.ima
     )
     timing["plant_s"] = time.perf_counter() - t0
-    n = int(round(scenario.duration_s * scenario.fs_hz))
     t1 = time.perf_counter()
     synthesis = PrimaryVolts(plant, scenario.excitation, n, drift=scenario.drift)
     timing["primary_s"] = time.perf_counter() - t1  # its set-up; the pieces add their time below
@@ -444,7 +446,8 @@ def run(
     if own_source and speed is not None and speed.source == "tach":
         # A piece's edges must fit the virtual tachometer's schedule (8192 entries,
         # virtual_speed.hpp): at most half of it per piece.
-        peak_hz = float(np.max(np.abs(scenario.excitation.rpm.at(t)))) / 60.0 * signals.tachometer.pulses_per_rev
+        profile_rpm = rpm if rpm is not None else scenario.excitation.rpm.at(t)
+        peak_hz = float(np.max(np.abs(profile_rpm))) / 60.0 * signals.tachometer.pulses_per_rev
         if peak_hz > 0:
             chunk = min(chunk, max(1, int(TACH_EDGES_PER_PIECE / peak_hz * scenario.fs_hz)))
     if own_source and speed is not None and scenario.controller is not None:
@@ -454,8 +457,7 @@ def run(
     restarts = {int(round(t * fs)) for t in scenario.restart_s}
     starts = _boundaries(scenario, n, chunk)
     fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
-    # A gear change or restart at the run's last sample boundary leaves an empty piece.
-    spans = [(a, b) for a, b in zip(starts, starts[1:] + [n], strict=True) if b > a]
+    spans = list(zip(starts, starts[1:] + [n], strict=True))
     kernel_s = 0.0
     t2 = time.perf_counter()
     # The loop is one thread of C; BLAS threads left spinning by the synthesis would

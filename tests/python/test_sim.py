@@ -285,7 +285,7 @@ def test_the_controller_tracks_an_rpm_step(model) -> None:
 
 
 def test_primary_path_depends_on_gear_and_load(model) -> None:
-    from avc_sim.excitation import primary_displacement
+    from avc_sim.excitation import DisplacementSynthesis
 
     plant = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
 
@@ -295,7 +295,7 @@ def test_primary_path_depends_on_gear_and_load(model) -> None:
             rpm=RpmProfile.steady(3000.0),
             broadband=None,
         )
-        y = primary_displacement(model, plant.primary_response, exc, FS, 4000)
+        y = DisplacementSynthesis(model, plant.primary_response, exc, FS, 4000).next(4000)
         f = 3000.0 / 60 * model.gears.pinion_teeth[gear - 1]
         p = phasor(y, f, 0)
         return p / np.linalg.norm(p)  # the pattern over the mounting points, level removed
