@@ -98,9 +98,9 @@ def test_generator_builds_the_demonstration_gearbox_the_issue_describes() -> Non
 def test_state_space_matches_the_modal_sum_formula(model) -> None:
     bare = coupled_state_space(model, [])
     outputs = model.indices(list(MOUNTING_POINTS))
-    inputs = model.indices(model.bearings)
+    inputs = model.indices(model.excitation_points)
     h = continuous_modal(bare, outputs, inputs).frf(TEST_FREQS)
-    expected = model.receptance(TEST_FREQS, list(MOUNTING_POINTS), model.bearings)
+    expected = model.receptance(TEST_FREQS, list(MOUNTING_POINTS), model.excitation_points)
     assert np.max(np.abs(db(h / expected))) < 0.5
     assert np.max(np.abs(np.degrees(np.angle(h / expected)))) < 3.0
 
@@ -350,12 +350,17 @@ def test_two_actuators_reach_the_least_squares_optimum(model) -> None:
     assert abs(10 * np.log10(after / optimum)) < 0.5
 
 
+@pytest.mark.parametrize("plant", ["demo", "coupled-demo"])
 @pytest.mark.parametrize("algorithm", ["simo", "switched", "mixed"])
-def test_at_low_speed_the_drive_stays_at_the_controlled_orders(model, algorithm) -> None:
+def test_at_low_speed_the_drive_stays_at_the_controlled_orders(model, plant, algorithm) -> None:
     # Starting from rest to 600 rpm the orders (up to 460 Hz) see paths 60-90 dB below
     # the housing's strongest mode near 3.1 kHz. A step normalised at the order alone
     # made the loop ring at that mode with tens of volts; a narrowband controller must
-    # drive only its own tones, all of them below 1 kHz here.
+    # drive only its own tones, all of them below 1 kHz here. On the coupled gearbox the
+    # gear train's mode at 537 Hz (0.12 % damping) is 45 dB above the 2nd order at 440 Hz
+    # and inside the order's band of the loop bound: judged only at the band's far points,
+    # the drive rang there (537 Hz and its multiples, 2.0 V above 1 kHz of 26 V).
+    model = load_model(plant)
     mesh = GearMesh(gear=3, torque_nm=100.0, harmonics=(1, 2), final_drive_harmonics=())
     exc = Excitation(mesh=mesh, rpm=RpmProfile((0.0, 1.0, 6.0), (0.0, 0.0, 600.0)), broadband=Broadband(0.005))
     cfg = ControllerConfig(
@@ -370,8 +375,8 @@ def test_at_low_speed_the_drive_stays_at_the_controlled_orders(model, algorithm)
 
 def exact_out_of_band_share(freqs, h, f0: float, tau: float, step: str) -> float:
     """The step share that keeps g = ||H(f_i) M||_2 k(f_i, f0) / 2 <= 0.5 over the table's
-    points outside f0's band widened by ten adaptation bandwidths (docs/CONTROL.md section
-    5), with M built from the section's formulas for SIMO with path weights and the exact
+    points farther from f0 than ten adaptation bandwidths (docs/CONTROL.md section 5),
+    with M built from the section's formulas for SIMO with path weights and the exact
     spectral norm: an independent second computation of the core's step limit."""
     i0 = int(np.argmin(np.abs(freqs - f0)))
     h0 = h[i0]
@@ -381,10 +386,8 @@ def exact_out_of_band_share(freqs, h, f0: float, tau: float, step: str) -> float
     if step == "matrix":
         rates = 0.5 * sum(np.outer(k[j], h0[j]) for j in range(h0.shape[0]))
         k = (np.linalg.inv(rates) / (tau * FS) @ k.T).T
-    width = (freqs[-1] - freqs[0]) / 64
-    lo = freqs[0] + min(int((f0 - freqs[0]) / width), 63) * width
     guard = max(10.0 / (2.0 * np.pi * tau), 5.0)
-    out = (freqs <= lo - guard) | (freqs >= lo + width + guard)
+    out = np.abs(freqs - f0) >= guard  # within the guard of the tone: the designed loop
     w, w0 = 2.0 * np.pi * freqs[out] / FS, 2.0 * np.pi * f0 / FS
     gain_away = 1.0 / np.abs(2.0 * np.sin((w - w0) / 2.0)) + 1.0 / np.abs(2.0 * np.sin((w + w0) / 2.0))
     loop = np.einsum("isa,ja->isj", h[out], k)
@@ -393,11 +396,14 @@ def exact_out_of_band_share(freqs, h, f0: float, tau: float, step: str) -> float
 
 
 @pytest.mark.parametrize(
-    ("actuators", "f0", "step"),
-    [(("P10",), 400.0, "matrix"), (("P10",), 1200.0, "matrix"), (("P1", "P10"), 700.0, "matrix"),
-     (("P1", "P10"), 2500.0, "matrix"), (("P1", "P10"), 2500.0, "scalar")],
+    ("plant_name", "actuators", "f0", "step"),
+    [("demo", ("P10",), 400.0, "matrix"), ("demo", ("P10",), 1200.0, "matrix"),
+     ("demo", ("P1", "P10"), 700.0, "matrix"), ("demo", ("P1", "P10"), 2500.0, "matrix"),
+     ("demo", ("P1", "P10"), 2500.0, "scalar"),
+     # the gear train's 537 Hz mode in the tone's own band, 97 Hz away
+     ("coupled-demo", ("P10",), 440.0, "matrix"), ("coupled-demo", ("P1", "P10"), 440.0, "matrix")],
 )  # fmt: skip
-def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(model, actuators, f0, step) -> None:
+def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(plant_name, actuators, f0, step) -> None:
     # Safe: the core's share never exceeds the exact spectral-norm share. Tight: with one
     # actuator it is that share; with two, its per-actuator bound (sum_a ||h_a|| ||m_a||)
     # stays within 30 %: the matrix step's large gain on the weak actuator is not
@@ -406,6 +412,7 @@ def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(mode
     from avc_sim.runner import table_grid
 
     tau = 0.05
+    model = load_model(plant_name)
     plant = build_plant(model, FS, MOUNTING_POINTS, actuators, None, None, None)
     freqs = table_grid(FS, 1024, [f0])
     h = plant.secondary(freqs)
@@ -419,7 +426,11 @@ def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(mode
     exact = exact_out_of_band_share(freqs, h, f0, tau, step)
     print(f"\n{actuators} {f0:g} Hz {step}: core share {share:.3f}, exact {exact:.3f}")
     assert share <= exact * (1.0 + 1e-4)
-    assert share >= (0.999 if len(actuators) == 1 else 0.7) * exact
+    # Two actuators that both see one strong mode near the tone (the coupled gearbox at
+    # 440 Hz): the per-actuator bound adds what the exact norm lets partly cancel, and
+    # the share falls to a sixth of the exact one there; safe, slower.
+    tight = 0.999 if len(actuators) == 1 else (0.12 if plant_name == "coupled-demo" else 0.7)
+    assert share >= tight * exact
 
 
 def test_two_unequal_actuators_are_within_half_a_db_of_the_optimum_after_3_tau() -> None:

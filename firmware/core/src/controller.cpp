@@ -877,7 +877,11 @@ inline float update_gain(float si, float ci, float s0, float c0) {
 }  // namespace
 
 void Controller::compute_loop_envelope() {
-    for (int b = 0; b < kLoopBands; ++b) loop_band_[b] = LoopBand{};
+    for (int b = 0; b < kLoopBands; ++b) {
+        loop_band_[b] = LoopBand{};
+        near_first_[b] = 0;
+        near_end_[b] = 0;
+    }
     const int32_t n = path_.points();
     if (n < 2) return;
     const float fs = cfg_.fs_hz;
@@ -889,6 +893,7 @@ void Controller::compute_loop_envelope() {
     const float tau = cfg_.tau_s > 0.0f ? cfg_.tau_s : 0.05f;
     float guard_hz = 10.0f / (kTwoPi * tau);
     if (guard_hz < 5.0f) guard_hz = 5.0f;
+    loop_guard_hz_ = guard_hz;
     // The loop closes only through the sensors the update reads: the objective's, one at
     // a time for switched error, the measured sensor for projected error.
     uint32_t reads = objective_mask_;
@@ -921,14 +926,23 @@ void Controller::compute_loop_envelope() {
             norm = sqrtf(norm);
             for (int a = 0; a < na; ++a) column[a] = sqrtf(column[a]);
         }
-        if (!(norm > 0.0f)) continue;
         const float half_i = 0.5f * kTwoPi * fi / fs;
         const float si = sinf(half_i);
         const float ci = cosf(half_i);
+        point_s_[i] = si;
+        point_c_[i] = ci;
+        point_norm_[i] = norm > 0.0f ? norm : 0.0f;
+        for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) point_column_[i][a] = a < na ? column[a] : 0.0f;
         for (int b = 0; b < kLoopBands; ++b) {
             const float lo = loop_band_lo_hz_ + static_cast<float>(b) * loop_band_width_hz_;
             const float hi = lo + loop_band_width_hz_;
-            if (fi > lo - guard_hz && fi < hi + guard_hz) continue;
+            if (fi > lo - guard_hz && fi < hi + guard_hz) {
+                // Near the band: judged one by one at the harmonic's frequency (limit_step).
+                if (near_end_[b] == 0) near_first_[b] = i;
+                near_end_[b] = i + 1;
+                continue;
+            }
+            if (!(norm > 0.0f)) continue;
             // The band's edges bound k over every tone inside it: the nearer edge for the
             // difference term; the sum term is largest at one of the two edges.
             const float k_lo = update_gain(si, ci, edge_s[b], edge_c[b]);
@@ -1053,6 +1067,18 @@ void Controller::limit_step(Harmonic& h) {
         if (product > product_gain) product_gain = product;
         float column = 0.0f;
         for (int a = 0; a < na; ++a) column += row[a] * band.candidate_column[c][a];
+        column *= k;
+        if (column > column_gain) column_gain = column;
+    }
+    // The band's own points (and its guards'), each at this frequency: only those within
+    // the guard of the tone itself are the designed loop.
+    for (int32_t i = near_first_[b]; i < near_end_[b]; ++i) {
+        if (fabsf(path_.frequency_hz(i) - h.f_hz) < loop_guard_hz_ || !(point_norm_[i] > 0.0f)) continue;
+        const float k = update_gain(point_s_[i], point_c_[i], s0, c0);
+        const float product = m * point_norm_[i] * k;
+        if (product > product_gain) product_gain = product;
+        float column = 0.0f;
+        for (int a = 0; a < na; ++a) column += row[a] * point_column_[i][a];
         column *= k;
         if (column > column_gain) column_gain = column;
     }

@@ -217,7 +217,11 @@ private:
     // (their half-angle and path norms) and evaluated at the harmonic's own frequency; the
     // others are folded into an envelope at the band's worst edge: ||H(f_i)||_F k(f_i, f)
     // and, per actuator column, ||H(f_i) e_a|| k(f_i, f), k the narrowband update's gain
-    // away from its tone. Computed when the table or tau changes.
+    // away from its tone. Computed when the table or tau changes. The points inside a
+    // band (and within the guard of its edges) are kept one by one, with the first and
+    // last of each band's: at the harmonic's own frequency only those within the guard of
+    // the tone are the designed loop, and a lightly damped mode a band-width from the tone
+    // (the coupled gearbox's at 537 Hz, 45 dB above its 2nd order at 440 Hz) is not.
     static constexpr int kLoopBands = 64;
     static constexpr int kLoopCandidates = 4;
     struct LoopBand {
@@ -233,6 +237,13 @@ private:
     LoopBand loop_band_[kLoopBands];
     float loop_band_lo_hz_ = 0.0f;
     float loop_band_width_hz_ = 0.0f;
+    float loop_guard_hz_ = 0.0f;  // ten adaptation bandwidths: the designed loop
+    int32_t near_first_[kLoopBands] = {};  // the table points of band b and its guards
+    int32_t near_end_[kLoopBands] = {};
+    float point_s_[AVC_MAX_TABLE_POINTS] = {};  // sin, cos of pi f_i / fs
+    float point_c_[AVC_MAX_TABLE_POINTS] = {};
+    float point_norm_[AVC_MAX_TABLE_POINTS] = {};  // ||H(f_i)|| over the sensors read
+    float point_column_[AVC_MAX_TABLE_POINTS][AVC_MAX_ACTUATORS] = {};
 
     // Output chain, derived at configure.
     float u_low_, u_high_, u_peak_;
