@@ -357,9 +357,10 @@ def test_at_low_speed_the_drive_stays_at_the_controlled_orders(model, plant, alg
     # the housing's strongest mode near 3.1 kHz. A step normalised at the order alone
     # made the loop ring at that mode with tens of volts; a narrowband controller must
     # drive only its own tones, all of them below 1 kHz here. On the coupled gearbox the
-    # gear train's mode at 537 Hz (0.12 % damping) is 45 dB above the 2nd order at 440 Hz
-    # and inside the order's band of the loop bound: judged only at the band's far points,
-    # the drive rang there (537 Hz and its multiples, 2.0 V above 1 kHz of 26 V).
+    # path through the gear train's 537 Hz mode (0.12 % damping; its peak at 535 Hz with
+    # P10 mounted) is 45 dB above the 2nd order's at 440 Hz and inside the order's band of
+    # the loop bound: judged only at the band's far points, the drive rang there (at the
+    # mode and its multiples, 2.0 V above 1 kHz of 26 V).
     model = load_model(plant)
     mesh = GearMesh(gear=3, torque_nm=100.0, harmonics=(1, 2), final_drive_harmonics=())
     exc = Excitation(mesh=mesh, rpm=RpmProfile((0.0, 1.0, 6.0), (0.0, 0.0, 600.0)), broadband=Broadband(0.005))
@@ -401,7 +402,9 @@ def exact_out_of_band_share(freqs, h, f0: float, tau: float, step: str) -> float
      ("demo", ("P1", "P10"), 700.0, "matrix"), ("demo", ("P1", "P10"), 2500.0, "matrix"),
      ("demo", ("P1", "P10"), 2500.0, "scalar"),
      # the gear train's 537 Hz mode in the tone's own band, 97 Hz away
-     ("coupled-demo", ("P10",), 440.0, "matrix"), ("coupled-demo", ("P1", "P10"), 440.0, "matrix")],
+     ("coupled-demo", ("P10",), 440.0, "matrix"), ("coupled-demo", ("P1", "P10"), 440.0, "matrix"),
+     # near points where the two paths' relative phase decides the exact norm
+     ("coupled-demo", ("P5", "P8"), 4056.0, "matrix")],
 )  # fmt: skip
 def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(plant_name, actuators, f0, step) -> None:
     # Safe: the core's share never exceeds the exact spectral-norm share. Tight: with one
@@ -425,12 +428,10 @@ def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(plan
     share = float(Controller(cfg, (freqs, h), enabled=False).status.mu[0]) / nominal_mu
     exact = exact_out_of_band_share(freqs, h, f0, tau, step)
     print(f"\n{actuators} {f0:g} Hz {step}: core share {share:.3f}, exact {exact:.3f}")
-    assert share <= exact * (1.0 + 1e-4)
-    # Two actuators that both see one strong mode near the tone (the coupled gearbox at
-    # 440 Hz): the per-actuator bound adds what the exact norm lets partly cancel, and
-    # the share falls to a sixth of the exact one there; safe, slower.
-    tight = 0.999 if len(actuators) == 1 else (0.12 if plant_name == "coupled-demo" else 0.7)
-    assert share >= tight * exact
+    # Within float32's rounding of the core's gains (the matrix step inverts a 2 x 2 whose
+    # eigenvalues differ 500-fold).
+    assert share <= exact * (1.0 + 2e-3)
+    assert share >= (0.999 if len(actuators) == 1 else 0.7) * exact
 
 
 def test_two_unequal_actuators_are_within_half_a_db_of_the_optimum_after_3_tau() -> None:

@@ -931,8 +931,25 @@ void Controller::compute_loop_envelope() {
         const float ci = cosf(half_i);
         point_s_[i] = si;
         point_c_[i] = ci;
-        point_norm_[i] = norm > 0.0f ? norm : 0.0f;
-        for (int a = 0; a < AVC_MAX_ACTUATORS; ++a) point_column_[i][a] = a < na ? column[a] : 0.0f;
+        float* gram = point_gram_[i];
+        gram[0] = gram[1] = gram[2] = gram[3] = 0.0f;
+        if (one_at_a_time) {
+            gram[0] = norm * norm;
+            gram[1] = na > 1 ? norm * norm : 0.0f;
+        } else {
+            for (int s = 0; s < cfg_.n_sensors; ++s) {
+                if (!(reads & bit(s))) continue;
+                const float m0 = path_.magnitude_at(i, s, 0);
+                gram[0] += m0 * m0;
+                if (na > 1) {
+                    const float m1 = path_.magnitude_at(i, s, 1);
+                    const float dphi = path_.phase_at(i, s, 0) - path_.phase_at(i, s, 1);
+                    gram[1] += m1 * m1;
+                    gram[2] += m0 * m1 * cosf(dphi);  // conj(h_s0) h_s1, row s
+                    gram[3] -= m0 * m1 * sinf(dphi);
+                }
+            }
+        }
         for (int b = 0; b < kLoopBands; ++b) {
             const float lo = loop_band_lo_hz_ + static_cast<float>(b) * loop_band_width_hz_;
             const float hi = lo + loop_band_width_hz_;
@@ -988,6 +1005,57 @@ void Controller::compute_loop_envelope() {
                 const float bound = column_i[a] * ratio;
                 if (bound > band.rest_column[a]) band.rest_column[a] = bound;
             }
+        }
+    }
+}
+
+void Controller::gradient_gram(const Harmonic& h, float& n11, float& n22, float& n12_re, float& n12_im) const {
+    // M's entry (a, j) is channel j's complex gradient coefficient for actuator a,
+    // kc + j ks, times what the channel reads: N[a][b] = sum_j M_aj conj(M_bj).
+    const int na = cfg_.n_actuators;
+    n11 = n22 = n12_re = n12_im = 0.0f;
+    if (cfg_.algorithm == AVC_ALGO_MIXED) {
+        for (int s = 0; s < cfg_.n_sensors; ++s) {
+            float r0 = 0.0f, i0 = 0.0f, r1 = 0.0f, i1 = 0.0f;
+            for (int j = 0; j < h.n_channels; ++j) {
+                r0 += h.kc[j][0] * h.mix[j][s];
+                i0 += h.ks[j][0] * h.mix[j][s];
+                if (na > 1) {
+                    r1 += h.kc[j][1] * h.mix[j][s];
+                    i1 += h.ks[j][1] * h.mix[j][s];
+                }
+            }
+            n11 += r0 * r0 + i0 * i0;
+            n22 += r1 * r1 + i1 * i1;
+            n12_re += r0 * r1 + i0 * i1;  // (r0 + j i0)(r1 - j i1)
+            n12_im += i0 * r1 - r0 * i1;
+        }
+        return;
+    }
+    const bool one_at_a_time = cfg_.algorithm == AVC_ALGO_SWITCHED;
+    float best = -1.0f;
+    for (int j = 0; j < h.n_channels; ++j) {
+        const float reads = cfg_.algorithm == AVC_ALGO_PROJECTED ? h.tc * h.tc + h.ts * h.ts : 1.0f;
+        const float r0 = h.kc[j][0], i0 = h.ks[j][0];
+        const float r1 = na > 1 ? h.kc[j][1] : 0.0f, i1 = na > 1 ? h.ks[j][1] : 0.0f;
+        const float a11 = (r0 * r0 + i0 * i0) * reads;
+        const float a22 = (r1 * r1 + i1 * i1) * reads;
+        const float a12_re = (r0 * r1 + i0 * i1) * reads;
+        const float a12_im = (i0 * r1 - r0 * i1) * reads;
+        if (one_at_a_time) {
+            // One list position at a time: the strongest channel's own N.
+            if (a11 + a22 > best) {
+                best = a11 + a22;
+                n11 = a11;
+                n22 = a22;
+                n12_re = a12_re;
+                n12_im = a12_im;
+            }
+        } else {
+            n11 += a11;
+            n22 += a22;
+            n12_re += a12_re;
+            n12_im += a12_im;
         }
     }
 }
@@ -1070,17 +1138,25 @@ void Controller::limit_step(Harmonic& h) {
         column *= k;
         if (column > column_gain) column_gain = column;
     }
-    // The band's own points (and its guards'), each at this frequency: only those within
-    // the guard of the tone itself are the designed loop.
+    // The band's own points (and its guards'), each at this frequency with the loop's
+    // exact norm sqrt(lambda_max(G N)), N = M M^H: only those within the guard of the tone
+    // itself are the designed loop. The exact value is below both bounds at its point, so
+    // it enters both maxima.
+    float n11 = 0.0f, n22 = 0.0f, n12_re = 0.0f, n12_im = 0.0f;
+    gradient_gram(h, n11, n22, n12_re, n12_im);
+    const float det_n = n11 * n22 - (n12_re * n12_re + n12_im * n12_im);
     for (int32_t i = near_first_[b]; i < near_end_[b]; ++i) {
-        if (fabsf(path_.frequency_hz(i) - h.f_hz) < loop_guard_hz_ || !(point_norm_[i] > 0.0f)) continue;
-        const float k = update_gain(point_s_[i], point_c_[i], s0, c0);
-        const float product = m * point_norm_[i] * k;
-        if (product > product_gain) product_gain = product;
-        float column = 0.0f;
-        for (int a = 0; a < na; ++a) column += row[a] * point_column_[i][a];
-        column *= k;
-        if (column > column_gain) column_gain = column;
+        const float* g = point_gram_[i];
+        if (fabsf(path_.frequency_hz(i) - h.f_hz) < loop_guard_hz_ || !(g[0] + g[1] > 0.0f)) continue;
+        // tr(G N) = g11 n11 + g22 n22 + 2 Re(g12 conj(n12)); det(G N) = det G det N.
+        const float tr = g[0] * n11 + g[1] * n22 + 2.0f * (g[2] * n12_re - g[3] * n12_im);
+        const float det = (g[0] * g[1] - (g[2] * g[2] + g[3] * g[3])) * det_n;
+        const float half = 0.5f * tr;
+        const float disc = half * half - det;
+        const float lambda = half + sqrtf(disc > 0.0f ? disc : 0.0f);
+        const float exact = sqrtf(lambda > 0.0f ? lambda : 0.0f) * update_gain(point_s_[i], point_c_[i], s0, c0);
+        if (exact > product_gain) product_gain = exact;
+        if (exact > column_gain) column_gain = exact;
     }
     const float gain = 0.5f * (column_gain < product_gain ? column_gain : product_gain);
     if (!(gain > kMaxLoopGain)) return;

@@ -155,6 +155,8 @@ private:
     bool tracking() const { return cfg_.path_tracking == AVC_TRACKING_ONLINE; }
     uint32_t tracked_sensors() const;
     void limit_step(Harmonic& h);
+    // N = M M^H (na x na) of harmonic h's error-to-drive map M, as limit_step reads it.
+    void gradient_gram(const Harmonic& h, float& n11, float& n22, float& n12_re, float& n12_im) const;
     void normalise_directions(Harmonic& h);
     void compute_loop_envelope();
     void retune_harmonic(int n);
@@ -221,7 +223,10 @@ private:
     // band (and within the guard of its edges) are kept one by one, with the first and
     // last of each band's: at the harmonic's own frequency only those within the guard of
     // the tone are the designed loop, and a lightly damped mode a band-width from the tone
-    // (the coupled gearbox's at 537 Hz, 45 dB above its 2nd order at 440 Hz) is not.
+    // (the coupled gearbox's at 535 Hz, 45 dB above its 2nd order at 440 Hz) is not. Each
+    // keeps G = H^H H over the sensors read (na x na, Hermitian), so that the loop's norm
+    // there is exact: ||H M||^2 = lambda_max(G M M^H); near the tone the norm bounds
+    // (||H|| ||M||, per actuator) overstate it many times with the matrix step.
     static constexpr int kLoopBands = 64;
     static constexpr int kLoopCandidates = 4;
     struct LoopBand {
@@ -242,8 +247,9 @@ private:
     int32_t near_end_[kLoopBands] = {};
     float point_s_[AVC_MAX_TABLE_POINTS] = {};  // sin, cos of pi f_i / fs
     float point_c_[AVC_MAX_TABLE_POINTS] = {};
-    float point_norm_[AVC_MAX_TABLE_POINTS] = {};  // ||H(f_i)|| over the sensors read
-    float point_column_[AVC_MAX_TABLE_POINTS][AVC_MAX_ACTUATORS] = {};
+    // G's g11, g22, Re g12, Im g12 (switched error: the largest row's ||h||^2 on the
+    // diagonal, a bound, as it reads one sensor at a time).
+    float point_gram_[AVC_MAX_TABLE_POINTS][4] = {};
 
     // Output chain, derived at configure.
     float u_low_, u_high_, u_peak_;

@@ -45,6 +45,8 @@ public:
     float row_norm(int32_t i, int row, int cols) const;
     // |H_rc| at grid point i.
     float magnitude_at(int32_t i, int row, int col) const { return magnitude_[row][col][i]; }
+    // Unwrapped phase (radians) of H_rc at grid point i.
+    float phase_at(int32_t i, int row, int col) const { return phase_[row][col][i]; }
     float first_hz() const { return n_points_ > 0 ? freqs_hz_[0] : 0.0f; }
     float last_hz() const { return n_points_ > 0 ? freqs_hz_[n_points_ - 1] : 0.0f; }
 
