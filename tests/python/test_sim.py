@@ -386,6 +386,8 @@ def exact_out_of_band_share(freqs, h, f0: float, tau: float, step: str) -> float
     k = (2.0 / (tau * FS * np.sum(b * a2))) * b[:, None] * np.conj(h0)  # row j: error j's gradient
     if step == "matrix":
         rates = 0.5 * sum(np.outer(k[j], h0[j]) for j in range(h0.shape[0]))
+        if rates.shape[0] > 1:  # the section's floor on A (two actuators)
+            rates += 1e-4 * np.trace(rates).real * np.eye(rates.shape[0])
         k = (np.linalg.inv(rates) / (tau * FS) @ k.T).T
     guard = max(10.0 / (2.0 * np.pi * tau), 5.0)
     out = np.abs(freqs - f0) >= guard  # within the guard of the tone: the designed loop
@@ -403,8 +405,9 @@ def exact_out_of_band_share(freqs, h, f0: float, tau: float, step: str) -> float
      ("demo", ("P1", "P10"), 2500.0, "scalar"),
      # the gear train's 537 Hz mode in the tone's own band, 97 Hz away
      ("coupled-demo", ("P10",), 440.0, "matrix"), ("coupled-demo", ("P1", "P10"), 440.0, "matrix"),
-     # near points where the two paths' relative phase decides the exact norm
-     ("coupled-demo", ("P5", "P8"), 4056.0, "matrix")],
+     # near points where the two paths' relative phase decides the exact norm: with the
+     # Gram's off-diagonal conjugated the first is cut to half, the second 12 % unsafe
+     ("coupled-demo", ("P5", "P8"), 4056.0, "matrix"), ("coupled-demo", ("P5", "P8"), 3100.0, "matrix")],
 )  # fmt: skip
 def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(plant_name, actuators, f0, step) -> None:
     # Safe: the core's share never exceeds the exact spectral-norm share. Tight: with one
@@ -428,9 +431,7 @@ def test_the_out_of_band_step_limit_is_safe_and_not_far_below_the_exact_one(plan
     share = float(Controller(cfg, (freqs, h), enabled=False).status.mu[0]) / nominal_mu
     exact = exact_out_of_band_share(freqs, h, f0, tau, step)
     print(f"\n{actuators} {f0:g} Hz {step}: core share {share:.3f}, exact {exact:.3f}")
-    # Within float32's rounding of the core's gains (the matrix step inverts a 2 x 2 whose
-    # eigenvalues differ 500-fold).
-    assert share <= exact * (1.0 + 2e-3)
+    assert share <= exact * (1.0 + 1e-4)
     assert share >= (0.999 if len(actuators) == 1 else 0.7) * exact
 
 

@@ -934,8 +934,11 @@ void Controller::compute_loop_envelope() {
         float* gram = point_gram_[i];
         gram[0] = gram[1] = gram[2] = gram[3] = 0.0f;
         if (one_at_a_time) {
+            // Switched error reads one sensor at a time: the largest row's norm and each
+            // actuator's largest column entry, for the two bounds (limit_step).
             gram[0] = norm * norm;
-            gram[1] = na > 1 ? norm * norm : 0.0f;
+            gram[2] = column[0];
+            gram[3] = na > 1 ? column[1] : 0.0f;
         } else {
             for (int s = 0; s < cfg_.n_sensors; ++s) {
                 if (!(reads & bit(s))) continue;
@@ -1010,8 +1013,10 @@ void Controller::compute_loop_envelope() {
 }
 
 void Controller::gradient_gram(const Harmonic& h, float& n11, float& n22, float& n12_re, float& n12_im) const {
-    // M's entry (a, j) is channel j's complex gradient coefficient for actuator a,
-    // kc + j ks, times what the channel reads: N[a][b] = sum_j M_aj conj(M_bj).
+    // Returns the Gram of K, K's entry (a, j) channel j's complex gradient coefficient
+    // for actuator a, kc + j ks, times what the channel reads: n[a][b] = sum_j K_aj
+    // conj(K_bj). The loop's error-to-drive map is M = conj(K) (adapt(): the update
+    // applies conj(E) e^{-j theta}), so M M^H = conj(n): limit_step uses n12's conjugate.
     const int na = cfg_.n_actuators;
     n11 = n22 = n12_re = n12_im = 0.0f;
     if (cfg_.algorithm == AVC_ALGO_MIXED) {
@@ -1141,20 +1146,32 @@ void Controller::limit_step(Harmonic& h) {
     // The band's own points (and its guards'), each at this frequency with the loop's
     // exact norm sqrt(lambda_max(G N)), N = M M^H: only those within the guard of the tone
     // itself are the designed loop. The exact value is below both bounds at its point, so
-    // it enters both maxima.
+    // it enters both maxima (switched error keeps the bounds).
     float n11 = 0.0f, n22 = 0.0f, n12_re = 0.0f, n12_im = 0.0f;
     gradient_gram(h, n11, n22, n12_re, n12_im);
     const float det_n = n11 * n22 - (n12_re * n12_re + n12_im * n12_im);
     for (int32_t i = near_first_[b]; i < near_end_[b]; ++i) {
         const float* g = point_gram_[i];
         if (fabsf(path_.frequency_hz(i) - h.f_hz) < loop_guard_hz_ || !(g[0] + g[1] > 0.0f)) continue;
-        // tr(G N) = g11 n11 + g22 n22 + 2 Re(g12 conj(n12)); det(G N) = det G det N.
+        const float k_i = update_gain(point_s_[i], point_c_[i], s0, c0);
+        if (one_at_a_time) {
+            // The two bounds, as for the far points: no exact norm for a loop that switches.
+            const float product = sqrtf(g[0]) * m * k_i;
+            if (product > product_gain) product_gain = product;
+            float column = 0.0f;
+            for (int a = 0; a < na; ++a) column += row[a] * g[2 + a];
+            column *= k_i;
+            if (column > column_gain) column_gain = column;
+            continue;
+        }
+        // tr(G N) = g11 n11 + g22 n22 + 2 Re(g12 conj(N12)), N12 = conj(n12) (gradient_gram);
+        // det(G N) = det G det N.
         const float tr = g[0] * n11 + g[1] * n22 + 2.0f * (g[2] * n12_re - g[3] * n12_im);
         const float det = (g[0] * g[1] - (g[2] * g[2] + g[3] * g[3])) * det_n;
         const float half = 0.5f * tr;
         const float disc = half * half - det;
         const float lambda = half + sqrtf(disc > 0.0f ? disc : 0.0f);
-        const float exact = sqrtf(lambda > 0.0f ? lambda : 0.0f) * update_gain(point_s_[i], point_c_[i], s0, c0);
+        const float exact = sqrtf(lambda > 0.0f ? lambda : 0.0f) * k_i;
         if (exact > product_gain) product_gain = exact;
         if (exact > column_gain) column_gain = exact;
     }

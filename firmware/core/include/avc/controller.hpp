@@ -247,8 +247,9 @@ private:
     int32_t near_end_[kLoopBands] = {};
     float point_s_[AVC_MAX_TABLE_POINTS] = {};  // sin, cos of pi f_i / fs
     float point_c_[AVC_MAX_TABLE_POINTS] = {};
-    // G's g11, g22, Re g12, Im g12 (switched error: the largest row's ||h||^2 on the
-    // diagonal, a bound, as it reads one sensor at a time).
+    // G's g11, g22, Re g12, Im g12 (switched error, which reads one sensor at a time:
+    // the largest row's ||h||^2, unused, and each actuator's largest |h_sa|, for the
+    // product and per-actuator bounds).
     float point_gram_[AVC_MAX_TABLE_POINTS][4] = {};
 
     // Output chain, derived at configure.
