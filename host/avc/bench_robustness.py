@@ -1,7 +1,8 @@
 """`avc bench robustness`: adaptation against a plant that is not what its table says.
 
 Each case runs SIMO, switched and mixed error with path tracking off and on, on the
-demonstration gearbox at one fixed tone, and reports the objective at the run's end and
+demonstration housing alone (``housing-demo``: the cases are built around its 2513 Hz
+mode and its paths) at one fixed tone, and reports the objective at the run's end and
 its least-squares optimum for the plant as it is then (docs/CONTROL.md section 8):
 
 - a table 150 degrees off: the controller's table rotated, the plant unchanged;
@@ -69,7 +70,7 @@ def scenario_of(case: Case, algorithm: str, tracking: str) -> Scenario:
         mix_groups=(MIX_GROUPS[len(case.actuators)] if algorithm == "mixed" else None),
     )  # fmt: skip
     return Scenario(
-        model=load_model(None), duration_s=case.duration_s, control_on_s=0.3, actuators=case.actuators,
+        model=load_model("housing-demo"), duration_s=case.duration_s, control_on_s=0.3, actuators=case.actuators,
         excitation=Excitation(tones=Tones(freqs_hz=(TONE_HZ,), force_n=(3.0,)), broadband=Broadband(0.005)),
         controller=cfg if algorithm else None, path_phase_error_deg=case.phase_error_deg,
         path_gain_error=case.gain_error, drift=case.drift,

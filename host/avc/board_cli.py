@@ -719,7 +719,9 @@ def register(sub: Any) -> None:
         "and print its port; every board command works against it (flash excepted).",
     )
     vb.add_argument("--log-dir", default="virtual-sd", help="directory that serves as the SD card")
-    vb.add_argument("--plant", help="modal model JSON, or coupled-demo (default: the demonstration gearbox)")
+    vb.add_argument(
+        "--plant", help="modal model JSON, or housing-demo (default: the demonstration gearbox, housing and gear train)"
+    )
     vb.add_argument("--seconds", type=number(0.001, 1e7, "s"), help="stop after this much simulated time")
     vb.add_argument("--port-file", help="also write the port name to this file")
     vb.add_argument("--serial", type=integer(0, 2**32 - 1), default=1, help="serial number it reports")

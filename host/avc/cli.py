@@ -29,7 +29,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         print(json.dumps(results, indent=2, default=str))
     else:
         print("The study's controller case on the simulated demonstration gearbox: 3rd gear rig tones")
-        print("1958/2500/2936/4056 Hz, control at 2500 Hz, actuator at P10, firmware in the loop.")
+        print("1958/2500/2936/4056 Hz, control at 2500 Hz, actuator at P4, firmware in the loop.")
         if args.bench:
             print("As a bench sees it: the table from a simulated stepped-sine identification, more sensor and")
             print("broadband noise, the modes 0.3 % lower and the actuator 10 % weaker than at identification.")
@@ -630,7 +630,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     export.add_argument("out", help="output .npz")
     export.add_argument(
-        "--plant", default=None, help="model file, or coupled-demo (default: the demonstration gearbox)"
+        "--plant",
+        default=None,
+        help="model file, or housing-demo (default: the demonstration gearbox, housing and gear train)",
     )
     export.add_argument(
         "--fs", type=number(5000.0, 200000.0, "Hz"), default=20000.0, help="loop rate in Hz (default 20000)"
@@ -664,7 +666,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--c", dest="output_matrix", help="with A.mtx: the output matrix C (Matrix Market, displacements x states)"
     )
     imp.add_argument("--out", required=True, help="model JSON to write")
-    imp.add_argument("--gears", help="model JSON whose gears (teeth, bearing loads) to take (default: the demo's)")
+    imp.add_argument("--gears", help="model JSON whose gears (teeth, bearing loads) to take (default: housing-demo's)")
     imp.add_argument(
         "--damping",
         type=number(1e-5, 0.5),
@@ -695,7 +697,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Print a plant model's modes, damping and points, and plot its mode "
         "table and the secondary paths of every candidate.",
     )
-    show.add_argument("--plant", default=None, help="model file, or coupled-demo (default: the demonstration gearbox)")
+    show.add_argument(
+        "--plant",
+        default=None,
+        help="model file, or housing-demo (default: the demonstration gearbox, housing and gear train)",
+    )
     show.add_argument("--out", default="reports/plant", help="folder for the plots (default reports/plant)")
     show.set_defaults(func=_cmd_plant_show)
 
@@ -751,7 +757,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Identify every candidate's paths on simulated noise runs and compare "
         "the placement decisions with those from the exact FRFs.",
     )
-    check.add_argument("--plant", default=None, help="model file, or coupled-demo (default: the demonstration gearbox)")
+    check.add_argument(
+        "--plant",
+        default=None,
+        help="model file, or housing-demo (default: the demonstration gearbox, housing and gear train)",
+    )
     check.add_argument(
         "--seconds", type=number(0.5, 3600.0, "s"), default=6.0, help="noise run per candidate (default 6 s)"
     )

@@ -1,10 +1,12 @@
 """`avc demo`: the study's controller case on the simulated demonstration gearbox.
 
-3rd gear rig excitation with the study's tones (1958, 2500, 2936, 4056 Hz), control at
-2500 Hz with one actuator at P10, every multi-point strategy of the study in closed loop
-through the firmware; then all four tones at once, and two actuators (clutch-case P1
-plus transverse-case P10). Each case is reported next to the least-squares optimum of
-its own objective (docs/CONTROL.md section 7).
+3rd gear rig excitation with the study's tones (1958, 2500, 2936, 4056 Hz) on the
+coupled gearbox (housing and gear train, the excitation inside the train), control at
+2500 Hz with one actuator at P4, every multi-point strategy of the study in closed loop
+through the firmware; then all four tones at once, and two actuators (clutch-case P5
+plus transverse-case P4). P4 and P5 + P4 are `avc place attenuation`'s single and pair
+for the four tones on this gearbox (the study's P10 suits its own housing). Each case is reported
+next to the least-squares optimum of its own objective (docs/CONTROL.md section 7).
 
 With bench=True the same cases run as a bench would see them (docs/CONTROL.md section 9):
 the controller's table from the simulated stepped-sine identification instead of the
@@ -52,7 +54,7 @@ def base_scenario(seconds: float) -> Scenario:
         duration_s=seconds,
         control_on_s=0.3,
         sensors=MOUNTING_POINTS,
-        actuators=("P10",),
+        actuators=("P4",),
         excitation=Excitation(
             tones=Tones(freqs_hz=STUDY_TONES, force_n=(3.0, 3.0, 3.0, 3.0)), broadband=Broadband(0.01)
         ),
@@ -82,8 +84,8 @@ def transmissibility(scenario: Scenario, measured: int, virtual: int) -> complex
 
 def cases(seconds: float) -> list[tuple[str, Scenario, Any]]:
     """(name, scenario, transmissibility) per case. Two actuators: with path weights the two
-    directions of the update differ about 50-fold in rate; the matrix step (the default)
-    gives both tau_s, the scalar one would need about 50 tau_s for the weak one."""
+    directions of the update can differ many-fold in rate; the matrix step (the default)
+    gives both tau_s."""
     base = base_scenario(seconds)
     one = ControllerConfig(n_sensors=7, fixed_hz=(CONTROL_HZ,), tau_s=0.1)
     t_vp = transmissibility(base, measured=6, virtual=0)
@@ -122,10 +124,10 @@ def cases(seconds: float) -> list[tuple[str, Scenario, Any]]:
             None,
         ),
         (
-            "two actuators P1 + P10",
+            "two actuators P5 + P4",
             replace(
                 base,
-                actuators=("P1", "P10"),
+                actuators=("P5", "P4"),
                 duration_s=seconds + 5.0,
                 controller=replace(one, n_actuators=2, algorithm="simo", weights="path", tau_s=0.02),
             ),
@@ -163,7 +165,7 @@ def run_demo(out: Path, seconds: float = 2.5, progress: bool = True, bench: bool
         reports.append(case)
     title = (
         "AVC demo: the study's 2500 Hz case on the simulated demonstration gearbox "
-        "(3rd gear rig tones, actuator at P10, firmware in the loop)"
+        "(3rd gear rig tones, actuator at P4, firmware in the loop)"
     )
     settings: dict[str, Any] = {"tones_hz": list(STUDY_TONES), "control_hz": CONTROL_HZ}
     if bench:

@@ -456,7 +456,9 @@ def register(sub: Any) -> None:
     csub = cal.add_subparsers(dest="calibrate_command", metavar="STEP", required=True)
     camp = csub.add_parser("campaign", help="simulate a calibration campaign (run-ups with MFC and accelerometer)")
     camp.add_argument("--out", default="campaign")
-    camp.add_argument("--plant", help="modal model JSON, or coupled-demo (default: the demonstration gearbox)")
+    camp.add_argument(
+        "--plant", help="modal model JSON, or housing-demo (default: the demonstration gearbox, housing and gear train)"
+    )
     camp.add_argument("--points", default="MPB1,MPF2")
     camp.add_argument("--gears", default="1,2,3")
     camp.add_argument("--torques", default="50,100,150,200")
@@ -518,7 +520,9 @@ def register(sub: Any) -> None:
     model = sub.add_parser("model", help="modal model: simulated tests and damping update")
     msub = model.add_subparsers(dest="model_command", metavar="STEP", required=True)
     meas = msub.add_parser("measure", help="simulate an impact test (receptance) or an operating test (--reference)")
-    meas.add_argument("--plant", help="modal model JSON, or coupled-demo (default: the demonstration gearbox)")
+    meas.add_argument(
+        "--plant", help="modal model JSON, or housing-demo (default: the demonstration gearbox, housing and gear train)"
+    )
     meas.add_argument("--inputs", default="P1,P9,P10", help="force points (or excitation points with --reference)")
     meas.add_argument("--outputs", help="response points (default: every sensor point but EOL)")
     meas.add_argument("--reference", help="reference point: transmissibilities")
@@ -537,7 +541,9 @@ def register(sub: Any) -> None:
         "matrix plot.",
     )
     corr.add_argument("measurement", help="receptances: `avc model measure` npz or a hammer test's UFF 58 file")
-    corr.add_argument("--plant", help="the model, or coupled-demo (default: the demonstration gearbox)")
+    corr.add_argument(
+        "--plant", help="the model, or housing-demo (default: the demonstration gearbox, housing and gear train)"
+    )
     corr.add_argument(
         "--prominence", type=number(0.1, 100.0, "dB"), default=6.0, help="peak prominence in dB (default 6)"
     )
@@ -552,7 +558,10 @@ def register(sub: Any) -> None:
         "or transmissibilities (output only); write the plant with the new damping.",
     )
     upd.add_argument("measurement", help="`avc model measure` npz, or an `avc frf --reference` npz")
-    upd.add_argument("--plant", help="the model to update, or coupled-demo (default: the demonstration gearbox)")
+    upd.add_argument(
+        "--plant",
+        help="the model to update, or housing-demo (default: the demonstration gearbox, housing and gear train)",
+    )
     upd.add_argument(
         "--excitation",
         help="transmissibility: uncorrelated force points (default: the model's excitation points: "
@@ -588,7 +597,9 @@ def register(sub: Any) -> None:
         "(required acceleration / transfer accelerance) over a speed range, worst case over points "
         "and candidates, against the coupled actuator's force at its voltage limit.",
     )
-    fr.add_argument("--plant", help="modal model JSON, or coupled-demo (default: the demonstration gearbox)")
+    fr.add_argument(
+        "--plant", help="modal model JSON, or housing-demo (default: the demonstration gearbox, housing and gear train)"
+    )
     fr.add_argument("--gear", type=integer(1, 10), default=3)
     fr.add_argument("--torque", type=number(1.0, 5000.0, "N m"), default=100.0)
     fr.add_argument(

@@ -477,7 +477,8 @@ def build_model(
             f"{source}: the points table names mesh points; give --gears with a model whose gears load them "
             "(+1 on each pinion, -1 on its wheel: coupled-demo has the form)"
         )
-    reference = load_model(gears_from)
+    # Without --gears, bearing points take the housing alone's gears (its bearing loads).
+    reference = load_model(gears_from if gears_from is not None else "housing-demo")
     if n_bearings == 0 and gears_from is None:
         # A housing without its bearings named: no primary path, the rest of the tools work.
         notes.append("no bearing points: the model has no primary path (placement and control tools still work)")
@@ -485,14 +486,14 @@ def build_model(
         reference = replace(reference, gears=replace(g, bearing_load=np.zeros((g.bearing_load.shape[0], 0))))
     if reference.gears.bearing_load.shape[1] != n_bearings:
         raise InputError(
-            f"--gears {gears_from or '(the demonstration gearbox)'}: its bearing loads are for "
+            f"--gears {gears_from or '(the demonstration housing)'}: its bearing loads are for "
             f"{reference.gears.bearing_load.shape[1]} points, the points table has {n_bearings} "
             f"{kind} points; give a model whose gears match (the teeth and each gear's "
             "load at those points, in the points table's order)"
         )
     gears: Gears = reference.gears
     if gears_from is None:
-        notes.append("gears (teeth and bearing loads) from the demonstration gearbox; give --gears for your own")
+        notes.append("gears (teeth and bearing loads) from the demonstration housing; give --gears for your own")
     order = np.argsort(modes.freqs_hz)
     model = ModalModel(
         name=name,

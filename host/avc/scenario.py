@@ -5,7 +5,7 @@ names the file, the section and key, and what is allowed. Values the controller 
 rejects come back the same way (the core is the single judge of controller settings).
 Nothing runs until the whole file has been checked and the controller configured.
 
-    [plant]       file = "model.json" | "coupled-demo" (default: the demonstration gearbox), fs_hz = 20000
+    [plant]       file = "model.json" | "housing-demo" (default: the demonstration gearbox), fs_hz = 20000
     [run]         duration_s = 2.0, control_on_s = 0.3, restart_s = [...] (clear faults, start again)
     [sensors]     names = ["MPF1", ...]           (default: the seven mounting points)
     [actuators]   positions = ["P10"]

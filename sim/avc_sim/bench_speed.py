@@ -7,6 +7,8 @@ speed tracker). Each order's level is measured by order tracking: the sensor sig
 demodulated with the exact shaft phase (2 pi x order x teeth x revolutions), averaged
 over 0.1 s windows; residual_db is the controlled level over the uncontrolled one (the
 same primary without control) in the steady middle of the ramp, summed over sensors.
+It runs on the demonstration housing alone (``housing-demo``), where its targets and
+the stale-reference case were set.
 
 Cases:
 - exact: the profile's rpm given to the controller (as a host in the loop would, with
@@ -94,7 +96,7 @@ def controller(n_sensors: int, gearbox: Any) -> ControllerConfig:
 
 
 def scenario_of(case: Case, duration_s: float, fs_hz: float = 20000.0) -> Scenario:
-    model = load_model(None)
+    model = load_model("housing-demo")
     base = Scenario(model=model, fs_hz=fs_hz, duration_s=duration_s, control_on_s=1.0)
     change = case.gear_change_s(duration_s)
     changes = ((change, 4),) if change is not None else ()
@@ -154,7 +156,7 @@ def _fault_names(bits: int) -> list[str]:
 def measure(duration_s: float = 90.0, progress: bool = False) -> dict[str, Any]:
     from tqdm import tqdm
 
-    model = load_model(None)
+    model = load_model("housing-demo")
     teeth = list(model.gears.pinion_teeth)
     results: dict[str, tuple[Case, Scenario, SimResult]] = {}
     for case in tqdm(CASES, desc="bench speed", unit="run", disable=not progress):

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import DEFAULT_MODEL, Gears, ModalModel, Point
+from .model import HOUSING_MODEL, Gears, ModalModel, Point
 
 # name, kind, housing, x, y, z (m); x < 0 clutch case, x > 0 transverse case.
 POINTS = [
@@ -123,7 +123,7 @@ def generate(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description="Write the seeded demonstration gearbox model.")
-    parser.add_argument("out", nargs="?", default=str(DEFAULT_MODEL), help="output JSON (default: the shipped file)")
+    parser.add_argument("out", nargs="?", default=str(HOUSING_MODEL), help="output JSON (default: the shipped file)")
     parser.add_argument("--seed", type=int, default=20240611)
     args = parser.parse_args()
     generate(args.seed).save(Path(args.out))

@@ -50,10 +50,15 @@ HOUSINGS = ("clutch", "transverse")
 MAX_MODE_HZ = 1e6
 MAX_SHAPE = 1e3  # 1/sqrt(kg): 1 / sqrt(1e-6 kg)
 MAX_LOAD_SHARE = 100.0
-DEFAULT_MODEL = Path(__file__).parent / "data" / "demo_gearbox.json"
+# The demonstration gearbox: the housing and the gear train as two substructures, the mesh
+# force inside the train (generate_coupled.py); the housing alone (generate.py) is kept
+# for the tools and tests whose subject is one structure with bearing loads.
 COUPLED_MODEL = Path(__file__).parent / "data" / "demo_coupled.json"
-# Names every --plant option takes besides a file: the shipped models.
-NAMED_MODELS = {"demo": DEFAULT_MODEL, "coupled-demo": COUPLED_MODEL}
+HOUSING_MODEL = Path(__file__).parent / "data" / "demo_gearbox.json"
+DEFAULT_MODEL = COUPLED_MODEL
+# Names every --plant option takes besides a file: the shipped models ("coupled-demo" is
+# the default's older name).
+NAMED_MODELS = {"demo": DEFAULT_MODEL, "coupled-demo": COUPLED_MODEL, "housing-demo": HOUSING_MODEL}
 
 
 class ModelError(ValueError):
@@ -226,7 +231,8 @@ def _require(data: dict[str, Any], key: str, kind: type | tuple[type, ...], wher
 def model_path(name: str | Path | None, folder: Path | None = None) -> Path:
     """The file a --plant value or a scenario's [plant] file names: the default
     demonstration gearbox for None; a file of that name (in folder, if given); else a
-    shipped model's name ("demo", "coupled-demo"); else the file, for the reader's error."""
+    shipped model's name ("demo", "coupled-demo", "housing-demo"); else the file, for the
+    reader's error."""
     if name is None:
         return DEFAULT_MODEL
     path = Path(folder) / name if folder is not None else Path(name)
@@ -237,7 +243,7 @@ def model_path(name: str | Path | None, folder: Path | None = None) -> Path:
 
 def load_model(path: str | Path | None = None) -> ModalModel:
     """Read and check a model file (model_path's rules: None is the default demonstration
-    gearbox, "demo" and "coupled-demo" the shipped models unless a file has that name)."""
+    gearbox, the names in NAMED_MODELS the shipped models unless a file has that name)."""
     path = model_path(path)
     try:
         data = json.loads(path.read_text())

@@ -32,14 +32,14 @@ def test_two_actuators_reach_the_least_squares_optimum_with_blocks(update_block:
         model=model,
         duration_s=3.0,
         control_on_s=0.3,
-        actuators=("P1", "P10"),
+        actuators=("P2", "P4"),
         excitation=Excitation(tones=Tones(freqs_hz=(TONE,), force_n=(2.0,)), broadband=Broadband(0.005)),
         controller=ControllerConfig(
             n_sensors=7, n_actuators=2, algorithm="simo", fixed_hz=(TONE,), tau_s=0.05, update_block=update_block
         ),
     )
     result = run(scenario)
-    h = build_plant(model, FS, MOUNTING_POINTS, ("P1", "P10")).secondary(np.array([TONE]))[0]
+    h = build_plant(model, FS, MOUNTING_POINTS, ("P2", "P4")).secondary(np.array([TONE]))[0]
     d = phasor(result.sensor_volts[: int(0.3 * FS)], TONE, int(0.1 * FS))  # before control
     u, *_ = np.linalg.lstsq(h, -d, rcond=None)
     optimum = np.sum(np.abs(d + h @ u) ** 2)

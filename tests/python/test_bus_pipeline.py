@@ -150,6 +150,7 @@ def test_a_pipelined_board_controls_at_100_khz(tmp_path: Path) -> None:
     path = tmp_path / "fast.toml"
     path.write_text(
         "[plant]\nfs_hz = 100000\nbus_pipeline = true\n[run]\nduration_s = 1.0\ncontrol_on_s = 0.2\n"
+        '[actuators]\npositions = ["P4"]\n'
         '[excitation]\ntones_hz = [2500]\n[controller]\nalgorithm = "simo"\nweights = "path"\n'
         "harmonics_hz = [2500]\ntau_s = 0.05\n"
     )

@@ -38,7 +38,7 @@ def test_demo_writes_the_report_folder(demo) -> None:
         "mixed transverse case",
         "projected MPB4 -> MPF1",
         "SIMO all four tones",
-        "two actuators P1 + P10",
+        "two actuators P5 + P4",
     ):
         assert wanted in names
     for case in results["cases"]:
@@ -148,7 +148,7 @@ def test_fault_example_trips_the_guard(tmp_path) -> None:
 def test_plant_show_and_export(tmp_path) -> None:
     result = avc("plant", "show", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
-    assert "130 modes" in result.stdout and (tmp_path / "secondary_paths.png").is_file()
+    assert "142 modes" in result.stdout and (tmp_path / "secondary_paths.png").is_file()
     result = avc("plant", "export", str(tmp_path / "frf.npz"))
     assert result.returncode == 0, result.stderr
     data = np.load(tmp_path / "frf.npz")
@@ -161,7 +161,7 @@ def test_plant_show_and_export(tmp_path) -> None:
     coupled = np.load(tmp_path / "coupled.npz")
     assert coupled["primary"].shape[1] == data["primary"].shape[1] and np.abs(coupled["primary"]).max() > 0
     result = avc("plant", "export", str(tmp_path / "x.npz"), "--plant", "coupled")
-    assert result.returncode == 2 and "the shipped ones: demo, coupled-demo" in result.stderr
+    assert result.returncode == 2 and "the shipped ones: demo, coupled-demo, housing-demo" in result.stderr
 
 
 RUNUP = """
@@ -264,8 +264,9 @@ def test_a_coast_down_is_judged_after_control_has_settled_and_gets_its_campbell_
 
 
 def test_orders_at_a_steady_speed_report_a_convergence_time_not_order_tracks(tmp_path) -> None:
-    # 6522 1/min: the 23-tooth mesh at 2500 Hz, where one actuator at P10 reduces the sum well.
+    # 6522 1/min: the 23-tooth mesh at 2500 Hz, where one actuator at P4 reduces the sum well.
     text = COAST_DOWN.replace("rpm_profile = [[0.0, 5000.0], [3.0, 1000.0]]", "rpm = 6522")
+    text += '[actuators]\npositions = ["P4"]\n'
     out = tmp_path / "report"
     result = avc("sim", "run", str(write(tmp_path, text)), "--out", str(out), "--json")
     assert result.returncode == 0, result.stderr

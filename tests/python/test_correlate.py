@@ -27,7 +27,7 @@ def avc(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def truth():
-    return load_model()
+    return load_model("housing-demo")  # well-separated housing modes to pair
 
 
 def test_mac_is_one_for_scaled_shapes_and_zero_for_orthogonal_ones() -> None:
@@ -101,7 +101,8 @@ def test_the_joint_fit_recovers_a_known_joint_from_its_path(truth, tmp_path) -> 
         tmp_path / "path.npz", freqs_hz=f, fs_hz=20000.0, point_names=np.array(points),
         candidate_names=np.array(["P1"]), secondary=h[:, :, None],
     )  # fmt: skip
-    out = avc("model", "update", str(tmp_path / "path.npz"), "--joints", "--out", str(tmp_path / "j.json"), "--json")
+    out = avc("model", "update", str(tmp_path / "path.npz"), "--plant", "housing-demo", "--joints", "--out",
+              str(tmp_path / "j.json"), "--json")  # fmt: skip
     assert out.returncode == 0, out.stderr
     fitted = json.loads((tmp_path / "j.json").read_text())["joints"][0]["fitted"]
     assert fitted["stiffness_n_per_m"] == pytest.approx(joint.stiffness_n_per_m, rel=0.01)

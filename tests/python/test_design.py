@@ -316,7 +316,7 @@ def test_unstable_fitted_poles_are_warned_about() -> None:
 
 @pytest.fixture(scope="module")
 def perturbed():
-    true = load_model(None)
+    true = load_model("housing-demo")
     rng = np.random.default_rng(3)
     factors = np.exp(rng.uniform(np.log(0.3), np.log(3.0), true.damping.size))
     return true, replace(true, damping=true.damping * factors)
@@ -361,8 +361,8 @@ def test_model_commands_write_an_updated_plant(tmp_path: Path, perturbed) -> Non
     start_file = tmp_path / "start.json"
     start_file.write_text(json.dumps(start.to_json()))
     meas = tmp_path / "m.npz"
-    made = avc("model", "measure", "--inputs", "P10", "--outputs", "MPB1,MPB3", "--band", "400", "1500", "--out",
-               str(meas))  # fmt: skip
+    made = avc("model", "measure", "--plant", "housing-demo", "--inputs", "P10", "--outputs", "MPB1,MPB3",
+               "--band", "400", "1500", "--out", str(meas))  # fmt: skip
     assert made.returncode == 0, made.stderr
     out = tmp_path / "updated.json"
     upd = avc("model", "update", str(meas), "--plant", str(start_file), "--out", str(out), "--json")
@@ -379,8 +379,16 @@ def test_model_commands_write_an_updated_plant(tmp_path: Path, perturbed) -> Non
 # ---------------------------------------------------------------- force requirement
 
 
-def test_force_requirement_is_acceleration_over_accelerance() -> None:
-    model = load_model(None)
+def mesh_pattern(model, mesh) -> np.ndarray:
+    """The docs' force law at unit F_ref: the bearing shares with their load shift for a
+    housing alone, +1 and -1 at the engaged pinion and wheel for a mesh force."""
+    load_row = model.gears.bearing_load[mesh.gear - 1]
+    return load_row.astype(complex) if model.mesh_excited else mesh.bearing_pattern(load_row)
+
+
+@pytest.mark.parametrize("plant", ["housing-demo", "coupled-demo"])
+def test_force_requirement_is_acceleration_over_accelerance(plant) -> None:
+    model = load_model(plant)
     op = force.OperatingRange(gear=3, torque_nm=100.0, rpm_lo=3000.0, rpm_hi=3000.0, rpm_step=1.0)
     r = force.requirement(model, op, ["MPB1"], ["P10"], band_hz=(500.0, 5000.0))
     # Independent: the 1st mesh order at 3000 rpm, F_b = F_ref (T/T_ref)^0.8 sqrt(n/n_ref) pattern_b.
@@ -388,9 +396,9 @@ def test_force_requirement_is_acceleration_over_accelerance() -> None:
 
     f = 3000.0 / 60.0 * model.gears.pinion_teeth[2]
     mesh = GearMesh(gear=3, torque_nm=100.0)
-    pattern = mesh.bearing_pattern(model.gears.bearing_load[2]) * np.exp(1j * excitation_phases(model, 1, 5)[0])
+    pattern = mesh_pattern(model, mesh) * np.exp(1j * excitation_phases(model, 1, 5)[0])
     forces = mesh.force_ref_n * 1.0 * 1.0 * pattern
-    x = model.receptance(np.array([f]), ["MPB1"], model.bearings)[0, 0] @ forces
+    x = model.receptance(np.array([f]), ["MPB1"], model.excitation_points)[0, 0] @ forces
     h_act = model.receptance(np.array([f]), ["MPB1"], ["P10"])[0, 0, 0]
     expected = abs(x / h_act)  # the w^2 of both accelerations cancels
     k = int(np.argmin(np.abs(r["freqs_hz"] - f)))
@@ -400,7 +408,8 @@ def test_force_requirement_is_acceleration_over_accelerance() -> None:
     assert r["available_n"][k, 0] == pytest.approx(abs(joint_forces(model, np.array([f]), ["P10"])[0, 0, 0]) * 60.0)
 
 
-def test_the_voltage_drives_the_force_the_mounted_structure_needs() -> None:
+@pytest.mark.parametrize("plant", ["housing-demo", "coupled-demo"])
+def test_the_voltage_drives_the_force_the_mounted_structure_needs(plant) -> None:
     # Independent: the voltage that cancels MPB1 on the plant with P10 mounted, from the
     # coupled state space (the disturbance with P10 attached) and the impedance-coupled
     # receptance per volt (plant.coupled_receptance); times the joint force per volt that
@@ -408,18 +417,14 @@ def test_the_voltage_drives_the_force_the_mounted_structure_needs() -> None:
     from avc_sim.excitation import GearMesh, excitation_phases
     from avc_sim.plant import continuous_modal, coupled_receptance, coupled_state_space, joint_forces
 
-    model = load_model(None)
+    model = load_model(plant)
     op = force.OperatingRange(gear=3, torque_nm=100.0, rpm_lo=3000.0, rpm_hi=3000.0, rpm_step=1.0)
     r = force.requirement(model, op, ["MPB1"], ["P10"], band_hz=(500.0, 5000.0))
     f = np.array([3000.0 / 60.0 * model.gears.pinion_teeth[2]])
     mesh = GearMesh(gear=3, torque_nm=100.0)
-    forces = (
-        mesh.force_ref_n
-        * mesh.bearing_pattern(model.gears.bearing_load[2])
-        * np.exp(1j * excitation_phases(model, 1, 5)[0])
-    )
+    forces = mesh.force_ref_n * mesh_pattern(model, mesh) * np.exp(1j * excitation_phases(model, 1, 5)[0])
     ss = coupled_state_space(model, ["P10"])
-    inputs = [ss.n_actuators + i for i in model.indices(model.bearings)]
+    inputs = [ss.n_actuators + i for i in model.indices(model.excitation_points)]
     mounted = continuous_modal(ss, model.indices(["MPB1"]), inputs).frf(f)[0, 0] @ forces
     volts = -mounted / coupled_receptance(model, f, ["P10"], ["MPB1"])[0, 0, 0]
     expected = abs(volts * joint_forces(model, f, ["P10"])[0, 0, 0])

@@ -41,7 +41,7 @@ def test_identified_path_matches_the_exact_discrete_path() -> None:
 
 def test_a_controller_on_the_identified_table_reaches_the_optimum() -> None:
     base = Scenario(
-        model=load_model(), duration_s=2.5, control_on_s=0.3, actuators=("P10",),
+        model=load_model(), duration_s=2.5, control_on_s=0.3, actuators=("P4",),
         excitation=Excitation(tones=Tones(freqs_hz=(2500.0,), force_n=(3.0,)), broadband=Broadband(0.01)),
         controller=ControllerConfig(n_sensors=7, algorithm="simo", weights="path", fixed_hz=(2500.0,), tau_s=0.1),
     )  # fmt: skip
@@ -72,7 +72,7 @@ def test_with_pipelined_buses_the_identification_sees_two_samples_more_latency()
 
 def test_a_pipelined_board_needs_the_latency_in_its_table() -> None:
     base = Scenario(
-        model=load_model(), duration_s=2.0, control_on_s=0.3, actuators=("P10",), bus_pipeline=True,
+        model=load_model(), duration_s=2.0, control_on_s=0.3, actuators=("P2",), bus_pipeline=True,
         excitation=Excitation(tones=Tones(freqs_hz=(3300.0,), force_n=(3.0,))),
         controller=ControllerConfig(n_sensors=7, algorithm="simo", weights="path", fixed_hz=(3300.0,), tau_s=0.1),
     )  # fmt: skip

@@ -221,7 +221,8 @@ def exported(tmp_path_factory):
     from avc_sim.export import export_frf
 
     path = tmp_path_factory.mktemp("export") / "frf.npz"
-    export_frf(load_model(), path)
+    # The housing alone: the regression figures (1500 Hz, P11 and P2) are its.
+    export_frf(load_model("housing-demo"), path)
     return path
 
 
@@ -244,7 +245,7 @@ def test_a_mounted_set_sees_the_disturbance_and_paths_of_the_coupled_plant(expor
     from avc_sim import load_model
     from avc_sim.runner import build_plant
 
-    model = load_model()
+    model = load_model("housing-demo")
     frf = FrfSet.load(exported)
     with open_npz(exported, "an export") as z:
         freqs = z.array("freqs_hz", ndim=1)
@@ -289,7 +290,7 @@ def test_place_attenuation_judges_each_candidate_on_the_structure_with_it_mounte
         assert out.returncode == 0, out.stderr
         return json.loads(out.stdout)
 
-    model = load_model()
+    model = load_model("housing-demo")
     points = [p for p in FrfSet.load(exported).point_names if p != "EOL"]
     tone = np.array([1500.0])
     d = 3.0 * coupled_primary(model, ["P11"], points, tone)[0]  # the default 3 N

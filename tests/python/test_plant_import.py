@@ -31,7 +31,8 @@ def modal_sum(freqs_hz, damping, shapes, f, j: int, k: int) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def demo():
-    return load_model()
+    # The housing alone: a plain modal model with bearing points, what the importers read.
+    return load_model("housing-demo")
 
 
 def write_points(path: Path, demo, with_nodes: bool) -> None:

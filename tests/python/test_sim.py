@@ -204,10 +204,13 @@ def test_identification_from_a_noise_run_gives_back_the_exported_frf(model, tmp_
 
 
 def simo_scenario(model, **kwargs) -> Scenario:
+    # P7: on the demonstration gearbox its least-squares optimum is 7.0 and 3.9 dB below
+    # the disturbance at these tones (P10's 0.6 and 1.4).
     tones = (2500.0, 2936.0)
     base = Scenario(
         model=model,
         duration_s=2.5,
+        actuators=("P7",),
         control_on_s=0.3,
         excitation=Excitation(tones=Tones(freqs_hz=tones, force_n=(2.0, 2.0)), broadband=Broadband(0.005)),
         controller=ControllerConfig(n_sensors=7, algorithm="simo", weights="path", fixed_hz=tones, tau_s=0.05),
@@ -222,7 +225,7 @@ def test_simo_with_exported_paths_settles_at_the_least_squares_optimum(model, tm
     exported = export_frf(model, tmp_path / "frf.npz", fs_hz=FS, freqs_hz=np.array(tones))
     points = list(exported["point_names"])
     rows = [points.index(p) for p in MOUNTING_POINTS]
-    c = list(exported["candidate_names"]).index("P10")
+    c = list(exported["candidate_names"]).index("P7")
     n = result.sensor_volts.shape[0]
     for i, f in enumerate(tones):
         h = exported["secondary"][i, rows, c][:, None]
@@ -254,7 +257,7 @@ def test_a_sensor_stuck_at_a_rail_is_dropped_and_control_goes_on(model) -> None:
 
 
 def test_a_dead_actuator_changes_nothing_at_the_sensors(model) -> None:
-    result = run(simo_scenario(model, duration_s=1.5, actuator_dead_s={"P10": 0.0}))
+    result = run(simo_scenario(model, duration_s=1.5, actuator_dead_s={"P7": 0.0}))
     n = result.sensor_volts.shape[0]
     d = before_control(result, 2500.0)
     e = phasor(result.sensor_volts, 2500.0, n - 4000)
@@ -284,9 +287,14 @@ def test_the_controller_tracks_an_rpm_step(model) -> None:
     assert result.state[-1] == 2
 
 
-def test_primary_path_depends_on_gear_and_load(model) -> None:
+@pytest.mark.parametrize("plant_name", ["housing-demo", "coupled-demo"])
+def test_primary_path_depends_on_gear_and_load(plant_name) -> None:
+    # The housing alone: the bearing loads shift with torque, so the pattern changes with
+    # load. The coupled gearbox: one mesh force between pinion and wheel, whatever the
+    # torque (its level only), so the pattern changes with the gear and not with load.
     from avc_sim.excitation import DisplacementSynthesis
 
+    model = load_model(plant_name)
     plant = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
 
     def shape(gear: int, torque: float) -> np.ndarray:
@@ -301,7 +309,11 @@ def test_primary_path_depends_on_gear_and_load(model) -> None:
         return p / np.linalg.norm(p)  # the pattern over the mounting points, level removed
 
     base = shape(3, 100.0)
-    assert np.linalg.norm(shape(3, 300.0) - base * np.vdot(base, shape(3, 300.0))) > 0.05  # load
+    load_change = np.linalg.norm(shape(3, 300.0) - base * np.vdot(base, shape(3, 300.0)))
+    if model.mesh_excited:
+        assert load_change < 1e-9
+    else:
+        assert load_change > 0.05
     other_gear = shape(4, 100.0)
     assert np.linalg.norm(other_gear - base * np.vdot(base, other_gear)) > 0.05  # gear
 
@@ -334,12 +346,12 @@ def test_two_actuators_reach_the_least_squares_optimum(model) -> None:
         model=model,
         duration_s=3.0,
         control_on_s=0.3,
-        actuators=("P1", "P10"),
+        actuators=("P2", "P4"),
         excitation=Excitation(tones=Tones(freqs_hz=tones, force_n=(2.0,)), broadband=Broadband(0.005)),
         controller=ControllerConfig(n_sensors=7, n_actuators=2, algorithm="simo", fixed_hz=tones, tau_s=0.05),
     )
     result = run(scenario)
-    plant = build_plant(model, FS, MOUNTING_POINTS, ("P1", "P10"))
+    plant = build_plant(model, FS, MOUNTING_POINTS, ("P2", "P4"))
     h = plant.secondary(np.array(tones))[0]  # (7, 2)
     d = before_control(result, 2500.0)
     u, *_ = np.linalg.lstsq(h, -d, rcond=None)
@@ -350,7 +362,7 @@ def test_two_actuators_reach_the_least_squares_optimum(model) -> None:
     assert abs(10 * np.log10(after / optimum)) < 0.5
 
 
-@pytest.mark.parametrize("plant", ["demo", "coupled-demo"])
+@pytest.mark.parametrize("plant", ["housing-demo", "coupled-demo"])
 @pytest.mark.parametrize("algorithm", ["simo", "switched", "mixed"])
 def test_at_low_speed_the_drive_stays_at_the_controlled_orders(model, plant, algorithm) -> None:
     # Starting from rest to 600 rpm the orders (up to 460 Hz) see paths 60-90 dB below
@@ -400,9 +412,9 @@ def exact_out_of_band_share(freqs, h, f0: float, tau: float, step: str) -> float
 
 @pytest.mark.parametrize(
     ("plant_name", "actuators", "f0", "step"),
-    [("demo", ("P10",), 400.0, "matrix"), ("demo", ("P10",), 1200.0, "matrix"),
-     ("demo", ("P1", "P10"), 700.0, "matrix"), ("demo", ("P1", "P10"), 2500.0, "matrix"),
-     ("demo", ("P1", "P10"), 2500.0, "scalar"),
+    [("housing-demo", ("P10",), 400.0, "matrix"), ("housing-demo", ("P10",), 1200.0, "matrix"),
+     ("housing-demo", ("P1", "P10"), 700.0, "matrix"), ("housing-demo", ("P1", "P10"), 2500.0, "matrix"),
+     ("housing-demo", ("P1", "P10"), 2500.0, "scalar"),
      # the gear train's 537 Hz mode in the tone's own band, 97 Hz away
      ("coupled-demo", ("P10",), 440.0, "matrix"), ("coupled-demo", ("P1", "P10"), 440.0, "matrix"),
      # near points where the two paths' relative phase decides the exact norm: with the
