@@ -393,9 +393,9 @@ def _cmd_place_attenuation(args: argparse.Namespace) -> int:
             rows = [names.index(p) for p in frf.point_names]
             mounting = Mounting.from_npz(z, rows)
         source = (
-            "each set mounted (its actuators' passive stiffness coupled to the exported bare housing)"
+            "each set mounted (its actuators' passive stiffness coupled to the exported bare structure)"
             if mounting is not None
-            else f"bare housing: {args.frf} has no mounting data (export it again with avc plant export)"
+            else f"bare structure: {args.frf} has no mounting data (export it again with avc plant export)"
         )
         prim = prim_all[:, rows]
         disturbance = np.array(
@@ -575,14 +575,16 @@ def build_parser() -> argparse.ArgumentParser:
         "the loop) once per speed source: CAN frames (100 Hz, 0.25 1/min, 2 ms old) and a 1-pulse tachometer "
         "(1 us jitter) through the board's own trackers, the exact speed as the reference; then a 0.5 s "
         "silence (SPEED_LOST, restart) and a change to 4th gear. Prints each order's residual (controlled / "
-        "uncontrolled level) beside the exact-speed one.",
+        "uncontrolled level) beside the exact-speed one. Runs on the demonstration housing alone (housing-demo), "
+        "where its targets were set.",
     )
     speedb.add_argument("--json", action="store_true", help="print the report as JSON")
     speedb.set_defaults(func=_cmd_bench_speed)
     robust = bench_sub.add_parser(
         "robustness",
         help="adaptation with a wrong or drifting path: final level against the optimum",
-        description="SIMO, switched and mixed error at 2500 Hz on the demonstration gearbox, path tracking off and "
+        description="SIMO, switched and mixed error at 2500 Hz on the demonstration housing alone (housing-demo, "
+        "whose 2513 Hz mode the cases are built on), path tracking off and "
         "on, against a table 150 degrees off, 2 % modal drift over 60 s through the 2513 Hz mode, an actuator "
         "with 0.3 of its table's gain, and two actuators of unequal authority. Prints each run's objective in "
         "its last second and the least-squares optimum for the plant as it is then, in dB re the same window "
@@ -624,8 +626,9 @@ def build_parser() -> argparse.ArgumentParser:
         "export",
         help="write secondary and primary FRFs as npz",
         description="Export the discrete-time secondary paths (every candidate to every sensor point, sensor volts "
-        "per actuator volt, coupled actuator) and the primary path of a gear as an npz file, with the bare "
-        "housing's receptances at the candidates and each actuator's passive stiffness, so that avc place "
+        "per actuator volt, coupled actuator) and the primary path of a gear as an npz file, with the "
+        "receptances of the structure without actuators at the candidates and each actuator's passive "
+        "stiffness, so that avc place "
         "attenuation can judge every set on the structure with it mounted.",
     )
     export.add_argument("out", help="output .npz")

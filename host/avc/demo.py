@@ -40,7 +40,7 @@ CLUTCH = [0, 1, 2]  # MPF1-3
 TRANSVERSE = [3, 4, 5, 6]  # MPB1-4
 
 # The bench-realistic set (docs/CONTROL.md section 9): assumptions, not the study's figures.
-BENCH_BROADBAND_N_RMS = 0.05  # per bearing, white to Nyquist: five times the ideal set's
+BENCH_BROADBAND_N_RMS = 0.05  # per excitation point, white to Nyquist: five times the ideal set's
 BENCH_SENSOR_NOISE_V_RMS = 1e-3  # at the ADC input: three times the ideal chain's 0.3 mV
 # Since the identification the housing warmed up (every mode 0.3 % lower) and the stack
 # gives 10 % less force per volt (d33 falls with DC bias and temperature).
@@ -173,7 +173,7 @@ def run_demo(out: Path, seconds: float = 2.5, progress: bool = True, bench: bool
         settings["bench"] = {
             "table": "simulated stepped-sine identification (avc identify defaults: 1024 points 300-6000 Hz, "
             "20 V, 0.1 s settle, 0.1 s measure), gearbox at rest",
-            "broadband_n_rms_per_bearing": BENCH_BROADBAND_N_RMS,
+            "broadband_n_rms_per_excitation_point": BENCH_BROADBAND_N_RMS,
             "sensor_noise_v_rms": BENCH_SENSOR_NOISE_V_RMS,
             "modes_since_identification_percent": BENCH_CHANGE.frequency_percent,
             "actuator_gain_since_identification": BENCH_CHANGE.actuator_gain,

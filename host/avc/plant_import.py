@@ -475,7 +475,7 @@ def build_model(
     if kind == "mesh" and gears_from is None:
         raise InputError(
             f"{source}: the points table names mesh points; give --gears with a model whose gears load them "
-            "(+1 on each pinion, -1 on its wheel: coupled-demo has the form)"
+            "(+1 on each pinion, -1 on its wheel: the demonstration gearbox, demo, has the form)"
         )
     # Without --gears, bearing points take the housing alone's gears (its bearing loads).
     reference = load_model(gears_from if gears_from is not None else "housing-demo")

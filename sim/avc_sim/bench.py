@@ -1,7 +1,7 @@
 """`avc bench sim`: how much faster than real time the default closed loop runs.
 
 Default case: demonstration gearbox, 8 sensors (7 mounting points and EOL), one actuator
-at P10, SIMO on the study's 4 tones, 20 kHz, the firmware in the loop through its
+at P4, SIMO on the study's 4 tones, 20 kHz, the firmware in the loop through its
 drivers and the virtual chips. Reports the closed loop alone (the time in the per-sample
 kernel, the disturbance made before the loop) and end to end (the run's wall time: plant,
 tables, the disturbance synthesised on a second thread while the loop runs, the result
@@ -26,7 +26,7 @@ def default_scenario(seconds: float) -> Scenario:
     return Scenario(
         duration_s=seconds,
         sensors=MOUNTING_POINTS + ("EOL",),
-        actuators=("P10",),
+        actuators=("P4",),
         excitation=Excitation(tones=Tones(freqs_hz=TONES)),
         controller=ControllerConfig(n_sensors=8, algorithm="simo", weights="path", fixed_hz=TONES, tau_s=0.1),
     )

@@ -9,13 +9,15 @@ npz keys:
   candidate_housing (C,)
   secondary       (F, P, C)       sensor volts per actuator volt, candidate c alone mounted
   primary         (F, P)          sensor volts per newton of gear-mesh force of `gear`
-                                  (its bearing pattern, unit amplitude), bare housing
+                                  (its pattern at the model's excitation points, the
+                                  bearings or the mesh points, unit amplitude), bare
+                                  structure (no actuator mounted)
   gear            ()              gear of the primary path
   primary_candidates (F, C)       metres per newton of the same mesh force at each candidate
-                                  point, bare housing
+                                  point, bare structure
   receptance_points_candidates (F, P, C)  sensor volts per newton of force at a candidate
-                                  point, bare housing
-  receptance_candidates (F, C, C) metres per newton between candidate points, bare housing
+                                  point, bare structure
+  receptance_candidates (F, C, C) metres per newton between candidate points, bare structure
   mount_stiffness (F, C)          N/m: the passive dynamic stiffness a candidate's actuator
                                   (voltage at zero) adds at its point (the joint force on
                                   the housing is T V - Z x); with these a set S mounted turns

@@ -110,7 +110,7 @@ def generate(
     load = 0.3 + np.exp(-(((bearing_x[None, :] - GEAR_X_M[:, None]) / 0.12) ** 2))
     gears = Gears(PINION_TEETH, WHEEL_TEETH, FINAL_PINION_TEETH, FINAL_WHEEL_TEETH, load)
     return ModalModel(
-        name="demonstration gearbox",
+        name="demonstration housing alone",
         points=points,
         freqs_hz=freqs,
         damping=damping,

@@ -235,6 +235,8 @@ def model_path(name: str | Path | None, folder: Path | None = None) -> Path:
     reader's error."""
     if name is None:
         return DEFAULT_MODEL
+    if not str(name).strip():
+        raise ModelError(f"the model name is empty: give a model file or one of {', '.join(NAMED_MODELS)}")
     path = Path(folder) / name if folder is not None else Path(name)
     if not path.is_file() and str(name) in NAMED_MODELS:
         return NAMED_MODELS[str(name)]

@@ -315,7 +315,7 @@ def test_place_attenuation_judges_each_candidate_on_the_structure_with_it_mounte
     old = tmp_path / "old.npz"
     np.savez(old, **keep)
     result = attenuation(old)
-    assert result["disturbance"].startswith("bare housing")
+    assert result["disturbance"].startswith("bare structure")
     by_set = {r["set"][0]: r for r in result["singles"]}
     assert by_set["P11"]["peak_volts"][0] == pytest.approx(172.0, abs=1.0) and not by_set["P11"]["feasible"]
     assert by_set["P2"]["reduction_at_limit_db"] == pytest.approx(-4.5, abs=0.1)

@@ -383,6 +383,7 @@ def test_at_low_speed_the_drive_stays_at_the_controlled_orders(model, plant, alg
     u = result.actuator_volts[int(1.5 * FS) :, 0]
     f, p = signal.welch(u, fs=FS, nperseg=4096)
     above = np.sqrt(np.sum(p[f > 1000.0]) * (f[1] - f[0]))
+    print(f"\n{plant} {algorithm}: {above:.3f} V above 1 kHz of {float(np.std(u)):.1f} V RMS drive")
     assert above < 0.05 * max(float(np.std(u)), 0.2), (above, float(np.std(u)))
 
 

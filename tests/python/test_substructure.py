@@ -279,5 +279,5 @@ def test_the_mesh_force_is_one_force_on_the_engaged_pair() -> None:
             assert abs(pattern["PIN5"]) == pytest.approx(1.0) and pattern["WHL5"] == pytest.approx(-pattern["PIN5"])
             assert all(v == 0 for k, v in pattern.items() if k not in ("PIN5", "WHL5"))
         assert len({round(float(np.angle(o.pattern[names.index("PIN5")])), 6) for o in orders}) == len(orders)
-    phases = excitation_phases(load_model("demo"), 4, 3)
+    phases = excitation_phases(load_model("housing-demo"), 4, 3)
     assert phases.shape == (3, 8) and np.ptp(phases, axis=1).min() > 0

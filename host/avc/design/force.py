@@ -4,7 +4,8 @@ at a candidate point must apply to cancel the gear-mesh vibration at a mounting 
     F_required(f) = a_primary(f) / A_ic(f),
 
 a_primary the primary acceleration at mounting point i (the mesh forces of the gear at
-the bearings through the bare housing), A_ic = -w^2 H_ic the transfer accelerance from
+the model's excitation points, its bearings or its mesh points, through the structure
+without the actuator), A_ic = -w^2 H_ic the transfer accelerance from
 candidate c to point i. Evaluated along a speed range for every mesh harmonic, with the
 worst case over points and candidates, against what the actuator delivers: its force on
 the housing from the coupled IMA model (plant.joint_forces) at its amplitude limit.
