@@ -1037,31 +1037,14 @@ void Controller::gradient_gram(const Harmonic& h, float& n11, float& n22, float&
         }
         return;
     }
-    const bool one_at_a_time = cfg_.algorithm == AVC_ALGO_SWITCHED;
-    float best = -1.0f;
     for (int j = 0; j < h.n_channels; ++j) {
         const float reads = cfg_.algorithm == AVC_ALGO_PROJECTED ? h.tc * h.tc + h.ts * h.ts : 1.0f;
         const float r0 = h.kc[j][0], i0 = h.ks[j][0];
         const float r1 = na > 1 ? h.kc[j][1] : 0.0f, i1 = na > 1 ? h.ks[j][1] : 0.0f;
-        const float a11 = (r0 * r0 + i0 * i0) * reads;
-        const float a22 = (r1 * r1 + i1 * i1) * reads;
-        const float a12_re = (r0 * r1 + i0 * i1) * reads;
-        const float a12_im = (i0 * r1 - r0 * i1) * reads;
-        if (one_at_a_time) {
-            // One list position at a time: the strongest channel's own N.
-            if (a11 + a22 > best) {
-                best = a11 + a22;
-                n11 = a11;
-                n22 = a22;
-                n12_re = a12_re;
-                n12_im = a12_im;
-            }
-        } else {
-            n11 += a11;
-            n22 += a22;
-            n12_re += a12_re;
-            n12_im += a12_im;
-        }
+        n11 += (r0 * r0 + i0 * i0) * reads;
+        n22 += (r1 * r1 + i1 * i1) * reads;
+        n12_re += (r0 * r1 + i0 * i1) * reads;
+        n12_im += (i0 * r1 - r0 * i1) * reads;
     }
 }
 
@@ -1078,50 +1061,29 @@ void Controller::limit_step(Harmonic& h) {
     // and M's rows m_a (H M = sum_a h_a m_a). The second is far tighter when the matrix step
     // gives a weak actuator a large gain: its path is weak out of band too. Take the smaller.
     // Switched error adapts one list position at a time: its channels' largest gains.
+    // Switched error adapts one list position at a time: its channels' largest gains.
+    // Otherwise ||M||^2 and ||m_a||^2 are the trace and diagonal of N = M M^H, which the
+    // band's own points need whole (mixed error: the groups may share sensors, so M's row
+    // a is sum_j k_ja mix_j, formed exactly in gradient_gram).
     const bool one_at_a_time = cfg_.algorithm == AVC_ALGO_SWITCHED;
     float m2 = 0.0f;
     float row[AVC_MAX_ACTUATORS] = {};
-    for (int j = 0; j < h.n_channels; ++j) {
-        float reads = 1.0f;
-        if (cfg_.algorithm == AVC_ALGO_MIXED) {
-            reads = 0.0f;
-            for (int s = 0; s < cfg_.n_sensors; ++s) reads += h.mix[j][s] * h.mix[j][s];
-        } else if (cfg_.algorithm == AVC_ALGO_PROJECTED) {
-            reads = h.tc * h.tc + h.ts * h.ts;
-        }
-        float k2 = 0.0f;
-        for (int a = 0; a < na; ++a) {
-            const float ka2 = h.kc[j][a] * h.kc[j][a] + h.ks[j][a] * h.ks[j][a];
-            k2 += ka2;
-            if (one_at_a_time) {
+    float n11 = 0.0f, n22 = 0.0f, n12_re = 0.0f, n12_im = 0.0f;
+    if (one_at_a_time) {
+        for (int j = 0; j < h.n_channels; ++j) {
+            float k2 = 0.0f;
+            for (int a = 0; a < na; ++a) {
+                const float ka2 = h.kc[j][a] * h.kc[j][a] + h.ks[j][a] * h.ks[j][a];
+                k2 += ka2;
                 if (ka2 > row[a]) row[a] = ka2;
-            } else {
-                row[a] += ka2 * reads;
             }
-        }
-        if (one_at_a_time) {
             if (k2 > m2) m2 = k2;
-        } else {
-            m2 += k2 * reads;
         }
-    }
-    if (cfg_.algorithm == AVC_ALGO_MIXED) {
-        // Groups may share sensors: M's row a is sum_j k_ja mix_j, not a sum of orthogonal
-        // parts, so it is formed exactly (at most 4 groups x 8 sensors).
-        m2 = 0.0f;
-        for (int a = 0; a < na; ++a) {
-            float r2 = 0.0f;
-            for (int s = 0; s < cfg_.n_sensors; ++s) {
-                float re = 0.0f, im = 0.0f;
-                for (int j = 0; j < h.n_channels; ++j) {
-                    re += h.kc[j][a] * h.mix[j][s];
-                    im += h.ks[j][a] * h.mix[j][s];
-                }
-                r2 += re * re + im * im;
-            }
-            row[a] = r2;
-            m2 += r2;
-        }
+    } else {
+        gradient_gram(h, n11, n22, n12_re, n12_im);
+        row[0] = n11;
+        if (na > 1) row[1] = n22;
+        m2 = n11 + n22;
     }
     const float m = sqrtf(m2);
     for (int a = 0; a < na; ++a) row[a] = sqrtf(row[a]);
@@ -1147,8 +1109,6 @@ void Controller::limit_step(Harmonic& h) {
     // exact norm sqrt(lambda_max(G N)), N = M M^H: only those within the guard of the tone
     // itself are the designed loop. The exact value is below both bounds at its point, so
     // it enters both maxima (switched error keeps the bounds).
-    float n11 = 0.0f, n22 = 0.0f, n12_re = 0.0f, n12_im = 0.0f;
-    gradient_gram(h, n11, n22, n12_re, n12_im);
     const float det_n = n11 * n22 - (n12_re * n12_re + n12_im * n12_im);
     for (int32_t i = near_first_[b]; i < near_end_[b]; ++i) {
         const float* g = point_gram_[i];

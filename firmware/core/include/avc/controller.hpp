@@ -155,7 +155,8 @@ private:
     bool tracking() const { return cfg_.path_tracking == AVC_TRACKING_ONLINE; }
     uint32_t tracked_sensors() const;
     void limit_step(Harmonic& h);
-    // N = M M^H (na x na) of harmonic h's error-to-drive map M, as limit_step reads it.
+    // N = M M^H (na x na) of harmonic h's error-to-drive map M, as limit_step reads it
+    // (every error but switched, whose loop switches and keeps the norm bounds).
     void gradient_gram(const Harmonic& h, float& n11, float& n22, float& n12_re, float& n12_im) const;
     void normalise_directions(Harmonic& h);
     void compute_loop_envelope();
