@@ -149,12 +149,14 @@ def test_actuator_on_a_rigid_base_gives_the_two_dof_force_and_on_the_housing_it_
 # -- the closed-loop kernel -------------------------------------------------------------------
 
 
-def test_simulated_sine_response_matches_the_exported_frf(model) -> None:
-    """A 40 V tone through the DAC at each of 20 frequencies; the steady-state response at
-    every mounting point against the exported discrete FRF (which the tests above tie to
-    the modal-sum formula and the impedance-coupled actuator)."""
-    plant = build_plant(model, FS, MOUNTING_POINTS, ("P10",))
-    freqs = np.round(TEST_FREQS)  # whole hertz: a 1 s window holds whole periods
+# The kernel's plant pass has one form for up to four sensors and one for five to eight.
+@pytest.mark.parametrize("sensors,every", [(MOUNTING_POINTS, 1), (MOUNTING_POINTS[:3], 4), (MOUNTING_POINTS[:5], 4)])
+def test_simulated_sine_response_matches_the_exported_frf(model, sensors, every) -> None:
+    """A 40 V tone through the DAC at each of 20 frequencies (or every 4th); the
+    steady-state response at every sensor against the exported discrete FRF (which the
+    tests above tie to the modal-sum formula and the impedance-coupled actuator)."""
+    plant = build_plant(model, FS, sensors, ("P10",))
+    freqs = np.round(TEST_FREQS)[::every]  # whole hertz: a 1 s window holds whole periods
     expected = plant.secondary(freqs)[:, :, 0]
     n = int(1.5 * FS)
     k = np.arange(n)
@@ -162,7 +164,7 @@ def test_simulated_sine_response_matches_the_exported_frf(model) -> None:
         # As much drive as keeps every sensor within the ADC range (0.5 V peak).
         volts = min(40.0, 0.5 / np.abs(expected[i]).max())
         drive = (volts * np.cos(2 * np.pi * f * k / FS)).astype(np.float32)[:, None]
-        scenario = Scenario(model=model, duration_s=1.5, excitation=Excitation(broadband=None))
+        scenario = Scenario(model=model, duration_s=1.5, sensors=sensors, excitation=Excitation(broadband=None))
         result = run(scenario, drive=drive)
         start = n - int(FS)
         h = phasor(result.sensor_volts, f, start) / phasor(result.actuator_volts, f, start)[0]
