@@ -32,6 +32,7 @@ from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
+import scipy.fft
 
 from .drift import Drift, interpolate, tone_response
 from .model import ModalModel
@@ -431,8 +432,13 @@ class DisplacementSynthesis:
 class BroadbandNoise:
     """White force at every excitation point through the response, block by block in the
     frequency domain (independent blocks of `block` samples), handed out in pieces of any
-    length. Blocks are drawn from the generator in order, several at a time, so the
-    numbers do not depend on how the run is cut into pieces."""
+    length. Blocks are drawn from the generator one after the other, so the numbers do
+    not depend on how the run is cut into pieces.
+
+    With more excitation points than outputs the deviates are drawn per output, through
+    the response's white-force factor (ContinuousModal.white_force_factor): the same
+    cross-spectrum, sigma^2 H H^H, from fewer deviates, and the generator is most of the
+    cost. Single precision from the deviates on: the volts are float32."""
 
     def __init__(
         self,
@@ -442,35 +448,38 @@ class BroadbandNoise:
         seed: int,
         block: int = 1 << 14,
         output_filter: Callable[[np.ndarray], np.ndarray] | None = None,
-        blocks_at_once: int = 8,
     ) -> None:
         self._rng = np.random.default_rng(seed)
         self._block = block
-        self._at_once = blocks_at_once
         freqs = np.fft.rfftfreq(block, 1.0 / fs_hz)
-        h = response.frf(freqs)  # (F, out, inputs)
+        factor = response.white_force_factor(freqs)  # (F, out, drawn)
+        # A filter per output scales its row of the factor.
+        gain = np.full(factor.shape[:2], force_rms * np.sqrt(block / 2.0), dtype=complex)
         if output_filter is not None:
-            h = h * output_filter(freqs)[:, :, None]
-        self._h = h
-        self._scale = force_rms * np.sqrt(block / 2.0)
-        self._pending = np.zeros((0, h.shape[1]))
+            gain *= output_filter(freqs)
+        # Scaled and transposed in one pass, (F, drawn, out): a block's deviates times it
+        # give the spectrum as (F, out), whose inverse transform is the block in order.
+        self._factor_t = np.empty((factor.shape[0], factor.shape[2], factor.shape[1]), dtype=np.complex64)
+        np.multiply(np.swapaxes(factor, 1, 2), gain[:, None, :], out=self._factor_t, casting="same_kind")
+        self._factor_t[0] = 0.0  # no DC
+        self._pending = np.zeros((0, factor.shape[1]), dtype=np.float32)
+
+    def _next_block(self) -> np.ndarray:
+        """The next block, (block, out)."""
+        n_freqs, n_drawn, _ = self._factor_t.shape
+        w = self._rng.standard_normal((2, n_freqs, n_drawn), dtype=np.float32)  # real parts, then imaginary
+        deviates = np.empty((n_freqs, 1, n_drawn), dtype=np.complex64)
+        deviates[:, 0].real = w[0]
+        deviates[:, 0].imag = w[1]
+        spectrum = np.matmul(deviates, self._factor_t)[:, 0]  # (F, out)
+        return scipy.fft.irfft(spectrum, n=self._block, axis=0)
 
     def next(self, count: int) -> np.ndarray:
         pieces = [self._pending]
         have = self._pending.shape[0]
-        n_freqs, n_out, n_in = self._h.shape
         while have < count:
-            blocks = min(self._at_once, -(-(count - have) // self._block))
-            # Per block the real parts, then the imaginary parts: (blocks, 2, F, inputs).
-            w = self._rng.standard_normal((blocks, 2, n_freqs, n_in))
-            spectrum = np.empty((blocks, n_freqs, n_in), dtype=complex)
-            np.multiply(w[:, 0], self._scale, out=spectrum.real)
-            np.multiply(w[:, 1], self._scale, out=spectrum.imag)
-            spectrum[:, 0] = 0.0
-            # Every frequency's (out x inputs) response times its (inputs x blocks) forces.
-            y = np.fft.irfft(np.matmul(self._h, spectrum.transpose(1, 2, 0)), n=self._block, axis=0)
-            pieces.append(y.transpose(2, 0, 1).reshape(-1, n_out))
-            have += blocks * self._block
+            pieces.append(self._next_block())
+            have += self._block
         joined = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
         self._pending = joined[count:]
         return joined[:count]

@@ -222,6 +222,8 @@ class KernelSession:
         code = sim_lib.avc_sim_init(self._ptr, p, faults, cfg_c, path_view, ratio_view, enable_sample, err)
         self._keep += [faults, cfg_c]
         raise_for_code(code, err)
+        # As configured: a sensor dropped during the run lowers the controller's own count.
+        self.multiplications_per_sample = int(sim_lib.avc_sim_multiplications_per_sample(self._ptr))
 
     def run(
         self, primary: np.ndarray, rpm: np.ndarray | None = None, drive: np.ndarray | None = None, decimation: int = 20

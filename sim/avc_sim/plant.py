@@ -92,11 +92,30 @@ class DiscreteModal:
     fs_hz: float
     evals: np.ndarray | None = None  # (M,) the continuous eigenvalues lam came from
 
+    _kept: dict[bytes, np.ndarray] = field(default_factory=dict, init=False, repr=False, compare=False)
+
     def frf(self, freqs_hz: np.ndarray, inputs: slice | list[int] | None = None) -> np.ndarray:
         """Exact discrete-time response (n_freqs, n_outputs, n_inputs) from u[k] to y[k].
 
         The real part of the folded form is not analytic in z, so the response to a tone
-        is built from its two exponentials: y = Re(c diag(1/(z - lam)) beta) for real u."""
+        is built from its two exponentials: y = Re(c diag(1/(z - lam)) beta) for real u.
+        The answers for the last few large grids of all inputs are kept (read-only): every
+        run on a cached plant asks for its controller table's. Kept answers assume lam,
+        beta and c are not changed after the first call (a drift makes a new model)."""
+        freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+        key = freqs.tobytes()
+        if inputs is None and key in self._kept:
+            self._kept[key] = self._kept.pop(key)  # most recently used last
+            return self._kept[key]
+        result = self._frf(freqs, inputs)
+        if inputs is None and freqs.size >= 256:
+            result.flags.writeable = False
+            self._kept[key] = result
+            while len(self._kept) > 4:
+                self._kept.pop(next(iter(self._kept)))
+        return result
+
+    def _frf(self, freqs_hz: np.ndarray, inputs: slice | list[int] | None) -> np.ndarray:
         beta = self.beta if inputs is None else self.beta[:, inputs]
         z = np.exp(2j * np.pi * np.asarray(freqs_hz, dtype=float) / self.fs_hz)
         # u[k] = Re(U z^k) = (U z^k + conj(U) conj(z)^k) / 2 -> y = Re(...) of both parts.
@@ -233,6 +252,33 @@ class ContinuousModal:
             while len(self._kept) > 4:
                 self._kept.pop(next(iter(self._kept)))
         return result
+
+    def white_force_factor(self, freqs_hz: np.ndarray) -> np.ndarray:
+        """(n_freqs, n_outputs, m), m = min(n_outputs, n_inputs): L with L L^H = H H^H at
+        each frequency, so L times m independent unit deviates has the outputs' exact
+        cross-spectrum under unit white force at every input, from fewer deviates when
+        the inputs outnumber the outputs. The Cholesky factor of H H^H (backward stable:
+        L L^H is H H^H to rounding of its norm), or where that is not positive definite to
+        working precision the QR of H^H (H = R^H Q^H, and Q^H keeps white force white);
+        kept like frf's large grids."""
+        freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+        key = b"white force factor" + freqs.tobytes()
+        if key in self._kept:
+            self._kept[key] = self._kept.pop(key)
+            return self._kept[key]
+        h = self.frf(freqs)
+        if h.shape[2] <= h.shape[1]:
+            return h
+        try:
+            factor = np.linalg.cholesky(h @ np.conj(np.swapaxes(h, 1, 2)))
+        except np.linalg.LinAlgError:
+            _, r = np.linalg.qr(np.conj(np.swapaxes(h, 1, 2)))  # (F, out, out), five times slower
+            factor = np.conj(np.swapaxes(r, 1, 2))
+        factor.flags.writeable = False
+        self._kept[key] = factor
+        while len(self._kept) > 4:
+            self._kept.pop(next(iter(self._kept)))
+        return factor
 
 
 def continuous_modal(

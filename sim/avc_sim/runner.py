@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 from tqdm import tqdm
 
 from avc.binding import ControllerConfig, Gearbox, SpeedSource
@@ -117,6 +117,19 @@ class Plant:
 PLANT_CACHE_SIZE = 8
 TACH_EDGES_PER_PIECE = 4096
 PIPELINE_DELAY_SAMPLES = constants()["AVC_PIPELINE_DELAY_SAMPLES"]  # the board's pipelined buses
+_blas: ThreadpoolController | None = None
+
+
+def one_blas_thread() -> Any:
+    """BLAS held to one thread while the block runs. The controller finds the BLAS
+    libraries once (about 2 ms a time otherwise): numpy's and scipy's, loaded by the
+    imports above."""
+    global _blas
+    if _blas is None:
+        _blas = ThreadpoolController()
+    return _blas.limit(limits=1, user_api="blas")
+
+
 _plant_cache: OrderedDict[tuple[Any, ...], Plant] = OrderedDict()
 
 
@@ -162,7 +175,10 @@ def build_plant(
         # The caller's own model and amplifier (the one mutable part): changing them later
         # cannot reach the cached plant its key describes. The chain is frozen.
         return replace(cached, model=model, amplifier=replace(amplifier))
-    plant = _build_plant(model, fs_hz, tuple(sensors), tuple(actuators), chain, amplifier, ima, joints)
+    # One BLAS thread: a threaded decomposition rounds otherwise (1e-9 here), and a plant
+    # must be the same bits whether a run or a caller outside one built it.
+    with one_blas_thread():
+        plant = _build_plant(model, fs_hz, tuple(sensors), tuple(actuators), chain, amplifier, ima, joints)
     _plant_cache[key] = replace(plant, amplifier=replace(amplifier))
     while len(_plant_cache) > PLANT_CACHE_SIZE:
         _plant_cache.popitem(last=False)
@@ -206,33 +222,34 @@ def _build_plant(
 
 class PrimaryVolts:
     """The open-loop disturbance at the sensors in volts (conditioned, noise added, no
-    bias), in consecutive pieces: the displacement's pieces through the sensor chain with
-    its filter state carried, the noise from its generator in order, so the pieces join
-    to the numbers one piece of the whole run gives."""
+    bias), in consecutive pieces that join to the numbers one piece of the whole run
+    gives. The conditioning is applied in the frequency domain, exactly, to every tone,
+    order and noise block (the chain's discrete response, as the kernel's filters give
+    it in steady state): a filter in the time domain cost as much as the tones, and its
+    start from rest is not a disturbance the gearbox makes. The sensor noise comes from
+    its generator in order."""
 
     def __init__(
         self, plant: Plant, excitation: Excitation, n: int, noise_seed: int = 7, drift: Drift | None = None
     ) -> None:
-        self._displacement = DisplacementSynthesis(
-            plant.model, plant.primary_response, excitation, plant.fs_hz, n, drift=drift
-        )
-        self._sos = plant.chain.sos(plant.fs_hz)
-        self._state = np.zeros((self._sos.shape[0], 2, len(plant.sensors)))
-        self._volts_per_m = plant.chain.volts_per_m
-        self._noise_v = plant.chain.noise_v_rms
-        self._rng = np.random.default_rng(noise_seed)
-        self.n_sensors = len(plant.sensors)
-        from scipy.signal import sosfilt
+        chain, fs_hz, n_sensors = plant.chain, plant.fs_hz, len(plant.sensors)
 
-        self._sosfilt = sosfilt
+        def conditioning(freqs_hz: np.ndarray) -> np.ndarray:
+            """Volts per metre at each frequency, (F, sensors)."""
+            gain = chain.volts_per_m * chain.response(freqs_hz, fs_hz)
+            return np.repeat(gain[:, None], n_sensors, axis=1)
+
+        self._displacement = DisplacementSynthesis(
+            plant.model, plant.primary_response, excitation, fs_hz, n, output_filter=conditioning, drift=drift
+        )
+        self._noise_v = chain.noise_v_rms
+        self._rng = np.random.default_rng(noise_seed)
+        self.n_sensors = n_sensors
 
     def next(self, count: int) -> np.ndarray:
-        x = self._displacement.next(count)
-        if count == 0:
-            return np.zeros((0, self.n_sensors), dtype=np.float32)
-        v, self._state = self._sosfilt(self._sos, x * self._volts_per_m, axis=0, zi=self._state)
-        v += self._noise_v * self._rng.standard_normal(v.shape)
-        return v.astype(np.float32)
+        v = self._displacement.next(count).astype(np.float32)
+        v += self._noise_v * self._rng.standard_normal(v.shape, dtype=np.float32)
+        return v
 
 
 class PrimaryPieces:
@@ -394,6 +411,22 @@ def run(
     disturbance_beside_loop: make the disturbance while the loop runs (False: all of it
     first, so the loop has the cores to itself, as a benchmark of the loop alone wants).
     transmissibility: (freqs_hz, T_vp) for a projected-error controller."""
+    # BLAS on one thread for the whole run, set-up included: the matrices here are small,
+    # and a threaded call leaves OpenBLAS's workers spinning for a while after it, on the
+    # cores the loop and the disturbance's worker need (on two cores that cost both of
+    # them a third of their speed).
+    with one_blas_thread():
+        return _run(scenario, progress, chunk_s, drive, transmissibility, disturbance_beside_loop)
+
+
+def _run(
+    scenario: Scenario,
+    progress: bool,
+    chunk_s: float,
+    drive: np.ndarray | None,
+    transmissibility: tuple[np.ndarray, np.ndarray] | None,
+    disturbance_beside_loop: bool,
+) -> SimResult:
     n = check_run(scenario, chunk_s, drive)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -405,34 +438,8 @@ def run(
     t1 = time.perf_counter()
     synthesis = PrimaryVolts(plant, scenario.excitation, n, drift=scenario.drift)
     timing["primary_s"] = time.perf_counter() - t1  # its set-up; the pieces add their time below
-    exact = (
-        list(scenario.controller.fixed_hz or [])
-        if scenario.controller is not None and scenario.controller.orders is None
-        else []
-    )
-    if scenario.table is not None:
-        freqs = np.asarray(scenario.table[0], dtype=float)
-        secondary = plant.secondary(freqs, bus_pipeline=scenario.bus_pipeline)
-        measured = np.asarray(scenario.table[1])
-    else:
-        freqs = table_grid(scenario.fs_hz, scenario.table_points, exact)
-        secondary = measured = plant.secondary(freqs, bus_pipeline=scenario.bus_pipeline)
-    table = measured * scenario.path_gain_error * np.exp(1j * np.deg2rad(scenario.path_phase_error_deg))
     t = np.arange(n) / scenario.fs_hz
     rpm = scenario.excitation.rpm.at(t).astype(np.float32) if scenario.excitation.mesh is not None else None
-    index = {name: i for i, name in enumerate(scenario.sensors)}
-    faults = {index[name]: (kind, int(at * scenario.fs_hz)) for name, (kind, at) in scenario.sensor_faults.items()}
-    dead = {scenario.actuators.index(name): int(at * scenario.fs_hz) for name, at in scenario.actuator_dead_s.items()}
-    session = KernelSession(
-        plant.kernel,
-        scenario.controller,
-        (freqs, table) if scenario.controller else None,
-        transmissibility=transmissibility,
-        enable_sample=int(scenario.control_on_s * scenario.fs_hz),
-        sensor_faults=faults,
-        actuator_dead=dead,
-        bus_pipeline=scenario.bus_pipeline,
-    )
     drift = scenario.drift
     if drift is not None:
         chunk_s = min(chunk_s, max(drift.duration_s / 200.0, 0.01))  # the plant moves in small steps
@@ -450,54 +457,82 @@ def run(
         peak_hz = float(np.max(np.abs(profile_rpm))) / 60.0 * signals.tachometer.pulses_per_rev
         if peak_hz > 0:
             chunk = min(chunk, max(1, int(TACH_EDGES_PER_PIECE / peak_hz * scenario.fs_hz)))
-    if own_source and speed is not None and scenario.controller is not None:
-        session.use_speed_source(speed, model_gearbox(model), signals.can.bitrate)
     fs = scenario.fs_hz
     gear_changes = {int(round(t * fs)): g for t, g in scenario.excitation.gear_changes}
     restarts = {int(round(t * fs)) for t in scenario.restart_s}
     starts = _boundaries(scenario, n, chunk)
-    fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
     spans = list(zip(starts, starts[1:] + [n], strict=True))
-    kernel_s = 0.0
-    t2 = time.perf_counter()
-    # The loop is one thread of C; BLAS threads left spinning by the synthesis would
-    # compete with it for the cores. The disturbance is synthesised piece by piece on a
-    # second thread, ahead of the loop.
-    pieces_made = PrimaryPieces(synthesis, n, spans, disturbance_beside_loop)
-    with threadpool_limits(limits=1, user_api="blas"), pieces_made as primary, tqdm(
-        total=n, unit="sample", unit_scale=True, disable=not progress,
-        desc="closed loop" if scenario.controller is not None else "open loop",
-    ) as bar:  # fmt: skip
-        for piece, (start, stop) in enumerate(spans):
-            if start in gear_changes:
-                session.set_gear(gear_changes[start])  # the host's post (CAN brings its own)
-            if start in restarts:
-                session.restart()
-            if drift is not None and plant.discrete.evals is not None:
-                level = float(drift.progress(0.5 * (start + stop) / fs))
-                session.set_modes(*drift.discrete(plant.discrete.evals, plant.discrete.beta, fs, level))
-            if own_source and speed is not None:
-                t_from, t_to = start / fs, stop / fs
-                if speed.source == "tach":
-                    session.schedule_edges(signals.edges(scenario.excitation, t_from, t_to))
-                else:
-                    session.schedule_can(signals.frames(scenario.excitation, t_from, t_to))
-            ready = primary.wait(piece)
-            t_kernel = time.perf_counter()
-            pieces.append(
-                session.run(
-                    ready,
-                    None if rpm is None else rpm[start:stop],
-                    None if drive is None else drive[start:stop],
-                    decimation=scenario.coefficient_decimation,
+    # The loop is one thread of C; the disturbance is synthesised piece by piece on a
+    # second thread, ahead of the loop, from now on: its first piece is made while the
+    # tables and the session are set up.
+    with PrimaryPieces(synthesis, n, spans, disturbance_beside_loop) as primary:
+        exact = (
+            list(scenario.controller.fixed_hz or [])
+            if scenario.controller is not None and scenario.controller.orders is None
+            else []
+        )
+        if scenario.table is not None:
+            freqs = np.asarray(scenario.table[0], dtype=float)
+            secondary = plant.secondary(freqs, bus_pipeline=scenario.bus_pipeline)
+            measured = np.asarray(scenario.table[1])
+        else:
+            freqs = table_grid(scenario.fs_hz, scenario.table_points, exact)
+            secondary = measured = plant.secondary(freqs, bus_pipeline=scenario.bus_pipeline)
+        table = measured * scenario.path_gain_error * np.exp(1j * np.deg2rad(scenario.path_phase_error_deg))
+        index = {name: i for i, name in enumerate(scenario.sensors)}
+        faults = {index[name]: (kind, int(at * scenario.fs_hz)) for name, (kind, at) in scenario.sensor_faults.items()}
+        dead = {
+            scenario.actuators.index(name): int(at * scenario.fs_hz) for name, at in scenario.actuator_dead_s.items()
+        }
+        session = KernelSession(
+            plant.kernel,
+            scenario.controller,
+            (freqs, table) if scenario.controller else None,
+            transmissibility=transmissibility,
+            enable_sample=int(scenario.control_on_s * scenario.fs_hz),
+            sensor_faults=faults,
+            actuator_dead=dead,
+            bus_pipeline=scenario.bus_pipeline,
+        )
+        if own_source and speed is not None and scenario.controller is not None:
+            session.use_speed_source(speed, model_gearbox(model), signals.can.bitrate)
+        fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
+        kernel_s = 0.0
+        t2 = time.perf_counter()
+        with tqdm(
+            total=n, unit="sample", unit_scale=True, disable=not progress,
+            desc="closed loop" if scenario.controller is not None else "open loop",
+        ) as bar:  # fmt: skip
+            for piece, (start, stop) in enumerate(spans):
+                if start in gear_changes:
+                    session.set_gear(gear_changes[start])  # the host's post (CAN brings its own)
+                if start in restarts:
+                    session.restart()
+                if drift is not None and plant.discrete.evals is not None:
+                    level = float(drift.progress(0.5 * (start + stop) / fs))
+                    session.set_modes(*drift.discrete(plant.discrete.evals, plant.discrete.beta, fs, level))
+                if own_source and speed is not None:
+                    t_from, t_to = start / fs, stop / fs
+                    if speed.source == "tach":
+                        session.schedule_edges(signals.edges(scenario.excitation, t_from, t_to))
+                    else:
+                        session.schedule_can(signals.frames(scenario.excitation, t_from, t_to))
+                ready = primary.wait(piece)
+                t_kernel = time.perf_counter()
+                pieces.append(
+                    session.run(
+                        ready,
+                        None if rpm is None else rpm[start:stop],
+                        None if drive is None else drive[start:stop],
+                        decimation=scenario.coefficient_decimation,
+                    )
                 )
-            )
-            kernel_s += time.perf_counter() - t_kernel
-            bar.update(stop - start)
-            if scenario.controller is not None:
-                latched = int(session.controller_status().faults)
-                if latched != (fault_log[-1][1] if fault_log else 0):
-                    fault_log.append((stop / fs, latched))
+                kernel_s += time.perf_counter() - t_kernel
+                bar.update(stop - start)
+                if scenario.controller is not None:
+                    latched = int(session.controller_status().faults)
+                    if latched != (fault_log[-1][1] if fault_log else 0):
+                        fault_log.append((stop / fs, latched))
     timing["loop_s"] = time.perf_counter() - t2
     timing["closed_loop_s"] = kernel_s
     timing["primary_s"] += primary.synthesis_s
@@ -510,13 +545,7 @@ def run(
             for (start, _), p in zip(spans, pieces, strict=True)
         ]
     )
-    from avc.binding import Controller
-
-    mults = 0
-    if scenario.controller is not None:
-        mults = Controller(
-            scenario.controller, (freqs, table), transmissibility, enabled=False
-        ).multiplications_per_sample
+    mults = session.multiplications_per_sample
     timing["total_s"] = time.perf_counter() - t0
     return SimResult(
         fs_hz=scenario.fs_hz,

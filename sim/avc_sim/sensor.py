@@ -7,11 +7,14 @@ for bending waves: about 1/m for a 4 mm wall and a 0.3 m wavelength). The electr
 sensitivity follows the study's design formulas: q = l b d31 Y1 per unit strain, the
 charge amplifier gives q / Cf, the second stage 1 + Rg1 / Rg2. The three first-order
 corners (input R-C, charge-amp R-C and anti-alias R-C) run as their bilinear,
-pre-warped discrete equivalent at the loop rate, on the primary and the secondary part alike.
+pre-warped discrete equivalent at the loop rate: as filters on the secondary part in the
+loop, and as their exact response at each frequency of the primary part.
 """
 
 from __future__ import annotations
 
+import functools
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,22 +61,51 @@ class SensorChain:
         }
 
     def sos(self, fs_hz: float, match_hz: float = 2500.0) -> np.ndarray:
-        """Conditioning as second-order sections at fs (unity gain in the pass band).
+        """Conditioning as second-order sections at fs (unity gain in the pass band); the
+        design is kept per chain and rate (every run and table asks for it), the caller
+        gets its own copy.
 
         Bilinear transform pre-warped at match_hz, the middle of the control band: the
         in-band response follows the analog chain (corners above Nyquist included)."""
-        corners = self.corners_hz
-        w_lp1 = 2 * np.pi * corners["input_lowpass"]
-        w_lp2 = 2 * np.pi * corners["antialias_lowpass"]
-        w_hp = 2 * np.pi * corners["charge_amp_highpass"]
-        zeros = np.array([0.0])
-        poles = np.array([-w_lp1, -w_lp2, -w_hp])
-        gain = w_lp1 * w_lp2
-        fs_warped = np.pi * match_hz / np.tan(np.pi * match_hz / fs_hz)
-        z, p, k = signal.bilinear_zpk(zeros, poles, gain, fs_warped)
-        return signal.zpk2sos(z, p, k)
+        return _conditioning_sos(self, float(fs_hz), float(match_hz)).copy()
 
     def response(self, freqs_hz: np.ndarray, fs_hz: float) -> np.ndarray:
-        """Discrete response of the conditioning filters (without the strain gain)."""
-        _, h = signal.sosfreqz(self.sos(fs_hz), worN=np.asarray(freqs_hz, dtype=float), fs=fs_hz)
-        return h
+        """Discrete response of the conditioning filters (without the strain gain). The
+        answers for the last few large grids are kept (read-only): the noise of every run
+        on one set-up asks for the same one."""
+        freqs = np.asarray(freqs_hz, dtype=float)
+        if freqs.size < 256:  # a tone's few points cost less than looking them up
+            return _conditioning_response(self.sos(fs_hz), freqs, fs_hz)
+        key = (self, float(fs_hz), freqs.shape, freqs.tobytes())
+        kept = _kept_responses.pop(key, None)
+        if kept is None:
+            kept = _conditioning_response(self.sos(fs_hz), freqs, fs_hz)
+            kept.flags.writeable = False
+        _kept_responses[key] = kept  # most recently used last
+        while len(_kept_responses) > 4:
+            _kept_responses.popitem(last=False)
+        return kept
+
+
+_kept_responses: OrderedDict[tuple[object, ...], np.ndarray] = OrderedDict()
+
+
+def _conditioning_response(sos: np.ndarray, freqs_hz: np.ndarray, fs_hz: float) -> np.ndarray:
+    _, h = signal.sosfreqz(sos, worN=freqs_hz, fs=fs_hz)
+    return h
+
+
+@functools.lru_cache(maxsize=16)
+def _conditioning_sos(chain: SensorChain, fs_hz: float, match_hz: float) -> np.ndarray:
+    corners = chain.corners_hz
+    w_lp1 = 2 * np.pi * corners["input_lowpass"]
+    w_lp2 = 2 * np.pi * corners["antialias_lowpass"]
+    w_hp = 2 * np.pi * corners["charge_amp_highpass"]
+    zeros = np.array([0.0])
+    poles = np.array([-w_lp1, -w_lp2, -w_hp])
+    gain = w_lp1 * w_lp2
+    fs_warped = np.pi * match_hz / np.tan(np.pi * match_hz / fs_hz)
+    z, p, k = signal.bilinear_zpk(zeros, poles, gain, fs_warped)
+    sos = signal.zpk2sos(z, p, k)
+    sos.flags.writeable = False  # shared: sos() hands out copies
+    return sos

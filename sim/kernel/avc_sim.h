@@ -102,6 +102,9 @@ int32_t avc_sim_set_modes(avc_sim_t* sim, const double* lam_re, const double* la
                           const double* beta_im);
 void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out);
 void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out);
+/* Multiplications per sample of the controller now (0 when there is none): as configured,
+   less when it has dropped a sensor. */
+int32_t avc_sim_multiplications_per_sample(const avc_sim_t* sim);
 
 /* A CAN frame on the simulated bench's bus: it has arrived (its last bit is on the
  * wire) at t_s since sample 0. */

@@ -444,6 +444,9 @@ void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out) {
 }
 
 void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out) { sim->board.controller.status(out); }
+int32_t avc_sim_multiplications_per_sample(const avc_sim_t* sim) {
+    return sim->board.controller.configured() ? sim->board.controller.multiplications_per_sample() : 0;
+}
 
 int32_t avc_sim_set_speed_source(avc_sim_t* sim, const avc_speed_config_t* speed, const avc_gearbox_t* gearbox,
                                  uint32_t can_bus_bitrate, avc_error_t* err) {

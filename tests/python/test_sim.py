@@ -258,6 +258,23 @@ def test_a_sensor_stuck_at_a_rail_is_dropped_and_control_goes_on(model) -> None:
     assert np.sum(np.abs(e[others]) ** 2) < np.sum(np.abs(d[others]) ** 2)
 
 
+def test_a_run_reports_the_multiplications_of_its_controller(model) -> None:
+    # The kernel's own controller against the core library's, configured alike apart.
+    from avc.binding import Controller
+
+    for algorithm in ("simo", "mixed"):
+        # A sensor dropped during the run leaves the count as configured.
+        scenario = simo_scenario(model, duration_s=0.6, sensor_faults={"MPB2": ("stuck-low", 0.35)})
+        scenario.controller.algorithm = algorithm
+        scenario.controller.stuck_time_s = 0.05
+        result = run(scenario)
+        assert result.fault_log  # the sensor was dropped
+        table = (result.table_freqs_hz, result.secondary)
+        expected = Controller(scenario.controller, table, enabled=False).multiplications_per_sample
+        assert result.multiplications_per_sample == expected > 0
+    assert run(Scenario(model=model, duration_s=0.05)).multiplications_per_sample == 0  # no controller
+
+
 def test_a_dead_actuator_changes_nothing_at_the_sensors(model) -> None:
     result = run(simo_scenario(model, duration_s=1.5, actuator_dead_s={"P7": 0.0}))
     n = result.sensor_volts.shape[0]

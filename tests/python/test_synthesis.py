@@ -30,6 +30,7 @@ from avc_sim.excitation import (
 from avc_sim.kernel import KernelSession
 from avc_sim.model import load_model
 from avc_sim.runner import MOUNTING_POINTS, PrimaryVolts, Scenario, build_plant, run
+from avc_sim.sensor import SensorChain
 
 FS = 20000.0
 
@@ -133,6 +134,62 @@ def test_broadband_noise_has_the_cross_spectrum_of_white_force_through_the_respo
     assert np.mean(s00[band]) == pytest.approx(np.mean(expected_00), rel=0.05)
     # scipy's csd is conj(X_0) X_3, the conjugate of the convention above.
     assert np.abs(np.sum(np.conj(s01[band]) - expected_01)) < 0.1 * np.sum(np.abs(expected_01))
+
+
+def test_the_white_force_factor_has_the_responses_cross_spectrum(plant) -> None:
+    response = plant.primary_response
+    freqs = np.linspace(200.0, 9000.0, 300)
+    h = response.frf(freqs)  # (F, 8 outputs, 14 inputs)
+    assert h.shape[2] > h.shape[1]
+    factor = response.white_force_factor(freqs)
+    assert factor.shape == h.shape[:2] + (h.shape[1],)  # one deviate per output
+    gram = h @ np.conj(np.swapaxes(h, 1, 2))
+    np.testing.assert_allclose(
+        factor @ np.conj(np.swapaxes(factor, 1, 2)), gram, rtol=0, atol=1e-10 * np.abs(gram).max()
+    )
+    # An output that never moves leaves H H^H singular: the factor still holds.
+    dead = continuous_modal_of(plant, inputs=14, dead_output=3)
+    h, factor = dead.frf(freqs), dead.white_force_factor(freqs)
+    gram = h @ np.conj(np.swapaxes(h, 1, 2))
+    np.testing.assert_allclose(
+        factor @ np.conj(np.swapaxes(factor, 1, 2)), gram, rtol=0, atol=1e-10 * np.abs(gram).max()
+    )
+    # Fewer inputs than outputs: the response itself.
+    one_input = continuous_modal_of(plant, inputs=1)
+    np.testing.assert_array_equal(one_input.white_force_factor(freqs), one_input.frf(freqs))
+
+
+def continuous_modal_of(plant, inputs: int, dead_output: int | None = None):
+    from avc_sim.plant import ContinuousModal
+
+    r = plant.primary_response
+    c = r.c.copy()
+    if dead_output is not None:
+        c[dead_output] = 0.0
+    return ContinuousModal(r.evals, c, r.b[:, :inputs])
+
+
+@pytest.mark.parametrize("case", ["tones", "run-up"])
+def test_the_primary_volts_are_the_displacement_through_the_conditioning_filters(model, case) -> None:
+    # The frequency-domain conditioning against the chain's filters run in time on the
+    # displacement, once their start from rest has decayed (the charge amplifier's
+    # high-pass: 10 ms; 0.2 s is twenty of them).
+    chain = SensorChain(noise_v_rms=0.0)
+    plant = build_plant(model, FS, MOUNTING_POINTS, ("P10",), chain)
+    exc = (
+        Excitation(tones=Tones(), broadband=None)
+        if case == "tones"
+        else Excitation(mesh=GearMesh(gear=3), rpm=RpmProfile((0.0, 1.0), (3000.0, 3300.0)), broadband=None)
+    )
+    n = 20000
+    volts = PrimaryVolts(plant, exc, n).next(n)
+    x = DisplacementSynthesis(model, plant.primary_response, exc, FS, n).next(n)
+    in_time = signal.sosfilt(chain.sos(FS), x * chain.volts_per_m, axis=0)
+    settled = slice(4000, n)
+    # A sweep takes the filters' steady response at its instantaneous frequency, as it
+    # takes the structure's: at 10 % a second that is 1.2e-3 of its level off.
+    tolerance = 2e-6 if case == "tones" else 2e-3
+    assert np.abs(volts[settled] - in_time[settled]).max() < tolerance * np.abs(in_time[settled]).max()
 
 
 def test_a_failing_piece_stops_the_run_with_its_error_and_leaves_no_worker(model, monkeypatch) -> None:
