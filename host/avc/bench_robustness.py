@@ -11,6 +11,9 @@ its least-squares optimum for the plant as it is then (docs/CONTROL.md section 8
 - actuator gain x0.3: the stack gives 0.3 of the force per volt the table was measured with;
 - two unequal actuators (P1 + P10, their paths about 20 dB apart at the tone).
 
+The drift case with tracking runs again for several excitation seeds (DRIFT_SEEDS), since
+one seed's figure is one draw of the disturbance pattern and the noise.
+
 Levels are the case's objective (the sum of the weighted tone powers the algorithm
 minimises, with the weights of its own objective), in dB re its level without control
 in the same window (the open-loop twin of the run, drift included).
@@ -154,9 +157,34 @@ def convergence(step: str) -> dict[str, Any]:
     return {"step_normalisation": step, "above_optimum_db_at_tau": above, "step_share": round(mu / nominal_mu, 3)}
 
 
+# The excitation's seed draws the tone's phase at each bearing and the noise: another
+# seed is another disturbance pattern over the sensors, as another gearbox or load gives.
+DRIFT_SEEDS = (1, 2, 3, 4, 5, 6)
+
+
+def seeded(scenario: Scenario, seed: int) -> Scenario:
+    return replace(scenario, excitation=replace(scenario.excitation, seed=seed))
+
+
+def drift_spread(bar: Any) -> list[dict[str, Any]]:
+    """Tracking through the drift for every seed in DRIFT_SEEDS, per algorithm: the
+    objective above its optimum at the end (dB). One seed's figure is one draw; this is
+    how far the draws spread."""
+    case = CASES[1]
+    above: dict[str, list[float]] = {a: [] for a in ALGORITHMS}
+    for seed in DRIFT_SEEDS:
+        twin = run(replace(seeded(scenario_of(case, "simo", "off"), seed), controller=None))
+        for algorithm in ALGORITHMS:
+            scenario = seeded(scenario_of(case, algorithm, "online"), seed)
+            m = measure_case(case, scenario, run(scenario), twin)
+            above[algorithm].append(round(m["final_db"] - m["optimum_db"], 2))
+            bar.update(1)
+    return [{"algorithm": a, "seeds": list(DRIFT_SEEDS), "above_optimum_db": v} for a, v in above.items()]
+
+
 def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str, Any]:
     out = []
-    runs = len(cases) * len(ALGORITHMS) * 2
+    runs = len(cases) * len(ALGORITHMS) * 2 + len(DRIFT_SEEDS) * len(ALGORITHMS)
     with tqdm(total=runs, desc="robustness", unit="run", disable=not progress) as bar:
         for case in cases:
             twin = run(replace(scenario_of(case, "simo", "off"), controller=None))
@@ -165,8 +193,12 @@ def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str,
                     scenario = scenario_of(case, algorithm, tracking)
                     out.append(measure_case(case, scenario, run(scenario), twin))
                     bar.update(1)
+        spread = drift_spread(bar)
     steps = [convergence(step) for step in ("matrix", "scalar")]
-    return {"tone_hz": TONE_HZ, "tau_s": TAU_S, "window_s": WINDOW_S, "cases": out, "convergence": steps}
+    return {
+        "tone_hz": TONE_HZ, "tau_s": TAU_S, "window_s": WINDOW_S, "cases": out, "drift_seeds": spread,
+        "convergence": steps,
+    }  # fmt: skip
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -180,6 +212,12 @@ def format_report(report: dict[str, Any]) -> str:
         lines.append(
             f"{c['name']:28s} {c['algorithm']:9s} {c['tracking']:8s} {c['final_db']:7.2f} {c['optimum_db']:8.2f} "
             f"{above:6.2f}  {', '.join(c['faults']) or '-'}"
+        )
+    for c in report.get("drift_seeds", []):
+        values = ", ".join(f"{v:.2f}" for v in c["above_optimum_db"])
+        lines.append(
+            f"2 % drift with tracking, {c['algorithm']:8s} excitation seeds {c['seeds'][0]}-{c['seeds'][-1]}: "
+            f"above the optimum {values} dB"
         )
     lines.append(
         f"two unequal actuators from rest, SIMO path weights: the objective above its optimum in "
