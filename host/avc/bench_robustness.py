@@ -166,13 +166,18 @@ def seeded(scenario: Scenario, seed: int) -> Scenario:
     return replace(scenario, excitation=replace(scenario.excitation, seed=seed))
 
 
-def drift_spread(bar: Any) -> list[dict[str, Any]]:
+def drift_spread(case: Case, rows: list[dict[str, Any]], bar: Any) -> list[dict[str, Any]]:
     """Tracking through the drift for every seed in DRIFT_SEEDS, per algorithm: the
-    objective above its optimum at the end (dB). One seed's figure is one draw; this is
-    how far the draws spread."""
-    case = CASES[1]
+    objective above its optimum at the end (dB), the scenario's own seed taken from rows
+    (the cases' results). One seed's figure is one draw; this is how far the draws spread."""
+    own = scenario_of(case, "simo", "online").excitation.seed
     above: dict[str, list[float]] = {a: [] for a in ALGORITHMS}
     for seed in DRIFT_SEEDS:
+        if seed == own:
+            for row in rows:
+                if row["name"] == case.name and row["tracking"] == "online":
+                    above[row["algorithm"]].append(round(row["final_db"] - row["optimum_db"], 2))
+            continue
         twin = run(replace(seeded(scenario_of(case, "simo", "off"), seed), controller=None))
         for algorithm in ALGORITHMS:
             scenario = seeded(scenario_of(case, algorithm, "online"), seed)
@@ -184,7 +189,8 @@ def drift_spread(bar: Any) -> list[dict[str, Any]]:
 
 def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str, Any]:
     out = []
-    runs = len(cases) * len(ALGORITHMS) * 2 + len(DRIFT_SEEDS) * len(ALGORITHMS)
+    drift_case = next((c for c in cases if c.drift is not None), None)
+    runs = len(cases) * len(ALGORITHMS) * 2 + (len(DRIFT_SEEDS) - 1) * len(ALGORITHMS) * (drift_case is not None)
     with tqdm(total=runs, desc="robustness", unit="run", disable=not progress) as bar:
         for case in cases:
             twin = run(replace(scenario_of(case, "simo", "off"), controller=None))
@@ -193,7 +199,7 @@ def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str,
                     scenario = scenario_of(case, algorithm, tracking)
                     out.append(measure_case(case, scenario, run(scenario), twin))
                     bar.update(1)
-        spread = drift_spread(bar)
+        spread = drift_spread(drift_case, out, bar) if drift_case is not None else []
     steps = [convergence(step) for step in ("matrix", "scalar")]
     return {
         "tone_hz": TONE_HZ, "tau_s": TAU_S, "window_s": WINDOW_S, "cases": out, "drift_seeds": spread,

@@ -433,12 +433,9 @@ class BroadbandNoise:
     """White force at every excitation point through the response, block by block in the
     frequency domain (independent blocks of `block` samples), handed out in pieces of any
     length. Blocks are drawn from the generator one after the other, so the numbers do
-    not depend on how the run is cut into pieces.
-
-    With more excitation points than outputs the deviates are drawn per output, through
-    the response's white-force factor (ContinuousModal.white_force_factor): the same
-    cross-spectrum, sigma^2 H H^H, from fewer deviates, and the generator is most of the
-    cost. Single precision from the deviates on: the volts are float32."""
+    not depend on how the run is cut into pieces; the deviates are the forces, one per
+    excitation point, so one seed is one excitation whatever the outputs. Single
+    precision from the deviates on (the volts are float32)."""
 
     def __init__(
         self,
@@ -452,26 +449,26 @@ class BroadbandNoise:
         self._rng = np.random.default_rng(seed)
         self._block = block
         freqs = np.fft.rfftfreq(block, 1.0 / fs_hz)
-        factor = response.white_force_factor(freqs)  # (F, out, drawn)
-        # A filter per output scales its row of the factor.
-        gain = np.full(factor.shape[:2], force_rms * np.sqrt(block / 2.0), dtype=complex)
+        h = response.frf(freqs)  # (F, out, inputs)
+        # A filter per output scales its row of the response.
+        gain = np.full(h.shape[:2], force_rms * np.sqrt(block / 2.0), dtype=complex)
         if output_filter is not None:
             gain *= output_filter(freqs)
-        # Scaled and transposed in one pass, (F, drawn, out): a block's deviates times it
+        # Scaled and transposed in one pass, (F, inputs, out): a block's forces times it
         # give the spectrum as (F, out), whose inverse transform is the block in order.
-        self._factor_t = np.empty((factor.shape[0], factor.shape[2], factor.shape[1]), dtype=np.complex64)
-        np.multiply(np.swapaxes(factor, 1, 2), gain[:, None, :], out=self._factor_t, casting="same_kind")
-        self._factor_t[0] = 0.0  # no DC
-        self._pending = np.zeros((0, factor.shape[1]), dtype=np.float32)
+        self._h_t = np.empty((h.shape[0], h.shape[2], h.shape[1]), dtype=np.complex64)
+        np.multiply(np.swapaxes(h, 1, 2), gain[:, None, :], out=self._h_t, casting="same_kind")
+        self._h_t[0] = 0.0  # no DC
+        self._pending = np.zeros((0, h.shape[1]), dtype=np.float32)
 
     def _next_block(self) -> np.ndarray:
         """The next block, (block, out)."""
-        n_freqs, n_drawn, _ = self._factor_t.shape
-        w = self._rng.standard_normal((2, n_freqs, n_drawn), dtype=np.float32)  # real parts, then imaginary
-        deviates = np.empty((n_freqs, 1, n_drawn), dtype=np.complex64)
-        deviates[:, 0].real = w[0]
-        deviates[:, 0].imag = w[1]
-        spectrum = np.matmul(deviates, self._factor_t)[:, 0]  # (F, out)
+        n_freqs, n_inputs, _ = self._h_t.shape
+        w = self._rng.standard_normal((2, n_freqs, n_inputs), dtype=np.float32)  # real parts, then imaginary
+        forces = np.empty((n_freqs, 1, n_inputs), dtype=np.complex64)
+        forces[:, 0].real = w[0]
+        forces[:, 0].imag = w[1]
+        spectrum = np.matmul(forces, self._h_t)[:, 0]  # (F, out)
         return scipy.fft.irfft(spectrum, n=self._block, axis=0)
 
     def next(self, count: int) -> np.ndarray:

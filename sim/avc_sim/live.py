@@ -10,9 +10,9 @@ broadband noise is a looped, pre-filtered record. Volts at the ADC input, no bia
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
 
 from .excitation import BroadbandNoise, GearMesh, mesh_orders
+from .sensor import conditioning_filter
 
 
 class LivePrimary:
@@ -33,11 +33,14 @@ class LivePrimary:
         n_noise = int(noise_seconds * fs)
         chain = plant.chain  # type: ignore[attr-defined]
         rng = np.random.default_rng(seed + 5)
-        noise = np.zeros((n_noise, len(plant.sensors)))  # type: ignore[attr-defined]
+        n_sensors = len(plant.sensors)  # type: ignore[attr-defined]
+        noise = np.zeros((n_noise, n_sensors), dtype=np.float32)
         if broadband_n_rms > 0:
-            x = BroadbandNoise(plant.primary_response, broadband_n_rms, fs, seed + 2).next(n_noise)  # type: ignore[attr-defined]
-            noise = signal.sosfilt(chain.sos(fs), x * chain.volts_per_m, axis=0)
-        self._noise = (noise + chain.noise_v_rms * rng.standard_normal(noise.shape)).astype(np.float32)
+            # Conditioned in the frequency domain like a run's disturbance: no start from rest.
+            conditioning = conditioning_filter(chain, fs, n_sensors)
+            response = plant.primary_response  # type: ignore[attr-defined]
+            noise = BroadbandNoise(response, broadband_n_rms, fs, seed + 2, output_filter=conditioning).next(n_noise)
+        self._noise = noise + chain.noise_v_rms * rng.standard_normal(noise.shape, dtype=np.float32)
         self._noise_at = 0
 
     def _orders(self, gear: int, rpm: float) -> list[tuple[float, np.ndarray]]:

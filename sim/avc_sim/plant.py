@@ -253,33 +253,6 @@ class ContinuousModal:
                 self._kept.pop(next(iter(self._kept)))
         return result
 
-    def white_force_factor(self, freqs_hz: np.ndarray) -> np.ndarray:
-        """(n_freqs, n_outputs, m), m = min(n_outputs, n_inputs): L with L L^H = H H^H at
-        each frequency, so L times m independent unit deviates has the outputs' exact
-        cross-spectrum under unit white force at every input, from fewer deviates when
-        the inputs outnumber the outputs. The Cholesky factor of H H^H (backward stable:
-        L L^H is H H^H to rounding of its norm), or where that is not positive definite to
-        working precision the QR of H^H (H = R^H Q^H, and Q^H keeps white force white);
-        kept like frf's large grids."""
-        freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
-        key = b"white force factor" + freqs.tobytes()
-        if key in self._kept:
-            self._kept[key] = self._kept.pop(key)
-            return self._kept[key]
-        h = self.frf(freqs)
-        if h.shape[2] <= h.shape[1]:
-            return h
-        try:
-            factor = np.linalg.cholesky(h @ np.conj(np.swapaxes(h, 1, 2)))
-        except np.linalg.LinAlgError:
-            _, r = np.linalg.qr(np.conj(np.swapaxes(h, 1, 2)))  # (F, out, out), five times slower
-            factor = np.conj(np.swapaxes(r, 1, 2))
-        factor.flags.writeable = False
-        self._kept[key] = factor
-        while len(self._kept) > 4:
-            self._kept.pop(next(iter(self._kept)))
-        return factor
-
 
 def continuous_modal(
     ss: StateSpace, outputs: list[int], inputs: list[int], decomposed: Eigen | None = None

@@ -17,6 +17,7 @@ import hashlib
 import time
 from collections import OrderedDict
 from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ from .excitation import DisplacementSynthesis, Excitation
 from .kernel import KernelPlant, KernelSession
 from .model import ModalModel, load_model
 from .plant import DiscreteModal, continuous_modal, coupled_state_space, discretise, eigen
-from .sensor import SensorChain
+from .sensor import SensorChain, conditioning_filter
 from .speed import SpeedSignals
 
 MOUNTING_POINTS = ("MPF1", "MPF2", "MPF3", "MPB1", "MPB2", "MPB3", "MPB4")
@@ -201,6 +202,8 @@ def _build_plant(
     decomposed = eigen(ss)
     disc = discretise(ss, fs_hz, outputs, decomposed)
     disc.beta = disc.beta[:, :na]  # the kernel's inputs are the actuator voltages
+    for array in (disc.lam, disc.beta, disc.c):
+        array.flags.writeable = False  # its responses are kept (DiscreteModal.frf); the kernel shares them
     excitation_inputs = [na + i for i in model.indices(model.excitation_points)]
     primary = continuous_modal(ss, outputs, excitation_inputs, decomposed)
     kernel = KernelPlant(
@@ -223,25 +226,21 @@ def _build_plant(
 class PrimaryVolts:
     """The open-loop disturbance at the sensors in volts (conditioned, noise added, no
     bias), in consecutive pieces that join to the numbers one piece of the whole run
-    gives. The conditioning is applied in the frequency domain, exactly, to every tone,
-    order and noise block (the chain's discrete response, as the kernel's filters give
-    it in steady state): a filter in the time domain cost as much as the tones, and its
-    start from rest is not a disturbance the gearbox makes. The sensor noise comes from
-    its generator in order."""
+    gives. The conditioning is applied in the frequency domain: the chain's discrete
+    response (what the kernel's filters give in steady state) at every steady tone and
+    noise frequency, and at a sweeping order's instantaneous frequency (as the structure's
+    response is taken there). A filter in the time domain cost as much as the tones, and
+    its start from rest is not a disturbance the gearbox makes. The sensor noise comes
+    from its generator in order."""
 
     def __init__(
         self, plant: Plant, excitation: Excitation, n: int, noise_seed: int = 7, drift: Drift | None = None
     ) -> None:
         chain, fs_hz, n_sensors = plant.chain, plant.fs_hz, len(plant.sensors)
-
-        def conditioning(freqs_hz: np.ndarray) -> np.ndarray:
-            """Volts per metre at each frequency, (F, sensors)."""
-            gain = chain.volts_per_m * chain.response(freqs_hz, fs_hz)
-            return np.repeat(gain[:, None], n_sensors, axis=1)
-
         self._displacement = DisplacementSynthesis(
-            plant.model, plant.primary_response, excitation, fs_hz, n, output_filter=conditioning, drift=drift
-        )
+            plant.model, plant.primary_response, excitation, fs_hz, n,
+            output_filter=conditioning_filter(chain, fs_hz, n_sensors), drift=drift,
+        )  # fmt: skip
         self._noise_v = chain.noise_v_rms
         self._rng = np.random.default_rng(noise_seed)
         self.n_sensors = n_sensors
@@ -281,8 +280,8 @@ class PrimaryPieces:
         self.synthesis_s += time.perf_counter() - t
 
     def __enter__(self) -> PrimaryPieces:
-        # One worker takes the pieces in order: the synthesis is sequential (filter state,
-        # generators).
+        # One worker takes the pieces in order: the synthesis is sequential (its generators
+        # move as they are read).
         self._made = [self._pool.submit(self._make, a, b) for a, b in self._spans]
         if not self._beside_loop:
             try:
@@ -462,10 +461,16 @@ def _run(
     restarts = {int(round(t * fs)) for t in scenario.restart_s}
     starts = _boundaries(scenario, n, chunk)
     spans = list(zip(starts, starts[1:] + [n], strict=True))
+    index = {name: i for i, name in enumerate(scenario.sensors)}
+    faults = {index[name]: (kind, int(at * scenario.fs_hz)) for name, (kind, at) in scenario.sensor_faults.items()}
+    dead = {scenario.actuators.index(name): int(at * scenario.fs_hz) for name, at in scenario.actuator_dead_s.items()}
     # The loop is one thread of C; the disturbance is synthesised piece by piece on a
-    # second thread, ahead of the loop, from now on: its first piece is made while the
-    # tables and the session are set up.
-    with PrimaryPieces(synthesis, n, spans, disturbance_beside_loop) as primary:
+    # second thread, ahead of the loop. Beside the loop the worker starts now, so its
+    # first piece is made while the tables and the session are set up; made before the
+    # loop, it starts once they are (a bad controller setting is then told at once).
+    pieces_made = PrimaryPieces(synthesis, n, spans, disturbance_beside_loop)
+    with ExitStack() as stack:
+        primary = stack.enter_context(pieces_made) if disturbance_beside_loop else pieces_made
         exact = (
             list(scenario.controller.fixed_hz or [])
             if scenario.controller is not None and scenario.controller.orders is None
@@ -479,11 +484,6 @@ def _run(
             freqs = table_grid(scenario.fs_hz, scenario.table_points, exact)
             secondary = measured = plant.secondary(freqs, bus_pipeline=scenario.bus_pipeline)
         table = measured * scenario.path_gain_error * np.exp(1j * np.deg2rad(scenario.path_phase_error_deg))
-        index = {name: i for i, name in enumerate(scenario.sensors)}
-        faults = {index[name]: (kind, int(at * scenario.fs_hz)) for name, (kind, at) in scenario.sensor_faults.items()}
-        dead = {
-            scenario.actuators.index(name): int(at * scenario.fs_hz) for name, at in scenario.actuator_dead_s.items()
-        }
         session = KernelSession(
             plant.kernel,
             scenario.controller,
@@ -496,6 +496,8 @@ def _run(
         )
         if own_source and speed is not None and scenario.controller is not None:
             session.use_speed_source(speed, model_gearbox(model), signals.can.bitrate)
+        if not disturbance_beside_loop:
+            stack.enter_context(pieces_made)
         fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
         kernel_s = 0.0
         t2 = time.perf_counter()

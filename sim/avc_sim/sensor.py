@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,8 +72,8 @@ class SensorChain:
 
     def response(self, freqs_hz: np.ndarray, fs_hz: float) -> np.ndarray:
         """Discrete response of the conditioning filters (without the strain gain). The
-        answers for the last few large grids are kept (read-only): the noise of every run
-        on one set-up asks for the same one."""
+        answers for the last large grids are kept (read-only): every run on one set-up
+        asks for the same ones."""
         freqs = np.asarray(freqs_hz, dtype=float)
         if freqs.size < 256:  # a tone's few points cost less than looking them up
             return _conditioning_response(self.sos(fs_hz), freqs, fs_hz)
@@ -82,11 +83,23 @@ class SensorChain:
             kept = _conditioning_response(self.sos(fs_hz), freqs, fs_hz)
             kept.flags.writeable = False
         _kept_responses[key] = kept  # most recently used last
-        while len(_kept_responses) > 4:
+        while len(_kept_responses) > _KEPT_RESPONSES:
             _kept_responses.popitem(last=False)
         return kept
 
 
+def conditioning_filter(chain: SensorChain, fs_hz: float, n_outputs: int) -> Callable[[np.ndarray], np.ndarray]:
+    """The chain as a synthesis' output filter: volts per metre at each frequency for every
+    output, (F, n_outputs), from the conditioning filters' exact discrete response."""
+
+    def volts_per_m(freqs_hz: np.ndarray) -> np.ndarray:
+        gain = chain.volts_per_m * chain.response(freqs_hz, fs_hz)
+        return np.repeat(gain[:, None], n_outputs, axis=1)
+
+    return volts_per_m
+
+
+_KEPT_RESPONSES = 16  # the noise's grid, the tables', and a run-up's mesh orders
 _kept_responses: OrderedDict[tuple[object, ...], np.ndarray] = OrderedDict()
 
 

@@ -64,8 +64,8 @@ void fail(avc_error_t* err, int32_t code, const char* field) {
 
 // Up to four sensors' outputs in the pass that advances the modes (z <- lambda z + beta u),
 // so each state is loaded once per sample. Real and imaginary products go to separate
-// sums: with one sum per sensor each step waited for two dependent multiply-adds, and
-// with four sensors' loads only the loop ran at their latency, not at the load rate.
+// sums: with one sum per sensor each step would wait for two dependent multiply-adds,
+// longer than the few loads of four sensors' rows, and the loop would run at that latency.
 template <bool kTwoInputs>
 inline void modes_to_four_outputs(avc_sim* s, float u0, float u1, double* y) {
     const int32_t m = s->m;
@@ -112,9 +112,9 @@ inline void modes_to_four_outputs(avc_sim* s, float u0, float u1, double* y) {
 
 // Five to eight sensors' outputs in the same pass (rows past n_sensors are zero): one
 // sum per sensor, a multiply-add for the real and one for the imaginary product. Their
-// chain of two is shorter than the 22 loads a group of modes takes here, and one pass
-// instead of two (four sensors each) loads the states once and reduces eight sums, not
-// sixteen: 10 % of the closed loop's time.
+// chain of two is shorter than the 22 loads a group of modes takes here (24 with two
+// actuators), and one pass instead of two (four sensors each) loads the states once and
+// reduces eight sums, not sixteen: 10 % of the closed loop's time.
 template <bool kTwoInputs>
 inline void modes_to_eight_outputs(avc_sim* s, float u0, float u1, double* y) {
     const int32_t m = s->m;

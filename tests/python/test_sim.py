@@ -35,7 +35,7 @@ def phasor(x: np.ndarray, f: float, start: int, fs: float = FS) -> np.ndarray:
 
 
 def before_control(result, f: float) -> np.ndarray:
-    """Open-loop phasors from 0.1 s (past the conditioning filters' start) to control on."""
+    """Open-loop phasors from 0.1 s to control on."""
     return phasor(result.sensor_volts[: int(result.control_on_s * FS)], f, int(0.1 * FS))
 
 
@@ -149,27 +149,45 @@ def test_actuator_on_a_rigid_base_gives_the_two_dof_force_and_on_the_housing_it_
 # -- the closed-loop kernel -------------------------------------------------------------------
 
 
-# The kernel's plant pass has one form for up to four sensors and one for five to eight.
-@pytest.mark.parametrize("sensors,every", [(MOUNTING_POINTS, 1), (MOUNTING_POINTS[:3], 4), (MOUNTING_POINTS[:5], 4)])
-def test_simulated_sine_response_matches_the_exported_frf(model, sensors, every) -> None:
-    """A 40 V tone through the DAC at each of 20 frequencies (or every 4th); the
-    steady-state response at every sensor against the exported discrete FRF (which the
-    tests above tie to the modal-sum formula and the impedance-coupled actuator)."""
-    plant = build_plant(model, FS, sensors, ("P10",))
+# The kernel's plant pass has one form for up to four sensors and one for five to eight,
+# each for one actuator and for two.
+@pytest.mark.parametrize(
+    "sensors,actuators,every",
+    [
+        (MOUNTING_POINTS, ("P10",), 1),
+        (MOUNTING_POINTS[:3], ("P10",), 4),
+        (MOUNTING_POINTS[:5], ("P10",), 4),
+        (MOUNTING_POINTS + ("EOL",), ("P4", "P10"), 4),
+        (MOUNTING_POINTS[:3], ("P4", "P10"), 4),
+    ],
+)
+def test_simulated_sine_response_matches_the_exported_frf(model, sensors, actuators, every) -> None:
+    """A tone of up to 40 V through the DAC at each of 20 frequencies (or every 4th), with
+    two actuators each at its own frequency; the steady-state response at every sensor
+    against the exported discrete FRF (which the tests above tie to the modal-sum formula
+    and the impedance-coupled actuator)."""
+    plant = build_plant(model, FS, sensors, actuators)
     freqs = np.round(TEST_FREQS)[::every]  # whole hertz: a 1 s window holds whole periods
-    expected = plant.secondary(freqs)[:, :, 0]
+    expected = plant.secondary(freqs)  # (F, sensors, actuators)
     n = int(1.5 * FS)
     k = np.arange(n)
-    for i, f in enumerate(freqs):
-        # As much drive as keeps every sensor within the ADC range (0.5 V peak).
-        volts = min(40.0, 0.5 / np.abs(expected[i]).max())
-        drive = (volts * np.cos(2 * np.pi * f * k / FS)).astype(np.float32)[:, None]
-        scenario = Scenario(model=model, duration_s=1.5, sensors=sensors, excitation=Excitation(broadband=None))
+    for i in range(freqs.size):
+        tones = [(i + a) % freqs.size for a in range(len(actuators))]  # actuator a at freqs[tones[a]]
+        drive = np.zeros((n, len(actuators)), dtype=np.float32)
+        for a, j in enumerate(tones):
+            # As much drive as keeps every sensor within the ADC range (0.5 V peak together).
+            volts = min(40.0, 0.5 / len(actuators) / np.abs(expected[j, :, a]).max())
+            drive[:, a] = volts * np.cos(2 * np.pi * freqs[j] * k / FS)
+        scenario = Scenario(
+            model=model, duration_s=1.5, sensors=sensors, actuators=actuators, excitation=Excitation(broadband=None)
+        )
         result = run(scenario, drive=drive)
         start = n - int(FS)
-        h = phasor(result.sensor_volts, f, start) / phasor(result.actuator_volts, f, start)[0]
-        assert np.max(np.abs(db(h / expected[i]))) < 0.5, f
-        assert np.max(np.abs(np.degrees(np.angle(h / expected[i])))) < 3.0, f
+        for a, j in enumerate(tones):
+            f = freqs[j]
+            h = phasor(result.sensor_volts, f, start) / phasor(result.actuator_volts, f, start)[a]
+            assert np.max(np.abs(db(h / expected[j, :, a]))) < 0.5, (f, actuators[a])
+            assert np.max(np.abs(np.degrees(np.angle(h / expected[j, :, a])))) < 3.0, (f, actuators[a])
         c = result.counters
         assert c["adc_protocol_errors"] == 0 and c["adc_id_errors"] == 0 and c["flagged_samples"] == 0
         # Every frame on both buses and every LDAC pulse met its chip's data-sheet timing.

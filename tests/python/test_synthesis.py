@@ -111,7 +111,7 @@ def test_pieces_join_to_the_whole_run(model, plant, name) -> None:
     pieces = np.concatenate([synthesis.next(b - a) for a, b in zip(cuts, cuts[1:], strict=False)])
     assert np.abs(whole).max() > 0
     assert np.abs(pieces - whole).max() <= 1e-9 * np.abs(whole).max()
-    # In volts: the chain's filter state and the sensor noise's generator carry over.
+    # In volts: the sensor noise's generator carries over.
     volts_whole = PrimaryVolts(plant, exc, n, drift=drift).next(n)
     volts = PrimaryVolts(plant, exc, n, drift=drift)
     volts_pieces = np.concatenate([volts.next(b - a) for a, b in zip(cuts, cuts[1:], strict=False)])
@@ -136,37 +136,31 @@ def test_broadband_noise_has_the_cross_spectrum_of_white_force_through_the_respo
     assert np.abs(np.sum(np.conj(s01[band]) - expected_01)) < 0.1 * np.sum(np.abs(expected_01))
 
 
-def test_the_white_force_factor_has_the_responses_cross_spectrum(plant) -> None:
-    response = plant.primary_response
-    freqs = np.linspace(200.0, 9000.0, 300)
-    h = response.frf(freqs)  # (F, 8 outputs, 14 inputs)
-    assert h.shape[2] > h.shape[1]
-    factor = response.white_force_factor(freqs)
-    assert factor.shape == h.shape[:2] + (h.shape[1],)  # one deviate per output
-    gram = h @ np.conj(np.swapaxes(h, 1, 2))
-    np.testing.assert_allclose(
-        factor @ np.conj(np.swapaxes(factor, 1, 2)), gram, rtol=0, atol=1e-10 * np.abs(gram).max()
+def test_the_noise_is_conditioned_per_output_as_its_spectrum_times_the_filter(plant) -> None:
+    # One block (16384 samples): the filtered noise is the unfiltered one, same seed, with
+    # each output's spectrum multiplied by its own gain (distinct per output here, so a
+    # gain on the wrong axis shows).
+    n, force, seed = 1 << 14, 0.5, 4
+    freqs = np.fft.rfftfreq(n, 1.0 / FS)
+    n_out = plant.primary_response.c.shape[0]
+
+    def gains(f: np.ndarray) -> np.ndarray:
+        return (1.0 + np.arange(n_out))[None, :] * np.exp(-2j * np.pi * f[:, None] * (1 + np.arange(n_out)) / FS)
+
+    bare = BroadbandNoise(plant.primary_response, force, FS, seed).next(n)
+    filtered = BroadbandNoise(plant.primary_response, force, FS, seed, output_filter=gains).next(n)
+    expected = np.fft.irfft(np.fft.rfft(bare, axis=0) * gains(freqs), n=n, axis=0)
+    assert np.abs(filtered - expected).max() < 1e-5 * np.abs(expected).max()
+    # A run's disturbance: the same noise through the chain (its own noise off, no tones).
+    chain = SensorChain(noise_v_rms=0.0)
+    quiet = build_plant(load_model(), FS, MOUNTING_POINTS + ("EOL",), ("P10",), chain)
+    exc = Excitation(broadband=Broadband(force))
+    volts = PrimaryVolts(quiet, exc, n).next(n)
+    noise = BroadbandNoise(quiet.primary_response, force, FS, exc.seed + 2).next(n)
+    in_chain = np.fft.irfft(
+        np.fft.rfft(noise, axis=0) * (chain.volts_per_m * chain.response(freqs, FS))[:, None], n=n, axis=0
     )
-    # An output that never moves leaves H H^H singular: the factor still holds.
-    dead = continuous_modal_of(plant, inputs=14, dead_output=3)
-    h, factor = dead.frf(freqs), dead.white_force_factor(freqs)
-    gram = h @ np.conj(np.swapaxes(h, 1, 2))
-    np.testing.assert_allclose(
-        factor @ np.conj(np.swapaxes(factor, 1, 2)), gram, rtol=0, atol=1e-10 * np.abs(gram).max()
-    )
-    # Fewer inputs than outputs: the response itself.
-    one_input = continuous_modal_of(plant, inputs=1)
-    np.testing.assert_array_equal(one_input.white_force_factor(freqs), one_input.frf(freqs))
-
-
-def continuous_modal_of(plant, inputs: int, dead_output: int | None = None):
-    from avc_sim.plant import ContinuousModal
-
-    r = plant.primary_response
-    c = r.c.copy()
-    if dead_output is not None:
-        c[dead_output] = 0.0
-    return ContinuousModal(r.evals, c, r.b[:, :inputs])
+    assert np.abs(volts - in_chain).max() < 1e-5 * np.abs(in_chain).max()
 
 
 @pytest.mark.parametrize("case", ["tones", "run-up"])
