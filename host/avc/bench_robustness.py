@@ -11,8 +11,9 @@ its least-squares optimum for the plant as it is then (docs/CONTROL.md section 8
 - actuator gain x0.3: the stack gives 0.3 of the force per volt the table was measured with;
 - two unequal actuators (P1 + P10, their paths about 20 dB apart at the tone).
 
-The drift case with tracking runs again for several excitation seeds (DRIFT_SEEDS), since
-one seed's figure is one draw of the disturbance pattern and the noise.
+The cases that need tracking (the table 150 degrees off, the drift) run again with it
+for several excitation seeds (SEEDS), since one seed's figure is one draw of the
+disturbance pattern and the noise.
 
 Levels are the case's objective (the sum of the weighted tone powers the algorithm
 minimises, with the weights of its own objective), in dB re its level without control
@@ -159,38 +160,49 @@ def convergence(step: str) -> dict[str, Any]:
 
 # The excitation's seed draws the tone's phase at each bearing and the noise: another
 # seed is another disturbance pattern over the sensors, as another gearbox or load gives.
-DRIFT_SEEDS = (1, 2, 3, 4, 5, 6)
+# The cases that need tracking (the table 150 degrees off, the drift) run for each.
+SEEDS = (1, 2, 3, 4, 5, 6)
 
 
 def seeded(scenario: Scenario, seed: int) -> Scenario:
     return replace(scenario, excitation=replace(scenario.excitation, seed=seed))
 
 
-def drift_spread(case: Case, rows: list[dict[str, Any]], bar: Any) -> list[dict[str, Any]]:
-    """Tracking through the drift for every seed in DRIFT_SEEDS, per algorithm: the
-    objective above its optimum at the end (dB), the scenario's own seed taken from rows
+def needs_tracking(case: Case) -> bool:
+    return case.drift is not None or abs(case.phase_error_deg) > 90.0
+
+
+def seed_spread(case: Case, rows: list[dict[str, Any]], bar: Any) -> list[dict[str, Any]]:
+    """The case with tracking for every seed in SEEDS, per algorithm: the objective above
+    its optimum at the end (dB) and the faults, the scenario's own seed taken from rows
     (the cases' results). One seed's figure is one draw; this is how far the draws spread."""
     own = scenario_of(case, "simo", "online").excitation.seed
     above: dict[str, list[float]] = {a: [] for a in ALGORITHMS}
-    for seed in DRIFT_SEEDS:
+    faults: dict[str, list[list[str]]] = {a: [] for a in ALGORITHMS}
+    for seed in SEEDS:
         if seed == own:
             for row in rows:
                 if row["name"] == case.name and row["tracking"] == "online":
                     above[row["algorithm"]].append(round(row["final_db"] - row["optimum_db"], 2))
+                    faults[row["algorithm"]].append(row["faults"])
             continue
         twin = run(replace(seeded(scenario_of(case, "simo", "off"), seed), controller=None))
         for algorithm in ALGORITHMS:
             scenario = seeded(scenario_of(case, algorithm, "online"), seed)
             m = measure_case(case, scenario, run(scenario), twin)
             above[algorithm].append(round(m["final_db"] - m["optimum_db"], 2))
+            faults[algorithm].append(m["faults"])
             bar.update(1)
-    return [{"algorithm": a, "seeds": list(DRIFT_SEEDS), "above_optimum_db": v} for a, v in above.items()]
+    return [
+        {"name": case.name, "algorithm": a, "seeds": list(SEEDS), "above_optimum_db": above[a], "faults": faults[a]}
+        for a in ALGORITHMS
+    ]
 
 
 def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str, Any]:
     out = []
-    drift_case = next((c for c in cases if c.drift is not None), None)
-    runs = len(cases) * len(ALGORITHMS) * 2 + (len(DRIFT_SEEDS) - 1) * len(ALGORITHMS) * (drift_case is not None)
+    swept = [c for c in cases if needs_tracking(c)]
+    runs = (len(cases) * 2 + len(swept) * (len(SEEDS) - 1)) * len(ALGORITHMS)
     with tqdm(total=runs, desc="robustness", unit="run", disable=not progress) as bar:
         for case in cases:
             twin = run(replace(scenario_of(case, "simo", "off"), controller=None))
@@ -199,10 +211,10 @@ def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str,
                     scenario = scenario_of(case, algorithm, tracking)
                     out.append(measure_case(case, scenario, run(scenario), twin))
                     bar.update(1)
-        spread = drift_spread(drift_case, out, bar) if drift_case is not None else []
+        spread = [row for case in swept for row in seed_spread(case, out, bar)]
     steps = [convergence(step) for step in ("matrix", "scalar")]
     return {
-        "tone_hz": TONE_HZ, "tau_s": TAU_S, "window_s": WINDOW_S, "cases": out, "drift_seeds": spread,
+        "tone_hz": TONE_HZ, "tau_s": TAU_S, "window_s": WINDOW_S, "cases": out, "seeds": spread,
         "convergence": steps,
     }  # fmt: skip
 
@@ -219,10 +231,13 @@ def format_report(report: dict[str, Any]) -> str:
             f"{c['name']:28s} {c['algorithm']:9s} {c['tracking']:8s} {c['final_db']:7.2f} {c['optimum_db']:8.2f} "
             f"{above:6.2f}  {', '.join(c['faults']) or '-'}"
         )
-    for c in report.get("drift_seeds", []):
-        values = ", ".join(f"{v:.2f}" for v in c["above_optimum_db"])
+    for c in report.get("seeds", []):
+        values = ", ".join(
+            f"{v:.2f}" + (f" ({', '.join(f)})" if f else "")
+            for v, f in zip(c["above_optimum_db"], c["faults"], strict=True)
+        )
         lines.append(
-            f"2 % drift with tracking, {c['algorithm']:8s} excitation seeds {c['seeds'][0]}-{c['seeds'][-1]}: "
+            f"{c['name']:28s} {c['algorithm']:9s} with tracking, seeds {c['seeds'][0]}-{c['seeds'][-1]}: "
             f"above the optimum {values} dB"
         )
     lines.append(

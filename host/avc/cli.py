@@ -588,8 +588,9 @@ def build_parser() -> argparse.ArgumentParser:
         "on, against a table 150 degrees off, 2 % modal drift over 60 s through the 2513 Hz mode, an actuator "
         "with 0.3 of its table's gain, and two actuators of unequal authority. Prints each run's objective in "
         "its last second and the least-squares optimum for the plant as it is then, in dB re the same window "
-        "without control, and the faults that latched; the drift with tracking again for six excitation seeds "
-        "(each another disturbance pattern and noise), and the two unequal actuators' convergence from rest. "
+        "without control, and the faults that latched; the 150-degree table and the drift with tracking again for "
+        "six excitation seeds (each another disturbance pattern and noise), and the two unequal actuators' "
+        "convergence from rest. "
         "A few minutes.",
     )
     robust.add_argument("--json", action="store_true", help="print the report as JSON")

@@ -67,7 +67,9 @@ class SensorChain:
         gets its own copy.
 
         Bilinear transform pre-warped at match_hz, the middle of the control band: the
-        in-band response follows the analog chain (corners above Nyquist included)."""
+        in-band response follows the analog chain (corners above Nyquist included). At a
+        rate where match_hz is not well below Nyquist (5 kHz: it is Nyquist, where the
+        warping diverges) the match moves to 0.4 fs."""
         return _conditioning_sos(self, float(fs_hz), float(match_hz)).copy()
 
     def response(self, freqs_hz: np.ndarray, fs_hz: float) -> np.ndarray:
@@ -117,6 +119,7 @@ def _conditioning_sos(chain: SensorChain, fs_hz: float, match_hz: float) -> np.n
     zeros = np.array([0.0])
     poles = np.array([-w_lp1, -w_lp2, -w_hp])
     gain = w_lp1 * w_lp2
+    match_hz = min(match_hz, 0.4 * fs_hz)
     fs_warped = np.pi * match_hz / np.tan(np.pi * match_hz / fs_hz)
     z, p, k = signal.bilinear_zpk(zeros, poles, gain, fs_warped)
     sos = signal.zpk2sos(z, p, k)

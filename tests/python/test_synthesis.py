@@ -163,6 +163,20 @@ def test_the_noise_is_conditioned_per_output_as_its_spectrum_times_the_filter(pl
     assert np.abs(volts - in_chain).max() < 1e-5 * np.abs(in_chain).max()
 
 
+@pytest.mark.parametrize(("fs", "match_hz"), [(20000.0, 2500.0), (5000.0, 2000.0)])
+def test_the_conditioning_is_the_analog_chain_at_its_match_frequency(fs, match_hz) -> None:
+    # The bilinear transform pre-warped at the match frequency gives the analog chain
+    # there exactly, H_c(s) = w1 w2 s / ((s + w1)(s + w2)(s + w_hp)); at 5 kHz the study's
+    # 2500 Hz is Nyquist itself, where the warping diverges, so the match is 0.4 fs.
+    chain = SensorChain()
+    corners = chain.corners_hz
+    w1, w2, w_hp = (2 * np.pi * corners[k] for k in ("input_lowpass", "antialias_lowpass", "charge_amp_highpass"))
+    s = 2j * np.pi * match_hz
+    analog = w1 * w2 * s / ((s + w1) * (s + w2) * (s + w_hp))
+    assert chain.response(np.array([match_hz]), fs)[0] == pytest.approx(analog, rel=1e-9)
+    assert np.all(np.isfinite(chain.response(np.linspace(0.0, fs / 2, 257), fs)))
+
+
 @pytest.mark.parametrize("case", ["tones", "run-up"])
 def test_the_primary_volts_are_the_displacement_through_the_conditioning_filters(model, case) -> None:
     # The frequency-domain conditioning against the chain's filters run in time on the
