@@ -11,9 +11,9 @@ its least-squares optimum for the plant as it is then (docs/CONTROL.md section 8
 - actuator gain x0.3: the stack gives 0.3 of the force per volt the table was measured with;
 - two unequal actuators (P1 + P10, their paths about 20 dB apart at the tone).
 
-The cases that need tracking (the table 150 degrees off, the drift) run again with it
-for several excitation seeds (SEEDS), since one seed's figure is one draw of the
-disturbance pattern and the noise.
+The cases that need tracking (without it a run latched a fault: the table 150 degrees
+off and the drift) run again with it for several excitation seeds (SEEDS), since one
+seed's figure is one draw of the disturbance pattern and the noise.
 
 Levels are the case's objective (the sum of the weighted tone powers the algorithm
 minimises, with the weights of its own objective), in dB re its level without control
@@ -160,16 +160,12 @@ def convergence(step: str) -> dict[str, Any]:
 
 # The excitation's seed draws the tone's phase at each bearing and the noise: another
 # seed is another disturbance pattern over the sensors, as another gearbox or load gives.
-# The cases that need tracking (the table 150 degrees off, the drift) run for each.
+# The cases that need tracking (a run without it latched a fault) run for each.
 SEEDS = (1, 2, 3, 4, 5, 6)
 
 
 def seeded(scenario: Scenario, seed: int) -> Scenario:
     return replace(scenario, excitation=replace(scenario.excitation, seed=seed))
-
-
-def needs_tracking(case: Case) -> bool:
-    return case.drift is not None or abs(case.phase_error_deg) > 90.0
 
 
 def seed_spread(case: Case, rows: list[dict[str, Any]], bar: Any) -> list[dict[str, Any]]:
@@ -201,9 +197,7 @@ def seed_spread(case: Case, rows: list[dict[str, Any]], bar: Any) -> list[dict[s
 
 def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str, Any]:
     out = []
-    swept = [c for c in cases if needs_tracking(c)]
-    runs = (len(cases) * 2 + len(swept) * (len(SEEDS) - 1)) * len(ALGORITHMS)
-    with tqdm(total=runs, desc="robustness", unit="run", disable=not progress) as bar:
+    with tqdm(total=len(cases) * 2 * len(ALGORITHMS), desc="robustness", unit="run", disable=not progress) as bar:
         for case in cases:
             twin = run(replace(scenario_of(case, "simo", "off"), controller=None))
             for algorithm in ALGORITHMS:
@@ -211,6 +205,10 @@ def measure(progress: bool = True, cases: tuple[Case, ...] = CASES) -> dict[str,
                     scenario = scenario_of(case, algorithm, tracking)
                     out.append(measure_case(case, scenario, run(scenario), twin))
                     bar.update(1)
+        # The cases that need tracking: those where a run without it latched a fault.
+        swept = [c for c in cases if any(r["faults"] for r in out if r["name"] == c.name and r["tracking"] == "off")]
+        bar.total += len(swept) * (len(SEEDS) - 1) * len(ALGORITHMS)
+        bar.refresh()
         spread = [row for case in swept for row in seed_spread(case, out, bar)]
     steps = [convergence(step) for step in ("matrix", "scalar")]
     return {

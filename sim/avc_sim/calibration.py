@@ -19,7 +19,7 @@ from tqdm import tqdm
 from .excitation import Broadband, DisplacementSynthesis, Excitation, GearMesh, RpmProfile
 from .model import ModalModel, load_model
 from .runner import build_plant
-from .sensor import SensorChain
+from .sensor import SensorChain, conditioning_filter
 
 
 @dataclass(frozen=True)
@@ -60,8 +60,7 @@ def campaign_run(
         seed=seed,
     )
 
-    def mfc(f: np.ndarray) -> np.ndarray:
-        return np.repeat((chain.volts_per_m * chain.response(f, fs_hz))[:, None], len(points), axis=1)
+    mfc = conditioning_filter(chain, fs_hz, len(points))
 
     def acc(f: np.ndarray) -> np.ndarray:
         return np.repeat(accel.response(f)[:, None], len(points), axis=1)

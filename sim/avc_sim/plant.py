@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .actuator import JOINTS, ImaParams, Joint
+from .kept import KeptGrids
 from .model import ModalModel
 
 
@@ -92,7 +93,7 @@ class DiscreteModal:
     fs_hz: float
     evals: np.ndarray | None = None  # (M,) the continuous eigenvalues lam came from
 
-    _kept: dict[bytes, np.ndarray] = field(default_factory=dict, init=False, repr=False, compare=False)
+    _kept: KeptGrids = field(default_factory=lambda: KeptGrids(4), init=False, repr=False, compare=False)
 
     def frf(self, freqs_hz: np.ndarray, inputs: slice | list[int] | None = None) -> np.ndarray:
         """Exact discrete-time response (n_freqs, n_outputs, n_inputs) from u[k] to y[k].
@@ -103,17 +104,9 @@ class DiscreteModal:
         run on a cached plant asks for its controller table's. Kept answers assume lam,
         beta and c are not changed after the first call (a drift makes a new model)."""
         freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
-        key = freqs.tobytes()
-        if inputs is None and key in self._kept:
-            self._kept[key] = self._kept.pop(key)  # most recently used last
-            return self._kept[key]
-        result = self._frf(freqs, inputs)
-        if inputs is None and freqs.size >= 256:
-            result.flags.writeable = False
-            self._kept[key] = result
-            while len(self._kept) > 4:
-                self._kept.pop(next(iter(self._kept)))
-        return result
+        if inputs is not None:
+            return self._frf(freqs, inputs)
+        return self._kept.get(freqs.tobytes(), freqs.size, lambda: self._frf(freqs, None))
 
     def _frf(self, freqs_hz: np.ndarray, inputs: slice | list[int] | None) -> np.ndarray:
         beta = self.beta if inputs is None else self.beta[:, inputs]
@@ -228,30 +221,23 @@ class ContinuousModal:
     c: np.ndarray  # (n_outputs, n)
     b: np.ndarray  # (n, n_inputs)
 
-    _kept: dict[bytes, np.ndarray] = field(default_factory=dict, init=False, repr=False, compare=False)
+    _kept: KeptGrids = field(default_factory=lambda: KeptGrids(4), init=False, repr=False, compare=False)
 
     def frf(self, freqs_hz: np.ndarray, chunk: int = 4096) -> np.ndarray:
         """(n_freqs, n_outputs, n_inputs), as a sum of residues / (j w - s): one matmul.
         The answers for the last few large grids are kept (read-only): the broadband noise
         of every run on a cached plant asks for the same one."""
         freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
-        key = freqs.tobytes()
-        if key in self._kept:
-            self._kept[key] = self._kept.pop(key)  # most recently used last
-            return self._kept[key]
+        return self._kept.get(freqs.tobytes(), freqs.size, lambda: self._frf(freqs, chunk))
+
+    def _frf(self, freqs: np.ndarray, chunk: int) -> np.ndarray:
         n_out, n_in = self.c.shape[0], self.b.shape[1]
         residues = (self.c.T[:, :, None] * self.b[:, None, :]).reshape(self.evals.size, n_out * n_in)
         out = np.empty((freqs.size, n_out * n_in), dtype=complex)
         for start in range(0, freqs.size, chunk):
             jw = 2j * np.pi * freqs[start : start + chunk]
             out[start : start + chunk] = (1.0 / (jw[:, None] - self.evals[None, :])) @ residues
-        result = out.reshape(freqs.size, n_out, n_in)
-        if freqs.size >= 256:  # small grids (a tone's two points) cost less than looking them up
-            result.flags.writeable = False
-            self._kept[key] = result
-            while len(self._kept) > 4:
-                self._kept.pop(next(iter(self._kept)))
-        return result
+        return out.reshape(freqs.size, n_out, n_in)
 
 
 def continuous_modal(

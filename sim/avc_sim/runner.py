@@ -468,9 +468,10 @@ def _run(
     # second thread, ahead of the loop. Beside the loop the worker starts now, so its
     # first piece is made while the tables and the session are set up; made before the
     # loop, it starts once they are (a bad controller setting is then told at once).
-    pieces_made = PrimaryPieces(synthesis, n, spans, disturbance_beside_loop)
+    primary = PrimaryPieces(synthesis, n, spans, disturbance_beside_loop)
     with ExitStack() as stack:
-        primary = stack.enter_context(pieces_made) if disturbance_beside_loop else pieces_made
+        if disturbance_beside_loop:
+            stack.enter_context(primary)
         exact = (
             list(scenario.controller.fixed_hz or [])
             if scenario.controller is not None and scenario.controller.orders is None
@@ -497,7 +498,7 @@ def _run(
         if own_source and speed is not None and scenario.controller is not None:
             session.use_speed_source(speed, model_gearbox(model), signals.can.bitrate)
         if not disturbance_beside_loop:
-            stack.enter_context(pieces_made)
+            stack.enter_context(primary)
         fault_log: list[tuple[float, int]] = []  # (time at the end of a chunk, the faults latched then)
         kernel_s = 0.0
         t2 = time.perf_counter()

@@ -14,12 +14,13 @@ loop, and as their exact response at each frequency of the primary part.
 from __future__ import annotations
 
 import functools
-from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import signal
+
+from .kept import KeptGrids
 
 
 @dataclass(frozen=True)
@@ -77,17 +78,8 @@ class SensorChain:
         answers for the last large grids are kept (read-only): every run on one set-up
         asks for the same ones."""
         freqs = np.asarray(freqs_hz, dtype=float)
-        if freqs.size < 256:  # a tone's few points cost less than looking them up
-            return _conditioning_response(self.sos(fs_hz), freqs, fs_hz)
         key = (self, float(fs_hz), freqs.shape, freqs.tobytes())
-        kept = _kept_responses.pop(key, None)
-        if kept is None:
-            kept = _conditioning_response(self.sos(fs_hz), freqs, fs_hz)
-            kept.flags.writeable = False
-        _kept_responses[key] = kept  # most recently used last
-        while len(_kept_responses) > _KEPT_RESPONSES:
-            _kept_responses.popitem(last=False)
-        return kept
+        return _kept_responses.get(key, freqs.size, lambda: _conditioning_response(self.sos(fs_hz), freqs, fs_hz))
 
 
 def conditioning_filter(chain: SensorChain, fs_hz: float, n_outputs: int) -> Callable[[np.ndarray], np.ndarray]:
@@ -101,8 +93,7 @@ def conditioning_filter(chain: SensorChain, fs_hz: float, n_outputs: int) -> Cal
     return volts_per_m
 
 
-_KEPT_RESPONSES = 16  # the noise's grid, the tables', and a run-up's mesh orders
-_kept_responses: OrderedDict[tuple[object, ...], np.ndarray] = OrderedDict()
+_kept_responses = KeptGrids(16)  # the noise's grid, the tables', and a run-up's mesh orders
 
 
 def _conditioning_response(sos: np.ndarray, freqs_hz: np.ndarray, fs_hz: float) -> np.ndarray:

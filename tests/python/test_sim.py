@@ -355,6 +355,23 @@ def test_primary_path_depends_on_gear_and_load(plant_name) -> None:
     assert np.linalg.norm(other_gear - base * np.vdot(base, other_gear)) > 0.05  # gear
 
 
+def test_kept_grids_keep_the_last_large_answers_read_only() -> None:
+    from avc_sim.kept import KeptGrids
+
+    kept, made = KeptGrids(2, smallest=10), []
+
+    def make(key: str) -> np.ndarray:
+        made.append(key)
+        return np.zeros(3)
+
+    for key in ("a", "b", "a", "c", "b"):  # "b" falls out when "c" comes: "a" was used since
+        answer = kept.get(key, 10, lambda key=key: make(key))
+        assert not answer.flags.writeable
+    kept.get("small", 9, lambda: make("small"))
+    kept.get("small", 9, lambda: make("small"))
+    assert made == ["a", "b", "c", "b", "small", "small"]
+
+
 def test_the_plant_cache_keys_on_content(model) -> None:
     from avc_sim.runner import clear_plant_cache
 
