@@ -108,7 +108,7 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
 
     from avc_sim.runner import run
 
-    from . import report, scenario
+    from . import projected, report, scenario
     from .cases import evaluate, needs_twin, open_loop_twin
     from .inputs import InputError
 
@@ -118,14 +118,30 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
         raise InputError(f"--out {out}: is a file; give a folder for the report")
     out.mkdir(parents=True, exist_ok=True)
     report.clear_previous(out)
-    result = run(loaded.scenario, progress=not args.json, drive=loaded.drive())
+    twin = None
+    ratio = None
+    measured = None
+    if projected.wanted(loaded.scenario):
+        # As a bench does before it switches projected error on: record the running
+        # condition open loop, and take the transmissibility from that recording.
+        twin = open_loop_twin(loaded.scenario, progress=not args.json)
+        try:
+            measured = projected.transmissibility(loaded.scenario, twin)
+        except projected.MeasurementError as exc:
+            raise InputError(f"{loaded.path}: [controller] {exc.key}: {exc.reason}") from None
+        ratio = projected.table(measured, loaded.scenario.fs_hz)
+        if measured.warning() is not None:
+            print(f"avc: warning: {loaded.path}: {measured.warning()}", file=sys.stderr)
+    result = run(loaded.scenario, progress=not args.json, drive=loaded.drive(), transmissibility=ratio)
     result.save_npz(out / "timeseries.npz")
     cases = []
     figures: list[str] = []
     if loaded.scenario.controller is not None:
-        twin = open_loop_twin(loaded.scenario, progress=not args.json) if needs_twin(loaded.scenario) else None
-        case = evaluate(loaded.path.stem, loaded.scenario, result, reference=twin)
-        report.write_case(out, case, loaded.scenario, result, twin)
+        if needs_twin(loaded.scenario) and twin is None:
+            twin = open_loop_twin(loaded.scenario, progress=not args.json)
+        reference = twin if needs_twin(loaded.scenario) else None
+        case = evaluate(loaded.path.stem, loaded.scenario, result, reference=reference)
+        report.write_case(out, case, loaded.scenario, result, reference)
         cases.append(case)
     else:
         figures = report.write_open_loop(out, loaded.scenario, result)
@@ -136,6 +152,8 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
         "bus_pipeline": loaded.scenario.bus_pipeline,
         "timing_s": result.timing_s,
     }
+    if measured is not None:
+        extra["transmissibility"] = projected.describe(measured)
     report.write_report(out, result.fs_hz, cases, f"avc sim run {loaded.path.name}", extra, figures)
     if args.json:
         print((out / "results.json").read_text())
@@ -806,6 +824,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # also while the modules load, before a command runs
+        print("avc: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from avc_sim.model import ModelError

@@ -150,7 +150,7 @@ def write_open_loop(out: Path, scenario: Scenario, result: SimResult) -> list[st
 
 REPORT_FILES = (
     "change.png", "spectra.png", "summary.txt", "summary.html", "results.json", "*-spectra.png",
-    "*-convergence.png", "*-order-tracks.png", "*-order-tracks.csv", "*-campbell.png",
+    "*-convergence.png", "*-order-tracks.png", "*-order-tracks.csv", "*-campbell.png", "timeseries.npz",
 )  # fmt: skip
 
 

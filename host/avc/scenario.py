@@ -270,6 +270,8 @@ def load(path_or_name: str) -> LoadedScenario:
         at = float(item.get("at_s", 0.0))
         if at >= duration:
             raise fail("faults", f"sensors[{i}].at_s", f"{at:g} s is after the run's end ({duration:g} s)")
+        if name in sensor_faults:
+            raise fail("faults", f"sensors[{i}].name", f"{name} already has a fault: one per sensor")
         sensor_faults[name] = (kind, at)
     dead: dict[str, float] = {}
     for i, item in enumerate(faults.get("actuators_dead", [])):
@@ -278,6 +280,8 @@ def load(path_or_name: str) -> LoadedScenario:
         at = float(item.get("at_s", 0.0))
         if at >= duration:
             raise fail("faults", f"actuators_dead[{i}].at_s", f"{at:g} s is after the run's end ({duration:g} s)")
+        if item["name"] in dead:
+            raise fail("faults", f"actuators_dead[{i}].name", f"{item['name']} is already dead: one entry per actuator")
         dead[item["name"]] = at
     scenario = Scenario(
         model=model,

@@ -196,8 +196,16 @@ class Tones:
     """Fixed-frequency excitation for rigs (the study's case: 1958, 2500, 2936, 4056 Hz)."""
 
     freqs_hz: tuple[float, ...] = (1958.0, 2500.0, 2936.0, 4056.0)
-    force_n: tuple[float, ...] = (3.0, 3.0, 3.0, 3.0)
+    force_n: tuple[float, ...] = ()  # one per tone; empty: 3 N each
     gear: int = 3  # which gear's load pattern carries the tones
+
+    def __post_init__(self) -> None:
+        if not self.force_n:
+            object.__setattr__(self, "force_n", (3.0,) * len(self.freqs_hz))
+        if len(self.force_n) != len(self.freqs_hz):
+            raise ValueError(
+                f"Tones: force_n has {len(self.force_n)} values for {len(self.freqs_hz)} tones; give one per tone"
+            )
 
 
 @dataclass(frozen=True)

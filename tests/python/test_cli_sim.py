@@ -118,6 +118,11 @@ def test_sim_run_writes_results_series_and_plots(tmp_path) -> None:
             SHORT + '\n[faults]\nsensors = [{name = "MPF1", kind = "melted", at_s = 0.5}]\n',
             ["[faults] sensors", "item 0: kind", "stuck-low"],
         ),
+        (
+            SHORT + '\n[faults]\nsensors = [{name = "MPF1", kind = "stuck-low", at_s = 0.5}, '
+            '{name = "MPF1", kind = "stuck-high", at_s = 0.8}]\n',
+            ["[faults] sensors[1].name", "MPF1 already has a fault"],
+        ),
     ],
 )
 def test_bad_scenarios_name_the_file_the_key_and_what_is_allowed(tmp_path, text, expected) -> None:
@@ -278,3 +283,84 @@ def test_orders_at_a_steady_speed_report_a_convergence_time_not_order_tracks(tmp
     (out / "old-campbell.png").write_bytes(b"x")
     assert avc("sim", "run", str(write(tmp_path, text)), "--out", str(out)).returncode == 0
     assert not (out / "old-campbell.png").exists()
+
+
+PROJECTED = """
+[run]
+duration_s = 1.5
+control_on_s = 0.3
+[actuators]
+positions = ["P4"]
+[excitation]
+tones_hz = [2500]
+[controller]
+algorithm = "projected"
+harmonics_hz = [2500]
+projected_measured = "MPB4"
+projected_virtual = "MPF1"
+tau_s = 0.05
+"""
+
+
+def test_projected_error_measures_its_transmissibility_open_loop_and_reaches_the_optimum(tmp_path) -> None:
+    result = avc("sim", "run", str(write(tmp_path, PROJECTED)), "--out", str(tmp_path / "out"), "--json")
+    assert result.returncode == 0, result.stderr
+    results = json.loads(result.stdout)
+    measured = results["transmissibility"]
+    assert measured["points"] == 1 and measured["measured_hz"] == [2500.0, 2500.0]
+    case = results["cases"][0]
+    # One actuator can null one sensor: the least-squares optimum of the virtual sensor alone
+    # is (near) silence there, and it fixes the other points' levels. An estimate from a
+    # wrong transmissibility would null the wrong combination.
+    virtual = case["points"]["MPF1"]
+    assert virtual["after_db"] < virtual["before_db"] - 30.0
+    for name, p in case["points"].items():
+        if name != "MPF1":
+            assert abs(p["after_db"] - p["optimum_db"]) < 1.0, name
+
+
+def run_up(algorithm: str) -> str:
+    chosen = (
+        'algorithm = "projected"\nprojected_measured = "MPB4"\nprojected_virtual = "MPF1"\n'
+        if algorithm == "projected"
+        else 'algorithm = "siso"\nsiso_sensor = "MPF1"\n'
+    )
+    return (
+        "[run]\nduration_s = 6.0\ncontrol_on_s = 1.0\n"
+        "[excitation]\ngear = 3\nrpm_profile = [[0, 1500], [1, 1500], [6, 2500]]\ntorque_nm = 10\n"
+        f"[controller]\norders = [1]\ntau_s = 0.05\n{chosen}"
+    )
+
+
+def test_projected_error_through_a_run_up_does_about_as_well_as_siso_on_the_virtual_sensor(tmp_path) -> None:
+    # SISO on the virtual sensor itself is what projected error would do with a perfect
+    # transmissibility: the measured one (H1 over the sweep) should come close to it.
+    after = {}
+    for algorithm in ("projected", "siso"):
+        folder = tmp_path / algorithm
+        folder.mkdir()
+        result = avc("sim", "run", str(write(folder, run_up(algorithm))), "--out", str(folder / "out"), "--json")
+        assert result.returncode == 0, result.stderr
+        results = json.loads(result.stdout)
+        point = results["cases"][0]["points"]["MPF1"]
+        after[algorithm] = point["after_db"]
+        assert point["after_db"] < point["before_db"] - 4.0, algorithm
+        if algorithm == "projected":
+            assert results["transmissibility"]["points"] > 10
+            assert results["transmissibility"]["coherence_median"] > 0.5
+    assert after["projected"] < after["siso"] + 2.0
+
+
+def test_projected_error_with_a_dead_measured_sensor_is_refused_and_leaves_no_stale_series(tmp_path) -> None:
+    out = tmp_path / "out"
+    assert avc("sim", "run", str(write(tmp_path, SHORT)), "--out", str(out)).returncode == 0
+    assert (out / "timeseries.npz").is_file()
+    text = PROJECTED + '[faults]\nsensors = [{name = "MPB4", kind = "stuck-low", at_s = 0.0}]\n'
+    path = write(tmp_path, text)
+    result = avc("sim", "run", str(path), "--out", str(out))
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.startswith("avc:")]  # not the progress bar
+    assert len(lines) == 1 and str(path) in lines[0] and "Traceback" not in result.stderr
+    assert "[controller] projected_measured: MPB4 carries no disturbance at 2500 Hz" in lines[0]
+    # The earlier run's report is gone with it: nothing in the folder is from another run.
+    assert not (out / "timeseries.npz").exists() and not (out / "results.json").exists()

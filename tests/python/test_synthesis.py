@@ -81,6 +81,13 @@ def test_steady_tones_are_the_response_to_their_forces(model, plant) -> None:
     assert np.abs(y[start:] - expected[start:]).max() <= 1e-9 * np.abs(expected).max()
 
 
+def test_tones_take_three_newtons_each_unless_told_and_one_force_per_tone() -> None:
+    assert Tones(freqs_hz=(2500.0,)).force_n == (3.0,)
+    assert Tones().force_n == (3.0,) * len(Tones().freqs_hz)
+    with pytest.raises(ValueError, match="force_n has 1 values for 2 tones"):
+        Tones(freqs_hz=(2500.0, 4056.0), force_n=(1.0,))
+
+
 EXCITATIONS = {
     "tones and noise": (Excitation(tones=Tones(), broadband=Broadband(0.02)), None),
     "run-up with a gear change": (
