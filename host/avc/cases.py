@@ -259,6 +259,9 @@ def evaluate(
         }
         for s, p in enumerate(scenario.sensors)
     }
+    notes = sensor_notes(
+        scenario, points, result.sensor_volts, (after_start, after_stop), before_signals, (before_start, before_stop)
+    )
     return {
         "name": name,
         "algorithm": algorithm,
@@ -298,4 +301,67 @@ def evaluate(
             for a, u in zip(scenario.actuators, controlled.T, strict=True)
         },
         "chip_counters": result.counters,
+        "notes": notes,
     }
+
+
+def rail_samples(volts: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """Per sensor, which samples the ADC read at a rail (code 0 or 4095): volts as the
+    kernel gives them, the mid-code value less the bias."""
+    chain = scenario.chain
+    lsb = chain.adc_vref_v / 4096.0
+    low, high = 0.5 * lsb - chain.bias_v, 4095.5 * lsb - chain.bias_v
+    return (np.abs(volts - low) < 0.25 * lsb) | (np.abs(volts - high) < 0.25 * lsb)
+
+
+def sensor_notes(
+    scenario: Scenario,
+    points: dict[str, dict[str, Any]],
+    after: np.ndarray,
+    after_span: tuple[int, int],
+    before: np.ndarray,
+    before_span: tuple[int, int],
+) -> list[str]:
+    """What a reader must know about a point's levels, marked on the point too: a sensor
+    failed before the after window ends (its level is the fault's, not a reduction), and
+    a sensor the ADC read at its rails in either window (its levels there are clipped),
+    and one read at its rails elsewhere in the run (adc_rail_s, on every point)."""
+    fs = scenario.fs_hz
+    notes: list[str] = []
+    elsewhere: list[str] = []
+    at_rails = rail_samples(after, scenario)
+    before_rails = rail_samples(before[before_span[0] : before_span[1]], scenario)
+    for s, name in enumerate(scenario.sensors):
+        p = points[name]
+        p["adc_rail_s"] = round(float(np.count_nonzero(at_rails[:, s])) / fs, 4)
+        fault = scenario.sensor_faults.get(name)
+        if fault is not None and fault[1] * fs < after_span[1]:
+            p["failed"] = {"kind": fault[0], "at_s": fault[1]}
+            notes.append(
+                f"{name} failed ({fault[0]}) at {fault[1]:g} s: its after level is the fault's, not a reduction"
+            )
+            continue
+        clipped_after = int(np.count_nonzero(at_rails[after_span[0] : after_span[1], s]))
+        clipped_before = int(np.count_nonzero(before_rails[:, s]))
+        if clipped_after or clipped_before:
+            p["clipped"] = True
+            spans = [
+                f"{count / (stop - start):.0%} of the {which} window"
+                for which, count, (start, stop) in (
+                    ("before", clipped_before, before_span),
+                    ("after", clipped_after, after_span),
+                )
+                if count
+            ]
+            notes.append(
+                f"{name} at the ADC's rails for {' and '.join(spans)}: its level there is clipped "
+                "(the sensor chain's gain is too high for this disturbance)"
+            )
+        elif p["adc_rail_s"] > 0:
+            elsewhere.append(f"{name} {p['adc_rail_s']:.2f} s")
+    if elsewhere:
+        notes.append(
+            f"at the ADC's rails outside the windows (the controller saw clipped errors then): {', '.join(elsewhere)}"
+            " of the run"
+        )
+    return notes

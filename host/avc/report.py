@@ -44,8 +44,10 @@ def case_table(case: dict[str, Any]) -> str:
         f"  {'point':<6}{'before':>9}{'after':>9}{'change':>9}{'optimum':>9}   {LEVELS}",
     ]
     for name, p in case["points"].items():
+        mark = "  failed" if "failed" in p else ("  clipped" if p.get("clipped") else "")
         lines.append(
             f"  {name:<6}{p['before_db']:>9.1f}{p['after_db']:>9.1f}{p['change_db']:>+9.1f}{p['optimum_db']:>9.1f}"
+            f"{mark}"
         )
     if "drive" in case:
         drive = ", ".join(f"{a} {d['peak_v']:.1f} V peak" for a, d in case["drive"].items())
@@ -55,6 +57,7 @@ def case_table(case: dict[str, Any]) -> str:
         for a, d in case.get("drive_run", {}).items():
             if d["seconds_at_limit"] > 0:
                 lines.append(f"  {a} sat at the limit for {d['seconds_at_limit']:.3f} s of the controlled run")
+    lines += [f"  note: {note}" for note in case.get("notes", [])]
     return "\n".join(lines)
 
 
@@ -203,7 +206,8 @@ def _configuration_html(case: dict[str, Any]) -> str:
 def _case_html(c: dict[str, Any]) -> str:
     head = html.escape(f"{c['name']} ({c['algorithm']}, {', '.join(f'{f:.0f}' for f in c['frequencies_hz'])} Hz)")
     cells = "".join(
-        f"<tr><td>{html.escape(p)}</td><td>{v['before_db']:.1f}</td><td>{v['after_db']:.1f}</td>"
+        f"<tr><td>{html.escape(p)}{' (failed)' if 'failed' in v else (' (clipped)' if v.get('clipped') else '')}"
+        f"</td><td>{v['before_db']:.1f}</td><td>{v['after_db']:.1f}</td>"
         f"<td>{v['change_db']:+.1f}</td><td>{v['optimum_db']:.1f}</td></tr>"
         for p, v in c["points"].items()
     )

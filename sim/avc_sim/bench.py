@@ -8,16 +8,28 @@ tables, the disturbance synthesised on a second thread while the loop runs, the 
 put together): the first run builds the plant, the later ones take it from the plant
 cache. Beside the synthesis the loop runs slower where the two threads share a core's
 caches or memory bandwidth; the report gives that figure too.
+
+Where a closed-loop sample's time goes (us_per_sample): the plant alone (its modes and
+conditioning filters, avc_sim_advance_plant); the board, the same case open loop (chips,
+buses, the firmware's drivers and sample loop, no controller) less the plant; the
+controller, the closed loop less the open loop. Differences of best times: each is
+within the machine's noise of a few hundredths of a microsecond.
 """
 
 from __future__ import annotations
 
+import time
+from dataclasses import replace
 from typing import Any
+
+import numpy as np
 
 from avc.binding import ControllerConfig
 
 from .excitation import Excitation, Tones
-from .runner import MOUNTING_POINTS, Scenario, run
+from .kernel import KernelSession
+from .model import ModalModel, load_model
+from .runner import MOUNTING_POINTS, Scenario, build_plant, one_blas_thread, run
 
 TONES = (1958.0, 2500.0, 2936.0, 4056.0)
 
@@ -36,7 +48,8 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
     """End to end: the first repeat builds the plant (cold); the others find it in the
     plant cache (warm, as every run after the first of one set-up does), the best of them.
     The closed loop alone: the best of as many runs again with the disturbance made before
-    the loop, which then has the cores to itself (beside the synthesis it shares them)."""
+    the loop, which then has the cores to itself (beside the synthesis it shares them);
+    in turn with each, the same case open loop and its plant alone (us_per_sample)."""
     best: dict[str, float] = {}
     counters: dict[str, int] = {}
     cold: dict[str, float] = {}
@@ -47,13 +60,20 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
             cold = t
         elif not warm or t["total_s"] < warm["total_s"]:
             warm = t
+    open_s, plant_s = float("inf"), float("inf")
     for _ in range(repeats):
         result = run(default_scenario(seconds), disturbance_beside_loop=False)
         t = dict(result.timing_s)
         if not best or t["closed_loop_s"] < best["closed_loop_s"]:
             best = t
             counters = result.counters
+        # In turn with the closed loop, so that a slow spell of the machine touches all three.
+        open_s = min(open_s, open_loop_s(seconds))
+        plant_s = min(plant_s, plant_alone_s(seconds))
     warm = warm or cold
+    samples = seconds * 20000.0
+    closed_us = best["closed_loop_s"] / samples * 1e6
+    open_us, plant_us = open_s / samples * 1e6, plant_s / samples * 1e6
     return {
         "simulated_s": seconds,
         "fs_hz": 20000.0,
@@ -63,7 +83,16 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
         "realtime_factor": seconds / best["closed_loop_s"],
         "end_to_end_realtime_factor": seconds / warm["total_s"],
         "end_to_end_cold_realtime_factor": seconds / cold["total_s"],
-        "closed_loop_us_per_sample": best["closed_loop_s"] / (seconds * 20000.0) * 1e6,
+        "closed_loop_us_per_sample": closed_us,
+        # Where a closed-loop sample's time goes, each the best of the repeats: the plant
+        # alone; the board (chips, buses, drivers, sample loop) as the open loop less the
+        # plant; the controller as the closed loop less the open loop.
+        "us_per_sample": {
+            "plant": plant_us,
+            "board": open_us - plant_us,
+            "controller": closed_us - open_us,
+            "open_loop": open_us,
+        },
         "closed_loop_beside_synthesis_realtime_factor": seconds / warm["closed_loop_s"],
         "timing_s": best,
         "end_to_end_s": {"cold": cold, "warm": warm},
@@ -72,10 +101,33 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
     }
 
 
+def open_loop_s(seconds: float) -> float:
+    """The kernel's time for the default case with the controller off (the drive held at
+    the operating point, as an open-loop run holds it): plant, chips, drivers, sample loop."""
+    scenario = replace(default_scenario(seconds), controller=None)
+    n = int(round(seconds * scenario.fs_hz))
+    result = run(scenario, drive=np.zeros((n, len(scenario.actuators))), disturbance_beside_loop=False)
+    return float(result.timing_s["closed_loop_s"])
+
+
+def plant_alone_s(seconds: float) -> float:
+    """The default case's plant (modes and conditioning filters) alone for as many samples."""
+    scenario = default_scenario(seconds)
+    model = scenario.model if isinstance(scenario.model, ModalModel) else load_model(scenario.model)
+    with one_blas_thread():
+        plant = build_plant(model, scenario.fs_hz, scenario.sensors, scenario.actuators, scenario.chain)
+    session = KernelSession(plant.kernel)
+    n = int(round(seconds * scenario.fs_hz))
+    t = time.perf_counter()
+    session.advance_plant(n, np.ones(len(scenario.actuators)))
+    return time.perf_counter() - t
+
+
 def format_report(r: dict[str, Any]) -> str:
     t = r["timing_s"]
     w, c0 = r["end_to_end_s"]["warm"], r["end_to_end_s"]["cold"]
     c = r["chip_counters"]
+    u = r["us_per_sample"]
     plant_source = "from the cache" if r["warm_runs"] else "built (one run only)"
     return "\n".join(
         [
@@ -89,6 +141,8 @@ def format_report(r: dict[str, Any]) -> str:
             f"the loop, which waited {w['waiting_s']:.3f} s for them)",
             f"  first run      {c0['total_s']:.3f} s  -> {r['end_to_end_cold_realtime_factor']:.0f}x real time "
             f"(plant {c0['plant_s']:.3f} s built; disturbance {c0['primary_s']:.3f} s, waited {c0['waiting_s']:.3f} s)",
+            f"  per sample     plant {u['plant']:.3f} us, board (chips, buses, drivers, sample loop) "
+            f"{u['board']:.3f} us, controller {u['controller']:.3f} us",
             f"  chips: {c['adc_frames']} ADC frames, {c['adc_protocol_errors']} protocol errors, "
             f"{c['adc_id_errors']} ID errors, {c['dac_latches']} DAC latches",
         ]

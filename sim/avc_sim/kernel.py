@@ -258,6 +258,13 @@ class KernelSession:
         out["operating"] = operating[:, : 2 + self.n_harmonics]
         return out
 
+    def advance_plant(self, n: int, u: np.ndarray) -> None:
+        """The plant alone for n samples at held actuator volts u (benchmarks only: the
+        session is not run afterwards)."""
+        held = np.ascontiguousarray(u, dtype=np.float64).reshape(self.na)
+        if sim_lib.avc_sim_advance_plant(self._ptr, n, ffi.from_buffer("double[]", held)) != 0:
+            raise ValueError(f"advance_plant: n = {n}, expected a sample count >= 0")
+
     def counters(self) -> dict[str, int]:
         c = ffi.new("avc_sim_counters_t *")
         sim_lib.avc_sim_counters(self._ptr, c)

@@ -427,6 +427,13 @@ int32_t avc_sim_set_modes(avc_sim_t* sim, const double* lam_re, const double* la
     return AVC_OK;
 }
 
+int32_t avc_sim_advance_plant(avc_sim_t* sim, int32_t n, const double* u) {
+    if (u == nullptr) return AVC_ERR_NULL;
+    if (n < 0) return AVC_ERR_RANGE;
+    for (int32_t k = 0; k < n; ++k) advance_plant(sim, u);
+    return AVC_OK;
+}
+
 void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out) {
     *out = sim->counters;
     out->adc_frames = sim->board.adc_chip.frames();

@@ -150,6 +150,43 @@ def test_fault_example_trips_the_guard(tmp_path) -> None:
     assert json.loads(result.stdout)["cases"][0]["final_state"] == 4  # FAULTED
 
 
+def test_a_failed_sensor_is_marked_not_reported_as_a_reduction(tmp_path) -> None:
+    result = avc("sim", "run", "fault_stuck_sensor", "--out", str(tmp_path), "--json")
+    assert result.returncode == 0, result.stderr
+    case = json.loads(result.stdout)["cases"][0]
+    failed = {name: p["failed"] for name, p in case["points"].items() if "failed" in p}
+    assert failed == {"MPB2": {"kind": "stuck-low", "at_s": 1.3}}  # the example's [faults]
+    assert any(note.startswith("MPB2 failed (stuck-low) at 1.3 s") for note in case["notes"])
+    assert "MPB2 (failed)" in (tmp_path / "summary.html").read_text()
+
+
+def test_sensors_the_adc_reads_at_its_rails_are_marked_clipped(tmp_path) -> None:
+    # A tone 50 times the default force: before control the sensors read bias + primary,
+    # so a point clips exactly where its disturbance leaves the ADC's 0-2.5 V.
+    text = SHORT.replace("tones_hz = [2500]", "tones_hz = [2500]\ntone_force_n = 150.0")
+    out = tmp_path / "out"
+    result = avc("sim", "run", str(write(tmp_path, text)), "--out", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    case = json.loads(result.stdout)["cases"][0]
+    series = np.load(out / "timeseries.npz")
+    fs = float(series["fs_hz"])
+    start, stop = (int(round(t * fs)) for t in case["before_window_s"])
+    primary = series["primary_volts"][start:stop]
+    lsb = 2.5 / 4096
+    low, high = -1.65, 2.5 - 1.65  # the rails around the 1.65 V bias
+    clipped = {name for name, p in case["points"].items() if p.get("clipped")}
+    expected, unsure = set(), set()
+    for i, name in enumerate(series["sensor_names"]):
+        margin = max(float(primary[:, i].max()) - high, low - float(primary[:, i].min()))
+        if abs(margin) < 3 * lsb:
+            unsure.add(str(name))
+        elif margin > 0:
+            expected.add(str(name))
+    assert expected and len(expected) < len(series["sensor_names"])  # the case tells both kinds apart
+    assert clipped - unsure == expected - unsure
+    assert sum("at the ADC's rails" in note for note in case["notes"]) == len(clipped)
+
+
 def test_plant_show_and_export(tmp_path) -> None:
     result = avc("plant", "show", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr

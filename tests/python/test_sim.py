@@ -536,3 +536,18 @@ def test_two_unequal_actuators_converge_with_tau_in_every_direction(model) -> No
     print(f"\nworst point above its optimum 12 tau_s after control on: {results}")
     assert results["matrix"] < 0.5
     assert results["scalar"] > 2.0
+
+
+def test_bench_sim_reports_the_board_s_frames_and_where_a_sample_s_time_goes() -> None:
+    from avc_sim import bench
+
+    report = bench.measure(seconds=0.1, repeats=1)
+    samples = int(0.1 * 20000)
+    c = report["chip_counters"]
+    # The board's bus plan: 8 ADC frames a sample after the power-up (two dummies and the
+    # control word), one DAC word per channel and one latch a sample after the first write.
+    assert c["adc_frames"] == 8 * samples + 3
+    assert c["dac_latches"] == samples + 1 and c["dac_words"] == 2 * (samples + 1)
+    assert c["adc_protocol_errors"] == c["dac_protocol_errors"] == c["timing_violations"] == 0
+    parts = report["us_per_sample"]
+    assert set(parts) == {"plant", "board", "controller", "open_loop"} and parts["plant"] > 0.0
