@@ -128,7 +128,7 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
         try:
             measured = projected.transmissibility(loaded.scenario, twin)
         except projected.MeasurementError as exc:
-            raise InputError(f"{loaded.path}: [controller] {exc.key}: {exc.reason}") from None
+            raise InputError(f"{loaded.path}: {exc}") from None
         ratio = projected.table(measured, loaded.scenario.fs_hz)
         if measured.warning() is not None:
             print(f"avc: warning: {loaded.path}: {measured.warning()}", file=sys.stderr)

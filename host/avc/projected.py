@@ -23,15 +23,20 @@ from .order_tracks import order_frequencies
 
 
 class MeasurementError(ValueError):
-    """The recording cannot give the transmissibility; key: the [controller] key at fault."""
+    """The recording cannot give the transmissibility; section and key: the scenario's
+    setting at fault."""
 
-    def __init__(self, key: str, reason: str) -> None:
-        super().__init__(f"{key}: {reason}")
+    def __init__(self, key: str, reason: str, section: str = "controller") -> None:
+        super().__init__(f"[{section}] {key}: {reason}")
+        self.section = section
         self.key = key
         self.reason = reason
 
 
 MAX_POINTS = 1000  # within the core's table (AVC_MAX_TABLE_POINTS 1024)
+MIN_SAMPLES = 64  # the shortest healthy stretch measured (3.2 ms at 20 kHz)
+PHASOR_STANDARD_ERRORS = 20  # a phasor this far clear of zero gives T within about 5 %
+STEADY_CHANGE = 0.1  # the two halves' T apart by more than this share: a warning
 SETTLE_S = 0.1  # the recording's start, left out: the structure's response builds up
 SEGMENT_S = 0.2  # Welch segments for H1 (5 Hz resolution)
 LOW_COHERENCE = 0.5  # the band's median below it: a report warns that the table is doubtful
@@ -46,74 +51,147 @@ def wanted(scenario: Scenario) -> bool:
 class Measured:
     freqs_hz: np.ndarray
     t_vp: np.ndarray
-    coherence: float | None  # orders: the median over the swept band (None for tones)
+    coherence: float | None  # orders: the median over the bins the orders pass (None for tones)
+    span_s: tuple[float, float]  # the stretch of the recording measured
+    warnings: tuple[str, ...] = ()
 
     def warning(self) -> str | None:
-        if self.coherence is None or self.coherence >= LOW_COHERENCE:
-            return None
-        return (
-            f"the measured and virtual sensors' coherence over the band the orders sweep is {self.coherence:.3f} "
-            f"(median, below {LOW_COHERENCE}): the transmissibility is doubtful there (orders that pass the same "
-            "frequencies with different force patterns, or too little disturbance)"
-        )
+        return "; ".join(self.warnings) or None
 
 
 def transmissibility(scenario: Scenario, recording: SimResult) -> Measured:
     """T_vp at the frequencies measured, for scenario's projected controller from
-    recording, an open-loop run of it (table() makes the controller's table).
-    Raises MeasurementError (key projected_measured) when the measured sensor carries no
-    disturbance at a harmonic, so the ratio has no meaning there."""
+    recording, an open-loop run of it (table() makes the controller's table), over the
+    recording's healthy stretch: from 0.1 s to the first fault of either sensor.
+    Raises MeasurementError, with the [controller] or [run] key at fault, when the
+    recording cannot give the ratio: a sensor without the disturbance, a fault before
+    anything could be measured, too short a run for an order sweep's H1."""
     cfg = scenario.controller
     assert cfg is not None
     c = cfg.to_c()
     measured, virtual = int(c.projected_measured), int(c.projected_virtual)
+    names = recording.sensor_names
     fs = recording.fs_hz
     x = recording.sensor_volts.astype(float)
     first = min(int(SETTLE_S * fs), x.shape[0] // 2)
-    lo_hz, hi_hz = 100.0, 0.45 * fs
-    # Below one ADC step, or a thousandth of the virtual sensor's, the measured sensor
-    # carries nothing the ratio could be taken from (a failed or misplaced sensor).
-    lsb_v = scenario.chain.adc_vref_v / 4096.0
+    # A bench measures the table on healthy sensors: a fault ends the usable recording.
+    stop = x.shape[0]
+    for k in (measured, virtual):
+        fault = scenario.sensor_faults.get(names[k])
+        if fault is not None:
+            stop = min(stop, int(fault[1] * fs))
+    if stop - first < MIN_SAMPLES:
+        failing = [names[k] for k in (measured, virtual) if names[k] in scenario.sensor_faults]
+        if not failing:
+            raise MeasurementError(
+                "duration_s",
+                f"{x.shape[0] / fs:g} s is too short to measure the transmissibility from an open-loop run "
+                f"of it: at least {(2 * MIN_SAMPLES) / fs:g} s",
+                section="run",
+            )
+        raise MeasurementError(
+            "projected_measured" if names[measured] in failing else "projected_virtual",
+            f"{' and '.join(failing)} fail{'s' if len(failing) == 1 else ''} at "
+            f"{stop / fs:g} s ([faults]): the open-loop run has no healthy stretch after its first "
+            f"{first / fs:g} s to measure the transmissibility from",
+        )
+    x = x[first:stop]
+    span = (first / fs, stop / fs)
     if cfg.orders is None:
-        freqs, ratios = [], []
-        for f in sorted({float(f) for f in cfg.fixed_hz or []}):
-            if not lo_hz <= f <= hi_hz:
-                continue  # the core leaves a harmonic outside the table off
-            d = tone_phasors(x, f, fs, first, x.shape[0])
-            if not abs(d[measured]) > max(lsb_v, 1e-3 * abs(d[virtual])):
+        return _at_fixed_harmonics(
+            sorted({float(f) for f in cfg.fixed_hz or []}), x, fs, measured, virtual, names, span
+        )
+    return _over_order_sweeps(scenario, x, first, fs, measured, virtual, names, span)
+
+
+def _at_fixed_harmonics(
+    freqs: list[float],
+    x: np.ndarray,
+    fs: float,
+    measured: int,
+    virtual: int,
+    names: list[str],
+    span: tuple[float, float],
+) -> Measured:
+    """The two sensors' phasor ratio at each harmonic. A phasor needs to stand 20
+    standard errors (2 sigma / sqrt(N) for N samples of a signal of RMS sigma) clear of
+    zero for T to be within about 5 %; the first and second half must agree within 10 %,
+    else the structure changed during the recording (a warning)."""
+    x = x - x.mean(axis=0)  # a sensor stuck at a rail has no phasor at all, not a leak of its offset
+    n = x.shape[0]
+    standard_error = 2.0 * x.std(axis=0) / np.sqrt(n)
+    ratios, warnings = [], []
+    for f in freqs:
+        d = tone_phasors(x, f, fs, 0, n)
+        heard = np.abs(d) > PHASOR_STANDARD_ERRORS * standard_error
+        if not heard[measured]:
+            if not heard[virtual]:
                 raise MeasurementError(
-                    "projected_measured",
-                    f"{recording.sensor_names[measured]} carries no disturbance at {f:g} Hz in the open-loop "
-                    "run: the transmissibility to the virtual sensor cannot be measured there",
+                    "harmonics_hz",
+                    f"neither {names[measured]} nor {names[virtual]} carries a disturbance at {f:g} Hz in the "
+                    "open-loop run: is it a frequency the excitation has?",
                 )
-            freqs.append(f)
-            ratios.append(complex(d[virtual] / d[measured]))
-        if not freqs:
-            raise MeasurementError("harmonics_hz", f"no harmonic lies within {lo_hz:g}-{hi_hz:g} Hz")
-        return Measured(np.array(freqs), np.array(ratios), None)
-    else:
-        _, per_sample, _ = order_frequencies(scenario, x.shape[0])
-        swept = per_sample[first:]
-        swept = swept[(swept >= lo_hz) & (swept <= hi_hz)]
-        if swept.size == 0:
-            raise MeasurementError("orders", f"no order passes {lo_hz:g}-{hi_hz:g} Hz during the run")
-        est = estimate(x[first:, measured], x[first:, [virtual]], fs, nperseg=int(SEGMENT_S * fs))
-        keep = (est.freqs_hz >= swept.min()) & (est.freqs_hz <= swept.max())
-        if np.count_nonzero(keep) < 2:  # a narrow sweep: the bins around it
-            centre = int(np.argmin(np.abs(est.freqs_hz - swept.mean())))
-            keep = np.zeros_like(keep)
-            keep[max(centre - 1, 0) : centre + 2] = True
-        f_arr, t_arr = est.freqs_hz[keep], est.h[keep, 0]
-        coherence = float(np.median(est.coherence[keep, 0]))
-        step = -(-f_arr.size // MAX_POINTS)
-        f_arr, t_arr = f_arr[::step], t_arr[::step]
-        if not np.all(np.isfinite(t_arr)):
             raise MeasurementError(
                 "projected_measured",
-                f"{recording.sensor_names[measured]} carries no disturbance on part of the band the orders "
-                "sweep in the open-loop run: the transmissibility cannot be measured there",
+                f"{names[measured]} carries no disturbance at {f:g} Hz in the open-loop run (its phasor is "
+                f"within {PHASOR_STANDARD_ERRORS} standard errors of zero): the transmissibility to the virtual "
+                "sensor cannot be measured there",
             )
-    return Measured(f_arr, t_arr, coherence)
+        ratio = complex(d[virtual] / d[measured])
+        halves = [tone_phasors(x, f, fs, a, b) for a, b in ((0, n // 2), (n // 2, n))]
+        change = abs(halves[1][virtual] / halves[1][measured] - halves[0][virtual] / halves[0][measured])
+        if change > STEADY_CHANGE * abs(ratio):
+            warnings.append(
+                f"the transmissibility at {f:g} Hz changes by {change / abs(ratio):.0%} between the open-loop "
+                "run's halves: the structure changes during the recording, and the table holds its average"
+            )
+        ratios.append(ratio)
+    return Measured(np.array(freqs), np.array(ratios), None, span, tuple(warnings))
+
+
+def _over_order_sweeps(
+    scenario: Scenario,
+    x: np.ndarray,
+    first: int,
+    fs: float,
+    measured: int,
+    virtual: int,
+    names: list[str],
+    span: tuple[float, float],
+) -> Measured:
+    """H1 over the recording (Welch: every segment averaged), read at the bins the
+    orders pass; between orders that never pass a bin the core interpolates."""
+    lo_hz, hi_hz = 100.0, 0.45 * fs
+    _, per_sample, _ = order_frequencies(scenario, first + x.shape[0])
+    swept = per_sample[first:]
+    swept = swept[(swept >= lo_hz) & (swept <= hi_hz)]
+    if swept.size == 0:
+        raise MeasurementError("orders", f"no order passes {lo_hz:g}-{hi_hz:g} Hz in the open-loop run")
+    # Segments of 0.2 s where the run allows, shorter in a short one: at least two.
+    nperseg = min(int(SEGMENT_S * fs), 2 * (x.shape[0] // 3))
+    est = estimate(x[:, measured], x[:, [virtual]], fs, nperseg=nperseg)
+    df = est.freqs_hz[1] - est.freqs_hz[0]
+    passed = np.zeros(est.freqs_hz.size, dtype=bool)
+    passed[np.clip(np.round(swept / df).astype(int), 0, passed.size - 1)] = True
+    passed |= np.roll(passed, 1) | np.roll(passed, -1)  # the Hann window's main lobe
+    keep = passed & (est.freqs_hz >= lo_hz) & (est.freqs_hz <= hi_hz)
+    f_arr, t_arr = est.freqs_hz[keep], est.h[keep, 0]
+    if f_arr.size == 0 or not np.all(np.isfinite(t_arr)):
+        raise MeasurementError(
+            "projected_measured",
+            f"{names[measured]} carries no disturbance on the bins the orders pass in the open-loop run: the "
+            "transmissibility cannot be measured there",
+        )
+    coherence = float(np.median(est.coherence[keep, 0]))
+    step = -(-f_arr.size // MAX_POINTS)  # at most MAX_POINTS: every step-th bin
+    warnings = []
+    if coherence < LOW_COHERENCE:
+        warnings.append(
+            f"the measured and virtual sensors' coherence on the bins the orders pass is {coherence:.3f} "
+            f"(median, below {LOW_COHERENCE}): the transmissibility is doubtful there (orders that pass the same "
+            "frequencies with different force patterns, or too little disturbance)"
+        )
+    return Measured(f_arr[::step], t_arr[::step], coherence, span, tuple(warnings))
 
 
 def table(measured: Measured, fs_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -133,6 +211,7 @@ def describe(measured: Measured) -> dict[str, object]:
     f, t = measured.freqs_hz, measured.t_vp
     return {
         "source": "measured from an open-loop run of the same scenario (virtual over measured sensor)",
+        "recording_s": [round(v, 4) for v in measured.span_s],
         "points": int(f.size),
         "measured_hz": [float(f[0]), float(f[-1])],
         "coherence_median": measured.coherence,

@@ -258,12 +258,17 @@ class KernelSession:
         out["operating"] = operating[:, : 2 + self.n_harmonics]
         return out
 
-    def advance_plant(self, n: int, u: np.ndarray) -> None:
-        """The plant alone for n samples at held actuator volts u (benchmarks only: the
-        session is not run afterwards)."""
+    def advance_plant(self, n: int, u: np.ndarray) -> np.ndarray:
+        """The plant alone for n samples at held actuator volts u; the conditioned
+        secondary volts of the last sample (benchmarks: the session is not run afterwards)."""
         held = np.ascontiguousarray(u, dtype=np.float64).reshape(self.na)
-        if sim_lib.avc_sim_advance_plant(self._ptr, n, ffi.from_buffer("double[]", held)) != 0:
+        last = np.zeros(self.ns)
+        code = sim_lib.avc_sim_advance_plant(
+            self._ptr, n, ffi.from_buffer("double[]", held), ffi.from_buffer("double[]", last)
+        )
+        if code != 0:
             raise ValueError(f"advance_plant: n = {n}, expected a sample count >= 0")
+        return last
 
     def counters(self) -> dict[str, int]:
         c = ffi.new("avc_sim_counters_t *")

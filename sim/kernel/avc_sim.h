@@ -102,9 +102,10 @@ int32_t avc_sim_set_modes(avc_sim_t* sim, const double* lam_re, const double* la
                           const double* beta_im);
 /* The plant alone (modes and conditioning filters, no chips, no firmware) for n samples
  * at a held input u[n_actuators] (volts around operating_v): its share of a sample, for
- * benchmarks. The plant's state moves on and the sample count does not: a session used
+ * benchmarks. last_output[n_sensors] (or NULL): the conditioned secondary volts of the
+ * last sample. The plant's state moves on and the sample count does not: a session used
  * for this is not run afterwards. */
-int32_t avc_sim_advance_plant(avc_sim_t* sim, int32_t n, const double* u);
+int32_t avc_sim_advance_plant(avc_sim_t* sim, int32_t n, const double* u, double* last_output);
 void avc_sim_counters(const avc_sim_t* sim, avc_sim_counters_t* out);
 void avc_sim_controller_status(const avc_sim_t* sim, avc_status_t* out);
 /* Multiplications per sample of the controller now (0 when there is none): as configured,

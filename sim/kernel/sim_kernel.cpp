@@ -427,10 +427,13 @@ int32_t avc_sim_set_modes(avc_sim_t* sim, const double* lam_re, const double* la
     return AVC_OK;
 }
 
-int32_t avc_sim_advance_plant(avc_sim_t* sim, int32_t n, const double* u) {
+int32_t avc_sim_advance_plant(avc_sim_t* sim, int32_t n, const double* u, double* last_output) {
     if (u == nullptr) return AVC_ERR_NULL;
     if (n < 0) return AVC_ERR_RANGE;
     for (int32_t k = 0; k < n; ++k) advance_plant(sim, u);
+    if (last_output != nullptr) {
+        for (int32_t k = 0; k < sim->ns; ++k) last_output[k] = sim->chain_out[k];
+    }
     return AVC_OK;
 }
 

@@ -388,7 +388,7 @@ def test_projected_error_through_a_run_up_does_about_as_well_as_siso_on_the_virt
     assert after["projected"] < after["siso"] + 2.0
 
 
-def test_projected_error_with_a_dead_measured_sensor_is_refused_and_leaves_no_stale_series(tmp_path) -> None:
+def test_projected_error_with_a_measured_sensor_dead_from_the_start_is_refused_without_stale_series(tmp_path) -> None:
     out = tmp_path / "out"
     assert avc("sim", "run", str(write(tmp_path, SHORT)), "--out", str(out)).returncode == 0
     assert (out / "timeseries.npz").is_file()
@@ -398,6 +398,55 @@ def test_projected_error_with_a_dead_measured_sensor_is_refused_and_leaves_no_st
     assert result.returncode == 2, result.stderr
     lines = [line for line in result.stderr.splitlines() if line.startswith("avc:")]  # not the progress bar
     assert len(lines) == 1 and str(path) in lines[0] and "Traceback" not in result.stderr
-    assert "[controller] projected_measured: MPB4 carries no disturbance at 2500 Hz" in lines[0]
+    assert "[controller] projected_measured: MPB4 fails at 0 s ([faults])" in lines[0]
     # The earlier run's report is gone with it: nothing in the folder is from another run.
     assert not (out / "timeseries.npz").exists() and not (out / "results.json").exists()
+
+
+def test_a_fault_during_the_recording_leaves_the_transmissibility_of_the_healthy_stretch(tmp_path) -> None:
+    # A bench measures on healthy sensors: the recording ends for the table at the first
+    # fault of either sensor, and gives the ratio a recording without the fault gives.
+    from avc import projected
+    from avc.cases import open_loop_twin
+    from avc.scenario import load
+
+    (tmp_path / "healthy.toml").write_text(PROJECTED)
+    (tmp_path / "faulted.toml").write_text(
+        PROJECTED + '[faults]\nsensors = [{name = "MPB4", kind = "stuck-low", at_s = 0.8}]\n'
+    )
+    healthy = load(str(tmp_path / "healthy.toml")).scenario
+    faulted = load(str(tmp_path / "faulted.toml")).scenario
+    expected = projected.transmissibility(healthy, open_loop_twin(healthy))
+    got = projected.transmissibility(faulted, open_loop_twin(faulted))
+    assert got.span_s == (0.1, 0.8)
+    assert abs(got.t_vp[0] - expected.t_vp[0]) < 0.01 * abs(expected.t_vp[0])
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (("tones_hz = [2500]", "tones_hz = [1958]"), "[controller] harmonics_hz: neither MPB4 nor MPF1 carries"),
+        (
+            ("tau_s = 0.05", 'tau_s = 0.05\n[faults]\nsensors = [{name = "MPF1", kind = "disconnected", at_s = 0.1}]'),
+            "[controller] projected_virtual: MPF1 fails at 0.1 s ([faults]): the open-loop run has no healthy",
+        ),
+    ],
+)
+def test_a_projected_run_the_recording_cannot_measure_is_refused_in_one_line(tmp_path, change, expected) -> None:
+    path = write(tmp_path, PROJECTED.replace(*change))
+    result = avc("sim", "run", str(path), "--out", str(tmp_path / "out"), "--json")
+    assert result.returncode == 2, result.stdout + result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"avc: error: {path}: {expected}"), result.stderr
+
+
+def test_a_drifting_structure_warns_that_the_measured_transmissibility_is_an_average(tmp_path) -> None:
+    text = PROJECTED + "[drift]\nfrequency_percent = -2.0\n"
+    result = avc("sim", "run", str(write(tmp_path, text)), "--out", str(tmp_path / "out"), "--json")
+    assert result.returncode == 0, result.stderr
+    warning = json.loads(result.stdout)["transmissibility"]["warning"]
+    assert "changes by" in warning and "between the open-loop run's halves" in warning
+    assert "avc: warning:" in result.stderr
+    # Without the drift the halves agree: no warning.
+    steady = avc("sim", "run", str(write(tmp_path, PROJECTED)), "--out", str(tmp_path / "out"), "--json")
+    assert json.loads(steady.stdout)["transmissibility"]["warning"] is None

@@ -551,3 +551,31 @@ def test_bench_sim_reports_the_board_s_frames_and_where_a_sample_s_time_goes() -
     assert c["adc_protocol_errors"] == c["dac_protocol_errors"] == c["timing_violations"] == 0
     parts = report["us_per_sample"]
     assert set(parts) == {"plant", "board", "controller", "open_loop"} and parts["plant"] > 0.0
+
+
+def test_the_plant_alone_follows_its_discrete_modes_and_conditioning_filters(model) -> None:
+    """avc_sim_advance_plant against a second implementation: the modal recursion
+    z <- lam z + beta u in double precision, y = Re(c z), then scipy's sosfilt."""
+    from avc_sim.kernel import KernelSession
+
+    plant = build_plant(model, FS, MOUNTING_POINTS, ("P4", "P10"))
+    kp = plant.kernel
+    u = np.array([10.0, -4.0])
+    steps = (1, 7, 300, 4000)
+    session = KernelSession(kp)
+    got = []
+    for k in range(len(steps)):
+        got.append(session.advance_plant(steps[k] - (steps[k - 1] if k else 0), u))
+    n = steps[-1]
+    forced = kp.beta @ u  # (modes,)
+    z = np.zeros(kp.lam.size, dtype=complex)
+    raw = np.empty((n, kp.c.shape[0]))
+    for k in range(n):
+        z = kp.lam * z + forced
+        raw[k] = np.real(kp.c @ z)
+    expected = signal.sosfilt(kp.sos, raw, axis=0)
+    scale = np.abs(expected).max()
+    for step, y in zip(steps, got, strict=True):
+        # Single precision in the kernel: about 1e-5 of the response (without the filters,
+        # or a sample late, the kernel's answer would be 2e-4 to 4e-4 of it away).
+        assert np.abs(y - expected[step - 1]).max() <= 3e-5 * scale, step
