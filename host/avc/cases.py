@@ -16,7 +16,7 @@ from avc_sim.model import ModalModel, load_model
 from avc_sim.runner import Plant, Scenario, SimResult, build_plant, run
 
 from . import controller_settings
-from .binding import Algorithm, ControllerConfig, algorithm_code
+from .binding import Algorithm, ControllerConfig, Fault, State, algorithm_code
 from .levels import accel_db, convergence_time, objective_optimum, power_sum_db
 from .order_tracks import AccelScale, order_frequencies, track
 
@@ -224,6 +224,12 @@ def evaluate(
         before_signals = result.sensor_volts
         before_start, before_stop = min(int(0.1 * fs), on // 2), on
         before_source = "this run before control started"
+    # A sensor failed by the window's end is out of the objective, as the controller
+    # drops it: the optimum is that of the sensors still there.
+    failed = [
+        i for i, name in enumerate(scenario.sensors) if name in scenario.sensor_faults
+        and scenario.sensor_faults[name][1] * fs < after_stop
+    ]  # fmt: skip
     phases = harmonic_phases(scenario, n, freqs)
     chain_gain = plant.chain.volts_per_m * plant.chain.response(np.array(freqs), fs)
     before_db, after_db, optimum_db = [], [], []
@@ -234,6 +240,9 @@ def evaluate(
         # A drifting structure: the optimum for the paths as they are in the window.
         h = plant.secondary(np.array([f]), scenario.drift, 0.5 * (after_start + after_stop) / fs)[0]
         c = objective_matrix(cfg, h)
+        if failed and np.any(np.delete(c, failed, axis=1)):
+            c = c.copy()
+            c[:, failed] = 0.0
         residual = objective_optimum(h, d, c)
         before_db.append(accel_db(d, chain_gain[i], f))
         after_db.append(accel_db(e, chain_gain[i], f))
@@ -246,7 +255,10 @@ def evaluate(
     c0 = objective_signals[0]
     convergence = None if changing else convergence_time(result.sensor_volts @ c0.T, freqs, fs, on)
     drive = result.actuator_volts[after_start:after_stop]
-    controlled = result.actuator_volts[on:] if on < n else result.actuator_volts[:0]
+    faulted = np.flatnonzero(result.state[on:] == State.FAULTED)
+    fault_at = on + int(faulted[0]) if faulted.size else n
+    # The controller's own drive: from control on to a fault (after it the output is off).
+    controlled = result.actuator_volts[on:fault_at] if on < fault_at else result.actuator_volts[:0]
     limit = drive_limit_v(scenario)
     objective_change = float(np.sum(10 ** (after / 10)) / max(np.sum(10 ** (before / 10)), 1e-300))
     algorithm = cfg.algorithm if isinstance(cfg.algorithm, str) else cfg.algorithm.name.lower()
@@ -260,8 +272,16 @@ def evaluate(
         for s, p in enumerate(scenario.sensors)
     }
     notes = sensor_notes(
-        scenario, points, result.sensor_volts, (after_start, after_stop), before_signals, (before_start, before_stop)
+        scenario,
+        points,
+        result.sensor_volts,
+        (after_start, after_stop),
+        before_signals,
+        (before_start, before_stop),
+        (on, fault_at),
     )
+    if fault_at < n:
+        notes.insert(0, fault_note(scenario, result, fault_at))
     return {
         "name": name,
         "algorithm": algorithm,
@@ -291,8 +311,8 @@ def evaluate(
             for i, a in enumerate(scenario.actuators)
         },
         "drive_limit_v": limit,
-        # Over the whole controlled run, not only the window: how close the drive came to
-        # the limit, and how long it sat there (the core holds it at the limit, never past).
+        # Over the controlled run to a fault, not only the window: how close the drive came
+        # to the limit, and how long it sat there (the core holds it at the limit, never past).
         "drive_run": {
             a: {
                 "peak_v": round(float(np.abs(u).max()) if u.size else 0.0, 2),
@@ -301,8 +321,26 @@ def evaluate(
             for a, u in zip(scenario.actuators, controlled.T, strict=True)
         },
         "chip_counters": result.counters,
+        "faulted_at_s": round(fault_at / fs, 4) if fault_at < n else None,
         "notes": notes,
     }
+
+
+def fault_note(scenario: Scenario, result: SimResult, fault_at: int) -> str:
+    """What the output did after the controller latched a fault at sample fault_at."""
+    fs = result.fs_hz
+    latched = [bits for t, bits in result.fault_log if bits]
+    names = [f.name.lower().replace("_", " ") for f in Fault if f.name and latched and latched[0] & f.value]
+    after = result.actuator_volts[fault_at:]
+    v_dc = scenario.amplifier.operating_v
+    off = bool(after.size) and bool(np.all(np.abs(after + v_dc) < 1e-3 * max(v_dc, 1.0)))
+    what = (
+        f"shut its output down: from then the amplifier sits at 0 V, {v_dc:g} V below the operating point, and the "
+        "drive figures of the after window are that, not the controller's"
+        if off
+        else "faded its output out"
+    )
+    return f"the controller faulted at {fault_at / fs:.3f} s ({', '.join(names) or 'a fault'}) and {what}"
 
 
 def rail_samples(volts: np.ndarray, scenario: Scenario) -> np.ndarray:
@@ -321,14 +359,16 @@ def sensor_notes(
     after_span: tuple[int, int],
     before: np.ndarray,
     before_span: tuple[int, int],
+    controlled: tuple[int, int],
 ) -> list[str]:
     """What a reader must know about a point's levels, marked on the point too: a sensor
     failed before the after window ends (its level is the fault's, not a reduction), and
     a sensor the ADC read at its rails in either window (its levels there are clipped),
-    and one read at its rails elsewhere in the run (adc_rail_s, on every point)."""
+    and one read at its rails elsewhere in the run (adc_rail_s, on every point), with
+    the part of it while the controller ran (controlled: control on to a fault)."""
     fs = scenario.fs_hz
     notes: list[str] = []
-    elsewhere: list[str] = []
+    elsewhere: list[tuple[str, float, float]] = []
     at_rails = rail_samples(after, scenario)
     before_rails = rail_samples(before[before_span[0] : before_span[1]], scenario)
     for s, name in enumerate(scenario.sensors):
@@ -337,8 +377,10 @@ def sensor_notes(
         fault = scenario.sensor_faults.get(name)
         if fault is not None and fault[1] * fs < after_span[1]:
             p["failed"] = {"kind": fault[0], "at_s": fault[1]}
+            which = "levels are" if fault[1] * fs < before_span[1] else "after level is"
             notes.append(
-                f"{name} failed ({fault[0]}) at {fault[1]:g} s: its after level is the fault's, not a reduction"
+                f"{name} failed ({fault[0]}) at {fault[1]:g} s: its {which} the fault's, not the structure's, "
+                "and the optimum leaves it out"
             )
             continue
         clipped_after = int(np.count_nonzero(at_rails[after_span[0] : after_span[1], s]))
@@ -358,10 +400,16 @@ def sensor_notes(
                 "(the sensor chain's gain is too high for this disturbance)"
             )
         elif p["adc_rail_s"] > 0:
-            elsewhere.append(f"{name} {p['adc_rail_s']:.2f} s")
+            running = float(np.count_nonzero(at_rails[controlled[0] : controlled[1], s])) / fs
+            elsewhere.append((name, p["adc_rail_s"], running))
     if elsewhere:
+        all_running = all(abs(total - running) < 1e-4 + 0.5 / fs for _, total, running in elsewhere)  # total: rounded
+        listed = ", ".join(
+            f"{name} {total:.2f} s" + ("" if all_running else f" ({running:.2f} s with the controller running)")
+            for name, total, running in elsewhere
+        )
         notes.append(
-            f"at the ADC's rails outside the windows (the controller saw clipped errors then): {', '.join(elsewhere)}"
-            " of the run"
+            f"at the ADC's rails outside the windows: {listed} of the run"
+            + (", all of it with the controller running" if all_running else "")
         )
     return notes

@@ -116,8 +116,6 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"reports/{loaded.path.stem}")
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: is a file; give a folder for the report")
-    out.mkdir(parents=True, exist_ok=True)
-    report.clear_previous(out)
     twin = None
     ratio = None
     measured = None
@@ -132,6 +130,9 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
         ratio = projected.table(measured, loaded.scenario.fs_hz)
         if measured.warning() is not None:
             print(f"avc: warning: {loaded.path}: {measured.warning()}", file=sys.stderr)
+    # Only now, with nothing left to refuse, does the folder lose an earlier report.
+    out.mkdir(parents=True, exist_ok=True)
+    report.clear_previous(out)
     result = run(loaded.scenario, progress=not args.json, drive=loaded.drive(), transmissibility=ratio)
     result.save_npz(out / "timeseries.npz")
     cases = []
@@ -141,6 +142,8 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
             twin = open_loop_twin(loaded.scenario, progress=not args.json)
         reference = twin if needs_twin(loaded.scenario) else None
         case = evaluate(loaded.path.stem, loaded.scenario, result, reference=reference)
+        if measured is not None:
+            case["notes"] = [projected.note(measured, loaded.scenario)] + case["notes"]
         report.write_case(out, case, loaded.scenario, result, reference)
         cases.append(case)
     else:

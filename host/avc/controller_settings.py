@@ -182,6 +182,11 @@ def parse(
     for key in ("projected_measured", "projected_virtual"):
         if key in body:
             settings[key] = index(key, body[key])
+        elif settings.get("algorithm") == "projected":
+            # No silent default: which sensor stands for which is the whole configuration.
+            raise fail(
+                "controller", key, "projected error needs projected_measured and projected_virtual (sensor names)"
+            )
     if isinstance(settings["weights"], list) and len(settings["weights"]) != len(sensors):
         raise fail("controller", "weights", f"{len(settings['weights'])} weights for {len(sensors)} sensors")
     return ControllerConfig(**settings)
@@ -212,8 +217,10 @@ def to_table(cfg: ControllerConfig, sensors: Sequence[str]) -> dict[str, Any]:
         out["mix_groups"] = [[name(i) for i in g] for g in cfg.mix_groups]
         out["mix_references"] = [name(i) for i in cfg.mix_references or ()]
     out["mix_signs"] = cfg.mix_signs if isinstance(cfg.mix_signs, str) else [list(map(float, g)) for g in cfg.mix_signs]
-    out["projected_measured"] = name(cfg.projected_measured)
-    out["projected_virtual"] = name(cfg.projected_virtual)
+    # The sensors the core uses: its defaults where the settings left them open.
+    c = cfg.to_c()
+    out["projected_measured"] = name(int(c.projected_measured))
+    out["projected_virtual"] = name(int(c.projected_virtual))
     out["guard"] = cfg.guard
     out["step_normalisation"] = cfg.step_normalisation
     out["path_tracking"] = cfg.path_tracking

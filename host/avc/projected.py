@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import signal
 
 from avc_sim.runner import Scenario, SimResult
 
@@ -113,29 +114,39 @@ def _at_fixed_harmonics(
     names: list[str],
     span: tuple[float, float],
 ) -> Measured:
-    """The two sensors' phasor ratio at each harmonic. A phasor needs to stand 20
-    standard errors (2 sigma / sqrt(N) for N samples of a signal of RMS sigma) clear of
-    zero for T to be within about 5 %; the first and second half must agree within 10 %,
-    else the structure changed during the recording (a warning)."""
+    """The two sensors' phasor ratio at each harmonic over the stretch. A phasor must
+    stand 20 standard errors clear of zero for T to be within about 5 %, the standard
+    error from the noise density beside the harmonic (another tone in the recording is
+    not noise). The first and second half must give T within 10 %, else the structure
+    changed during the recording (a warning)."""
     x = x - x.mean(axis=0)  # a sensor stuck at a rail has no phasor at all, not a leak of its offset
     n = x.shape[0]
-    standard_error = 2.0 * x.std(axis=0) / np.sqrt(n)
+    psd_f, psd = signal.welch(x, fs, nperseg=min(n, 4096), axis=0)
+    bin_hz = psd_f[1] - psd_f[0]
     ratios, warnings = [], []
     for f in freqs:
         d = tone_phasors(x, f, fs, 0, n)
+        # The noise density beside the harmonic (the median of the bins 2 to 12 away, so
+        # another tone or a drifting one's spread does not count as noise); for white
+        # noise of one-sided density S the phasor's standard error is sqrt(2 S fs / N).
+        offset = np.abs(psd_f - f) / bin_hz
+        beside = (offset >= 2) & (offset <= 12)
+        density = np.median(psd[beside], axis=0) if np.any(beside) else psd.mean(axis=0)
+        standard_error = np.sqrt(2.0 * density * fs / n)
         heard = np.abs(d) > PHASOR_STANDARD_ERRORS * standard_error
         if not heard[measured]:
             if not heard[virtual]:
                 raise MeasurementError(
                     "harmonics_hz",
-                    f"neither {names[measured]} nor {names[virtual]} carries a disturbance at {f:g} Hz in the "
-                    "open-loop run: is it a frequency the excitation has?",
+                    f"neither {names[measured]} nor {names[virtual]} carries a measurable disturbance at {f:g} Hz "
+                    "in the open-loop run (a frequency the excitation has, above the sensors' noise and the "
+                    "ADC's step?)",
                 )
             raise MeasurementError(
                 "projected_measured",
-                f"{names[measured]} carries no disturbance at {f:g} Hz in the open-loop run (its phasor is "
-                f"within {PHASOR_STANDARD_ERRORS} standard errors of zero): the transmissibility to the virtual "
-                "sensor cannot be measured there",
+                f"{names[measured]} carries no measurable disturbance at {f:g} Hz in the open-loop run (its "
+                f"phasor is within {PHASOR_STANDARD_ERRORS} standard errors of zero): the transmissibility to "
+                "the virtual sensor cannot be measured there",
             )
         ratio = complex(d[virtual] / d[measured])
         halves = [tone_phasors(x, f, fs, a, b) for a, b in ((0, n // 2), (n // 2, n))]
@@ -225,3 +236,22 @@ def describe(measured: Measured) -> dict[str, object]:
             for a, b in zip(f[:16], t[:16], strict=True)
         ],
     }
+
+
+def note(measured: Measured, scenario: Scenario) -> str:
+    """The report's line on the table: where it came from, and any warning."""
+    cfg = scenario.controller
+    assert cfg is not None
+    c = cfg.to_c()
+    names = scenario.sensors
+    f, t = measured.freqs_hz, measured.t_vp
+    what = (
+        f"|T| {abs(t[0]):.3g} at {np.degrees(np.angle(t[0])):.0f} degrees at {f[0]:g} Hz"
+        if f.size == 1
+        else f"{f.size} points over {f[0]:g}-{f[-1]:g} Hz"
+    )
+    text = (
+        f"transmissibility {names[int(c.projected_measured)]} -> {names[int(c.projected_virtual)]} measured "
+        f"from the open-loop run's {measured.span_s[0]:g}-{measured.span_s[1]:g} s: {what}"
+    )
+    return text + (f" (warning: {measured.warning()})" if measured.warning() else "")

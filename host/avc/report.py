@@ -214,8 +214,8 @@ def _case_html(c: dict[str, Any]) -> str:
     whole = c.get("drive_run", {})
     drive = "".join(
         f"<li>{html.escape(a)}: {d['peak_v']:.1f} V peak, {d['rms_v']:.1f} V RMS, "
-        f"{c['drive_limit_v'] - d['peak_v']:.1f} V below the {c['drive_limit_v']:.0f} V limit; over the whole "
-        f"controlled run {whole.get(a, {}).get('peak_v', 0.0):.1f} V peak, "
+        f"{c['drive_limit_v'] - d['peak_v']:.1f} V below the {c['drive_limit_v']:.0f} V limit; over the "
+        f"controlled run (to a fault) {whole.get(a, {}).get('peak_v', 0.0):.1f} V peak, "
         f"{whole.get(a, {}).get('seconds_at_limit', 0.0):.3f} s at the limit</li>"
         for a, d in c.get("drive", {}).items()
     )

@@ -12,8 +12,9 @@ caches or memory bandwidth; the report gives that figure too.
 Where a closed-loop sample's time goes (us_per_sample): the plant alone (its modes and
 conditioning filters, avc_sim_advance_plant); the board, the same case open loop (chips,
 buses, the firmware's drivers and sample loop, no controller) less the plant; the
-controller, the closed loop less the open loop. Differences of best times: each is
-within the machine's noise of a few hundredths of a microsecond.
+controller, the closed loop less the open loop. Differences of best times, each within
+a few hundredths of a microsecond on a quiet machine; on a busy one they can be
+meaningless, and the report says so (split_reliable).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from .model import ModalModel, load_model
 from .runner import MOUNTING_POINTS, Scenario, build_plant, one_blas_thread, run
 
 TONES = (1958.0, 2500.0, 2936.0, 4056.0)
+SPLIT_TURNS = 6
 
 
 def default_scenario(seconds: float) -> Scenario:
@@ -47,9 +49,9 @@ def default_scenario(seconds: float) -> Scenario:
 def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
     """End to end: the first repeat builds the plant (cold); the others find it in the
     plant cache (warm, as every run after the first of one set-up does), the best of them.
-    The closed loop alone: the best of as many runs again with the disturbance made before
-    the loop, which then has the cores to itself (beside the synthesis it shares them);
-    in turn with each, the same case open loop and its plant alone (us_per_sample)."""
+    The closed loop alone: the best of at least SPLIT_TURNS runs with the disturbance made
+    before the loop, which then has the cores to itself (beside the synthesis it shares
+    them); in turn with each, the same case open loop and its plant alone (us_per_sample)."""
     best: dict[str, float] = {}
     counters: dict[str, int] = {}
     cold: dict[str, float] = {}
@@ -61,13 +63,15 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
         elif not warm or t["total_s"] < warm["total_s"]:
             warm = t
     open_s, plant_s = float("inf"), float("inf")
-    for _ in range(repeats):
+    # The split takes differences of best times: more turns than the headline figures,
+    # each closed loop, open loop and plant alone in turn, so that a slow spell of the
+    # machine touches all three.
+    for _ in range(max(repeats, SPLIT_TURNS)):
         result = run(default_scenario(seconds), disturbance_beside_loop=False)
         t = dict(result.timing_s)
         if not best or t["closed_loop_s"] < best["closed_loop_s"]:
             best = t
             counters = result.counters
-        # In turn with the closed loop, so that a slow spell of the machine touches all three.
         open_s = min(open_s, open_loop_s(seconds))
         plant_s = min(plant_s, plant_alone_s(seconds))
     warm = warm or cold
@@ -93,6 +97,8 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
             "controller": closed_us - open_us,
             "open_loop": open_us,
         },
+        # A busy machine can make a difference of best times meaningless (negative).
+        "split_reliable": plant_us > 0.0 and open_us > plant_us and closed_us > open_us,
         "closed_loop_beside_synthesis_realtime_factor": seconds / warm["closed_loop_s"],
         "timing_s": best,
         "end_to_end_s": {"cold": cold, "warm": warm},
@@ -142,7 +148,8 @@ def format_report(r: dict[str, Any]) -> str:
             f"  first run      {c0['total_s']:.3f} s  -> {r['end_to_end_cold_realtime_factor']:.0f}x real time "
             f"(plant {c0['plant_s']:.3f} s built; disturbance {c0['primary_s']:.3f} s, waited {c0['waiting_s']:.3f} s)",
             f"  per sample     plant {u['plant']:.3f} us, board (chips, buses, drivers, sample loop) "
-            f"{u['board']:.3f} us, controller {u['controller']:.3f} us",
+            f"{u['board']:.3f} us, controller {u['controller']:.3f} us"
+            + ("" if r["split_reliable"] else " (unreliable: the machine was busy; run it again)"),
             f"  chips: {c['adc_frames']} ADC frames, {c['adc_protocol_errors']} protocol errors, "
             f"{c['adc_id_errors']} ID errors, {c['dac_latches']} DAC latches",
         ]

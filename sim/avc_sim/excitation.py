@@ -388,6 +388,11 @@ class DisplacementSynthesis:
         load = model.gears.bearing_load
         rows = []
         for i, (f_tone, force) in enumerate(zip(tones.freqs_hz, tones.force_n, strict=True)):
+            if not 0.0 < f_tone < 0.5 * self.fs_hz:
+                # Sampled, it would be another tone: an alias the gearbox does not make.
+                raise ValueError(
+                    f"Tones: {f_tone:g} Hz is outside 0 .. {0.5 * self.fs_hz:g} Hz (Nyquist at {self.fs_hz:g} Hz)"
+                )
             pattern = load[tones.gear - 1] * np.exp(1j * phases[i])
             grid = np.array([f_tone, f_tone + 1.0])
             p = tone_response(self._drift, response, grid, pattern)

@@ -123,6 +123,14 @@ def test_sim_run_writes_results_series_and_plots(tmp_path) -> None:
             '{name = "MPF1", kind = "stuck-high", at_s = 0.8}]\n',
             ["[faults] sensors[1].name", "MPF1 already has a fault"],
         ),
+        (
+            SHORT.replace('algorithm = "simo"', 'algorithm = "projected"\nprojected_virtual = "MPF1"'),
+            ["[controller] projected_measured", "needs projected_measured and projected_virtual"],
+        ),
+        (
+            SHORT + '\n[faults]\nactuators_dead = [{name = "P10", at_s = 0.5}, {name = "P10", at_s = 0.8}]\n',
+            ["[faults] actuators_dead[1].name", "P10 is already dead"],
+        ),
     ],
 )
 def test_bad_scenarios_name_the_file_the_key_and_what_is_allowed(tmp_path, text, expected) -> None:
@@ -139,15 +147,27 @@ def test_shipped_examples_all_load() -> None:
     from avc.scenario import EXAMPLES, load
 
     names = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
-    assert {"steady_state", "runup", "rig_tones", "fault_stuck_sensor", "fault_phase_error"} <= set(names)
+    assert {"steady_state", "runup", "rig_tones", "fault_stuck_sensor", "fault_phase_error", "projected_error"} <= set(
+        names
+    )
     for name in names:
         assert load(name).scenario.duration_s > 0
 
 
-def test_fault_example_trips_the_guard(tmp_path) -> None:
+def test_fault_example_trips_the_guard_and_the_report_says_the_output_is_off(tmp_path) -> None:
     result = avc("sim", "run", "fault_phase_error", "--out", str(tmp_path), "--json")
     assert result.returncode == 0, result.stderr
-    assert json.loads(result.stdout)["cases"][0]["final_state"] == 4  # FAULTED
+    case = json.loads(result.stdout)["cases"][0]
+    assert case["final_state"] == 4  # FAULTED
+    series = np.load(tmp_path / "timeseries.npz")
+    fs = float(series["fs_hz"])
+    first = int(np.flatnonzero(series["state"] == 4)[0])
+    assert case["faulted_at_s"] == pytest.approx(first / fs, abs=1e-4)
+    # From the fault on the amplifier sits at 0 V, V_DC (60 V) below the operating point:
+    # the report says so rather than calling it the controller's drive at the limit.
+    assert np.all(series["actuator_volts"][first:] == -60.0)
+    assert case["notes"][0].startswith(f"the controller faulted at {first / fs:.3f} s (divergence) and shut")
+    assert case["drive_run"]["P4"]["peak_v"] < 60.0
 
 
 def test_a_failed_sensor_is_marked_not_reported_as_a_reduction(tmp_path) -> None:
@@ -388,7 +408,9 @@ def test_projected_error_through_a_run_up_does_about_as_well_as_siso_on_the_virt
     assert after["projected"] < after["siso"] + 2.0
 
 
-def test_projected_error_with_a_measured_sensor_dead_from_the_start_is_refused_without_stale_series(tmp_path) -> None:
+def test_projected_error_with_a_measured_sensor_dead_from_the_start_is_refused_and_leaves_the_old_report(
+    tmp_path,
+) -> None:
     out = tmp_path / "out"
     assert avc("sim", "run", str(write(tmp_path, SHORT)), "--out", str(out)).returncode == 0
     assert (out / "timeseries.npz").is_file()
@@ -399,8 +421,10 @@ def test_projected_error_with_a_measured_sensor_dead_from_the_start_is_refused_w
     lines = [line for line in result.stderr.splitlines() if line.startswith("avc:")]  # not the progress bar
     assert len(lines) == 1 and str(path) in lines[0] and "Traceback" not in result.stderr
     assert "[controller] projected_measured: MPB4 fails at 0 s ([faults])" in lines[0]
-    # The earlier run's report is gone with it: nothing in the folder is from another run.
-    assert not (out / "timeseries.npz").exists() and not (out / "results.json").exists()
+    # Refused before anything ran: the earlier run's report is left whole, as a refused
+    # scenario file leaves it.
+    assert (out / "timeseries.npz").is_file() and (out / "results.json").is_file()
+    assert json.loads((out / "results.json").read_text())["cases"][0]["algorithm"] == "simo"
 
 
 def test_a_fault_during_the_recording_leaves_the_transmissibility_of_the_healthy_stretch(tmp_path) -> None:
@@ -450,3 +474,25 @@ def test_a_drifting_structure_warns_that_the_measured_transmissibility_is_an_ave
     # Without the drift the halves agree: no warning.
     steady = avc("sim", "run", str(write(tmp_path, PROJECTED)), "--out", str(tmp_path / "out"), "--json")
     assert json.loads(steady.stdout)["transmissibility"]["warning"] is None
+
+
+def test_a_stronger_tone_beside_the_harmonic_is_not_taken_for_noise(tmp_path) -> None:
+    # The rig tones together, the 2936 Hz one 20 dB under the strongest at the sensors: the
+    # ratio at each harmonic is the one a recording of that tone alone gives (T does not
+    # depend on a tone's force or phase, one factor over the whole force pattern).
+    from avc import projected
+    from avc.cases import open_loop_twin
+    from avc.scenario import load
+
+    def measured(tones: str, harmonics: str) -> projected.Measured:
+        text = PROJECTED.replace("duration_s = 1.5", "duration_s = 1.0")
+        text = text.replace("tones_hz = [2500]", f"tones_hz = {tones}").replace("harmonics_hz = [2500]", harmonics)
+        path = tmp_path / f"s{len(tones)}{len(harmonics)}.toml"
+        path.write_text(text)
+        scenario = load(str(path)).scenario
+        return projected.transmissibility(scenario, open_loop_twin(scenario))
+
+    together = measured("[1958, 2500, 2936, 4056]", "harmonics_hz = [2500, 2936]")
+    for i, tone in enumerate((2500, 2936)):
+        alone = measured(f"[{tone}]", f"harmonics_hz = [{tone}]")
+        assert abs(together.t_vp[i] - alone.t_vp[0]) < 0.02 * abs(alone.t_vp[0]), tone

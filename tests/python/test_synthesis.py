@@ -81,6 +81,12 @@ def test_steady_tones_are_the_response_to_their_forces(model, plant) -> None:
     assert np.abs(y[start:] - expected[start:]).max() <= 1e-9 * np.abs(expected).max()
 
 
+def test_a_tone_at_or_above_nyquist_is_refused_not_aliased(model, plant) -> None:
+    exc = Excitation(tones=Tones(freqs_hz=(2500.0, 12000.0)), broadband=None)
+    with pytest.raises(ValueError, match="12000 Hz is outside 0 .. 10000 Hz"):
+        DisplacementSynthesis(model, plant.primary_response, exc, FS, 100)
+
+
 def test_tones_take_three_newtons_each_unless_told_and_one_force_per_tone() -> None:
     assert Tones(freqs_hz=(2500.0,)).force_n == (3.0,)
     assert Tones().force_n == (3.0,) * len(Tones().freqs_hz)
