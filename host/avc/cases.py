@@ -226,10 +226,8 @@ def evaluate(
         before_source = "this run before control started"
     # A sensor failed by the window's end is out of the objective, as the controller
     # drops it: the optimum is that of the sensors still there.
-    failed = [
-        i for i, name in enumerate(scenario.sensors) if name in scenario.sensor_faults
-        and scenario.sensor_faults[name][1] * fs < after_stop
-    ]  # fmt: skip
+    failed_names = failed_sensors(scenario, after_stop)
+    failed = [scenario.sensors.index(name) for name in failed_names]
     phases = harmonic_phases(scenario, n, freqs)
     chain_gain = plant.chain.volts_per_m * plant.chain.response(np.array(freqs), fs)
     before_db, after_db, optimum_db = [], [], []
@@ -274,6 +272,7 @@ def evaluate(
     notes = sensor_notes(
         scenario,
         points,
+        failed_names,
         result.sensor_volts,
         (after_start, after_stop),
         before_signals,
@@ -352,30 +351,37 @@ def rail_samples(volts: np.ndarray, scenario: Scenario) -> np.ndarray:
     return (np.abs(volts - low) < 0.25 * lsb) | (np.abs(volts - high) < 0.25 * lsb)
 
 
+def failed_sensors(scenario: Scenario, stop: int) -> list[str]:
+    """The sensors whose fault starts before sample stop."""
+    return [name for name, (_, at) in scenario.sensor_faults.items() if at * scenario.fs_hz < stop]
+
+
 def sensor_notes(
     scenario: Scenario,
     points: dict[str, dict[str, Any]],
-    after: np.ndarray,
+    failed: list[str],
+    volts: np.ndarray,
     after_span: tuple[int, int],
     before: np.ndarray,
     before_span: tuple[int, int],
     controlled: tuple[int, int],
 ) -> list[str]:
     """What a reader must know about a point's levels, marked on the point too: a sensor
-    failed before the after window ends (its level is the fault's, not a reduction), and
-    a sensor the ADC read at its rails in either window (its levels there are clipped),
-    and one read at its rails elsewhere in the run (adc_rail_s, on every point), with
-    the part of it while the controller ran (controlled: control on to a fault)."""
+    in failed (its fault starts before the after window ends: its level is the fault's,
+    not a reduction); one that the ADC read at its rails in either window (volts: the
+    run's sensor volts; its levels there are clipped); one read at its rails elsewhere
+    in the run (adc_rail_s, on every point), with the part of it while the controller ran
+    (controlled: control on to a fault)."""
     fs = scenario.fs_hz
     notes: list[str] = []
     elsewhere: list[tuple[str, float, float]] = []
-    at_rails = rail_samples(after, scenario)
+    at_rails = rail_samples(volts, scenario)
     before_rails = rail_samples(before[before_span[0] : before_span[1]], scenario)
     for s, name in enumerate(scenario.sensors):
         p = points[name]
         p["adc_rail_s"] = round(float(np.count_nonzero(at_rails[:, s])) / fs, 4)
-        fault = scenario.sensor_faults.get(name)
-        if fault is not None and fault[1] * fs < after_span[1]:
+        if name in failed:
+            fault = scenario.sensor_faults[name]
             p["failed"] = {"kind": fault[0], "at_s": fault[1]}
             which = "levels are" if fault[1] * fs < before_span[1] else "after level is"
             notes.append(

@@ -143,7 +143,7 @@ def _cmd_sim_run(args: argparse.Namespace) -> int:
         reference = twin if needs_twin(loaded.scenario) else None
         case = evaluate(loaded.path.stem, loaded.scenario, result, reference=reference)
         if measured is not None:
-            case["notes"] = [projected.note(measured, loaded.scenario)] + case["notes"]
+            case["notes"] = [projected.note(measured)] + case["notes"]
         report.write_case(out, case, loaded.scenario, result, reference)
         cases.append(case)
     else:

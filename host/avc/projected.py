@@ -4,9 +4,10 @@ condition, T_vp = the virtual sensor's disturbance over the measured sensor's.
 
 Fixed harmonics: the ratio of the two sensors' phasors at each harmonic over the settled
 recording (exact for a steady tone). Orders: H1 = G_pv / G_pp (docs/TOOLS.md section 1,
-avc.design.frf) on the band the orders sweep, each frequency measured while an order
-passes it. The table runs from 100 Hz to 0.45 fs, as the simulator's path table does,
-held flat beyond the measured points (table()).
+avc.design.frf, Welch over the whole recording) read at the bins the orders pass. The
+recording ends at the first fault of either sensor. The table runs from 100 Hz to
+0.45 fs, as the simulator's path table does, held flat beyond the measured points
+(table()).
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ class Measured:
     t_vp: np.ndarray
     coherence: float | None  # orders: the median over the bins the orders pass (None for tones)
     span_s: tuple[float, float]  # the stretch of the recording measured
+    sensors: tuple[str, str]  # measured, virtual
     warnings: tuple[str, ...] = ()
 
     def warning(self) -> str | None:
@@ -96,30 +98,39 @@ def transmissibility(scenario: Scenario, recording: SimResult) -> Measured:
             f"{stop / fs:g} s ([faults]): the open-loop run has no healthy stretch after its first "
             f"{first / fs:g} s to measure the transmissibility from",
         )
-    x = x[first:stop]
-    span = (first / fs, stop / fs)
+    stretch = _Stretch(x[first:stop], fs, first, measured, virtual, (names[measured], names[virtual]))
     if cfg.orders is None:
-        return _at_fixed_harmonics(
-            sorted({float(f) for f in cfg.fixed_hz or []}), x, fs, measured, virtual, names, span
-        )
-    return _over_order_sweeps(scenario, x, first, fs, measured, virtual, names, span)
+        return _at_fixed_harmonics(sorted({float(f) for f in cfg.fixed_hz or []}), stretch)
+    return _over_order_sweeps(scenario, stretch)
 
 
-def _at_fixed_harmonics(
-    freqs: list[float],
-    x: np.ndarray,
-    fs: float,
-    measured: int,
-    virtual: int,
-    names: list[str],
-    span: tuple[float, float],
-) -> Measured:
+@dataclass(frozen=True)
+class _Stretch:
+    """The healthy stretch of the recording and the two sensors' columns in it."""
+
+    x: np.ndarray  # (samples, sensors) volts from sample `first` of the recording on
+    fs: float
+    first: int
+    measured: int
+    virtual: int
+    sensors: tuple[str, str]  # their names
+
+    def measured_as(
+        self, freqs_hz: np.ndarray, t_vp: np.ndarray, coherence: float | None, warnings: list[str]
+    ) -> Measured:
+        span = (self.first / self.fs, (self.first + self.x.shape[0]) / self.fs)
+        return Measured(freqs_hz, t_vp, coherence, span, self.sensors, tuple(warnings))
+
+
+def _at_fixed_harmonics(freqs: list[float], stretch: _Stretch) -> Measured:
     """The two sensors' phasor ratio at each harmonic over the stretch. A phasor must
     stand 20 standard errors clear of zero for T to be within about 5 %, the standard
     error from the noise density beside the harmonic (another tone in the recording is
     not noise). The first and second half must give T within 10 %, else the structure
     changed during the recording (a warning)."""
-    x = x - x.mean(axis=0)  # a sensor stuck at a rail has no phasor at all, not a leak of its offset
+    fs, measured, virtual = stretch.fs, stretch.measured, stretch.virtual
+    measured_name, virtual_name = stretch.sensors
+    x = stretch.x - stretch.x.mean(axis=0)  # a sensor stuck at a rail has no phasor, not a leak of its offset
     n = x.shape[0]
     psd_f, psd = signal.welch(x, fs, nperseg=min(n, 4096), axis=0)
     bin_hz = psd_f[1] - psd_f[0]
@@ -138,13 +149,13 @@ def _at_fixed_harmonics(
             if not heard[virtual]:
                 raise MeasurementError(
                     "harmonics_hz",
-                    f"neither {names[measured]} nor {names[virtual]} carries a measurable disturbance at {f:g} Hz "
+                    f"neither {measured_name} nor {virtual_name} carries a measurable disturbance at {f:g} Hz "
                     "in the open-loop run (a frequency the excitation has, above the sensors' noise and the "
                     "ADC's step?)",
                 )
             raise MeasurementError(
                 "projected_measured",
-                f"{names[measured]} carries no measurable disturbance at {f:g} Hz in the open-loop run (its "
+                f"{measured_name} carries no measurable disturbance at {f:g} Hz in the open-loop run (its "
                 f"phasor is within {PHASOR_STANDARD_ERRORS} standard errors of zero): the transmissibility to "
                 "the virtual sensor cannot be measured there",
             )
@@ -157,21 +168,13 @@ def _at_fixed_harmonics(
                 "run's halves: the structure changes during the recording, and the table holds its average"
             )
         ratios.append(ratio)
-    return Measured(np.array(freqs), np.array(ratios), None, span, tuple(warnings))
+    return stretch.measured_as(np.array(freqs), np.array(ratios), None, warnings)
 
 
-def _over_order_sweeps(
-    scenario: Scenario,
-    x: np.ndarray,
-    first: int,
-    fs: float,
-    measured: int,
-    virtual: int,
-    names: list[str],
-    span: tuple[float, float],
-) -> Measured:
+def _over_order_sweeps(scenario: Scenario, stretch: _Stretch) -> Measured:
     """H1 over the recording (Welch: every segment averaged), read at the bins the
     orders pass; between orders that never pass a bin the core interpolates."""
+    x, fs, first = stretch.x, stretch.fs, stretch.first
     lo_hz, hi_hz = 100.0, 0.45 * fs
     _, per_sample, _ = order_frequencies(scenario, first + x.shape[0])
     swept = per_sample[first:]
@@ -180,7 +183,7 @@ def _over_order_sweeps(
         raise MeasurementError("orders", f"no order passes {lo_hz:g}-{hi_hz:g} Hz in the open-loop run")
     # Segments of 0.2 s where the run allows, shorter in a short one: at least two.
     nperseg = min(int(SEGMENT_S * fs), 2 * (x.shape[0] // 3))
-    est = estimate(x[:, measured], x[:, [virtual]], fs, nperseg=nperseg)
+    est = estimate(x[:, stretch.measured], x[:, [stretch.virtual]], fs, nperseg=nperseg)
     df = est.freqs_hz[1] - est.freqs_hz[0]
     passed = np.zeros(est.freqs_hz.size, dtype=bool)
     passed[np.clip(np.round(swept / df).astype(int), 0, passed.size - 1)] = True
@@ -190,7 +193,7 @@ def _over_order_sweeps(
     if f_arr.size == 0 or not np.all(np.isfinite(t_arr)):
         raise MeasurementError(
             "projected_measured",
-            f"{names[measured]} carries no disturbance on the bins the orders pass in the open-loop run: the "
+            f"{stretch.sensors[0]} carries no disturbance on the bins the orders pass in the open-loop run: the "
             "transmissibility cannot be measured there",
         )
     coherence = float(np.median(est.coherence[keep, 0]))
@@ -202,7 +205,7 @@ def _over_order_sweeps(
             f"(median, below {LOW_COHERENCE}): the transmissibility is doubtful there (orders that pass the same "
             "frequencies with different force patterns, or too little disturbance)"
         )
-    return Measured(f_arr[::step], t_arr[::step], coherence, span, tuple(warnings))
+    return stretch.measured_as(f_arr[::step], t_arr[::step], coherence, warnings)
 
 
 def table(measured: Measured, fs_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -238,12 +241,8 @@ def describe(measured: Measured) -> dict[str, object]:
     }
 
 
-def note(measured: Measured, scenario: Scenario) -> str:
+def note(measured: Measured) -> str:
     """The report's line on the table: where it came from, and any warning."""
-    cfg = scenario.controller
-    assert cfg is not None
-    c = cfg.to_c()
-    names = scenario.sensors
     f, t = measured.freqs_hz, measured.t_vp
     what = (
         f"|T| {abs(t[0]):.3g} at {np.degrees(np.angle(t[0])):.0f} degrees at {f[0]:g} Hz"
@@ -251,7 +250,7 @@ def note(measured: Measured, scenario: Scenario) -> str:
         else f"{f.size} points over {f[0]:g}-{f[-1]:g} Hz"
     )
     text = (
-        f"transmissibility {names[int(c.projected_measured)]} -> {names[int(c.projected_virtual)]} measured "
+        f"transmissibility {measured.sensors[0]} -> {measured.sensors[1]} measured "
         f"from the open-loop run's {measured.span_s[0]:g}-{measured.span_s[1]:g} s: {what}"
     )
     return text + (f" (warning: {measured.warning()})" if measured.warning() else "")

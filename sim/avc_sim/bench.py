@@ -29,8 +29,7 @@ from avc.binding import ControllerConfig
 
 from .excitation import Excitation, Tones
 from .kernel import KernelSession
-from .model import ModalModel, load_model
-from .runner import MOUNTING_POINTS, Scenario, build_plant, one_blas_thread, run
+from .runner import MOUNTING_POINTS, Plant, Scenario, run
 
 TONES = (1958.0, 2500.0, 2936.0, 4056.0)
 SPLIT_TURNS = 6
@@ -72,8 +71,9 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
         if not best or t["closed_loop_s"] < best["closed_loop_s"]:
             best = t
             counters = result.counters
-        open_s = min(open_s, open_loop_s(seconds))
-        plant_s = min(plant_s, plant_alone_s(seconds))
+        open_loop_s, plant = open_loop(seconds)
+        open_s = min(open_s, open_loop_s)
+        plant_s = min(plant_s, plant_alone_s(plant, seconds))
     warm = warm or cold
     samples = seconds * 20000.0
     closed_us = best["closed_loop_s"] / samples * 1e6
@@ -88,7 +88,7 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
         "end_to_end_realtime_factor": seconds / warm["total_s"],
         "end_to_end_cold_realtime_factor": seconds / cold["total_s"],
         "closed_loop_us_per_sample": closed_us,
-        # Where a closed-loop sample's time goes, each the best of the repeats: the plant
+        # Where a closed-loop sample's time goes, each the best of the turns: the plant
         # alone; the board (chips, buses, drivers, sample loop) as the open loop less the
         # plant; the controller as the closed loop less the open loop.
         "us_per_sample": {
@@ -107,25 +107,22 @@ def measure(seconds: float = 10.0, repeats: int = 3) -> dict[str, Any]:
     }
 
 
-def open_loop_s(seconds: float) -> float:
+def open_loop(seconds: float) -> tuple[float, Plant]:
     """The kernel's time for the default case with the controller off (the drive held at
-    the operating point, as an open-loop run holds it): plant, chips, drivers, sample loop."""
+    the operating point, as an open-loop run holds it): plant, chips, drivers, sample
+    loop; and the run's plant."""
     scenario = replace(default_scenario(seconds), controller=None)
     n = int(round(seconds * scenario.fs_hz))
     result = run(scenario, drive=np.zeros((n, len(scenario.actuators))), disturbance_beside_loop=False)
-    return float(result.timing_s["closed_loop_s"])
+    assert result.plant is not None  # a run always carries the plant it ran
+    return float(result.timing_s["closed_loop_s"]), result.plant
 
 
-def plant_alone_s(seconds: float) -> float:
-    """The default case's plant (modes and conditioning filters) alone for as many samples."""
-    scenario = default_scenario(seconds)
-    model = scenario.model if isinstance(scenario.model, ModalModel) else load_model(scenario.model)
-    with one_blas_thread():
-        plant = build_plant(model, scenario.fs_hz, scenario.sensors, scenario.actuators, scenario.chain)
+def plant_alone_s(plant: Plant, seconds: float) -> float:
+    """The plant (modes and conditioning filters) alone for as many samples."""
     session = KernelSession(plant.kernel)
-    n = int(round(seconds * scenario.fs_hz))
     t = time.perf_counter()
-    session.advance_plant(n, np.ones(len(scenario.actuators)))
+    session.advance_plant(int(round(seconds * plant.fs_hz)), np.ones(len(plant.actuators)))
     return time.perf_counter() - t
 
 

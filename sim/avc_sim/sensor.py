@@ -22,6 +22,8 @@ from scipy import signal
 
 from .kept import KeptGrids
 
+MATCH_HZ = 2500.0  # the bilinear transform's pre-warp: the middle of the control band
+
 
 @dataclass(frozen=True)
 class SensorChain:
@@ -62,7 +64,7 @@ class SensorChain:
             "antialias_lowpass": 1.0 / (2 * np.pi * self.antialias_r_ohm * self.antialias_c_f),
         }
 
-    def sos(self, fs_hz: float, match_hz: float = 2500.0) -> np.ndarray:
+    def sos(self, fs_hz: float, match_hz: float = MATCH_HZ) -> np.ndarray:
         """Conditioning as second-order sections at fs (unity gain in the pass band); the
         design is kept per chain and rate (every run and table asks for it), the caller
         gets its own copy.
@@ -79,7 +81,8 @@ class SensorChain:
         asks for the same ones."""
         freqs = np.asarray(freqs_hz, dtype=float)
         key = (self, float(fs_hz), freqs.shape, freqs.tobytes())
-        return _kept_responses.get(key, freqs.size, lambda: _conditioning_response(self.sos(fs_hz), freqs, fs_hz))
+        sos = _conditioning_sos(self, float(fs_hz), MATCH_HZ)  # shared, read-only: sosfreqz only reads it
+        return _kept_responses.get(key, freqs.size, lambda: _conditioning_response(sos, freqs, fs_hz))
 
 
 def conditioning_filter(chain: SensorChain, fs_hz: float, n_outputs: int) -> Callable[[np.ndarray], np.ndarray]:

@@ -178,6 +178,11 @@ def test_a_failed_sensor_is_marked_not_reported_as_a_reduction(tmp_path) -> None
     assert failed == {"MPB2": {"kind": "stuck-low", "at_s": 1.3}}  # the example's [faults]
     assert any(note.startswith("MPB2 failed (stuck-low) at 1.3 s") for note in case["notes"])
     assert "MPB2 (failed)" in (tmp_path / "summary.html").read_text()
+    # SIMO with exact paths settles at the least-squares optimum of the sensors it still
+    # has: the optimum must leave the failed one out (with it MPF2 sat 5.5 dB below it).
+    for name, p in case["points"].items():
+        if name != "MPB2":
+            assert abs(p["after_db"] - p["optimum_db"]) < 0.5, name
 
 
 def test_sensors_the_adc_reads_at_its_rails_are_marked_clipped(tmp_path) -> None:

@@ -551,7 +551,6 @@ def test_bench_sim_reports_the_board_s_frames_and_where_a_sample_s_time_goes() -
     assert c["adc_protocol_errors"] == c["dac_protocol_errors"] == c["timing_violations"] == 0
     parts = report["us_per_sample"]
     assert set(parts) == {"plant", "board", "controller", "open_loop"} and parts["plant"] > 0.0
-    assert isinstance(report["split_reliable"], bool)
 
 
 def test_the_plant_alone_follows_its_discrete_modes_and_conditioning_filters(model) -> None:
